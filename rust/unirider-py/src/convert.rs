@@ -1,0 +1,58 @@
+//! Conversions between Python objects and the core's fixed-size arrays, with the checks that
+//! make bad input a clear `ValueError` instead of a panic or a silent NaN.
+
+use numpy::{AllowTypeChange, PyArrayLikeDyn, PyArrayMethods, PyUntypedArrayMethods};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+
+/// Every core error reaches Python as `ValueError` with the core's message.
+pub fn value_error(e: unirider::Error) -> PyErr {
+    PyValueError::new_err(e.to_string())
+}
+
+/// Any array-like of floats (list, tuple, numpy array of any real dtype): values and shape.
+pub fn float_array(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<(Vec<f64>, Vec<usize>)> {
+    let arr: PyArrayLikeDyn<'_, f64, AllowTypeChange> = obj
+        .extract()
+        .map_err(|_| PyValueError::new_err(format!("{name} must be an array of numbers, got {}", describe(obj))))?;
+    let shape = arr.shape().to_vec();
+    let values = arr.as_array().iter().copied().collect::<Vec<f64>>();
+    if let Some(i) = values.iter().position(|v| !v.is_finite()) {
+        return Err(PyValueError::new_err(format!(
+            "{name} must be finite: entry {i} (flat index) is {}",
+            values[i]
+        )));
+    }
+    Ok((values, shape))
+}
+
+fn describe(obj: &Bound<'_, PyAny>) -> String {
+    obj.get_type().name().map(|n| n.to_string()).unwrap_or_else(|_| "an unknown object".into())
+}
+
+/// A finite vector of exactly N numbers.
+pub fn vector<const N: usize>(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<[f64; N]> {
+    let (values, shape) = float_array(obj, name)?;
+    if shape != [N] {
+        return Err(PyValueError::new_err(format!("{name} must have shape ({N},), got {shape:?}")));
+    }
+    Ok(std::array::from_fn(|i| values[i]))
+}
+
+/// A finite (n, N) matrix, as rows.
+pub fn rows<const N: usize>(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Vec<[f64; N]>> {
+    let (values, shape) = float_array(obj, name)?;
+    if shape.len() != 2 || shape[1] != N {
+        return Err(PyValueError::new_err(format!("{name} must have shape (n, {N}), got {shape:?}")));
+    }
+    Ok(values.chunks_exact(N).map(|c| std::array::from_fn(|i| c[i])).collect())
+}
+
+/// A finite float scalar.
+pub fn scalar(value: f64, name: &str) -> PyResult<f64> {
+    if value.is_finite() {
+        Ok(value)
+    } else {
+        Err(PyValueError::new_err(format!("{name} must be finite, got {value}")))
+    }
+}

@@ -1,0 +1,18 @@
+//! `unirider._core`: the PyO3 binding. It converts types, releases the GIL around long
+//! calls and turns every core error into `ValueError`; all logic lives in the core crate.
+
+use pyo3::prelude::*;
+
+mod control;
+mod convert;
+mod env;
+mod model;
+
+#[pymodule]
+fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    model::register(m)?;
+    control::register(m)?;
+    env::register(m)?;
+    Ok(())
+}

@@ -1,0 +1,262 @@
+//! `unirider.Model`: the physics core for one rider.
+
+use numpy::{PyArray1, PyArray2};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyString};
+use unirider::kinematics::V2;
+use unirider::simulate::{simulate, Torques};
+use unirider::{Model, Params};
+
+use crate::control::controller_from;
+use crate::convert::{rows, scalar, value_error, vector};
+
+/// The Iwase-Åström rider model (spec MODEL.md). `Model(overrides=None)` takes a dict of
+/// parameter overrides; `Model.from_file(path)` reads TOML or JSON.
+#[pyclass(name = "Model", module = "unirider._core", frozen)]
+#[derive(Clone)]
+pub struct PyModel {
+    pub inner: Model,
+}
+
+/// Parameters from a dict of overrides, through serde so that unknown keys are refused.
+pub fn params_from_dict(overrides: Option<&Bound<'_, PyDict>>) -> PyResult<Params> {
+    let mut map = serde_json::Map::new();
+    if let Some(d) = overrides {
+        for (key, value) in d.iter() {
+            let key: String = key
+                .extract()
+                .map_err(|_| PyValueError::new_err(format!("parameter names must be strings, got {key}")))?;
+            let json = if let Ok(s) = value.cast::<PyString>() {
+                serde_json::Value::String(s.to_str()?.to_owned())
+            } else {
+                let x: f64 = value.extract().map_err(|_| {
+                    PyValueError::new_err(format!("parameter {key} must be a number or a string, got {value}"))
+                })?;
+                serde_json::Number::from_f64(x)
+                    .map(serde_json::Value::Number)
+                    .ok_or_else(|| PyValueError::new_err(format!("invalid parameters: {key} = {x} is not finite")))?
+            };
+            map.insert(key, json);
+        }
+    }
+    Params::with_overrides(&serde_json::Value::Object(map)).map_err(value_error)
+}
+
+pub fn params_to_dict<'py>(py: Python<'py>, p: &Params) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    for (name, value) in p.numeric() {
+        d.set_item(name, value)?;
+    }
+    let json = p.to_json();
+    for key in ["pedal_mode", "mbp_force"] {
+        d.set_item(key, json[key].as_str())?;
+    }
+    Ok(d)
+}
+
+fn point<'py>(py: Python<'py>, v: V2<f64>) -> Bound<'py, PyArray1<f64>> {
+    PyArray1::from_slice(py, &v.re())
+}
+
+#[pymethods]
+impl PyModel {
+    #[new]
+    #[pyo3(signature = (overrides=None))]
+    fn new(overrides: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
+        let params = params_from_dict(overrides)?;
+        Ok(PyModel { inner: Model::new(params).map_err(value_error)? })
+    }
+
+    /// Reads parameter overrides from a `.toml` or `.json` file.
+    #[staticmethod]
+    fn from_file(path: std::path::PathBuf) -> PyResult<Self> {
+        let params = Params::from_file(&path).map_err(value_error)?;
+        Ok(PyModel { inner: Model::new(params).map_err(value_error)? })
+    }
+
+    /// Every parameter, by its spec name.
+    #[getter]
+    fn params<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        params_to_dict(py, &self.inner.params)
+    }
+
+    /// q̈ (4,) for torques τ = (τb, τtL, τtR) applied as given.
+    fn accelerations<'py>(
+        &self,
+        py: Python<'py>,
+        q: &Bound<'py, PyAny>,
+        qd: &Bound<'py, PyAny>,
+        tau: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let (q, qd, tau) = (vector::<4>(q, "q")?, vector::<4>(qd, "qd")?, vector::<3>(tau, "tau")?);
+        let qdd = self.inner.accelerations(q, qd, tau).map_err(value_error)?;
+        Ok(PyArray1::from_slice(py, &qdd))
+    }
+
+    /// The saddle quantities of spec §5 as a dict of floats.
+    fn saddle<'py>(
+        &self,
+        py: Python<'py>,
+        q: &Bound<'py, PyAny>,
+        qd: &Bound<'py, PyAny>,
+        tau: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let (q, qd, tau) = (vector::<4>(q, "q")?, vector::<4>(qd, "qd")?, vector::<3>(tau, "tau")?);
+        let s = self.inner.evaluate(q, qd, tau).map_err(value_error)?.saddle;
+        let d = PyDict::new(py);
+        for (name, value) in saddle_fields(&s) {
+            d.set_item(name, value)?;
+        }
+        Ok(d)
+    }
+
+    /// Pedal efforts (P_L, P_R) in N: positive while the foot presses.
+    fn pedal_forces<'py>(
+        &self,
+        py: Python<'py>,
+        q: &Bound<'py, PyAny>,
+        qd: &Bound<'py, PyAny>,
+        tau: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let (q, qd, tau) = (vector::<4>(q, "q")?, vector::<4>(qd, "qd")?, vector::<3>(tau, "tau")?);
+        let e = self.inner.evaluate(q, qd, tau).map_err(value_error)?;
+        Ok(PyArray1::from_slice(py, &e.pedal_forces))
+    }
+
+    /// `(P0 (2,), G (2, 3))` with `P = P0 + G τ` at this state.
+    fn pedal_affine<'py>(
+        &self,
+        py: Python<'py>,
+        q: &Bound<'py, PyAny>,
+        qd: &Bound<'py, PyAny>,
+    ) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray2<f64>>)> {
+        let (q, qd) = (vector::<4>(q, "q")?, vector::<4>(qd, "qd")?);
+        let a = self.inner.pedal_affine(q, qd).map_err(value_error)?;
+        let g = PyArray2::from_vec2(py, &a.g.map(|r| r.to_vec())).expect("2×3 rows");
+        Ok((PyArray1::from_slice(py, &a.p0), g))
+    }
+
+    /// `(T, V)`: kinetic and potential energy in J.
+    fn energy(&self, q: &Bound<'_, PyAny>, qd: &Bound<'_, PyAny>) -> PyResult<(f64, f64)> {
+        let (q, qd) = (vector::<4>(q, "q")?, vector::<4>(qd, "qd")?);
+        self.inner.energy(q, qd).map_err(value_error)
+    }
+
+    /// Net constraint reaction `Cᵀλ` (30,) on the unconstrained coordinates (eq. 31).
+    fn constraint_forces<'py>(
+        &self,
+        py: Python<'py>,
+        q: &Bound<'py, PyAny>,
+        qd: &Bound<'py, PyAny>,
+        tau: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let (q, qd, tau) = (vector::<4>(q, "q")?, vector::<4>(qd, "qd")?, vector::<3>(tau, "tau")?);
+        let f = self.inner.constraint_forces(q, qd, tau).map_err(value_error)?;
+        Ok(PyArray1::from_slice(py, &f))
+    }
+
+    /// Body points (CoGs, joints, pedals) as 2-vectors, plus the saddle contact point.
+    fn positions<'py>(&self, py: Python<'py>, q: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyDict>> {
+        let f = self.inner.frame(vector::<4>(q, "q")?).map_err(value_error)?;
+        let d = PyDict::new(py);
+        for (name, v) in [
+            ("wheel", f.wheel),
+            ("saddle", f.saddle),
+            ("saddle_contact", f.contact),
+            ("hip", f.hip),
+            ("hip_joint", f.hip_joint),
+            ("body", f.body),
+        ] {
+            d.set_item(name, point(py, v))?;
+        }
+        for (leg, side) in f.legs.iter().zip(["L", "R"]) {
+            d.set_item(format!("knee_{side}"), point(py, leg.knee))?;
+            d.set_item(format!("pedal_{side}"), point(py, leg.pedal))?;
+            d.set_item(format!("thigh_{side}"), point(py, leg.thigh))?;
+            d.set_item(format!("shank_{side}"), point(py, leg.shank))?;
+        }
+        Ok(d)
+    }
+
+    /// Integrates with RK4 from (q0, qd0) to t_end with step dt.
+    ///
+    /// `tau` is a constant (3,) torque or one (n, 3) row per step (n = round(t_end/dt));
+    /// alternatively `controller` (a `unirider.control` controller) is sampled every
+    /// `control_period` s. Returns a dict of arrays over the samples: t, q, qd, qdd, tau,
+    /// pedal_forces and every saddle quantity, plus `stopped` (why the run ended early, or None).
+    #[pyo3(signature = (q0, qd0, tau=None, t_end=1.0, dt=0.001, controller=None, control_period=0.01))]
+    #[allow(clippy::too_many_arguments)]
+    fn simulate<'py>(
+        &self,
+        py: Python<'py>,
+        q0: &Bound<'py, PyAny>,
+        qd0: &Bound<'py, PyAny>,
+        tau: Option<&Bound<'py, PyAny>>,
+        t_end: f64,
+        dt: f64,
+        controller: Option<&Bound<'py, PyAny>>,
+        control_period: f64,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let (q0, qd0) = (vector::<4>(q0, "q0")?, vector::<4>(qd0, "qd0")?);
+        let (t_end, dt) = (scalar(t_end, "t_end")?, scalar(dt, "dt")?);
+        let mut per_step = Vec::new();
+        let mut constant = [0.0; 3];
+        let mut native = None;
+        match (tau, controller) {
+            (Some(_), Some(_)) => return Err(PyValueError::new_err("give tau or controller, not both")),
+            (Some(t), None) => match vector::<3>(t, "tau") {
+                Ok(c) => constant = c,
+                Err(_) => per_step = rows::<3>(t, "tau")?,
+            },
+            (None, Some(c)) => native = Some(controller_from(c)?),
+            (None, None) => {}
+        }
+        let model = &self.inner;
+        let traj = py
+            .detach(|| {
+                let torques = match native.as_mut() {
+                    Some(c) => Torques::Controller { controller: c.as_mut(), period: control_period },
+                    None if per_step.is_empty() => Torques::Constant(constant),
+                    None => Torques::PerStep(&per_step),
+                };
+                simulate(model, q0, qd0, torques, t_end, dt)
+            })
+            .map_err(value_error)?;
+        let d = PyDict::new(py);
+        d.set_item("t", PyArray1::from_slice(py, &traj.t))?;
+        let matrix = |rows: Vec<Vec<f64>>| PyArray2::from_vec2(py, &rows).expect("rectangular");
+        d.set_item("q", matrix(traj.q.iter().map(|r| r.to_vec()).collect()))?;
+        d.set_item("qd", matrix(traj.qd.iter().map(|r| r.to_vec()).collect()))?;
+        d.set_item("qdd", matrix(traj.qdd.iter().map(|r| r.to_vec()).collect()))?;
+        d.set_item("tau", matrix(traj.tau.iter().map(|r| r.to_vec()).collect()))?;
+        d.set_item("pedal_forces", matrix(traj.pedal_forces.iter().map(|r| r.to_vec()).collect()))?;
+        for (i, name) in SADDLE_NAMES.iter().enumerate() {
+            let column: Vec<f64> = traj.saddle.iter().map(|s| saddle_fields(s)[i].1).collect();
+            d.set_item(*name, PyArray1::from_vec(py, column))?;
+        }
+        d.set_item("stopped", traj.stopped)?;
+        Ok(d)
+    }
+
+    fn __repr__(&self) -> String {
+        "unirider.Model(...)".to_string()
+    }
+
+    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<(Bound<'py, PyAny>, (Bound<'py, PyDict>,))> {
+        let py = slf.py();
+        Ok((slf.get_type().into_any(), (params_to_dict(py, &slf.get().inner.params)?,)))
+    }
+}
+
+const SADDLE_NAMES: [&str; 10] =
+    ["cp", "tau_s", "f_paper", "f_saddle", "f_saddle_t", "mbp", "mbp_w", "mbp_h", "mbp_b", "mbp_q"];
+
+fn saddle_fields(s: &unirider::saddle::Saddle) -> [(&'static str, f64); 10] {
+    let v = [s.cp, s.tau_s, s.f_paper, s.f_saddle, s.f_saddle_t, s.mbp, s.mbp_w, s.mbp_h, s.mbp_b, s.mbp_q];
+    std::array::from_fn(|i| (SADDLE_NAMES[i], v[i]))
+}
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyModel>()
+}

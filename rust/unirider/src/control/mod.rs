@@ -1,0 +1,22 @@
+//! Controllers (spec §8): trims, linearization, Riccati solvers, the paper's split LQR and
+//! the trim-scheduled LQR with push-only torque allocation.
+//!
+//! CONTRACT (owned by the control work; the environment codes against these signatures).
+
+pub mod allocation;
+pub mod linearize;
+pub mod riccati;
+pub mod split_lqr;
+pub mod trim;
+pub mod trim_lqr;
+
+use crate::kinematics::NQ;
+use crate::model::Model;
+
+/// A feedback controller stepped inside the batch: no Python per step.
+pub trait Controller: Send + Sync {
+    /// Starts an episode at q0 (θw0 sets the wheel-angle reference).
+    fn reset(&mut self, q0: [f64; NQ]);
+    /// Torques (τb, τtL, τtR) in N·m at time t since reset (already push-only for TrimLqr).
+    fn act(&mut self, model: &Model, q: [f64; NQ], qd: [f64; NQ], t: f64) -> [f64; 3];
+}

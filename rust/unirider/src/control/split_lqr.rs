@@ -1,0 +1,1 @@
+//! The paper's split LQR (spec §8.1), implemented literally.

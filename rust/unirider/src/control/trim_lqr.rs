@@ -1,0 +1,1 @@
+//! The trim-scheduled LQR with push-only allocation (spec §8.2).

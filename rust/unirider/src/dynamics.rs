@@ -1,0 +1,195 @@
+//! Equations of motion by the Projection Method (spec §4, paper eqs. 8, 26–27, 31):
+//! `Mq q̈ = Dᵀh − DᵀMḊq̇` with `Mq = DᵀMD`, and the constraint reaction `Cᵀλ`.
+
+use crate::error::Result;
+use crate::jet::Real;
+use crate::kinematics::{idx, kinematics, Kinematics, NQ, NX};
+use crate::params::Params;
+
+/// Number of actuators: τ = (τb, τtL, τtR).
+pub const NU: usize = 3;
+
+/// Where each actuator acts in x (paper eq. 8): τb on θb, τt on its thigh, all reacted on θh.
+fn actuated_coordinate(u: usize) -> usize {
+    match u {
+        0 => idx::TH_B,
+        k => idx::leg(k - 1) + idx::TH_T,
+    }
+}
+
+/// The applied generalized forces h of eq. 8 for torques τ: gravity on every y, wheel–saddle
+/// friction, the actuators and their reaction on the hip.
+pub fn applied_forces<S: Real>(p: &Params, mass: &[f64; NX], qd: &[S; NQ], tau: &[S; NU]) -> [S; NX] {
+    let mut h = [S::zero(); NX];
+    let friction = (qd[idx::TH_W] - qd[idx::TH_S]) * p.C_ws;
+    h[idx::TH_W] = -friction;
+    h[idx::TH_S] = friction;
+    for y in (0..NX).filter(|&i| is_height(i)) {
+        h[y] = S::cst(-mass[y] * p.g);
+    }
+    for (u, &t) in tau.iter().enumerate() {
+        let i = actuated_coordinate(u);
+        h[i] = h[i] + t;
+        h[idx::TH_H] = h[idx::TH_H] - t;
+    }
+    h
+}
+
+/// Whether coordinate i of x is a height y (gravity acts on it).
+pub fn is_height(i: usize) -> bool {
+    match i {
+        5 | 7 | 9 | 11 => true,
+        i if i >= 12 => matches!((i - 12) % 9, 1 | 4 | 7),
+        _ => false,
+    }
+}
+
+/// Everything of eq. 27 at one state that does not depend on τ.
+#[derive(Clone, Copy, Debug)]
+pub struct Dynamics<S: Real> {
+    pub kin: Kinematics<S>,
+    /// `Mq = DᵀMD` (the paper's `M_IA`).
+    pub mq: [[S; NQ]; NQ],
+    /// `Dᵀh − DᵀMḊq̇` at τ = 0: gravity, friction and velocity terms.
+    pub bias: [S; NQ],
+    /// `DᵀB`: the generalized force of each unit torque (columns τb, τtL, τtR).
+    pub actuation: [[S; NU]; NQ],
+    chol: [[S; NQ]; NQ],
+}
+
+impl<S: Real> Dynamics<S> {
+    pub fn new(p: &Params, mass: &[f64; NX], q: [S; NQ], qd: [S; NQ]) -> Result<Self> {
+        let kin = kinematics(p, q, qd)?;
+        let h0 = applied_forces(p, mass, &qd, &[S::zero(); NU]);
+        let mut mq = [[S::zero(); NQ]; NQ];
+        let mut bias = [S::zero(); NQ];
+        for i in 0..NX {
+            let di = kin.d[i];
+            // Rows 0..4 of D are the identity; the zeros are skipped only for speed.
+            let force = h0[i] - kin.dd_qd[i] * mass[i];
+            for a in 0..NQ {
+                let mda = di[a] * mass[i];
+                for b in a..NQ {
+                    mq[a][b] = mq[a][b] + mda * di[b];
+                }
+                bias[a] = bias[a] + di[a] * force;
+            }
+        }
+        for a in 0..NQ {
+            for b in 0..a {
+                mq[a][b] = mq[b][a];
+            }
+        }
+        let mut actuation = [[S::zero(); NU]; NQ];
+        for (a, row) in actuation.iter_mut().enumerate() {
+            for (u, entry) in row.iter_mut().enumerate() {
+                *entry = kin.d[actuated_coordinate(u)][a] - kin.d[idx::TH_H][a];
+            }
+        }
+        let chol = cholesky(&mq);
+        Ok(Dynamics { kin, mq, bias, actuation, chol })
+    }
+
+    /// Solves `Mq y = rhs`.
+    pub fn solve(&self, rhs: [S; NQ]) -> [S; NQ] {
+        let l = &self.chol;
+        let mut y = rhs;
+        for i in 0..NQ {
+            for j in 0..i {
+                y[i] = y[i] - l[i][j] * y[j];
+            }
+            y[i] = y[i] / l[i][i];
+        }
+        for i in (0..NQ).rev() {
+            for j in i + 1..NQ {
+                y[i] = y[i] - l[j][i] * y[j];
+            }
+            y[i] = y[i] / l[i][i];
+        }
+        y
+    }
+
+    /// The right side of eq. 27 for torques τ.
+    pub fn generalized_force(&self, tau: &[S; NU]) -> [S; NQ] {
+        std::array::from_fn(|a| {
+            let mut f = self.bias[a];
+            for u in 0..NU {
+                f = f + self.actuation[a][u] * tau[u];
+            }
+            f
+        })
+    }
+
+    /// q̈ for torques τ applied as given (eq. 27).
+    pub fn qdd(&self, tau: &[S; NU]) -> [S; NQ] {
+        self.solve(self.generalized_force(tau))
+    }
+
+    /// `∂q̈/∂τ` (4×3): q̈ is affine in τ, `q̈ = q̈(0) + A τ`.
+    pub fn qdd_per_torque(&self) -> [[S; NU]; NQ] {
+        let mut a = [[S::zero(); NU]; NQ];
+        for u in 0..NU {
+            let col = self.solve(std::array::from_fn(|r| self.actuation[r][u]));
+            for r in 0..NQ {
+                a[r][u] = col[r];
+            }
+        }
+        a
+    }
+
+    /// Acceleration of coordinate i of x: `(D q̈ + Ḋq̇)_i`.
+    pub fn coordinate_acceleration(&self, i: usize, qdd: &[S; NQ]) -> S {
+        let mut a = self.kin.dd_qd[i];
+        for j in 0..NQ {
+            a = a + self.kin.d[i][j] * qdd[j];
+        }
+        a
+    }
+
+    /// The net constraint reaction on every unconstrained coordinate (eq. 31, in its
+    /// equivalent form `Cᵀλ = M(Dq̈ + Ḋq̇) − h`, spec §4).
+    pub fn constraint_forces(&self, p: &Params, mass: &[f64; NX], qd: &[S; NQ], qdd: &[S; NQ], tau: &[S; NU]) -> [S; NX] {
+        let h = applied_forces(p, mass, qd, tau);
+        std::array::from_fn(|i| self.coordinate_acceleration(i, qdd) * mass[i] - h[i])
+    }
+}
+
+/// Lower Cholesky factor of a symmetric positive definite 4×4 matrix.
+fn cholesky<S: Real>(m: &[[S; NQ]; NQ]) -> [[S; NQ]; NQ] {
+    let mut l = [[S::zero(); NQ]; NQ];
+    for i in 0..NQ {
+        for j in 0..=i {
+            let mut s = m[i][j];
+            for k in 0..j {
+                s = s - l[i][k] * l[j][k];
+            }
+            l[i][j] = if i == j { s.sqrt() } else { s / l[j][j] };
+        }
+    }
+    l
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::kinematics::mass_diag;
+
+    #[test]
+    fn heights_are_the_y_coordinates() {
+        let ys: Vec<usize> = (0..NX).filter(|&i| is_height(i)).collect();
+        assert_eq!(ys, vec![5, 7, 9, 11, 13, 16, 19, 22, 25, 28]);
+    }
+
+    #[test]
+    fn cholesky_solve_inverts_the_mass_matrix() {
+        let p = Params::default();
+        let m = mass_diag(&p);
+        let dy = Dynamics::new(&p, &m, [0.4, -0.05, 0.1, 0.02], [3.0, 0.1, -0.2, 0.3]).unwrap();
+        let rhs = [1.0, -2.0, 0.5, 3.0];
+        let y = dy.solve(rhs);
+        for a in 0..NQ {
+            let back: f64 = (0..NQ).map(|b| dy.mq[a][b] * y[b]).sum();
+            assert!((back - rhs[a]).abs() < 1e-10);
+        }
+    }
+}

@@ -1,0 +1,29 @@
+//! The core's one error type; the binding turns every variant into a Python `ValueError`.
+
+use thiserror::Error;
+
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum Error {
+    /// A parameter set that the model cannot use.
+    #[error("invalid parameters: {0}")]
+    Params(String),
+    /// A rider state outside the model's reach (legs out of reach, non-finite values).
+    #[error("invalid state: {0}")]
+    State(String),
+    /// Malformed input: wrong shape, NaN/inf, out-of-range option.
+    #[error("invalid input: {0}")]
+    Input(String),
+}
+
+pub type Result<T> = std::result::Result<T, Error>;
+
+/// Fails with a message naming `what` and the index of the first non-finite entry.
+pub fn check_finite(what: &str, values: &[f64]) -> Result<()> {
+    match values.iter().position(|v| !v.is_finite()) {
+        None => Ok(()),
+        Some(i) => Err(Error::Input(format!(
+            "{what}[{i}] = {} is not finite",
+            values[i]
+        ))),
+    }
+}

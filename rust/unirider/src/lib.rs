@@ -1,0 +1,24 @@
+//! unirider: the Iwase-Åström human-unicycle model by the Projection Method, in pure Rust.
+//!
+//! Data flows one way: [`params`] → [`kinematics`] → [`dynamics`] → [`saddle`], [`pedals`] →
+//! [`integrate`]; [`model::Model`] puts them behind one validated type.
+
+pub mod constraints;
+pub mod control;
+pub mod dynamics;
+pub mod env;
+pub mod error;
+pub mod integrate;
+pub mod jet;
+pub mod kinematics;
+pub mod model;
+pub mod observation;
+pub mod params;
+pub mod pedals;
+pub mod saddle;
+pub mod simulate;
+
+pub use error::{Error, Result};
+pub use integrate::State;
+pub use model::{Evaluation, Model};
+pub use params::{MbpForce, Params, PedalMode};

@@ -1,0 +1,129 @@
+//! The rider model: parameters plus everything evaluated from a state, behind one type.
+
+use crate::dynamics::{Dynamics, NU};
+use crate::error::{check_finite, Error, Result};
+use crate::integrate::{rk4_step, State};
+use crate::kinematics::{frame, idx, mass_diag, Frame, NQ, NX};
+use crate::params::Params;
+use crate::pedals::{pedal_forces, pin_forces, PedalAffine};
+use crate::saddle::Saddle;
+use crate::dynamics::is_height;
+use crate::kinematics::V2;
+
+/// Everything the environment reads at one instant, from one kinematics evaluation.
+#[derive(Clone, Copy, Debug)]
+pub struct Evaluation {
+    pub qdd: [f64; NQ],
+    pub saddle: Saddle,
+    pub pedal_forces: [f64; 2],
+}
+
+/// A validated parameter set with its precomputed mass matrix.
+#[derive(Clone, Debug)]
+pub struct Model {
+    pub params: Params,
+    mass: [f64; NX],
+}
+
+impl Model {
+    pub fn new(params: Params) -> Result<Model> {
+        params.validate()?;
+        let mass = mass_diag(&params);
+        Ok(Model { params, mass })
+    }
+
+    /// The diagonal of M (eq. 8).
+    pub fn mass(&self) -> &[f64; NX] {
+        &self.mass
+    }
+
+    fn check(&self, q: &[f64; NQ], qd: &[f64; NQ]) -> Result<()> {
+        check_finite("q", q)?;
+        check_finite("qd", qd)
+    }
+
+    pub fn frame(&self, q: [f64; NQ]) -> Result<Frame<f64>> {
+        check_finite("q", &q)?;
+        frame(&self.params, q)
+    }
+
+    pub fn dynamics(&self, q: [f64; NQ], qd: [f64; NQ]) -> Result<Dynamics<f64>> {
+        self.check(&q, &qd)?;
+        Dynamics::new(&self.params, &self.mass, q, qd)
+    }
+
+    /// q̈ for torques (τb, τtL, τtR) applied as given (eq. 27).
+    pub fn accelerations(&self, q: [f64; NQ], qd: [f64; NQ], tau: [f64; NU]) -> Result<[f64; NQ]> {
+        check_finite("tau", &tau)?;
+        let qdd = self.dynamics(q, qd)?.qdd(&tau);
+        check_finite("q̈", &qdd).map_err(|e| Error::State(e.to_string()))?;
+        Ok(qdd)
+    }
+
+    /// q̈, saddle quantities and pedal forces at one state.
+    pub fn evaluate(&self, q: [f64; NQ], qd: [f64; NQ], tau: [f64; NU]) -> Result<Evaluation> {
+        check_finite("tau", &tau)?;
+        let dy = self.dynamics(q, qd)?;
+        Ok(self.evaluate_with(&dy, &tau))
+    }
+
+    pub fn evaluate_with(&self, dy: &Dynamics<f64>, tau: &[f64; NU]) -> Evaluation {
+        let qdd = dy.qdd(tau);
+        Evaluation {
+            qdd,
+            saddle: Saddle::new(dy, &self.params, &self.mass, &qdd, tau),
+            pedal_forces: pedal_forces(dy, &self.params, &qdd, tau),
+        }
+    }
+
+    /// The crank pins' forces on the pedal+foot bodies (world frame).
+    pub fn pin_forces(&self, q: [f64; NQ], qd: [f64; NQ], tau: [f64; NU]) -> Result<[V2<f64>; 2]> {
+        let dy = self.dynamics(q, qd)?;
+        let qdd = dy.qdd(&tau);
+        Ok(pin_forces(&dy, &self.params, &qdd, &tau))
+    }
+
+    /// `P = P0 + Gτ` at a state (spec §6).
+    pub fn pedal_affine(&self, q: [f64; NQ], qd: [f64; NQ]) -> Result<PedalAffine> {
+        Ok(PedalAffine::new(&self.dynamics(q, qd)?, &self.params))
+    }
+
+    /// `Cᵀλ` on the 30 unconstrained coordinates (eq. 31).
+    pub fn constraint_forces(&self, q: [f64; NQ], qd: [f64; NQ], tau: [f64; NU]) -> Result<[f64; NX]> {
+        let dy = self.dynamics(q, qd)?;
+        let qdd = dy.qdd(&tau);
+        Ok(dy.constraint_forces(&self.params, &self.mass, &qd, &qdd, &tau))
+    }
+
+    /// Kinetic `T = ½ q̇ᵀ Mq q̇` and potential `V = Σ m g y` energy.
+    pub fn energy(&self, q: [f64; NQ], qd: [f64; NQ]) -> Result<(f64, f64)> {
+        let dy = self.dynamics(q, qd)?;
+        let mut t = 0.0;
+        for a in 0..NQ {
+            for b in 0..NQ {
+                t += 0.5 * qd[a] * dy.mq[a][b] * qd[b];
+            }
+        }
+        let v = (0..NX).filter(|&i| is_height(i)).map(|i| self.mass[i] * self.params.g * dy.kin.x[i]).sum();
+        Ok((t, v))
+    }
+
+    /// One RK4 step at constant torques.
+    pub fn step(&self, s: &State, tau: [f64; NU], dt: f64) -> Result<State> {
+        if !(dt.is_finite() && dt > 0.0) {
+            return Err(Error::Input(format!("dt = {dt} must be a positive finite time step")));
+        }
+        check_finite("tau", &tau)?;
+        self.check(&s.q, &s.qd)?;
+        let next = rk4_step(self, s, &tau, dt)?;
+        if !next.is_finite() {
+            return Err(Error::State(format!("the step from {s:?} produced a non-finite state")));
+        }
+        Ok(next)
+    }
+
+    /// The crank angle θw of the left pedal, wrapped to [0, 2π).
+    pub fn crank_angle(q: &[f64; NQ]) -> f64 {
+        q[idx::TH_W].rem_euclid(std::f64::consts::TAU)
+    }
+}

@@ -1,0 +1,277 @@
+//! Model parameters: every symbol of spec §7 under its spec name, with the spec defaults,
+//! loaded by serde from TOML/JSON and validated before any model is built.
+
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+use crate::error::{Error, Result};
+
+/// How the "feet only push" rule (spec §6) is enforced.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum PedalMode {
+    /// At every physics sub-step, the torques closest to the command with both pedal forces ≥ 0.
+    Project,
+    /// The paper's literal rule: thigh torques ≥ 0, nothing else.
+    Clip,
+    /// No enforcement (analysis only).
+    Free,
+}
+
+/// Which force divides τs in the MBP (spec §5).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum MbpForce {
+    /// The physical normal force of the saddle on the hip (what a pressure mat measures).
+    Saddle,
+    /// The paper's eq. 32: the hip's own constraint force on the saddle normal.
+    Paper,
+}
+
+/// Every parameter of the Iwase-Åström rider (spec §7). SI units throughout.
+#[allow(non_snake_case)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Params {
+    pub g: f64,
+    pub r_w: f64,
+    pub m_w: f64,
+    pub J_w: f64,
+    pub m_s: f64,
+    pub J_s: f64,
+    pub r_s: f64,
+    pub l_s: f64,
+    pub C_ws: f64,
+    pub R: f64,
+    pub r_h: f64,
+    pub l_h: f64,
+    pub m_h: f64,
+    pub J_h: f64,
+    pub r_b: f64,
+    pub m_b: f64,
+    pub J_b: f64,
+    pub l_t: f64,
+    pub r_t: f64,
+    pub m_t: f64,
+    pub J_t: f64,
+    pub l_c: f64,
+    pub r_c: f64,
+    pub m_c: f64,
+    pub J_c: f64,
+    pub m_p: f64,
+    pub J_p: f64,
+    pub r_p: f64,
+    pub tau_b_max: f64,
+    pub tau_t_max: f64,
+    pub saddle_half_length: f64,
+    pub pedal_mode: PedalMode,
+    pub mbp_force: MbpForce,
+}
+
+impl Default for Params {
+    fn default() -> Self {
+        Params {
+            g: 9.81,
+            r_w: 0.225,
+            m_w: 2.0,
+            J_w: 0.060,
+            m_s: 1.643,
+            J_s: 0.0519,
+            r_s: 0.40,
+            l_s: 0.62,
+            C_ws: 0.0677,
+            R: 0.15,
+            r_h: 0.11,
+            l_h: 0.08,
+            m_h: 8.52,
+            J_h: 0.085,
+            r_b: 0.32,
+            m_b: 32.16,
+            J_b: 1.40,
+            l_t: 0.42,
+            r_t: 0.238,
+            m_t: 6.00,
+            J_t: 0.110,
+            l_c: 0.42,
+            r_c: 0.238,
+            m_c: 2.79,
+            J_c: 0.0449,
+            m_p: 1.02,
+            J_p: 0.013,
+            r_p: 0.10,
+            tau_b_max: 150.0,
+            tau_t_max: 150.0,
+            saddle_half_length: 0.12,
+            pedal_mode: PedalMode::Project,
+            mbp_force: MbpForce::Saddle,
+        }
+    }
+}
+
+impl Params {
+    /// Parameters from a TOML (`.toml`) or JSON (`.json`) file of overrides; validated.
+    pub fn from_file(path: impl AsRef<Path>) -> Result<Params> {
+        let path = path.as_ref();
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| Error::Params(format!("cannot read {}: {e}", path.display())))?;
+        let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("");
+        match ext.to_ascii_lowercase().as_str() {
+            "toml" => Self::from_toml(&text),
+            "json" => Self::from_json(&text),
+            _ => Err(Error::Params(format!(
+                "{}: unknown parameter file type {ext:?} (use .toml or .json)",
+                path.display()
+            ))),
+        }
+    }
+
+    pub fn from_toml(text: &str) -> Result<Params> {
+        let p: Params = toml::from_str(text).map_err(|e| Error::Params(e.to_string()))?;
+        p.validate()?;
+        Ok(p)
+    }
+
+    pub fn from_json(text: &str) -> Result<Params> {
+        let p: Params = serde_json::from_str(text).map_err(|e| Error::Params(e.to_string()))?;
+        p.validate()?;
+        Ok(p)
+    }
+
+    /// The defaults with the overrides of a JSON object applied (the Python dict path).
+    pub fn with_overrides(overrides: &serde_json::Value) -> Result<Params> {
+        let p: Params =
+            serde_json::from_value(overrides.clone()).map_err(|e| Error::Params(e.to_string()))?;
+        p.validate()?;
+        Ok(p)
+    }
+
+    pub fn to_json(&self) -> serde_json::Value {
+        serde_json::to_value(self).expect("Params serialise to JSON")
+    }
+
+    /// The numeric parameters with their names, in spec order.
+    pub fn numeric(&self) -> [(&'static str, f64); 31] {
+        [
+            ("g", self.g),
+            ("r_w", self.r_w),
+            ("m_w", self.m_w),
+            ("J_w", self.J_w),
+            ("m_s", self.m_s),
+            ("J_s", self.J_s),
+            ("r_s", self.r_s),
+            ("l_s", self.l_s),
+            ("C_ws", self.C_ws),
+            ("R", self.R),
+            ("r_h", self.r_h),
+            ("l_h", self.l_h),
+            ("m_h", self.m_h),
+            ("J_h", self.J_h),
+            ("r_b", self.r_b),
+            ("m_b", self.m_b),
+            ("J_b", self.J_b),
+            ("l_t", self.l_t),
+            ("r_t", self.r_t),
+            ("m_t", self.m_t),
+            ("J_t", self.J_t),
+            ("l_c", self.l_c),
+            ("r_c", self.r_c),
+            ("m_c", self.m_c),
+            ("J_c", self.J_c),
+            ("m_p", self.m_p),
+            ("J_p", self.J_p),
+            ("r_p", self.r_p),
+            ("tau_b_max", self.tau_b_max),
+            ("tau_t_max", self.tau_t_max),
+            ("saddle_half_length", self.saddle_half_length),
+        ]
+    }
+
+    /// Checks what the model needs to be well defined; the message names the value.
+    pub fn validate(&self) -> Result<()> {
+        for (name, value) in self.numeric() {
+            if !value.is_finite() {
+                return Err(Error::Params(format!("{name} = {value} is not finite")));
+            }
+            // Friction may be zero (passive, energy-conserving motion); everything else is a
+            // mass, inertia, length, limit or g, which must be strictly positive.
+            let ok = if name == "C_ws" { value >= 0.0 } else { value > 0.0 };
+            if !ok {
+                let need = if name == "C_ws" { ">= 0" } else { "> 0" };
+                return Err(Error::Params(format!("{name} = {value} must be {need}")));
+            }
+        }
+        if self.R <= self.r_h {
+            return Err(Error::Params(format!(
+                "R = {} must exceed r_h = {} (the hip CoG lies inside its rolling arc)",
+                self.R, self.r_h
+            )));
+        }
+        if self.R <= self.l_h {
+            return Err(Error::Params(format!(
+                "R = {} must exceed l_h = {} (the hip joint lies inside its rolling arc)",
+                self.R, self.l_h
+            )));
+        }
+        // Upright posture: the hip joint is straight above the axle at l_s + l_h, the pedals
+        // circle the axle at r_p, so the hip-to-pedal distance spans l_s + l_h ± r_p.
+        let hip_height = self.l_s + self.l_h;
+        let longest = hip_height + self.r_p;
+        let shortest = hip_height - self.r_p;
+        let reach = self.l_c + self.l_t;
+        if longest >= reach {
+            return Err(Error::Params(format!(
+                "legs cannot reach the pedals: upright, with the pedal at the bottom (θw = π rad \
+                 for the left leg) |J − x_p| = {longest:.3} m >= l_c + l_t = {reach:.3} m"
+            )));
+        }
+        let fold = (self.l_c - self.l_t).abs();
+        if shortest <= fold {
+            return Err(Error::Params(format!(
+                "legs cannot fold enough: upright, with the pedal at the top (θw = 0 for the left \
+                 leg) |J − x_p| = {shortest:.3} m <= |l_c − l_t| = {fold:.3} m"
+            )));
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_valid_and_round_trip() {
+        let p = Params::default();
+        p.validate().unwrap();
+        let json = serde_json::to_string(&p).unwrap();
+        assert_eq!(Params::from_json(&json).unwrap(), p);
+        let toml_text = toml::to_string(&p).unwrap();
+        assert_eq!(Params::from_toml(&toml_text).unwrap(), p);
+    }
+
+    #[test]
+    fn overrides_keep_the_other_defaults() {
+        let p = Params::from_toml("m_b = 25.0\npedal_mode = \"clip\"\n").unwrap();
+        assert_eq!(p.m_b, 25.0);
+        assert_eq!(p.pedal_mode, PedalMode::Clip);
+        assert_eq!(p.m_h, Params::default().m_h);
+    }
+
+    fn err(text: &str) -> String {
+        Params::from_toml(text).unwrap_err().to_string()
+    }
+
+    #[test]
+    fn invalid_parameters_are_named() {
+        assert!(err("m_q = 1.0").contains("m_q"), "{}", err("m_q = 1.0"));
+        assert!(err("m_b = -3.0").contains("m_b = -3"));
+        assert!(err("J_h = 0.0").contains("J_h"));
+        assert!(err("C_ws = -0.1").contains("C_ws"));
+        assert!(err("R = 0.1").contains("r_h"));
+        assert!(err("R = 0.105\nr_h = 0.05").contains("l_h"));
+        assert!(err("l_s = 0.9").contains("cannot reach"));
+        assert!(err("pedal_mode = \"glue\"").contains("glue"));
+        let nan = Params { l_t: f64::NAN, ..Params::default() };
+        assert!(nan.validate().unwrap_err().to_string().contains("l_t"));
+    }
+}

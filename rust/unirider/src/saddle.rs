@@ -1,0 +1,78 @@
+//! Saddle quantities (spec §5, paper §IV): CP (eq. 30), the saddle moment τs (eq. 29), the
+//! paper's force F (eq. 32), the physical saddle contact force, and the MBP (eq. 3).
+
+use crate::dynamics::{Dynamics, NU};
+use crate::kinematics::{idx, NQ, NX};
+use crate::params::{MbpForce, Params};
+use crate::pedals::{inertial_load, pin_forces};
+
+/// The saddle quantities at one instant. MBP terms are NaN where the chosen F ≤ 0.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Saddle {
+    /// Centre of pressure along the saddle from the seat-post top, `R(θh − θs)` [m] (eq. 30).
+    pub cp: f64,
+    /// The paper's "saddle moment" `Mq[2,2] θ̈s` [N·m] (eq. 29): an inertia-weighted saddle
+    /// acceleration, not the physical moment on the saddle.
+    pub tau_s: f64,
+    /// The paper's F (eq. 32): the hip's net constraint force on the saddle normal [N].
+    pub f_paper: f64,
+    /// Normal force of the saddle on the hip [N], > 0 while the rider sits.
+    pub f_saddle: f64,
+    /// Tangential (friction) force of the saddle on the hip [N], along t(θs).
+    pub f_saddle_t: f64,
+    /// Moment balancing point `cp + τs / F` [m] (eq. 3 with eq. 29).
+    pub mbp: f64,
+    pub mbp_w: f64,
+    pub mbp_h: f64,
+    pub mbp_b: f64,
+    pub mbp_q: f64,
+}
+
+impl Saddle {
+    pub fn new(dy: &Dynamics<f64>, p: &Params, mass: &[f64; NX], qdd: &[f64; NQ], tau: &[f64; NU]) -> Self {
+        let f = &dy.kin.frame;
+        let q = f.q;
+        let cp = p.R * (q[idx::TH_H] - q[idx::TH_S]);
+        let tau_s = dy.mq[1][1] * qdd[1];
+
+        // eq. 32: sin θs (Cᵀλ)_9 + cos θs (Cᵀλ)_10 (1-based rows of the hip's x, y).
+        let ctl_x = dy.coordinate_acceleration(idx::X_H, qdd) * mass[idx::X_H];
+        let ctl_y = (dy.coordinate_acceleration(idx::X_H + 1, qdd) + p.g) * mass[idx::X_H + 1];
+        let f_paper = f.saddle_normal.x * ctl_x + f.saddle_normal.y * ctl_y;
+
+        // Newton–Euler on the rider (hip, upper body, both legs with their feet): the only
+        // external forces are gravity, the saddle contact and the two crank pins.
+        let mut load = inertial_load(dy, p, p.m_h, idx::X_H, qdd) + inertial_load(dy, p, p.m_b, idx::X_B, qdd);
+        let pins = pin_forces(dy, p, qdd, tau);
+        for (k, pin) in pins.into_iter().enumerate() {
+            let b = idx::leg(k);
+            load = load
+                + inertial_load(dy, p, p.m_t, b + idx::THIGH, qdd)
+                + inertial_load(dy, p, p.m_c, b + idx::SHANK, qdd)
+                + inertial_load(dy, p, p.m_p, b + idx::PEDAL, qdd)
+                - pin;
+        }
+        let f_saddle = load.dot(f.saddle_normal);
+        let f_saddle_t = load.dot(f.saddle_tangent);
+
+        let force = match p.mbp_force {
+            MbpForce::Saddle => f_saddle,
+            MbpForce::Paper => f_paper,
+        };
+        // eq. 29 split term by term (paper Fig. 15); undefined without a pressing force.
+        let per_force = |x: f64| if force > 0.0 { x / force } else { f64::NAN };
+        let rhs = dy.generalized_force(tau);
+        Saddle {
+            cp,
+            tau_s,
+            f_paper,
+            f_saddle,
+            f_saddle_t,
+            mbp: cp + per_force(tau_s),
+            mbp_w: per_force(-dy.mq[1][0] * qdd[0]),
+            mbp_h: per_force(-dy.mq[1][2] * qdd[2]),
+            mbp_b: per_force(-dy.mq[1][3] * qdd[3]),
+            mbp_q: per_force(rhs[1]),
+        }
+    }
+}

@@ -1,0 +1,108 @@
+//! Open- or closed-loop simulation of one rider with RK4, recording the saddle and pedal
+//! quantities at every sample: what `Model.simulate` returns.
+
+use crate::control::Controller;
+use crate::dynamics::NU;
+use crate::error::{Error, Result};
+use crate::integrate::State;
+use crate::kinematics::NQ;
+use crate::model::Model;
+use crate::saddle::Saddle;
+
+/// Where the torques come from.
+pub enum Torques<'a> {
+    Constant([f64; NU]),
+    /// One torque per integration step.
+    PerStep(&'a [[f64; NU]]),
+    /// A feedback controller sampled every `period` seconds, its torques held in between.
+    Controller { controller: &'a mut dyn Controller, period: f64 },
+}
+
+/// A recorded trajectory; sample i is at `t[i]`, with the torque applied from there on.
+#[derive(Clone, Debug, Default)]
+pub struct Trajectory {
+    pub t: Vec<f64>,
+    pub q: Vec<[f64; NQ]>,
+    pub qd: Vec<[f64; NQ]>,
+    pub qdd: Vec<[f64; NQ]>,
+    pub tau: Vec<[f64; NU]>,
+    pub saddle: Vec<Saddle>,
+    pub pedal_forces: Vec<[f64; 2]>,
+    /// Why the run ended before `t_end` (the state left the model's reach), if it did.
+    pub stopped: Option<String>,
+}
+
+impl Trajectory {
+    fn record(&mut self, model: &Model, t: f64, s: &State, tau: [f64; NU]) -> Result<()> {
+        let e = model.evaluate(s.q, s.qd, tau)?;
+        self.t.push(t);
+        self.q.push(s.q);
+        self.qd.push(s.qd);
+        self.qdd.push(e.qdd);
+        self.tau.push(tau);
+        self.saddle.push(e.saddle);
+        self.pedal_forces.push(e.pedal_forces);
+        Ok(())
+    }
+}
+
+/// Integrates from (q0, q̇0) to t_end with step dt. The initial state must be valid (else an
+/// error); a later state outside the model's reach ends the run early, recorded in `stopped`.
+pub fn simulate(model: &Model, q0: [f64; NQ], qd0: [f64; NQ], mut torques: Torques, t_end: f64, dt: f64) -> Result<Trajectory> {
+    if !(dt.is_finite() && dt > 0.0) {
+        return Err(Error::Input(format!("dt = {dt} must be a positive finite time step")));
+    }
+    if !(t_end.is_finite() && t_end >= 0.0) {
+        return Err(Error::Input(format!("t_end = {t_end} must be finite and >= 0")));
+    }
+    let steps = (t_end / dt).round() as usize;
+    match &torques {
+        Torques::PerStep(list) if list.len() != steps => {
+            return Err(Error::Input(format!(
+                "tau has {} rows but t_end/dt = {steps} steps need one torque each",
+                list.len()
+            )))
+        }
+        Torques::Controller { period, .. } if !(period.is_finite() && *period >= dt) => {
+            return Err(Error::Input(format!("control period {period} must be >= dt = {dt}")))
+        }
+        _ => {}
+    }
+    let mut s = State::new(q0, qd0);
+    model.dynamics(q0, qd0)?;
+    if let Torques::Controller { controller, .. } = &mut torques {
+        controller.reset(q0);
+    }
+    let mut traj = Trajectory::default();
+    let mut held = [0.0; NU];
+    let mut next_control = 0.0;
+    for i in 0..=steps {
+        let t = i as f64 * dt;
+        let tau = match &mut torques {
+            Torques::Constant(tau) => *tau,
+            // The last sample has no step after it: it shows the last torque applied.
+            Torques::PerStep(list) => list.get(i.min(steps.saturating_sub(1))).copied().unwrap_or([0.0; NU]),
+            Torques::Controller { controller, period } => {
+                // Sample on the control grid; the small slack absorbs round-off in i·dt.
+                if t + 1e-9 * dt >= next_control {
+                    held = controller.act(model, s.q, s.qd, t);
+                    next_control += *period;
+                }
+                held
+            }
+        };
+        crate::error::check_finite("tau", &tau)?;
+        traj.record(model, t, &s, tau)?;
+        if i == steps {
+            break;
+        }
+        match model.step(&s, tau, dt) {
+            Ok(next) => s = next,
+            Err(e) => {
+                traj.stopped = Some(format!("t = {:.4} s: {e}", t + dt));
+                break;
+            }
+        }
+    }
+    Ok(traj)
+}
