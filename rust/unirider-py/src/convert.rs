@@ -27,14 +27,31 @@ pub fn float_array(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<(Vec<f64>, Ve
 }
 
 fn describe(obj: &Bound<'_, PyAny>) -> String {
-    obj.get_type().name().map(|n| n.to_string()).unwrap_or_else(|_| "an unknown object".into())
+    obj.get_type()
+        .name()
+        .map(|n| n.to_string())
+        .unwrap_or_else(|_| "an unknown object".into())
+}
+
+/// A shape as Python prints it: (3,), (2, 3).
+fn tuple(shape: &[usize]) -> String {
+    match shape {
+        [n] => format!("({n},)"),
+        _ => format!(
+            "({})",
+            shape.iter().map(|n| n.to_string()).collect::<Vec<_>>().join(", ")
+        ),
+    }
 }
 
 /// A finite vector of exactly N numbers.
 pub fn vector<const N: usize>(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<[f64; N]> {
     let (values, shape) = float_array(obj, name)?;
     if shape != [N] {
-        return Err(PyValueError::new_err(format!("{name} must have shape ({N},), got {shape:?}")));
+        return Err(PyValueError::new_err(format!(
+            "{name} must have shape ({N},), got {}",
+            tuple(&shape)
+        )));
     }
     Ok(std::array::from_fn(|i| values[i]))
 }
@@ -43,7 +60,10 @@ pub fn vector<const N: usize>(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<[f
 pub fn rows<const N: usize>(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Vec<[f64; N]>> {
     let (values, shape) = float_array(obj, name)?;
     if shape.len() != 2 || shape[1] != N {
-        return Err(PyValueError::new_err(format!("{name} must have shape (n, {N}), got {shape:?}")));
+        return Err(PyValueError::new_err(format!(
+            "{name} must have shape (n, {N}), got {}",
+            tuple(&shape)
+        )));
     }
     Ok(values.chunks_exact(N).map(|c| std::array::from_fn(|i| c[i])).collect())
 }

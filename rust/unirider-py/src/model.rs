@@ -65,14 +65,18 @@ impl PyModel {
     #[pyo3(signature = (overrides=None))]
     fn new(overrides: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
         let params = params_from_dict(overrides)?;
-        Ok(PyModel { inner: Model::new(params).map_err(value_error)? })
+        Ok(PyModel {
+            inner: Model::new(params).map_err(value_error)?,
+        })
     }
 
     /// Reads parameter overrides from a `.toml` or `.json` file.
     #[staticmethod]
     fn from_file(path: std::path::PathBuf) -> PyResult<Self> {
         let params = Params::from_file(&path).map_err(value_error)?;
-        Ok(PyModel { inner: Model::new(params).map_err(value_error)? })
+        Ok(PyModel {
+            inner: Model::new(params).map_err(value_error)?,
+        })
     }
 
     /// Every parameter, by its spec name.
@@ -216,7 +220,10 @@ impl PyModel {
         let traj = py
             .detach(|| {
                 let torques = match native.as_mut() {
-                    Some(c) => Torques::Controller { controller: c.as_mut(), period: control_period },
+                    Some(c) => Torques::Controller {
+                        controller: c.as_mut(),
+                        period: control_period,
+                    },
                     None if per_step.is_empty() => Torques::Constant(constant),
                     None => Torques::PerStep(&per_step),
                 };
@@ -230,7 +237,10 @@ impl PyModel {
         d.set_item("qd", matrix(traj.qd.iter().map(|r| r.to_vec()).collect()))?;
         d.set_item("qdd", matrix(traj.qdd.iter().map(|r| r.to_vec()).collect()))?;
         d.set_item("tau", matrix(traj.tau.iter().map(|r| r.to_vec()).collect()))?;
-        d.set_item("pedal_forces", matrix(traj.pedal_forces.iter().map(|r| r.to_vec()).collect()))?;
+        d.set_item(
+            "pedal_forces",
+            matrix(traj.pedal_forces.iter().map(|r| r.to_vec()).collect()),
+        )?;
         for (i, name) in SADDLE_NAMES.iter().enumerate() {
             let column: Vec<f64> = traj.saddle.iter().map(|s| saddle_fields(s)[i].1).collect();
             d.set_item(*name, PyArray1::from_vec(py, column))?;
@@ -245,15 +255,39 @@ impl PyModel {
 
     fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<(Bound<'py, PyAny>, (Bound<'py, PyDict>,))> {
         let py = slf.py();
-        Ok((slf.get_type().into_any(), (params_to_dict(py, &slf.get().inner.params)?,)))
+        Ok((
+            slf.get_type().into_any(),
+            (params_to_dict(py, &slf.get().inner.params)?,),
+        ))
     }
 }
 
-const SADDLE_NAMES: [&str; 10] =
-    ["cp", "tau_s", "f_paper", "f_saddle", "f_saddle_t", "mbp", "mbp_w", "mbp_h", "mbp_b", "mbp_q"];
+const SADDLE_NAMES: [&str; 10] = [
+    "cp",
+    "tau_s",
+    "f_paper",
+    "f_saddle",
+    "f_saddle_t",
+    "mbp",
+    "mbp_w",
+    "mbp_h",
+    "mbp_b",
+    "mbp_q",
+];
 
 fn saddle_fields(s: &unirider::saddle::Saddle) -> [(&'static str, f64); 10] {
-    let v = [s.cp, s.tau_s, s.f_paper, s.f_saddle, s.f_saddle_t, s.mbp, s.mbp_w, s.mbp_h, s.mbp_b, s.mbp_q];
+    let v = [
+        s.cp,
+        s.tau_s,
+        s.f_paper,
+        s.f_saddle,
+        s.f_saddle_t,
+        s.mbp,
+        s.mbp_w,
+        s.mbp_h,
+        s.mbp_b,
+        s.mbp_q,
+    ];
     std::array::from_fn(|i| (SADDLE_NAMES[i], v[i]))
 }
 

@@ -19,12 +19,13 @@ fn actuated_coordinate(u: usize) -> usize {
 
 /// The applied generalized forces h of eq. 8 for torques τ: gravity on every y, wheel–saddle
 /// friction, the actuators and their reaction on the hip.
+#[inline(always)]
 pub fn applied_forces<S: Real>(p: &Params, mass: &[f64; NX], qd: &[S; NQ], tau: &[S; NU]) -> [S; NX] {
     let mut h = [S::zero(); NX];
     let friction = (qd[idx::TH_W] - qd[idx::TH_S]) * p.C_ws;
     h[idx::TH_W] = -friction;
     h[idx::TH_S] = friction;
-    for y in (0..NX).filter(|&i| is_height(i)) {
+    for y in HEIGHTS {
         h[y] = S::cst(-mass[y] * p.g);
     }
     for (u, &t) in tau.iter().enumerate() {
@@ -35,13 +36,12 @@ pub fn applied_forces<S: Real>(p: &Params, mass: &[f64; NX], qd: &[S; NQ], tau: 
     h
 }
 
-/// Whether coordinate i of x is a height y (gravity acts on it).
+/// The coordinates of x that are heights y (gravity acts on them).
+pub const HEIGHTS: [usize; 10] = [5, 7, 9, 11, 13, 16, 19, 22, 25, 28];
+
+/// Whether coordinate i of x is a height y.
 pub fn is_height(i: usize) -> bool {
-    match i {
-        5 | 7 | 9 | 11 => true,
-        i if i >= 12 => matches!((i - 12) % 9, 1 | 4 | 7),
-        _ => false,
-    }
+    HEIGHTS.contains(&i)
 }
 
 /// Everything of eq. 27 at one state that does not depend on τ.
@@ -58,14 +58,19 @@ pub struct Dynamics<S: Real> {
 }
 
 impl<S: Real> Dynamics<S> {
+    #[inline(always)]
     pub fn new(p: &Params, mass: &[f64; NX], q: [S; NQ], qd: [S; NQ]) -> Result<Self> {
         let kin = kinematics(p, q, qd)?;
         let h0 = applied_forces(p, mass, &qd, &[S::zero(); NU]);
         let mut mq = [[S::zero(); NQ]; NQ];
         let mut bias = [S::zero(); NQ];
-        for i in 0..NX {
+        // The first four rows of D are the identity (x starts with q itself).
+        for a in 0..NQ {
+            mq[a][a] = S::cst(mass[a]);
+            bias[a] = h0[a];
+        }
+        for i in NQ..NX {
             let di = kin.d[i];
-            // Rows 0..4 of D are the identity; the zeros are skipped only for speed.
             let force = h0[i] - kin.dd_qd[i] * mass[i];
             for a in 0..NQ {
                 let mda = di[a] * mass[i];
@@ -87,7 +92,13 @@ impl<S: Real> Dynamics<S> {
             }
         }
         let chol = cholesky(&mq);
-        Ok(Dynamics { kin, mq, bias, actuation, chol })
+        Ok(Dynamics {
+            kin,
+            mq,
+            bias,
+            actuation,
+            chol,
+        })
     }
 
     /// Solves `Mq y = rhs`.
@@ -148,13 +159,21 @@ impl<S: Real> Dynamics<S> {
 
     /// The net constraint reaction on every unconstrained coordinate (eq. 31, in its
     /// equivalent form `Cᵀλ = M(Dq̈ + Ḋq̇) − h`, spec §4).
-    pub fn constraint_forces(&self, p: &Params, mass: &[f64; NX], qd: &[S; NQ], qdd: &[S; NQ], tau: &[S; NU]) -> [S; NX] {
+    pub fn constraint_forces(
+        &self,
+        p: &Params,
+        mass: &[f64; NX],
+        qd: &[S; NQ],
+        qdd: &[S; NQ],
+        tau: &[S; NU],
+    ) -> [S; NX] {
         let h = applied_forces(p, mass, qd, tau);
         std::array::from_fn(|i| self.coordinate_acceleration(i, qdd) * mass[i] - h[i])
     }
 }
 
 /// Lower Cholesky factor of a symmetric positive definite 4×4 matrix.
+#[inline(always)]
 fn cholesky<S: Real>(m: &[[S; NQ]; NQ]) -> [[S; NQ]; NQ] {
     let mut l = [[S::zero(); NQ]; NQ];
     for i in 0..NQ {
@@ -176,8 +195,13 @@ mod tests {
 
     #[test]
     fn heights_are_the_y_coordinates() {
-        let ys: Vec<usize> = (0..NX).filter(|&i| is_height(i)).collect();
-        assert_eq!(ys, vec![5, 7, 9, 11, 13, 16, 19, 22, 25, 28]);
+        let mut ys = vec![idx::X_W + 1, idx::X_S + 1, idx::X_H + 1, idx::X_B + 1];
+        for k in 0..2 {
+            for body in [idx::THIGH, idx::SHANK, idx::PEDAL] {
+                ys.push(idx::leg(k) + body + 1);
+            }
+        }
+        assert_eq!(ys, HEIGHTS.to_vec());
     }
 
     #[test]

@@ -21,9 +21,6 @@ pub type Result<T> = std::result::Result<T, Error>;
 pub fn check_finite(what: &str, values: &[f64]) -> Result<()> {
     match values.iter().position(|v| !v.is_finite()) {
         None => Ok(()),
-        Some(i) => Err(Error::Input(format!(
-            "{what}[{i}] = {} is not finite",
-            values[i]
-        ))),
+        Some(i) => Err(Error::Input(format!("{what}[{i}] = {} is not finite", values[i]))),
     }
 }

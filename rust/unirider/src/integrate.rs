@@ -35,7 +35,10 @@ impl State {
 
 /// The time derivative (q̇, q̈) of a state under constant torques.
 pub fn rate(model: &Model, s: &State, tau: &[f64; 3]) -> Result<State> {
-    Ok(State { q: s.qd, qd: model.accelerations(s.q, s.qd, *tau)? })
+    Ok(State {
+        q: s.qd,
+        qd: model.accelerations(s.q, s.qd, *tau)?,
+    })
 }
 
 /// One RK4 step of length dt. Fails (and leaves nothing changed) if any stage leaves the

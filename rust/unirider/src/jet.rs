@@ -35,6 +35,9 @@ pub trait Real:
     fn zero() -> Self {
         Self::cst(0.0)
     }
+    /// The angle θ whose sine and cosine are given (s² + c² = 1): cheaper than `atan2` on
+    /// jets, since dθ = c ds − s dc needs no transcendental beyond the value's.
+    fn angle_of(sin: Self, cos: Self) -> Self;
 }
 
 impl Real for f64 {
@@ -62,6 +65,10 @@ impl Real for f64 {
     fn atan2(self, x: Self) -> Self {
         f64::atan2(self, x)
     }
+    #[inline(always)]
+    fn angle_of(sin: Self, cos: Self) -> Self {
+        f64::atan2(sin, cos)
+    }
 }
 
 /// Value `v`, gradient `g` (N seeds), and first/second derivatives `d`, `h` along a direction.
@@ -78,7 +85,12 @@ impl<const N: usize, S: Real> Jet<N, S> {
     pub fn variable(value: S, i: usize, rate: S) -> Self {
         let mut g = [S::zero(); N];
         g[i] = S::cst(1.0);
-        Jet { v: value, g, d: rate, h: S::zero() }
+        Jet {
+            v: value,
+            g,
+            d: rate,
+            h: S::zero(),
+        }
     }
 
     /// Applies a scalar function through its value and first two derivatives at `v`.
@@ -101,7 +113,12 @@ impl<const N: usize, S: Real> Add for Jet<N, S> {
         for (gi, oi) in g.iter_mut().zip(o.g) {
             *gi = *gi + oi;
         }
-        Jet { v: self.v + o.v, g, d: self.d + o.d, h: self.h + o.h }
+        Jet {
+            v: self.v + o.v,
+            g,
+            d: self.d + o.d,
+            h: self.h + o.h,
+        }
     }
 }
 
@@ -117,7 +134,12 @@ impl<const N: usize, S: Real> Neg for Jet<N, S> {
     type Output = Self;
     #[inline(always)]
     fn neg(self) -> Self {
-        Jet { v: -self.v, g: self.g.map(|gi| -gi), d: -self.d, h: -self.h }
+        Jet {
+            v: -self.v,
+            g: self.g.map(|gi| -gi),
+            d: -self.d,
+            h: -self.h,
+        }
     }
 }
 
@@ -167,7 +189,12 @@ impl<const N: usize, S: Real> Mul<f64> for Jet<N, S> {
     type Output = Self;
     #[inline(always)]
     fn mul(self, c: f64) -> Self {
-        Jet { v: self.v * c, g: self.g.map(|gi| gi * c), d: self.d * c, h: self.h * c }
+        Jet {
+            v: self.v * c,
+            g: self.g.map(|gi| gi * c),
+            d: self.d * c,
+            h: self.h * c,
+        }
     }
 }
 
@@ -182,7 +209,12 @@ impl<const N: usize, S: Real> Div<f64> for Jet<N, S> {
 impl<const N: usize, S: Real> Real for Jet<N, S> {
     #[inline(always)]
     fn cst(x: f64) -> Self {
-        Jet { v: S::cst(x), g: [S::zero(); N], d: S::zero(), h: S::zero() }
+        Jet {
+            v: S::cst(x),
+            g: [S::zero(); N],
+            d: S::zero(),
+            h: S::zero(),
+        }
     }
     #[inline(always)]
     fn re(self) -> f64 {
@@ -206,6 +238,21 @@ impl<const N: usize, S: Real> Real for Jet<N, S> {
         self.chain(self.v.acos(), f1, f1 * self.v / w)
     }
     #[inline(always)]
+    fn angle_of(sin: Self, cos: Self) -> Self {
+        // θ' = c s' − s c' and θ'' = c s'' − s c'' (the s'c' terms cancel) on the unit circle.
+        let (s, c) = (sin.v, cos.v);
+        let mut g = sin.g;
+        for (gi, ci) in g.iter_mut().zip(cos.g) {
+            *gi = c * *gi - s * ci;
+        }
+        Jet {
+            v: S::angle_of(s, c),
+            g,
+            d: c * sin.d - s * cos.d,
+            h: c * sin.h - s * cos.h,
+        }
+    }
+    #[inline(always)]
     fn atan2(self, x: Self) -> Self {
         // f(y, x) = atan2(y, x): f_y = x/r², f_x = −y/r², f_yy = −2xy/r⁴ = −f_xx, f_xy = (y²−x²)/r⁴.
         let (y, xv) = (self.v, x.v);
@@ -223,10 +270,7 @@ impl<const N: usize, S: Real> Real for Jet<N, S> {
             v: y.atan2(xv),
             g,
             d: fy * self.d + fx * x.d,
-            h: fy * self.h
-                + fx * x.h
-                + fyy * (self.d * self.d - x.d * x.d)
-                + fxy * self.d * x.d * 2.0,
+            h: fy * self.h + fx * x.h + fyy * (self.d * self.d - x.d * x.d) + fxy * self.d * x.d * 2.0,
         }
     }
 }
@@ -263,12 +307,22 @@ mod tests {
     #[test]
     fn elementary_functions_match_finite_differences() {
         let a = [0.3, 0.8];
-        check(|x, y| x * y + x / y - y * 2.0 + 1.0, |x, y| x * y + x / y - 2.0 * y + 1.0, a);
+        check(
+            |x, y| x * y + x / y - y * 2.0 + 1.0,
+            |x, y| x * y + x / y - 2.0 * y + 1.0,
+            a,
+        );
         check(|x, y| x.sin_cos().0 * y.sin_cos().1, |x, y| x.sin() * y.cos(), a);
         check(|x, y| (x * x + y).sqrt(), |x, y| (x * x + y).sqrt(), a);
         check(|x, y| (x * y).acos(), |x, y| (x * y).acos(), a);
         check(|x, y| x.atan2(y), |x, y| x.atan2(y), a);
         check(|x, y| (-x).atan2(-y), |x, y| (-x).atan2(-y), a);
+        let unit = |x: J, y: J| {
+            let r = (x * x + y * y).sqrt();
+            J::angle_of(x / r, y / r)
+        };
+        check(unit, |x, y| x.atan2(y), a);
+        check(unit, |x, y| x.atan2(y), [-0.4, -0.9]);
     }
 
     #[test]

@@ -57,21 +57,30 @@ impl<S: Real> V2<S> {
 impl<S: Real> Add for V2<S> {
     type Output = Self;
     fn add(self, o: Self) -> Self {
-        V2 { x: self.x + o.x, y: self.y + o.y }
+        V2 {
+            x: self.x + o.x,
+            y: self.y + o.y,
+        }
     }
 }
 
 impl<S: Real> Sub for V2<S> {
     type Output = Self;
     fn sub(self, o: Self) -> Self {
-        V2 { x: self.x - o.x, y: self.y - o.y }
+        V2 {
+            x: self.x - o.x,
+            y: self.y - o.y,
+        }
     }
 }
 
 impl<S: Real> Mul<S> for V2<S> {
     type Output = Self;
     fn mul(self, k: S) -> Self {
-        V2 { x: self.x * k, y: self.y * k }
+        V2 {
+            x: self.x * k,
+            y: self.y * k,
+        }
     }
 }
 
@@ -125,6 +134,7 @@ pub struct Frame<S> {
 pub const LEG_NAMES: [&str; 2] = ["L", "R"];
 
 /// The rider's posture for q (eqs. 9–22). Fails where a leg cannot reach its pedal.
+#[inline(always)]
 pub fn frame<S: Real>(p: &Params, q: [S; NQ]) -> Result<Frame<S>> {
     let [theta_w, theta_s, theta_h, theta_b] = q;
     let (sw, cw) = theta_w.sin_cos();
@@ -152,7 +162,9 @@ pub fn frame<S: Real>(p: &Params, q: [S; NQ]) -> Result<Frame<S>> {
     for (k, pedal) in pedals.into_iter().enumerate() {
         legs[k] = Some(leg(p, k, pedal, hip_joint, theta_w)?);
     }
-    let [Some(left), Some(right)] = legs else { unreachable!() };
+    let [Some(left), Some(right)] = legs else {
+        unreachable!()
+    };
 
     Ok(Frame {
         q,
@@ -171,6 +183,7 @@ pub fn frame<S: Real>(p: &Params, q: [S; NQ]) -> Result<Frame<S>> {
 
 /// Two-link inverse kinematics closing `J = x_p + l_c e(θc) + l_t e(θt)` (eqs. 21–22) with the
 /// knee on the +x side of the pedal-to-hip line.
+#[inline(always)]
 fn leg<S: Real>(p: &Params, k: usize, pedal: V2<S>, hip_joint: V2<S>, theta_w: S) -> Result<Leg<S>> {
     let c = S::cst;
     let span = hip_joint - pedal;
@@ -180,21 +193,30 @@ fn leg<S: Real>(p: &Params, k: usize, pedal: V2<S>, hip_joint: V2<S>, theta_w: S
     let fold = (p.l_c - p.l_t).abs();
     let d = dist.re();
     if !(d < reach && d > fold) {
-        let (op, limit, name) = if d > fold { (">=", reach, "l_c + l_t") } else { ("<=", fold, "|l_c − l_t|") };
+        let (op, limit, name) = if d > fold {
+            (">=", reach, "l_c + l_t")
+        } else {
+            ("<=", fold, "|l_c − l_t|")
+        };
         return Err(Error::State(format!(
             "leg {} cannot reach its pedal at θw = {:.4} rad (|J − x_p| = {d:.4} m {op} {name} = {limit:.4} m)",
             LEG_NAMES[k],
             theta_w.re()
         )));
     }
-    // Angle of the pedal-to-hip line, and the triangle's angles at the pedal and at the hip.
-    let line = span.x.atan2(span.y);
-    let at_pedal = ((dist2 + (p.l_c * p.l_c - p.l_t * p.l_t)) / (dist * (2.0 * p.l_c))).acos();
-    let at_hip = ((dist2 + (p.l_t * p.l_t - p.l_c * p.l_c)) / (dist * (2.0 * p.l_t))).acos();
-    let theta_c = line + at_pedal; // the shank turns clockwise (forward) off the line
-    let theta_t = line - at_hip; // the thigh comes back from the knee to the hip
-    let (sc, cc) = theta_c.sin_cos();
-    let (st, ct) = theta_t.sin_cos();
+    // The pedal-to-hip line's direction (sin α, cos α), and the triangle's angles at the pedal
+    // (β) and at the hip (γ) by the law of cosines; θc = α + β (the shank turns clockwise,
+    // forward, off the line) and θt = α − γ (the thigh comes back from the knee to the hip).
+    // Angle sums by their sines and cosines: no inverse trigonometry on the hot path.
+    let (sa, ca) = (span.x / dist, span.y / dist);
+    let cos_b = (dist2 + (p.l_c * p.l_c - p.l_t * p.l_t)) / (dist * (2.0 * p.l_c));
+    let cos_g = (dist2 + (p.l_t * p.l_t - p.l_c * p.l_c)) / (dist * (2.0 * p.l_t));
+    let sin_b = (c(1.0) - cos_b * cos_b).sqrt();
+    let sin_g = (c(1.0) - cos_g * cos_g).sqrt();
+    let (sc, cc) = (sa * cos_b + ca * sin_b, ca * cos_b - sa * sin_b);
+    let (st, ct) = (sa * cos_g - ca * sin_g, ca * cos_g + sa * sin_g);
+    let theta_c = S::angle_of(sc, cc);
+    let theta_t = S::angle_of(st, ct);
     let shank_dir = e_dir(sc, cc);
     let knee = pedal + shank_dir * c(p.l_c);
     Ok(Leg {
@@ -209,6 +231,7 @@ fn leg<S: Real>(p: &Params, k: usize, pedal: V2<S>, hip_joint: V2<S>, theta_w: S
 }
 
 /// The 30 unconstrained coordinates in the paper's order (spec §2).
+#[inline(always)]
 pub fn coordinates<S: Real>(f: &Frame<S>) -> [S; NX] {
     let mut x = [S::zero(); NX];
     x[..4].copy_from_slice(&f.q);
@@ -245,30 +268,43 @@ pub fn mass_diag(p: &Params) -> [f64; NX] {
     m
 }
 
-/// x, D = ∂x/∂q (eq. 25), v = D q̇ and the convective acceleration Ḋq̇, in scalar `S`.
+/// x, D = ∂x/∂q (eq. 25) and the convective acceleration Ḋq̇, in scalar `S`.
 #[derive(Clone, Copy, Debug)]
 pub struct Kinematics<S: Real> {
     pub frame: Frame<S>,
     pub x: [S; NX],
     pub d: [[S; NQ]; NX],
-    pub v: [S; NX],
     pub dd_qd: [S; NX],
 }
 
-/// Evaluates x(q + s q̇) on jets: gradient = D, first s-derivative = v, second = Ḋq̇.
+impl<S: Real> Kinematics<S> {
+    /// Velocity of coordinate i, `(D q̇)_i`.
+    pub fn velocity(&self, i: usize, qd: &[S; NQ]) -> S {
+        (0..NQ).fold(S::zero(), |acc, j| acc + self.d[i][j] * qd[j])
+    }
+}
+
+/// Evaluates x(q + s q̇) on jets: gradient = D, second s-derivative = Ḋq̇.
+#[inline(always)]
 pub fn kinematics<S: Real>(p: &Params, q: [S; NQ], qd: [S; NQ]) -> Result<Kinematics<S>> {
     let seeds: [Jet<NQ, S>; NQ] = std::array::from_fn(|i| Jet::variable(q[i], i, qd[i]));
     let jf = frame(p, seeds)?;
     let jx = coordinates(&jf);
-    Ok(Kinematics {
+    let mut k = Kinematics {
         frame: map_frame(&jf, |j| j.v),
-        x: jx.map(|j| j.v),
-        d: jx.map(|j| j.g),
-        v: jx.map(|j| j.d),
-        dd_qd: jx.map(|j| j.h),
-    })
+        x: [S::zero(); NX],
+        d: [[S::zero(); NQ]; NX],
+        dd_qd: [S::zero(); NX],
+    };
+    for (i, j) in jx.iter().enumerate() {
+        k.x[i] = j.v;
+        k.d[i] = j.g;
+        k.dd_qd[i] = j.h;
+    }
+    Ok(k)
 }
 
+#[inline(always)]
 fn map_frame<A: Real, B: Real>(f: &Frame<A>, m: impl Fn(A) -> B) -> Frame<B> {
     let v = |p: V2<A>| V2 { x: m(p.x), y: m(p.y) };
     let leg = |l: &Leg<A>| Leg {
@@ -299,6 +335,9 @@ fn map_frame<A: Real, B: Real>(f: &Frame<A>, m: impl Fn(A) -> B) -> Frame<B> {
 mod tests {
     use super::*;
 
+    /// The hip rolled 0.375 m forward (φ = 2.5 rad) with the left crank pointing away from it.
+    pub const OUT_OF_REACH: [f64; 4] = [0.45 + std::f64::consts::PI, 0.0, 2.5, 0.0];
+
     fn states() -> Vec<([f64; 4], [f64; 4])> {
         vec![
             ([0.3, -0.05, 0.1, 0.05], [4.0, 0.2, -0.3, 0.5]),
@@ -317,7 +356,9 @@ mod tests {
         let p = Params::default();
         for (q, qd) in states() {
             let k = kinematics(&p, q, qd).unwrap();
-            assert_eq!(k.x, x_at(&p, q));
+            for (a, b) in k.x.iter().zip(x_at(&p, q)) {
+                assert!((a - b).abs() < 1e-14);
+            }
             let h = 1e-6;
             for j in 0..NQ {
                 let (mut qp, mut qm) = (q, q);
@@ -337,7 +378,7 @@ mod tests {
                 let tol = 1e-4 * (1.0 + fd.abs());
                 assert!((k.dd_qd[i] - fd).abs() < tol, "Ḋq̇[{i}] {} vs {fd}", k.dd_qd[i]);
                 let v: f64 = (0..NQ).map(|j| k.d[i][j] * qd[j]).sum();
-                assert!((k.v[i] - v).abs() < 1e-12);
+                assert!((k.velocity(i, &qd) - v).abs() < 1e-12);
             }
         }
     }
@@ -362,8 +403,8 @@ mod tests {
     #[test]
     fn out_of_reach_is_an_error_naming_the_leg() {
         let p = Params::default();
-        // Saddle tipped far forward: the hip moves away from the lower pedal.
-        let err = frame(&p, [std::f64::consts::PI, 0.6, 0.6, 0.0]).unwrap_err().to_string();
+        // The hip rolled far forward on the saddle, the left pedal pointing away from it.
+        let err = frame(&p, OUT_OF_REACH).unwrap_err().to_string();
         assert!(err.contains("leg L cannot reach"), "{err}");
     }
 }

@@ -1,14 +1,14 @@
 //! The rider model: parameters plus everything evaluated from a state, behind one type.
 
+use crate::dynamics::HEIGHTS;
 use crate::dynamics::{Dynamics, NU};
 use crate::error::{check_finite, Error, Result};
 use crate::integrate::{rk4_step, State};
+use crate::kinematics::V2;
 use crate::kinematics::{frame, idx, mass_diag, Frame, NQ, NX};
 use crate::params::Params;
 use crate::pedals::{pedal_forces, pin_forces, PedalAffine};
 use crate::saddle::Saddle;
-use crate::dynamics::is_height;
-use crate::kinematics::V2;
 
 /// Everything the environment reads at one instant, from one kinematics evaluation.
 #[derive(Clone, Copy, Debug)]
@@ -104,7 +104,10 @@ impl Model {
                 t += 0.5 * qd[a] * dy.mq[a][b] * qd[b];
             }
         }
-        let v = (0..NX).filter(|&i| is_height(i)).map(|i| self.mass[i] * self.params.g * dy.kin.x[i]).sum();
+        let v = HEIGHTS
+            .iter()
+            .map(|&i| self.mass[i] * self.params.g * dy.kin.x[i])
+            .sum();
         Ok((t, v))
     }
 

@@ -51,7 +51,12 @@ pub fn decode(obs: &[f32]) -> Decoded {
     let theta_s = o(THETA_S);
     Decoded {
         q: [theta_w, theta_s, theta_s + o(PHI), o(THETA_B)],
-        qd: [o(THETA_W_DOT), o(THETA_S_DOT), o(THETA_S_DOT) + o(PHI_DOT), o(THETA_B_DOT)],
+        qd: [
+            o(THETA_W_DOT),
+            o(THETA_S_DOT),
+            o(THETA_S_DOT) + o(PHI_DOT),
+            o(THETA_B_DOT),
+        ],
         omega_ref: o(OMEGA_REF),
         wheel_error: o(WHEEL_ERROR),
     }

@@ -112,8 +112,8 @@ impl Params {
     /// Parameters from a TOML (`.toml`) or JSON (`.json`) file of overrides; validated.
     pub fn from_file(path: impl AsRef<Path>) -> Result<Params> {
         let path = path.as_ref();
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| Error::Params(format!("cannot read {}: {e}", path.display())))?;
+        let text =
+            std::fs::read_to_string(path).map_err(|e| Error::Params(format!("cannot read {}: {e}", path.display())))?;
         let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("");
         match ext.to_ascii_lowercase().as_str() {
             "toml" => Self::from_toml(&text),
@@ -139,8 +139,24 @@ impl Params {
 
     /// The defaults with the overrides of a JSON object applied (the Python dict path).
     pub fn with_overrides(overrides: &serde_json::Value) -> Result<Params> {
-        let p: Params =
-            serde_json::from_value(overrides.clone()).map_err(|e| Error::Params(e.to_string()))?;
+        // Check key by key first, so that every message names the parameter at fault.
+        if let Some(map) = overrides.as_object() {
+            let defaults = Params::default().to_json();
+            for (key, value) in map {
+                let Some(default) = defaults.get(key) else {
+                    let known: Vec<&str> = Params::default().numeric().iter().map(|(n, _)| *n).collect();
+                    return Err(Error::Params(format!(
+                        "unknown parameter {key:?} (known: {}, pedal_mode, mbp_force)",
+                        known.join(", ")
+                    )));
+                };
+                if default.is_number() != value.is_number() {
+                    let kind = if default.is_number() { "a number" } else { "a string" };
+                    return Err(Error::Params(format!("{key} must be {kind}, got {value}")));
+                }
+            }
+        }
+        let p: Params = serde_json::from_value(overrides.clone()).map_err(|e| Error::Params(e.to_string()))?;
         p.validate()?;
         Ok(p)
     }
@@ -268,10 +284,13 @@ mod tests {
         assert!(err("J_h = 0.0").contains("J_h"));
         assert!(err("C_ws = -0.1").contains("C_ws"));
         assert!(err("R = 0.1").contains("r_h"));
-        assert!(err("R = 0.105\nr_h = 0.05").contains("l_h"));
+        assert!(err("R = 0.075\nr_h = 0.05").contains("l_h"));
         assert!(err("l_s = 0.9").contains("cannot reach"));
         assert!(err("pedal_mode = \"glue\"").contains("glue"));
-        let nan = Params { l_t: f64::NAN, ..Params::default() };
+        let nan = Params {
+            l_t: f64::NAN,
+            ..Params::default()
+        };
         assert!(nan.validate().unwrap_err().to_string().contains("l_t"));
     }
 }

@@ -3,7 +3,7 @@
 
 use crate::dynamics::{Dynamics, NU};
 use crate::jet::Real;
-use crate::kinematics::{idx, V2, NQ};
+use crate::kinematics::{idx, NQ, V2};
 use crate::params::Params;
 
 /// Clockwise moment of force `f` applied at offset `r` (angles are clockwise positive).
@@ -36,16 +36,13 @@ pub fn pin_forces<S: Real>(dy: &Dynamics<S>, p: &Params, qdd: &[S; NQ], tau: &[S
 
         // Shank + foot about the knee: only the pin force and gravity have moments there.
         let r_pin = leg.pedal - knee;
-        let rhs_knee = theta_c_dd * (p.J_c + p.J_p)
-            + cw(leg.shank - knee, shank_load)
-            + cw(leg.pedal - knee, pedal_load);
+        let rhs_knee =
+            theta_c_dd * (p.J_c + p.J_p) + cw(leg.shank - knee, shank_load) + cw(leg.pedal - knee, pedal_load);
         // Thigh about the hip joint: τt, and the knee force (shank+foot load minus the pin force).
         let r_knee = knee - f.hip_joint;
         let lower_load = shank_load + pedal_load;
-        let rhs_hip = theta_t_dd * p.J_t
-            + cw(leg.thigh - f.hip_joint, thigh_load)
-            + cw(r_knee, lower_load)
-            - tau[1 + k];
+        let rhs_hip =
+            theta_t_dd * p.J_t + cw(leg.thigh - f.hip_joint, thigh_load) + cw(r_knee, lower_load) - tau[1 + k];
         // [r_pin.y, −r_pin.x; r_knee.y, −r_knee.x] λ = [rhs_knee, rhs_hip]
         let det = r_knee.x * r_pin.y - r_pin.x * r_knee.y;
         V2::new(

@@ -15,7 +15,10 @@ pub enum Torques<'a> {
     /// One torque per integration step.
     PerStep(&'a [[f64; NU]]),
     /// A feedback controller sampled every `period` seconds, its torques held in between.
-    Controller { controller: &'a mut dyn Controller, period: f64 },
+    Controller {
+        controller: &'a mut dyn Controller,
+        period: f64,
+    },
 }
 
 /// A recorded trajectory; sample i is at `t[i]`, with the torque applied from there on.
@@ -48,7 +51,14 @@ impl Trajectory {
 
 /// Integrates from (q0, q̇0) to t_end with step dt. The initial state must be valid (else an
 /// error); a later state outside the model's reach ends the run early, recorded in `stopped`.
-pub fn simulate(model: &Model, q0: [f64; NQ], qd0: [f64; NQ], mut torques: Torques, t_end: f64, dt: f64) -> Result<Trajectory> {
+pub fn simulate(
+    model: &Model,
+    q0: [f64; NQ],
+    qd0: [f64; NQ],
+    mut torques: Torques,
+    t_end: f64,
+    dt: f64,
+) -> Result<Trajectory> {
     if !(dt.is_finite() && dt > 0.0) {
         return Err(Error::Input(format!("dt = {dt} must be a positive finite time step")));
     }
