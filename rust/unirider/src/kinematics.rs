@@ -52,6 +52,10 @@ impl<S: Real> V2<S> {
     pub fn re(self) -> [f64; 2] {
         [self.x.re(), self.y.re()]
     }
+    /// Multiplication by a plain number (cheaper than by a constant jet).
+    pub fn scaled(self, k: f64) -> Self {
+        V2 { x: self.x * k, y: self.y * k }
+    }
 }
 
 impl<S: Real> Add for V2<S> {
@@ -146,17 +150,17 @@ pub fn frame<S: Real>(p: &Params, q: [S; NQ]) -> Result<Frame<S>> {
     let wheel = V2::new(theta_w * p.r_w, c(p.r_w)); // eq. 9, rolling without slip
     let n_s = e_dir(ss, cs);
     let t_s = t_dir(ss, cs);
-    let saddle = wheel + n_s * c(p.r_s); // eq. 10
+    let saddle = wheel + n_s.scaled(p.r_s); // eq. 10
     let phi = theta_h - theta_s;
     // eq. 11: the arc of radius R rolls on the flat saddle surface at l_s from the axle.
-    let contact = wheel + n_s * c(p.l_s) + t_s * (phi * p.R);
-    let arc_centre = contact + n_s * c(p.R);
+    let contact = wheel + n_s.scaled(p.l_s) + t_s * (phi * p.R);
+    let arc_centre = contact + n_s.scaled(p.R);
     let n_h = e_dir(sh, ch);
-    let hip = arc_centre - n_h * c(p.R - p.r_h);
-    let hip_joint = arc_centre - n_h * c(p.R - p.l_h); // eq. 12
-    let body = hip_joint + e_dir(sb, cb) * c(p.r_b);
+    let hip = arc_centre - n_h.scaled(p.R - p.r_h);
+    let hip_joint = arc_centre - n_h.scaled(p.R - p.l_h); // eq. 12
+    let body = hip_joint + e_dir(sb, cb).scaled(p.r_b);
 
-    let crank = e_dir(sw, cw) * c(p.r_p);
+    let crank = e_dir(sw, cw).scaled(p.r_p);
     let pedals = [wheel + crank, wheel - crank]; // eqs. 13–14
     let mut legs = [None, None];
     for (k, pedal) in pedals.into_iter().enumerate() {
@@ -218,12 +222,12 @@ fn leg<S: Real>(p: &Params, k: usize, pedal: V2<S>, hip_joint: V2<S>, theta_w: S
     let theta_c = S::angle_of(sc, cc);
     let theta_t = S::angle_of(st, ct);
     let shank_dir = e_dir(sc, cc);
-    let knee = pedal + shank_dir * c(p.l_c);
+    let knee = pedal + shank_dir.scaled(p.l_c);
     Ok(Leg {
         pedal,
-        shank: pedal + shank_dir * c(p.r_c), // eqs. 15, 17
+        shank: pedal + shank_dir.scaled(p.r_c), // eqs. 15, 17
         knee,
-        thigh: knee + e_dir(st, ct) * c(p.r_t), // eqs. 19–20
+        thigh: knee + e_dir(st, ct).scaled(p.r_t), // eqs. 19–20
         theta_c,
         theta_t,
         shank_dir,
