@@ -1,17 +1,447 @@
-//! Bindings of the controllers (owned by the control work).
+//! Bindings of the controllers (spec §8): trims, the two LQR baselines as controllers for
+//! `Model.simulate` and as SB3-style policies on the environment's observation, and the
+//! linear-algebra pieces behind them (linearization, ZOH, Riccati solvers) for inspection.
 
+use numpy::{PyArray1, PyArray2, PyArray3, PyArrayMethods};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
-use unirider::control::Controller;
+use pyo3::types::{PyDict, PyList};
+use unirider::control::linearize::{linearize, zoh, InputMatrix, StateMatrix};
+use unirider::control::riccati::DMatrix;
+use unirider::control::split_lqr::SplitLqr;
+use unirider::control::trim::{solve_trim, Trim, TrimTable};
+use unirider::control::trim_lqr::TrimLqr;
+use unirider::control::{actions_from_torques, riccati, torques_from_observations, Baseline, Controller};
+use unirider::observation::SIZE as OBS_SIZE;
+use unirider::{Model, Params};
+
+use crate::convert::{float_array, scalar, value_error, vector};
+use crate::model::PyModel;
 
 /// CONTRACT: a fresh copy of the native controller wrapped by `obj` (for `Model.simulate`).
 pub fn controller_from(obj: &Bound<'_, PyAny>) -> PyResult<Box<dyn Controller>> {
+    if let Ok(c) = obj.cast::<PyTrimLqr>() {
+        return Ok(Box::new(c.borrow().inner.clone()));
+    }
+    if let Ok(c) = obj.cast::<PySplitLqr>() {
+        return Ok(Box::new(c.borrow().inner.clone()));
+    }
+    // The friendly wrappers of `unirider.control` keep the native object in `_native`.
+    if let Ok(native) = obj.getattr("_native") {
+        if !native.is(obj) {
+            return controller_from(&native);
+        }
+    }
     Err(PyValueError::new_err(format!(
-        "{} is not a unirider controller",
+        "{} is not a unirider controller (use unirider.control.TrimLQR or SplitLQR)",
         obj.get_type().name()?
     )))
 }
 
-pub fn register(_m: &Bound<'_, PyModule>) -> PyResult<()> {
+/// The model of an optional `model=` argument (default parameters when None).
+fn model_of(model: Option<&Bound<'_, PyModel>>) -> PyResult<Model> {
+    match model {
+        Some(m) => Ok(m.get().inner.clone()),
+        None => Model::new(Params::default()).map_err(value_error),
+    }
+}
+
+fn trim_dict<'py>(py: Python<'py>, omega: f64, t: &Trim) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("omega", omega)?;
+    d.set_item("theta_w", t.q[0])?;
+    d.set_item("q", PyArray1::from_slice(py, &t.q))?;
+    d.set_item("qd", PyArray1::from_slice(py, &t.qd))?;
+    d.set_item("tau", PyArray1::from_slice(py, &t.tau))?;
+    d.set_item("qdd", PyArray1::from_slice(py, &t.qdd))?;
+    d.set_item("pedal_forces", PyArray1::from_slice(py, &t.pedal_forces))?;
+    d.set_item("f_saddle", t.f_saddle)?;
+    d.set_item("exact", t.exact)?;
+    Ok(d)
+}
+
+/// The push-only trim at wheel speed ω [rad/s] and crank angle θw [rad] (spec §8.2 step 1).
+#[pyfunction]
+#[pyo3(signature = (omega, theta_w, model=None))]
+fn trim<'py>(
+    py: Python<'py>,
+    omega: f64,
+    theta_w: f64,
+    model: Option<&Bound<'py, PyModel>>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let (omega, theta_w) = (scalar(omega, "omega")?, scalar(theta_w, "theta_w")?);
+    let model = model_of(model)?;
+    let t = py.detach(|| solve_trim(&model, omega, theta_w)).map_err(value_error)?;
+    trim_dict(py, omega, &t)
+}
+
+/// Trims at n equally spaced crank angles 2πi/n (cached per parameters, ω and n).
+#[pyfunction]
+#[pyo3(signature = (omega, n=72, model=None))]
+fn trim_table<'py>(
+    py: Python<'py>,
+    omega: f64,
+    n: i64,
+    model: Option<&Bound<'py, PyModel>>,
+) -> PyResult<Bound<'py, PyList>> {
+    let omega = scalar(omega, "omega")?;
+    if n < 4 {
+        return Err(PyValueError::new_err(format!("n must be >= 4 crank angles, got {n}")));
+    }
+    let model = model_of(model)?;
+    let table = py
+        .detach(|| TrimTable::shared(&model, omega, n as usize))
+        .map_err(value_error)?;
+    let list = PyList::empty(py);
+    for t in &table.trims {
+        list.append(trim_dict(py, omega, t)?)?;
+    }
+    Ok(list)
+}
+
+/// Observations as f32 rows of the environment's layout; `single` when one (20,) row came.
+fn observation_rows(obs: &Bound<'_, PyAny>) -> PyResult<(Vec<f32>, bool)> {
+    let (values, shape) = float_array(obs, "obs")?;
+    let single = match shape.as_slice() {
+        [n] if *n == OBS_SIZE => true,
+        [_, n] if *n == OBS_SIZE => false,
+        _ => {
+            return Err(PyValueError::new_err(format!(
+                "obs must have shape ({OBS_SIZE},) or (n, {OBS_SIZE}), got {shape:?}"
+            )))
+        }
+    };
+    Ok((values.into_iter().map(|v| v as f32).collect(), single))
+}
+
+/// SB3-style `predict`: actions τ/τmax in [-1, 1]³ (float32) for each observation row.
+fn predict_actions<'py>(
+    py: Python<'py>,
+    kind: Baseline,
+    model: &Model,
+    obs: &Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let (rows, single) = observation_rows(obs)?;
+    let actions: Vec<[f32; 3]> = py
+        .detach(|| {
+            torques_from_observations(kind, model, &rows)
+                .map(|t| t.iter().map(|tau| actions_from_torques(model, tau)).collect())
+        })
+        .map_err(value_error)?;
+    if single {
+        Ok(PyArray1::from_slice(py, &actions[0]).into_any())
+    } else {
+        let flat: Vec<f32> = actions.iter().flatten().copied().collect();
+        Ok(PyArray1::from_vec(py, flat).reshape([actions.len(), 3])?.into_any())
+    }
+}
+
+/// The trim-scheduled LQR with push-only allocation (spec §8.2) at reference speed ω.
+///
+/// `act(q, qd, t)` returns the push-only torques (τb, τtL, τtR) in N·m at time t since
+/// `reset(q0)` (θw0 = q0[0] starts the wheel-angle reference θw0 + ω t). `predict(obs)` acts
+/// on the environment's observation, with the reference speed of each row.
+#[pyclass(name = "TrimLQR", module = "unirider._core")]
+pub struct PyTrimLqr {
+    inner: TrimLqr,
+    model: Model,
+}
+
+#[pymethods]
+impl PyTrimLqr {
+    #[new]
+    #[pyo3(signature = (omega, model=None))]
+    fn new(py: Python<'_>, omega: f64, model: Option<&Bound<'_, PyModel>>) -> PyResult<Self> {
+        let omega = scalar(omega, "omega")?;
+        let model = model_of(model)?;
+        let inner = py.detach(|| TrimLqr::new(&model, omega)).map_err(value_error)?;
+        Ok(PyTrimLqr { inner, model })
+    }
+
+    #[getter]
+    fn omega(&self) -> f64 {
+        self.inner.omega()
+    }
+
+    #[getter]
+    fn theta_w0(&self) -> f64 {
+        self.inner.theta_w0()
+    }
+
+    fn reset(&mut self, q0: &Bound<'_, PyAny>) -> PyResult<()> {
+        self.inner.reset(vector::<4>(q0, "q0")?);
+        Ok(())
+    }
+
+    fn act<'py>(
+        &mut self,
+        py: Python<'py>,
+        q: &Bound<'py, PyAny>,
+        qd: &Bound<'py, PyAny>,
+        t: f64,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let (q, qd, t) = (vector::<4>(q, "q")?, vector::<4>(qd, "qd")?, scalar(t, "t")?);
+        Ok(PyArray1::from_slice(py, &self.inner.act(&self.model, q, qd, t)))
+    }
+
+    /// One step with diagnostics: the command before allocation and the allocation's result.
+    fn step<'py>(
+        &self,
+        py: Python<'py>,
+        q: &Bound<'py, PyAny>,
+        qd: &Bound<'py, PyAny>,
+        t: f64,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let (q, qd, t) = (vector::<4>(q, "q")?, vector::<4>(qd, "qd")?, scalar(t, "t")?);
+        let wheel_error = q[0] - (self.inner.theta_w0() + self.inner.omega() * t);
+        let s = self.inner.step(&self.model, &q, &qd, wheel_error);
+        let d = PyDict::new(py);
+        d.set_item("command", PyArray1::from_slice(py, &s.command))?;
+        d.set_item("tau", PyArray1::from_slice(py, &s.allocation.tau))?;
+        d.set_item("feasible", s.allocation.feasible)?;
+        d.set_item("violation", s.allocation.violation)?;
+        Ok(d)
+    }
+
+    /// The gain table K, shape (n, 3, 8): u = τ* − K (x − x_ref), x = [q, q̇].
+    fn gains<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray3<f64>>> {
+        let k = &self.inner.gains().k;
+        let flat: Vec<f64> = k
+            .iter()
+            .flat_map(|g| (0..3).flat_map(move |r| (0..8).map(move |c| g[(r, c)])))
+            .collect();
+        PyArray1::from_vec(py, flat).reshape([k.len(), 3, 8])
+    }
+
+    /// The crank angles θw of the table entries, shape (n,).
+    fn angles<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        let table = &self.inner.gains().table;
+        let a: Vec<f64> = (0..table.trims.len()).map(|i| table.angle(i)).collect();
+        PyArray1::from_vec(py, a)
+    }
+
+    #[pyo3(signature = (obs, state=None, episode_start=None, deterministic=true))]
+    fn predict<'py>(
+        &self,
+        py: Python<'py>,
+        obs: &Bound<'py, PyAny>,
+        state: Option<&Bound<'py, PyAny>>,
+        episode_start: Option<&Bound<'py, PyAny>>,
+        deterministic: bool,
+    ) -> PyResult<(Bound<'py, PyAny>, Option<Py<PyAny>>)> {
+        let _ = (state, episode_start, deterministic);
+        Ok((predict_actions(py, Baseline::TrimLqr, &self.model, obs)?, None))
+    }
+
+    fn __repr__(&self) -> String {
+        format!("unirider.control.TrimLQR(omega={})", self.inner.omega())
+    }
+}
+
+/// The paper's split LQR (spec §8.1) at reference speed ω: `act` returns (τb, τtL, τtR) in
+/// N·m by the leg rule (no pedal-force enforcement: that is the paper's controller).
+#[pyclass(name = "SplitLQR", module = "unirider._core")]
+pub struct PySplitLqr {
+    inner: SplitLqr,
+    model: Model,
+}
+
+#[pymethods]
+impl PySplitLqr {
+    #[new]
+    #[pyo3(signature = (omega, model=None))]
+    fn new(omega: f64, model: Option<&Bound<'_, PyModel>>) -> PyResult<Self> {
+        let omega = scalar(omega, "omega")?;
+        let model = model_of(model)?;
+        let inner = SplitLqr::new(&model, omega).map_err(value_error)?;
+        Ok(PySplitLqr { inner, model })
+    }
+
+    #[getter]
+    fn omega(&self) -> f64 {
+        self.inner.omega()
+    }
+
+    fn reset(&mut self, q0: &Bound<'_, PyAny>) -> PyResult<()> {
+        self.inner.reset(vector::<4>(q0, "q0")?);
+        Ok(())
+    }
+
+    fn act<'py>(
+        &mut self,
+        py: Python<'py>,
+        q: &Bound<'py, PyAny>,
+        qd: &Bound<'py, PyAny>,
+        t: f64,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let (q, qd, t) = (vector::<4>(q, "q")?, vector::<4>(qd, "qd")?, scalar(t, "t")?);
+        Ok(PyArray1::from_slice(py, &self.inner.act(&self.model, q, qd, t)))
+    }
+
+    /// The two gains and their linear models: `k_ws` (4,) on [θw − θw_ref, θs, θ̇w − ω, θ̇s],
+    /// `k_b` (2,) on [θb, θ̇b], with `a_ws` (4, 4), `b_ws` (4,), `a_b` (2, 2), `b_b` (2,).
+    fn gains<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let g = self.inner.gains();
+        let d = PyDict::new(py);
+        d.set_item("k_ws", PyArray1::from_slice(py, &g.k_ws))?;
+        d.set_item("k_b", PyArray1::from_slice(py, &g.k_b))?;
+        d.set_item("a_ws", PyArray2::from_vec2(py, &g.a_ws.map(|r| r.to_vec()))?)?;
+        d.set_item("b_ws", PyArray1::from_slice(py, &g.b_ws))?;
+        d.set_item("a_b", PyArray2::from_vec2(py, &g.a_b.map(|r| r.to_vec()))?)?;
+        d.set_item("b_b", PyArray1::from_slice(py, &g.b_b))?;
+        Ok(d)
+    }
+
+    #[pyo3(signature = (obs, state=None, episode_start=None, deterministic=true))]
+    fn predict<'py>(
+        &self,
+        py: Python<'py>,
+        obs: &Bound<'py, PyAny>,
+        state: Option<&Bound<'py, PyAny>>,
+        episode_start: Option<&Bound<'py, PyAny>>,
+        deterministic: bool,
+    ) -> PyResult<(Bound<'py, PyAny>, Option<Py<PyAny>>)> {
+        let _ = (state, episode_start, deterministic);
+        Ok((predict_actions(py, Baseline::SplitLqr, &self.model, obs)?, None))
+    }
+
+    fn __repr__(&self) -> String {
+        format!("unirider.control.SplitLQR(omega={})", self.inner.omega())
+    }
+}
+
+/// `predict` for a baseline by name ("trim_lqr" or "split_lqr"), reading ω_ref from each row.
+#[pyfunction]
+#[pyo3(signature = (kind, obs, model=None))]
+fn baseline_actions<'py>(
+    py: Python<'py>,
+    kind: &str,
+    obs: &Bound<'py, PyAny>,
+    model: Option<&Bound<'py, PyModel>>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let kind = match kind {
+        "trim_lqr" => Baseline::TrimLqr,
+        "split_lqr" => Baseline::SplitLqr,
+        other => {
+            return Err(PyValueError::new_err(format!(
+                "unknown baseline {other:?} (use \"trim_lqr\" or \"split_lqr\")"
+            )))
+        }
+    };
+    let model = model_of(model)?;
+    predict_actions(py, kind, &model, obs)
+}
+
+/// `(A (8, 8), B (8, 3))` of ẋ = f(x, τ), x = [q, q̇], at (q, q̇, τ), exact (forward-mode AD).
+#[pyfunction(name = "linearize")]
+#[pyo3(signature = (q, qd, tau, model=None))]
+fn py_linearize<'py>(
+    py: Python<'py>,
+    q: &Bound<'py, PyAny>,
+    qd: &Bound<'py, PyAny>,
+    tau: &Bound<'py, PyAny>,
+    model: Option<&Bound<'py, PyModel>>,
+) -> PyResult<MatrixPair<'py>> {
+    let (q, qd, tau) = (vector::<4>(q, "q")?, vector::<4>(qd, "qd")?, vector::<3>(tau, "tau")?);
+    let lin = linearize(&model_of(model)?, q, qd, tau).map_err(value_error)?;
+    let rows = |m: &dyn Fn(usize, usize) -> f64, r: usize, c: usize| -> Vec<Vec<f64>> {
+        (0..r).map(|i| (0..c).map(|j| m(i, j)).collect()).collect()
+    };
+    let a = PyArray2::from_vec2(py, &rows(&|i, j| lin.a[(i, j)], 8, 8))?;
+    let b = PyArray2::from_vec2(py, &rows(&|i, j| lin.b[(i, j)], 8, 3))?;
+    Ok((a, b))
+}
+
+/// Two matrices returned together: (A, B), (X, K) or (Ad, Bd).
+type MatrixPair<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>);
+
+/// A matrix argument as an nalgebra matrix, with its shape checked by the solver.
+fn matrix(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<DMatrix<f64>> {
+    let (values, shape) = float_array(obj, name)?;
+    match shape.as_slice() {
+        [r, c] => Ok(DMatrix::from_row_slice(*r, *c, &values)),
+        [] => Ok(DMatrix::from_row_slice(1, 1, &values)),
+        _ => Err(PyValueError::new_err(format!(
+            "{name} must be a 2-D matrix, got shape {shape:?}"
+        ))),
+    }
+}
+
+fn to_numpy<'py>(py: Python<'py>, m: &DMatrix<f64>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let rows: Vec<Vec<f64>> = (0..m.nrows())
+        .map(|i| (0..m.ncols()).map(|j| m[(i, j)]).collect())
+        .collect();
+    Ok(PyArray2::from_vec2(py, &rows)?)
+}
+
+type RiccatiSolver =
+    fn(&DMatrix<f64>, &DMatrix<f64>, &DMatrix<f64>, &DMatrix<f64>) -> unirider::Result<(DMatrix<f64>, DMatrix<f64>)>;
+
+fn riccati_call<'py>(
+    py: Python<'py>,
+    solver: RiccatiSolver,
+    a: &Bound<'py, PyAny>,
+    b: &Bound<'py, PyAny>,
+    q: &Bound<'py, PyAny>,
+    r: &Bound<'py, PyAny>,
+) -> PyResult<MatrixPair<'py>> {
+    let (a, b, q, r) = (matrix(a, "A")?, matrix(b, "B")?, matrix(q, "Q")?, matrix(r, "R")?);
+    let (x, k) = solver(&a, &b, &q, &r).map_err(value_error)?;
+    Ok((to_numpy(py, &x)?, to_numpy(py, &k)?))
+}
+
+/// `(X, K)`: the stabilizing DARE solution and the gain K = (R + BᵀXB)⁻¹BᵀXA.
+#[pyfunction]
+fn dare<'py>(
+    py: Python<'py>,
+    a: &Bound<'py, PyAny>,
+    b: &Bound<'py, PyAny>,
+    q: &Bound<'py, PyAny>,
+    r: &Bound<'py, PyAny>,
+) -> PyResult<MatrixPair<'py>> {
+    riccati_call(py, riccati::dare, a, b, q, r)
+}
+
+/// `(X, K)`: the stabilizing CARE solution and the gain K = R⁻¹BᵀX.
+#[pyfunction]
+fn care<'py>(
+    py: Python<'py>,
+    a: &Bound<'py, PyAny>,
+    b: &Bound<'py, PyAny>,
+    q: &Bound<'py, PyAny>,
+    r: &Bound<'py, PyAny>,
+) -> PyResult<MatrixPair<'py>> {
+    riccati_call(py, riccati::care, a, b, q, r)
+}
+
+/// `(Ad, Bd)`: zero-order-hold discretization of (A (8, 8), B (8, 3)) with period ts.
+#[pyfunction(name = "zoh")]
+fn py_zoh<'py>(py: Python<'py>, a: &Bound<'py, PyAny>, b: &Bound<'py, PyAny>, ts: f64) -> PyResult<MatrixPair<'py>> {
+    let (a, b) = (matrix(a, "A")?, matrix(b, "B")?);
+    if a.shape() != (8, 8) || b.shape() != (8, 3) {
+        return Err(PyValueError::new_err(format!(
+            "zoh takes A (8, 8) and B (8, 3), got {:?} and {:?}",
+            a.shape(),
+            b.shape()
+        )));
+    }
+    let a = StateMatrix::from_iterator(a.iter().copied());
+    let b = InputMatrix::from_iterator(b.iter().copied());
+    let (ad, bd) = zoh(&a, &b, ts).map_err(value_error)?;
+    let ad = DMatrix::from_iterator(8, 8, ad.iter().copied());
+    let bd = DMatrix::from_iterator(8, 3, bd.iter().copied());
+    Ok((to_numpy(py, &ad)?, to_numpy(py, &bd)?))
+}
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyTrimLqr>()?;
+    m.add_class::<PySplitLqr>()?;
+    m.add_function(wrap_pyfunction!(trim, m)?)?;
+    m.add_function(wrap_pyfunction!(trim_table, m)?)?;
+    m.add_function(wrap_pyfunction!(baseline_actions, m)?)?;
+    m.add_function(wrap_pyfunction!(py_linearize, m)?)?;
+    m.add_function(wrap_pyfunction!(py_zoh, m)?)?;
+    m.add_function(wrap_pyfunction!(dare, m)?)?;
+    m.add_function(wrap_pyfunction!(care, m)?)?;
     Ok(())
 }

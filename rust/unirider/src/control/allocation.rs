@@ -1,5 +1,20 @@
 //! Exact 3-variable QPs by active-set enumeration: the push-only torque allocation
 //! (spec §8.2 step 5) and the environment's "project" pedal mode (spec §6).
+//!
+//! The problem is `min (τ − t)ᵀ H (τ − t)` over τ ∈ ℝ³ subject to eight linear inequalities
+//! `a_rᵀ τ ≥ b_r`: the two pedal rows `G_k τ ≥ min_force − P0_k` and the six bounds
+//! `±τ_i ≥ −τmax_i`. With three variables the optimum lies on at most three independent
+//! active constraints, so enumerating the 1 + 8 + 28 + 56 subsets (fewer: the two bounds of one
+//! torque are never active together), solving each equality-constrained QP and keeping the
+//! first one that is primal feasible with non-negative multipliers (a KKT point, hence the
+//! global optimum of this strictly convex QP) is exact. Subsets are visited by size, so the
+//! common cases (nothing or one constraint active) cost a handful of flops.
+//!
+//! When the pedal rows cannot both hold within the bounds, the answer minimises the larger
+//! pedal shortfall `s = max_k (min_force − P_k)` over the box first (a piecewise-linear
+//! problem, solved exactly on the vertices of the box cut by the plane `P_L = P_R`), then the
+//! QP distance to the target with both rows relaxed by `s`: the lexicographic choice that
+//! spec §6 asks for ("minimise the violation, then closeness").
 
 use crate::pedals::PedalAffine;
 
@@ -12,10 +27,574 @@ pub struct Allocation {
     pub violation: f64,
 }
 
+/// Number of inequality rows: two pedals, then (+τ0, −τ0, +τ1, −τ1, +τ2, −τ2) bounds.
+const ROWS: usize = 8;
+/// Largest bound used for an infinite `tau_max` (the enumeration needs a bounded box).
+const HUGE_BOUND: f64 = 1e9;
+
+type V3 = [f64; 3];
+
+fn dot(a: &V3, b: &V3) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+/// The inequality rows `a_rᵀ τ ≥ b_r`, with a flag for rows that take part.
+#[derive(Clone, Copy)]
+struct Rows {
+    a: [V3; ROWS],
+    b: [f64; ROWS],
+    used: [bool; ROWS],
+}
+
+impl Rows {
+    /// Bound rows never appear twice for one torque in an active set.
+    fn compatible(i: usize, j: usize) -> bool {
+        !(i >= 2 && j >= 2 && (i - 2) / 2 == (j - 2) / 2)
+    }
+
+    fn feasible(&self, tau: &V3, tol: &[f64; ROWS]) -> bool {
+        (0..ROWS).all(|r| !self.used[r] || dot(&self.a[r], tau) >= self.b[r] - tol[r])
+    }
+}
+
+/// Inverse of a symmetric positive definite 3×3 matrix by Cholesky; None if not SPD.
+fn spd_inverse(h: &[[f64; 3]; 3]) -> Option<[[f64; 3]; 3]> {
+    let mut l = [[0.0; 3]; 3];
+    for i in 0..3 {
+        for j in 0..=i {
+            let mut s = h[i][j];
+            for k in 0..j {
+                s -= l[i][k] * l[j][k];
+            }
+            if i == j {
+                if !(s > 1e-14 * h[i][i].abs().max(f64::MIN_POSITIVE)) || !s.is_finite() {
+                    return None;
+                }
+                l[i][i] = s.sqrt();
+            } else {
+                l[i][j] = s / l[j][j];
+            }
+        }
+    }
+    // Columns of H⁻¹ by forward/back substitution on unit vectors.
+    let mut inv = [[0.0; 3]; 3];
+    for c in 0..3 {
+        let mut y = [0.0; 3];
+        for i in 0..3 {
+            let mut s = if i == c { 1.0 } else { 0.0 };
+            for k in 0..i {
+                s -= l[i][k] * y[k];
+            }
+            y[i] = s / l[i][i];
+        }
+        for i in (0..3).rev() {
+            let mut s = y[i];
+            for k in i + 1..3 {
+                s -= l[k][i] * y[k];
+            }
+            y[i] = s / l[i][i];
+        }
+        for r in 0..3 {
+            inv[r][c] = y[r];
+        }
+    }
+    inv.iter().flatten().all(|v| v.is_finite()).then_some(inv)
+}
+
+/// A usable SPD Hessian and its inverse: the given one symmetrised, regularised if it is
+/// singular, or diag(1/τmax²) when it is unusable (non-finite).
+fn usable_hessian(hessian: &[[f64; 3]; 3], tmax: &V3) -> ([[f64; 3]; 3], [[f64; 3]; 3]) {
+    let sym: [[f64; 3]; 3] = std::array::from_fn(|i| std::array::from_fn(|j| 0.5 * (hessian[i][j] + hessian[j][i])));
+    if sym.iter().flatten().all(|v| v.is_finite()) {
+        if let Some(inv) = spd_inverse(&sym) {
+            return (sym, inv);
+        }
+        let trace = (sym[0][0].abs() + sym[1][1].abs() + sym[2][2].abs()).max(f64::MIN_POSITIVE);
+        let mut reg = sym;
+        for (i, row) in reg.iter_mut().enumerate() {
+            row[i] += 1e-9 * trace;
+        }
+        if let Some(inv) = spd_inverse(&reg) {
+            return (reg, inv);
+        }
+    }
+    // A zero bound pins that torque anyway; 1 N·m keeps the diagonal finite.
+    let diag = |v: &dyn Fn(f64) -> f64| -> [[f64; 3]; 3] {
+        std::array::from_fn(|i| std::array::from_fn(|j| if i == j { v(tmax[i].max(1.0)) } else { 0.0 }))
+    };
+    (diag(&|t| 1.0 / (t * t)), diag(&|t| t * t))
+}
+
+/// The least larger pedal shortfall `s = max_k (b_k − a_kᵀτ)` over the box, and where.
+///
+/// `max(f_L, f_R)` is convex piecewise linear, so its minimum over the box lies on a vertex of
+/// the box subdivided by the plane f_L = f_R: a box corner or a point where that plane cuts a
+/// box edge. Rows not in use count as −∞.
+fn least_shortfall(rows: &Rows, tmax: &V3) -> (f64, V3) {
+    let shortfall = |tau: &V3| -> f64 {
+        let mut s = f64::NEG_INFINITY;
+        for k in 0..2 {
+            if rows.used[k] {
+                s = s.max(rows.b[k] - dot(&rows.a[k], tau));
+            }
+        }
+        s
+    };
+    let mut best = (f64::INFINITY, [0.0; 3]);
+    let mut consider = |tau: V3| {
+        let s = shortfall(&tau);
+        if s < best.0 {
+            best = (s, tau);
+        }
+    };
+    let sign = |bit: usize| if bit == 1 { 1.0 } else { -1.0 };
+    for corner in 0..8 {
+        consider(std::array::from_fn(|i| sign((corner >> i) & 1) * tmax[i]));
+    }
+    if rows.used[0] && rows.used[1] {
+        let d: V3 = std::array::from_fn(|i| rows.a[0][i] - rows.a[1][i]);
+        let e = rows.b[0] - rows.b[1];
+        for free in 0..3 {
+            if d[free].abs() <= 1e-300 {
+                continue;
+            }
+            let others: Vec<usize> = (0..3).filter(|&i| i != free).collect();
+            for corner in 0..4 {
+                let mut tau = [0.0; 3];
+                for (bit, &i) in others.iter().enumerate() {
+                    tau[i] = sign((corner >> bit) & 1) * tmax[i];
+                }
+                let rest: f64 = others.iter().map(|&i| d[i] * tau[i]).sum();
+                let x = (e - rest) / d[free];
+                if x.is_finite() && x.abs() <= tmax[free] {
+                    tau[free] = x;
+                    consider(tau);
+                }
+            }
+        }
+    }
+    best
+}
+
+/// Solves the QP on `rows` by active-set enumeration (module doc). None when no subset gives a
+/// feasible point (only possible through round-off in a degenerate feasible set).
+fn enumerate(h: &[[f64; 3]; 3], hinv: &[[f64; 3]; 3], target: &V3, rows: &Rows, tol: &[f64; ROWS]) -> Option<V3> {
+    if rows.feasible(target, tol) {
+        return Some(*target);
+    }
+    let mv = |v: &V3| -> V3 { std::array::from_fn(|i| dot(&hinv[i], v)) };
+    let w: [V3; ROWS] = std::array::from_fn(|r| mv(&rows.a[r]));
+    let gram = |r: usize, s: usize| dot(&rows.a[r], &w[s]);
+    // Residual of row r at the target: positive where the target violates it.
+    let res: [f64; ROWS] = std::array::from_fn(|r| rows.b[r] - dot(&rows.a[r], target));
+    let step = |set: &[usize], mu: &[f64]| -> V3 {
+        let mut tau = *target;
+        for (&r, &m) in set.iter().zip(mu) {
+            for i in 0..3 {
+                tau[i] += m * w[r][i];
+            }
+        }
+        tau
+    };
+    let cost = |tau: &V3| {
+        let d: V3 = std::array::from_fn(|i| tau[i] - target[i]);
+        (0..3).map(|i| d[i] * dot(&h[i], &d)).sum::<f64>()
+    };
+    let mut fallback: Option<(f64, V3)> = None;
+    let keep = |tau: V3, fallback: &mut Option<(f64, V3)>| {
+        let c = cost(&tau);
+        if fallback.is_none_or(|(best, _)| c < best) {
+            *fallback = Some((c, tau));
+        }
+    };
+    let used: Vec<usize> = (0..ROWS).filter(|&r| rows.used[r]).collect();
+    let mu_tol = 1e-12;
+
+    for &r in &used {
+        let g = gram(r, r);
+        if !(g > 1e-300) {
+            continue;
+        }
+        let mu = res[r] / g;
+        let tau = step(&[r], &[mu]);
+        if rows.feasible(&tau, tol) {
+            if mu >= -mu_tol * mu.abs().max(1.0) {
+                return Some(tau);
+            }
+            keep(tau, &mut fallback);
+        }
+    }
+    for (x, &r) in used.iter().enumerate() {
+        for &s in &used[x + 1..] {
+            if !Rows::compatible(r, s) {
+                continue;
+            }
+            let (grr, grs, gss) = (gram(r, r), gram(r, s), gram(s, s));
+            let det = grr * gss - grs * grs;
+            if !(det > 1e-10 * grr * gss) || !det.is_finite() {
+                continue;
+            }
+            let mu = [(gss * res[r] - grs * res[s]) / det, (grr * res[s] - grs * res[r]) / det];
+            let tau = step(&[r, s], &mu);
+            if rows.feasible(&tau, tol) {
+                if mu.iter().all(|&m| m >= -mu_tol * m.abs().max(1.0)) {
+                    return Some(tau);
+                }
+                keep(tau, &mut fallback);
+            }
+        }
+    }
+    for (x, &r) in used.iter().enumerate() {
+        for (y, &s) in used.iter().enumerate().skip(x + 1) {
+            if !Rows::compatible(r, s) {
+                continue;
+            }
+            for &u in &used[y + 1..] {
+                if !Rows::compatible(r, u) || !Rows::compatible(s, u) {
+                    continue;
+                }
+                let set = [r, s, u];
+                let m: [[f64; 3]; 3] = std::array::from_fn(|i| std::array::from_fn(|j| gram(set[i], set[j])));
+                let det = m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
+                    - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+                    + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0]);
+                if !(det > 1e-10 * m[0][0] * m[1][1] * m[2][2]) || !det.is_finite() {
+                    continue;
+                }
+                let rhs = [res[r], res[s], res[u]];
+                // Cramer's rule: the system is 3×3 and well conditioned once det passes.
+                let mu: [f64; 3] = std::array::from_fn(|c| {
+                    let mut mc = m;
+                    for i in 0..3 {
+                        mc[i][c] = rhs[i];
+                    }
+                    (mc[0][0] * (mc[1][1] * mc[2][2] - mc[1][2] * mc[2][1])
+                        - mc[0][1] * (mc[1][0] * mc[2][2] - mc[1][2] * mc[2][0])
+                        + mc[0][2] * (mc[1][0] * mc[2][1] - mc[1][1] * mc[2][0]))
+                        / det
+                });
+                let tau = step(&set, &mu);
+                if rows.feasible(&tau, tol) {
+                    if mu.iter().all(|&m| m >= -mu_tol * m.abs().max(1.0)) {
+                        return Some(tau);
+                    }
+                    keep(tau, &mut fallback);
+                }
+            }
+        }
+    }
+    fallback.map(|(_, tau)| tau)
+}
+
 /// min (τ − target)ᵀ H (τ − target)  s.t.  P0 + Gτ ≥ min_force (both feet), |τ_i| ≤ tau_max_i.
 /// When no τ satisfies both, returns the bounded τ minimising the pedal violation (then the
 /// closest to target among those), with feasible = false.
-pub fn push_only(hessian: &[[f64; 3]; 3], target: &[f64; 3], pedals: &PedalAffine, min_force: f64, tau_max: &[f64; 3]) -> Allocation {
-    let _ = (hessian, target, pedals, min_force, tau_max);
-    todo!("control work")
+///
+/// Never panics and never returns NaN: non-finite targets count as 0, non-finite or
+/// non-positive bounds as 0 (that torque is pinned), a pedal row with non-finite entries is
+/// ignored (and the answer marked infeasible), an unusable Hessian is regularised.
+pub fn push_only(
+    hessian: &[[f64; 3]; 3],
+    target: &[f64; 3],
+    pedals: &PedalAffine,
+    min_force: f64,
+    tau_max: &[f64; 3],
+) -> Allocation {
+    let tmax: V3 = tau_max.map(|t| if t > 0.0 { t.min(HUGE_BOUND) } else { 0.0 });
+    let target: V3 = std::array::from_fn(|i| if target[i].is_finite() { target[i] } else { 0.0 });
+    let min_force = if min_force.is_finite() { min_force } else { 0.0 };
+    let mut sane = true;
+
+    let mut rows = Rows {
+        a: [[0.0; 3]; ROWS],
+        b: [0.0; ROWS],
+        used: [true; ROWS],
+    };
+    for k in 0..2 {
+        let finite = pedals.p0[k].is_finite() && pedals.g[k].iter().all(|v| v.is_finite());
+        rows.used[k] = finite;
+        sane &= finite;
+        if finite {
+            rows.a[k] = pedals.g[k];
+            rows.b[k] = min_force - pedals.p0[k];
+        }
+    }
+    for i in 0..3 {
+        let mut up = [0.0; 3];
+        up[i] = 1.0;
+        rows.a[2 + 2 * i] = up;
+        rows.b[2 + 2 * i] = -tmax[i];
+        rows.a[3 + 2 * i] = up.map(|v| -v);
+        rows.b[3 + 2 * i] = -tmax[i];
+    }
+    let scale = tmax.iter().fold(1.0f64, |m, &t| m.max(t));
+    let tol: [f64; ROWS] = std::array::from_fn(|r| {
+        1e-9 * (1.0 + rows.b[r].abs() + rows.a[r].iter().map(|v| v.abs()).sum::<f64>() * scale)
+    });
+
+    // The common case: the target already keeps both feet pushing within the bounds.
+    if sane && rows.feasible(&target, &tol) {
+        return Allocation {
+            tau: target,
+            feasible: true,
+            violation: 0.0,
+        };
+    }
+    // Phase 1: can both feet push within the bounds?
+    let (shortfall, least_violating) = least_shortfall(&rows, &tmax);
+    let relaxed = shortfall > tol[0].min(tol[1]);
+    if relaxed {
+        for k in 0..2 {
+            rows.b[k] -= shortfall;
+        }
+    }
+    let (h, hinv) = usable_hessian(hessian, &tmax);
+    let tau = enumerate(&h, &hinv, &target, &rows, &tol).unwrap_or(least_violating);
+    // Round-off can leave a bound exceeded by an ulp: clamp, then measure the result.
+    let tau: V3 = std::array::from_fn(|i| {
+        if tau[i].is_finite() {
+            tau[i].clamp(-tmax[i], tmax[i])
+        } else {
+            0.0
+        }
+    });
+    let mut violation: f64 = 0.0;
+    for k in 0..2 {
+        if rows.used[k] {
+            let force = pedals.p0[k] + dot(&pedals.g[k], &tau);
+            violation = violation.max(min_force - force);
+        }
+    }
+    let feasible = sane && !relaxed;
+    let violation = if feasible { 0.0 } else { violation.max(0.0) };
+    Allocation {
+        tau,
+        feasible,
+        violation,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{RngExt, SeedableRng};
+    use rand_xoshiro::Xoshiro256PlusPlus;
+
+    const TMAX: V3 = [150.0, 150.0, 150.0];
+
+    fn diag_hessian() -> [[f64; 3]; 3] {
+        std::array::from_fn(|i| std::array::from_fn(|j| if i == j { 1.0 / (TMAX[i] * TMAX[i]) } else { 0.0 }))
+    }
+
+    fn pedals(p0: [f64; 2], g: [[f64; 3]; 2]) -> PedalAffine {
+        PedalAffine { p0, g }
+    }
+
+    fn cost(h: &[[f64; 3]; 3], tau: &V3, t: &V3) -> f64 {
+        let d: V3 = std::array::from_fn(|i| tau[i] - t[i]);
+        (0..3).map(|i| d[i] * dot(&h[i], &d)).sum()
+    }
+
+    /// Checks KKT at a feasible answer: 2H(τ − t) = Σ μ_r a_r over the active rows with μ ≥ 0,
+    /// by non-negative least squares over the (≤ 8) active rows via enumeration of supports.
+    fn assert_kkt(h: &[[f64; 3]; 3], t: &V3, p: &PedalAffine, min_force: f64, tau: &V3) {
+        let grad: V3 = std::array::from_fn(|i| {
+            let d: V3 = std::array::from_fn(|j| tau[j] - t[j]);
+            2.0 * dot(&h[i], &d)
+        });
+        let mut active: Vec<V3> = Vec::new();
+        for k in 0..2 {
+            let force = p.p0[k] + dot(&p.g[k], tau);
+            assert!(force >= min_force - 1e-6, "pedal {k}: {force} < {min_force}");
+            if force - min_force < 1e-6 {
+                active.push(p.g[k]);
+            }
+        }
+        for i in 0..3 {
+            assert!(tau[i].abs() <= TMAX[i] + 1e-9);
+            let mut e = [0.0; 3];
+            if TMAX[i] - tau[i] < 1e-7 {
+                e[i] = -1.0;
+                active.push(e);
+            } else if tau[i] + TMAX[i] < 1e-7 {
+                e[i] = 1.0;
+                active.push(e);
+            }
+        }
+        let gnorm = dot(&grad, &grad).sqrt();
+        if gnorm < 1e-12 {
+            return;
+        }
+        // Is grad in the cone of the active normals? Try every support of ≤ 3 rows.
+        let n = active.len();
+        let mut best = f64::INFINITY;
+        for mask in 0u32..(1 << n) {
+            let set: Vec<&V3> = (0..n).filter(|&i| mask >> i & 1 == 1).map(|i| &active[i]).collect();
+            if set.len() > 3 {
+                continue;
+            }
+            let a = nalgebra::DMatrix::from_fn(3, set.len(), |r, c| set[c][r]);
+            let g = nalgebra::DVector::from_column_slice(&grad);
+            let mu = if set.is_empty() {
+                nalgebra::DVector::zeros(0)
+            } else {
+                match a.clone().svd(true, true).solve(&g, 1e-12) {
+                    Ok(m) => m,
+                    Err(_) => continue,
+                }
+            };
+            if mu.iter().any(|&m| m < -1e-9 * gnorm.max(1.0)) {
+                continue;
+            }
+            let r = if set.is_empty() { g.norm() } else { (a * mu - g).norm() };
+            best = best.min(r);
+        }
+        assert!(best < 1e-6 * gnorm.max(1e-9), "KKT residual {best} (|grad| {gnorm})");
+    }
+
+    fn random_problem(rng: &mut Xoshiro256PlusPlus) -> ([[f64; 3]; 3], V3, PedalAffine) {
+        let m: [[f64; 3]; 3] = std::array::from_fn(|_| std::array::from_fn(|_| rng.random_range(-1.0..1.0)));
+        let mut h = [[0.0; 3]; 3];
+        for i in 0..3 {
+            for j in 0..3 {
+                h[i][j] = (0..3).map(|k| m[k][i] * m[k][j]).sum::<f64>() + if i == j { 0.05 } else { 0.0 };
+            }
+        }
+        let t: V3 = std::array::from_fn(|_| rng.random_range(-250.0..250.0));
+        let g: [[f64; 3]; 2] = std::array::from_fn(|_| std::array::from_fn(|_| rng.random_range(-3.0..3.0)));
+        let p = pedals([rng.random_range(-300.0..300.0), rng.random_range(-300.0..300.0)], g);
+        (h, t, p)
+    }
+
+    #[test]
+    fn random_feasible_problems_satisfy_kkt_and_beat_random_feasible_points() {
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(7);
+        let mut checked = 0;
+        for _ in 0..3000 {
+            let (h, t, p) = random_problem(&mut rng);
+            let out = push_only(&h, &t, &p, 5.0, &TMAX);
+            assert!(out.tau.iter().all(|v| v.is_finite()));
+            if !out.feasible {
+                continue;
+            }
+            checked += 1;
+            assert_eq!(out.violation, 0.0);
+            assert_kkt(&h, &t, &p, 5.0, &out.tau);
+            let best = cost(&h, &out.tau, &t);
+            for _ in 0..50 {
+                let delta: V3 = std::array::from_fn(|_| rng.random_range(-5.0..5.0));
+                let other: V3 = std::array::from_fn(|i| out.tau[i] + delta[i]);
+                let ok = other.iter().zip(&TMAX).all(|(v, m)| v.abs() <= *m)
+                    && (0..2).all(|k| p.p0[k] + dot(&p.g[k], &other) >= 5.0);
+                if ok {
+                    assert!(cost(&h, &other, &t) >= best * (1.0 - 1e-9) - 1e-12);
+                }
+            }
+        }
+        assert!(checked > 1000, "{checked}");
+    }
+
+    #[test]
+    fn a_feasible_target_is_returned_unchanged() {
+        let p = pedals([50.0, 40.0], [[0.1, 2.0, -1.0], [0.2, -1.0, 2.0]]);
+        let out = push_only(&diag_hessian(), &[3.0, 1.0, 2.0], &p, 0.0, &TMAX);
+        assert_eq!(
+            out,
+            Allocation {
+                tau: [3.0, 1.0, 2.0],
+                feasible: true,
+                violation: 0.0
+            }
+        );
+    }
+
+    #[test]
+    fn one_pedal_active_is_the_projection_onto_its_plane() {
+        // H = I, one violated row g·τ ≥ b: τ = t + (b − g·t) g / |g|².
+        let h = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+        let p = pedals([-10.0, 100.0], [[0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]);
+        let out = push_only(&h, &[1.0, 2.0, 3.0], &p, 0.0, &TMAX);
+        assert!(out.feasible);
+        assert!(
+            (out.tau[1] - 10.0).abs() < 1e-12 && out.tau[0] == 1.0 && out.tau[2] == 3.0,
+            "{out:?}"
+        );
+    }
+
+    #[test]
+    fn targets_outside_the_bounds_are_clipped_under_a_diagonal_hessian() {
+        let p = pedals([500.0, 500.0], [[0.0; 3]; 2]);
+        let out = push_only(&diag_hessian(), &[400.0, -300.0, 20.0], &p, 0.0, &TMAX);
+        assert!(out.feasible);
+        assert_eq!(out.tau, [150.0, -150.0, 20.0]);
+    }
+
+    #[test]
+    fn infeasible_pedals_minimise_the_shortfall_within_bounds() {
+        // P_L = 10 + τ1, P_R = 10 − τ1 − 200: at best both fall 95 short at τ1 = −100.
+        let p = pedals([10.0, -190.0], [[0.0, 1.0, 0.0], [0.0, -1.0, 0.0]]);
+        let out = push_only(&diag_hessian(), &[7.0, 30.0, -4.0], &p, 5.0, &TMAX);
+        assert!(!out.feasible);
+        assert!((out.violation - 95.0).abs() < 1e-6, "{out:?}");
+        assert!((out.tau[1] + 100.0).abs() < 1e-6, "{out:?}");
+        // The free torques stay at the target.
+        assert!(
+            (out.tau[0] - 7.0).abs() < 1e-6 && (out.tau[2] + 4.0).abs() < 1e-6,
+            "{out:?}"
+        );
+    }
+
+    #[test]
+    fn one_pedal_beyond_reach_saturates_its_best_torque() {
+        // P_L = −1000 + τ2 cannot reach 0 within |τ2| ≤ 150: τ2 = 150, shortfall 850.
+        let p = pedals([-1000.0, 50.0], [[0.0, 0.0, 1.0], [0.0, 0.0, 0.0]]);
+        let out = push_only(&diag_hessian(), &[0.0, 0.0, 0.0], &p, 0.0, &TMAX);
+        assert!(!out.feasible);
+        assert!(
+            (out.tau[2] - 150.0).abs() < 1e-9 && (out.violation - 850.0).abs() < 1e-6,
+            "{out:?}"
+        );
+    }
+
+    #[test]
+    fn degenerate_inputs_never_panic_or_give_nan() {
+        let zero_rows = pedals([-5.0, 3.0], [[0.0; 3]; 2]);
+        let parallel = pedals([-5.0, -5.0], [[1.0, 1.0, 0.0], [2.0, 2.0, 0.0]]);
+        let opposite = pedals([0.0, 0.0], [[1.0, 0.0, 0.0], [-1.0, 0.0, 0.0]]);
+        let nan_row = pedals([f64::NAN, 10.0], [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]);
+        let singular_h = [[1.0, 1.0, 0.0], [1.0, 1.0, 0.0], [0.0, 0.0, 0.0]];
+        let nan_h = [[f64::NAN; 3]; 3];
+        for p in [zero_rows, parallel, opposite, nan_row] {
+            for h in [diag_hessian(), singular_h, nan_h] {
+                for t in [[0.0; 3], [1e6, -1e6, 3.0], [f64::NAN, 1.0, f64::INFINITY]] {
+                    for tmax in [TMAX, [0.0, 150.0, f64::INFINITY], [f64::NAN, -1.0, 1.0]] {
+                        let out = push_only(&h, &t, &p, 5.0, &tmax);
+                        assert!(out.tau.iter().all(|v| v.is_finite()), "{out:?}");
+                        assert!(out.violation.is_finite() && out.violation >= 0.0);
+                    }
+                }
+            }
+        }
+        // Parallel rows: τ0 + τ1 ≥ 5 binds, (2τ0 + 2τ1 ≥ 10 is the same plane).
+        let out = push_only(
+            &[[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
+            &[0.0; 3],
+            &parallel,
+            0.0,
+            &TMAX,
+        );
+        assert!(
+            out.feasible && (out.tau[0] - 2.5).abs() < 1e-9 && (out.tau[1] - 2.5).abs() < 1e-9,
+            "{out:?}"
+        );
+        // Opposite rows with zero margin: the feasible set is the plane τ0 = 0.
+        let out = push_only(&diag_hessian(), &[40.0, 1.0, 2.0], &opposite, 0.0, &TMAX);
+        assert!(out.feasible && out.tau[0].abs() < 1e-9 && out.tau[1] == 1.0, "{out:?}");
+        // ... and with a positive margin there is none: both fall 5 N short at τ0 = 0.
+        let out = push_only(&diag_hessian(), &[40.0, 1.0, 2.0], &opposite, 5.0, &TMAX);
+        assert!(
+            !out.feasible && (out.violation - 5.0).abs() < 1e-9 && out.tau[0].abs() < 1e-9,
+            "{out:?}"
+        );
+    }
 }

@@ -1,1 +1,334 @@
 //! The trim-scheduled LQR with push-only allocation (spec §8.2).
+//!
+//! Offline, once per (parameters, ω) and cached: the trim table (step 1–2), the full model
+//! linearized at every trim with the θw column of A zeroed (θw is the scheduling variable),
+//! discretized with a zero-order hold at Ts = 10 ms and a discrete LQR gain per trim (step 3;
+//! a continuous design held for 10 ms is unstable). Online, every control step: trim and gain
+//! interpolated at the measured θw, `τ_cmd = τ* − K (x − x_ref)` (step 4), then the push-only
+//! allocation QP (step 5), which keeps the commanded saddle, hip and body accelerations and
+//! gives up wheel acceleration first.
+
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex, OnceLock};
+
+use nalgebra::{DMatrix, SMatrix, SVector};
+
+use super::allocation::{push_only, Allocation};
+use super::linearize::{linearize, zoh, NS};
+use super::riccati::dare;
+use super::trim::{cache_key, periodic_cubic, TrimTable, CACHE_LIMIT};
+use super::Controller;
+use crate::dynamics::{Dynamics, NU};
+use crate::error::{check_finite, Error, Result};
+use crate::kinematics::NQ;
+use crate::model::Model;
+use crate::observation::Decoded;
+use crate::pedals::PedalAffine;
+
+/// Control period the gains are designed for [s] (spec §8.2 step 3).
+pub const CONTROL_PERIOD: f64 = 0.01;
+/// Crank angles in the schedule (spec §8.2 step 2).
+pub const TABLE_SIZE: usize = 72;
+/// Least pedal force the allocation keeps [N] (spec §8.2 step 5).
+pub const ALLOCATION_MIN_FORCE: f64 = 5.0;
+/// Bryson scales of z = [θw, θs, φ, θb, θ̇w, θ̇s, φ̇, θ̇b] (spec §8.2 step 3).
+pub const Z_MAX: [f64; NS] = [3.0, 0.03, 0.2, 0.08, 2.0, 0.3, 1.0, 0.5];
+/// Bryson scales of the torques (τb, τtL, τtR) [N·m].
+pub const U_MAX: [f64; NU] = [15.0, 20.0, 20.0];
+/// Weights of the errors of (θ̈w, θ̈s, φ̈, θ̈b) in the allocation (spec §8.2 step 5).
+pub const ALLOCATION_WEIGHTS: [f64; NQ] = [0.01, 1.0, 1.0, 0.3];
+
+pub type Gain = SMatrix<f64, NU, NS>;
+
+/// `z = T x`: the posture coordinates of the weights, with φ = θh − θs (also for q̈).
+fn posture_map<const N: usize>() -> SMatrix<f64, N, N> {
+    let mut t = SMatrix::<f64, N, N>::identity();
+    for block in 0..N / NQ {
+        let o = block * NQ;
+        t[(o + 2, o + 1)] = -1.0;
+    }
+    t
+}
+
+/// The schedule for one (parameters, ω): trims and a discrete LQR gain per crank angle.
+#[derive(Clone, Debug)]
+pub struct TrimLqrGains {
+    pub omega: f64,
+    pub table: Arc<TrimTable>,
+    /// K at each table angle (u = τ* − K (x − x_ref)).
+    pub k: Vec<Gain>,
+}
+
+impl TrimLqrGains {
+    fn build(model: &Model, omega: f64) -> Result<TrimLqrGains> {
+        let table = TrimTable::shared(model, omega, TABLE_SIZE)?;
+        let t = posture_map::<NS>();
+        let w = SMatrix::<f64, NS, NS>::from_diagonal(&SVector::from_fn(|i, _| 1.0 / (Z_MAX[i] * Z_MAX[i])));
+        let q = (t.transpose() * w * t) * CONTROL_PERIOD;
+        let r = SMatrix::<f64, NU, NU>::from_diagonal(&SVector::from_fn(|i, _| 1.0 / (U_MAX[i] * U_MAX[i])))
+            * CONTROL_PERIOD;
+        let mut k = Vec::with_capacity(table.trims.len());
+        for (i, trim) in table.trims.iter().enumerate() {
+            let mut lin = linearize(model, trim.q, trim.qd, trim.tau)?;
+            lin.a.column_mut(0).fill(0.0);
+            let (ad, bd) = zoh(&lin.a, &lin.b, CONTROL_PERIOD)?;
+            let to_d = |m: &[f64], rows: usize, cols: usize| DMatrix::from_column_slice(rows, cols, m);
+            let (_, kd) = dare(
+                &to_d(ad.as_slice(), NS, NS),
+                &to_d(bd.as_slice(), NS, NU),
+                &to_d(q.as_slice(), NS, NS),
+                &to_d(r.as_slice(), NU, NU),
+            )
+            .map_err(|e| {
+                Error::State(format!(
+                    "trim LQR at ω = {omega} rad/s, θw = {:.4} rad: {e}",
+                    table.angle(i)
+                ))
+            })?;
+            k.push(Gain::from_column_slice(kd.as_slice()));
+        }
+        Ok(TrimLqrGains { omega, table, k })
+    }
+
+    /// K interpolated periodically at crank angle θw.
+    pub fn gain_at(&self, theta_w: f64) -> Gain {
+        let n = self.k.len();
+        Gain::from_fn(|r, c| periodic_cubic(n, theta_w, |i| self.k[i][(r, c)]).0)
+    }
+
+    /// The reference state `[θw − θw_ref = 0, θs*, θh*, θb*, ω, (dx*/dθw) ω]` and τ* at θw
+    /// (spec §8.2 step 4); the first entry is the wheel-angle error's reference (zero).
+    pub fn reference(&self, theta_w: f64) -> (SVector<f64, NS>, [f64; NU]) {
+        let trim = self.table.at(theta_w);
+        let slope = self.table.slope(theta_w);
+        let mut x = SVector::<f64, NS>::zeros();
+        for a in 1..NQ {
+            x[a] = trim.q[a];
+            x[NQ + a] = slope[a] * self.omega;
+        }
+        x[NQ] = self.omega;
+        (x, trim.tau)
+    }
+}
+
+fn gain_cache() -> &'static Mutex<HashMap<Vec<u64>, Arc<TrimLqrGains>>> {
+    static CACHE: OnceLock<Mutex<HashMap<Vec<u64>, Arc<TrimLqrGains>>>> = OnceLock::new();
+    CACHE.get_or_init(|| Mutex::new(HashMap::new()))
+}
+
+/// The trim-scheduled LQR for one reference speed ω. Cloning shares the cached schedule.
+#[derive(Clone, Debug)]
+pub struct TrimLqr {
+    gains: Arc<TrimLqrGains>,
+    theta_w0: f64,
+}
+
+/// What one control step computed, for diagnostics.
+#[derive(Clone, Copy, Debug)]
+pub struct TrimLqrStep {
+    /// `τ* − K (x − x_ref)` before allocation.
+    pub command: [f64; NU],
+    pub allocation: Allocation,
+}
+
+impl TrimLqr {
+    /// The controller for reference speed ω; the schedule is built on the first call for these
+    /// parameters and ω (tens of ms) and shared from a process-wide cache afterwards.
+    pub fn new(model: &Model, omega: f64) -> Result<TrimLqr> {
+        Ok(TrimLqr {
+            gains: Self::schedule(model, omega)?,
+            theta_w0: 0.0,
+        })
+    }
+
+    /// The cached schedule for (parameters, ω).
+    pub fn schedule(model: &Model, omega: f64) -> Result<Arc<TrimLqrGains>> {
+        check_finite("omega", &[omega])?;
+        let key = cache_key(model, omega, TABLE_SIZE);
+        if let Some(g) = gain_cache().lock().unwrap_or_else(|e| e.into_inner()).get(&key) {
+            return Ok(g.clone());
+        }
+        let gains = Arc::new(TrimLqrGains::build(model, omega)?);
+        let mut cache = gain_cache().lock().unwrap_or_else(|e| e.into_inner());
+        if cache.len() >= CACHE_LIMIT {
+            cache.clear();
+        }
+        cache.insert(key, gains.clone());
+        Ok(gains)
+    }
+
+    pub fn omega(&self) -> f64 {
+        self.gains.omega
+    }
+
+    pub fn gains(&self) -> &TrimLqrGains {
+        &self.gains
+    }
+
+    /// θw0 of the wheel-angle reference θw0 + ω t.
+    pub fn theta_w0(&self) -> f64 {
+        self.theta_w0
+    }
+
+    /// `τ* − K (x − x_ref)` (spec §8.2 step 4) for the state and the wheel-angle error
+    /// θw − (θw0 + ω t).
+    pub fn command(&self, q: &[f64; NQ], qd: &[f64; NQ], wheel_error: f64) -> [f64; NU] {
+        let (x_ref, tau_ref) = self.gains.reference(q[0]);
+        let mut dx = SVector::<f64, NS>::zeros();
+        dx[0] = wheel_error;
+        for a in 1..NQ {
+            dx[a] = q[a] - x_ref[a];
+        }
+        for a in 0..NQ {
+            dx[NQ + a] = qd[a] - x_ref[NQ + a];
+        }
+        let u = self.gains.gain_at(q[0]) * dx;
+        std::array::from_fn(|i| tau_ref[i] - u[i])
+    }
+
+    /// One control step: the command, then the push-only allocation at this state (spec §8.2
+    /// step 5). Where the state is outside the model's reach, the command clipped to the bounds.
+    pub fn step(&self, model: &Model, q: &[f64; NQ], qd: &[f64; NQ], wheel_error: f64) -> TrimLqrStep {
+        let command = self.command(q, qd, wheel_error);
+        let p = &model.params;
+        let bounds = [p.tau_b_max, p.tau_t_max, p.tau_t_max];
+        let allocation = match model.dynamics(*q, *qd) {
+            Ok(dy) if command.iter().all(|v| v.is_finite()) => allocate(model, &dy, &command, &bounds),
+            _ => Allocation {
+                tau: std::array::from_fn(|i| {
+                    if command[i].is_finite() {
+                        command[i].clamp(-bounds[i], bounds[i])
+                    } else {
+                        0.0
+                    }
+                }),
+                feasible: false,
+                violation: 0.0,
+            },
+        };
+        TrimLqrStep { command, allocation }
+    }
+
+    /// The torques (already push-only) for the state and wheel-angle error.
+    pub fn torque(&self, model: &Model, q: &[f64; NQ], qd: &[f64; NQ], wheel_error: f64) -> [f64; NU] {
+        self.step(model, q, qd, wheel_error).allocation.tau
+    }
+
+    /// The torques from an observation read back by [`crate::observation::decode`]; the
+    /// schedule is this controller's (build it with the observation's ω_ref).
+    pub fn act_observed(&self, model: &Model, obs: &Decoded) -> [f64; NU] {
+        self.torque(model, &obs.q, &obs.qd, obs.wheel_error)
+    }
+}
+
+/// min (τ − τ_cmd)ᵀ Aᵀ Wa A (τ − τ_cmd), A = ∂(θ̈w, θ̈s, φ̈, θ̈b)/∂τ, s.t. P ≥ 5 N, |τ| ≤ τmax.
+fn allocate(model: &Model, dy: &Dynamics<f64>, command: &[f64; NU], bounds: &[f64; NU]) -> Allocation {
+    let per_torque = dy.qdd_per_torque();
+    let a = posture_map::<NQ>() * SMatrix::<f64, NQ, NU>::from_fn(|r, c| per_torque[r][c]);
+    let wa = SMatrix::<f64, NQ, NQ>::from_diagonal(&SVector::from(ALLOCATION_WEIGHTS));
+    let h = a.transpose() * wa * a;
+    let hessian: [[f64; NU]; NU] = std::array::from_fn(|r| std::array::from_fn(|c| h[(r, c)]));
+    let pedals = PedalAffine::new(dy, &model.params);
+    push_only(&hessian, command, &pedals, ALLOCATION_MIN_FORCE, bounds)
+}
+
+impl Controller for TrimLqr {
+    fn reset(&mut self, q0: [f64; NQ]) {
+        self.theta_w0 = q0[0];
+    }
+
+    fn act(&mut self, model: &Model, q: [f64; NQ], qd: [f64; NQ], t: f64) -> [f64; 3] {
+        let wheel_error = q[0] - (self.theta_w0 + self.gains.omega * t);
+        self.torque(model, &q, &qd, wheel_error)
+    }
+}
+
+#[cfg(test)]
+mod tests_support {
+    use super::*;
+    use crate::control::metrics::RunSummary;
+    use crate::simulate::{simulate, Torques};
+
+    /// A closed-loop run from the trim at θw = 0 plus (dq, dq̇), RK4 1 ms, control 10 ms.
+    pub fn run(model: &Model, omega: f64, dq: [f64; NQ], dqd: [f64; NQ], t_end: f64) -> RunSummary {
+        run_from(model, omega, 0.0, dq, dqd, t_end)
+    }
+
+    /// The same from the trim at crank angle θw0.
+    pub fn run_from(model: &Model, omega: f64, theta_w0: f64, dq: [f64; NQ], dqd: [f64; NQ], t_end: f64) -> RunSummary {
+        let mut c = TrimLqr::new(model, omega).unwrap();
+        let trim = c.gains().table.at(theta_w0);
+        let q0 = std::array::from_fn(|i| trim.q[i] + dq[i]);
+        let qd0 = std::array::from_fn(|i| trim.qd[i] + dqd[i]);
+        let torques = Torques::Controller {
+            controller: &mut c,
+            period: CONTROL_PERIOD,
+        };
+        let traj = simulate(model, q0, qd0, torques, t_end, 0.001).unwrap();
+        RunSummary::new(
+            &traj,
+            t_end,
+            0.001,
+            CONTROL_PERIOD,
+            model.params.saddle_half_length,
+            0.002,
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::tests_support::run;
+    use super::*;
+    use crate::params::Params;
+
+    #[test]
+    fn rides_ten_seconds_at_4_rad_s_with_the_feet_pushing_and_the_rider_seated() {
+        let model = Model::new(Params::default()).unwrap();
+        let s = run(&model, 4.0, [0.0, 0.02, 0.02, 0.0], [0.0; NQ], 10.0);
+        assert!(s.survived, "{s:?}");
+        assert!(s.min_pedal_force >= 0.0, "{s:?}");
+        assert!(s.min_f_saddle > 0.0, "{s:?}");
+        assert!(s.max_abs_theta_s < 0.1 && s.max_abs_cp < 0.01, "{s:?}");
+    }
+
+    #[test]
+    fn holds_still_from_hip_body_and_wheel_perturbations() {
+        let model = Model::new(Params::default()).unwrap();
+        for (dq, dqd) in [
+            ([0.0, 0.0, 0.2, 0.0], [0.0; NQ]),
+            ([0.0, 0.0, 0.0, 0.1], [0.0; NQ]),
+            ([0.0; NQ], [1.0, 0.0, 0.0, 0.0]),
+        ] {
+            let s = run(&model, 0.0, dq, dqd, 3.0);
+            assert!(s.survived && s.min_f_saddle > 0.0, "{dq:?} {dqd:?}: {s:?}");
+        }
+    }
+
+    #[test]
+    fn gains_command_and_allocation_are_consistent() {
+        let model = Model::new(Params::default()).unwrap();
+        let c = TrimLqr::new(&model, 2.0).unwrap();
+        let g = c.gains();
+        assert_eq!(g.k.len(), TABLE_SIZE);
+        assert!(g.k.iter().all(|k| k.iter().all(|v| v.is_finite())));
+        // At the trim itself, the command is the trim torque.
+        let trim = g.table.at(1.3);
+        let slope = g.table.slope(1.3);
+        let qd: [f64; NQ] = std::array::from_fn(|a| slope[a] * 2.0);
+        let cmd = c.command(&trim.q, &qd, 0.0);
+        assert!(
+            (0..3).all(|i| (cmd[i] - trim.tau[i]).abs() < 1e-9),
+            "{cmd:?} vs {:?}",
+            trim.tau
+        );
+        let step = c.step(&model, &trim.q, &qd, 0.0);
+        assert!(step.allocation.feasible);
+        let p = model.evaluate(trim.q, qd, step.allocation.tau).unwrap().pedal_forces;
+        assert!(p.iter().all(|&f| f >= ALLOCATION_MIN_FORCE - 1e-6), "{p:?}");
+        // Cached: a second controller shares the schedule.
+        let again = TrimLqr::new(&model, 2.0).unwrap();
+        assert!(Arc::ptr_eq(&c.gains, &again.gains));
+        assert!(TrimLqr::new(&model, f64::INFINITY).is_err());
+    }
+}

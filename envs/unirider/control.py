@@ -1,0 +1,88 @@
+"""Baseline controllers of the Iwase-Åström rider (spec MODEL.md §8), in the Rust core.
+
+- :func:`trim`, :func:`trim_table`: push-only trims (§8.2 step 1) and their table over the
+  crank circle.
+- :class:`SplitLQR`: the paper's split LQR (§8.1), implemented literally. It does not ride
+  this model: it falls within about 0.06 s at 10π and at 4 rad/s.
+- :class:`TrimLQR`: the trim-scheduled discrete LQR with push-only allocation (§8.2), which
+  rides 0–6 rad/s.
+
+Both controllers work three ways: ``act(q, qd, t)`` (torques in N·m after ``reset(q0)``), as the
+``controller=`` of :meth:`unirider.Model.simulate` (run natively, no Python per step), and as
+SB3-style policies, ``predict(obs) -> (actions, None)``, on the environment's observation
+(each row's own reference speed; actions are τ/τmax clipped to [-1, 1], float32).
+:class:`TrimLQRPolicy` and :class:`SplitLQRPolicy` are those policies without a fixed speed.
+``model=None`` means the default ``unirider.Model()`` everywhere.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from unirider import _core
+from unirider._core import Model, SplitLQR, TrimLQR, care, dare, linearize, zoh
+
+__all__ = [
+    "SplitLQR",
+    "SplitLQRPolicy",
+    "TrimLQR",
+    "TrimLQRPolicy",
+    "care",
+    "dare",
+    "linearize",
+    "trim",
+    "trim_table",
+    "zoh",
+]
+
+
+def trim(omega: float, theta_w: float, model: Model | None = None) -> dict[str, Any]:
+    """The push-only trim at wheel speed ``omega`` [rad/s] and crank angle ``theta_w`` [rad].
+
+    Returns a dict with ``q`` (4,), ``qd`` (4,), ``tau`` (3,) [N·m], ``qdd`` (4,),
+    ``pedal_forces`` (2,) [N], ``f_saddle`` [N] and ``exact`` (False in the dead windows,
+    where no posture gives q̈ = 0 with both feet pushing at least 20 N).
+    """
+    return _core.trim(omega, theta_w, model)
+
+
+def trim_table(omega: float, n: int = 72, model: Model | None = None) -> list[dict[str, Any]]:
+    """Trims at the crank angles 2πi/n, i = 0..n-1 (built once per parameters, ω, n)."""
+    return _core.trim_table(omega, n, model)
+
+
+class _Policy:
+    """An SB3-style policy of a baseline that reads the reference speed from each row."""
+
+    _kind = ""
+
+    def __init__(self, model: Model | None = None) -> None:
+        self.model = model
+
+    def predict(
+        self,
+        obs: ArrayLike,
+        state: Any = None,
+        episode_start: Any = None,
+        deterministic: bool = True,
+    ) -> tuple[NDArray[np.float32], None]:
+        """Actions (n, 3) (or (3,) for one observation) for observations (n, 20)."""
+        return _core.baseline_actions(self._kind, obs, self.model), None
+
+    def __repr__(self) -> str:
+        return f"unirider.control.{type(self).__name__}()"
+
+
+class TrimLQRPolicy(_Policy):
+    """:class:`TrimLQR` as a policy on observations, one schedule per reference speed seen."""
+
+    _kind = "trim_lqr"
+
+
+class SplitLQRPolicy(_Policy):
+    """:class:`SplitLQR` as a policy on observations."""
+
+    _kind = "split_lqr"

@@ -1,0 +1,55 @@
+//! The controllers' per-step costs: the push-only QP (the environment's "project" mode calls
+//! it at every sub-step), a trim-LQR and a split-LQR control step, and a cached controller.
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use std::hint::black_box;
+use unirider::control::allocation::push_only;
+use unirider::control::split_lqr::SplitLqr;
+use unirider::control::trim_lqr::TrimLqr;
+use unirider::{Model, Params};
+
+fn bench_control(c: &mut Criterion) {
+    let model = Model::new(Params::default()).unwrap();
+    let (q, qd) = ([0.4, -0.05, -0.04, 0.02], [4.0, 0.1, -0.2, 0.3]);
+    let pedals = model.pedal_affine(q, qd).unwrap();
+    let limit = [150.0; 3];
+    let hessian = std::array::from_fn(|i| std::array::from_fn(|j| if i == j { 1.0 / (150.0f64 * 150.0) } else { 0.0 }));
+    c.bench_function("push_only, target feasible", |b| {
+        b.iter(|| push_only(black_box(&hessian), black_box(&[1.0, 2.0, 3.0]), &pedals, 0.0, &limit))
+    });
+    // A thigh torque that lifts one foot: one or two pedal rows become active.
+    let lifting = [0.0, -120.0, 80.0];
+    println!(
+        "active case: {:?}, P0 {:?}",
+        push_only(&hessian, &lifting, &pedals, 0.0, &limit),
+        pedals.p0
+    );
+    c.bench_function("push_only, pedal rows active", |b| {
+        b.iter(|| push_only(black_box(&hessian), black_box(&lifting), &pedals, 0.0, &limit))
+    });
+    let infeasible = unirider::pedals::PedalAffine {
+        p0: [10.0, -190.0],
+        g: [[0.0, 1.0, 0.0], [0.0, -1.0, 0.0]],
+    };
+    c.bench_function("push_only, infeasible", |b| {
+        b.iter(|| push_only(black_box(&hessian), black_box(&lifting), &infeasible, 5.0, &limit))
+    });
+    let trim_lqr = TrimLqr::new(&model, 4.0).unwrap();
+    c.bench_function("trim LQR control step (command + allocation)", |b| {
+        b.iter(|| trim_lqr.torque(&model, black_box(&q), black_box(&qd), 0.01))
+    });
+    c.bench_function("TrimLqr::new, cached", |b| {
+        b.iter(|| TrimLqr::new(&model, black_box(4.0)).unwrap())
+    });
+    let split = SplitLqr::new(&model, 4.0).unwrap();
+    c.bench_function("split LQR control step", |b| {
+        b.iter(|| split.torque(&model, black_box(&q), black_box(&qd), 0.01))
+    });
+}
+
+criterion_group! {
+    name = benches;
+    config = Criterion::default().sample_size(20).measurement_time(std::time::Duration::from_secs(2)).warm_up_time(std::time::Duration::from_millis(500));
+    targets = bench_control
+}
+criterion_main!(benches);
