@@ -1,0 +1,332 @@
+"""The single-rider Gymnasium environment, and the helpers its vector forms share."""
+
+from __future__ import annotations
+
+from typing import Any, Mapping, SupportsFloat
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from unirider._core import Batch
+
+__all__ = ["IwaseAstromEnv", "INFO_NAMES", "TERMINATION_NAMES", "make_batch"]
+
+#: Names of the per-step info entries (``info[name]``), in the order of ``Batch.info``.
+INFO_NAMES: tuple[str, ...] = tuple(Batch.info_names)
+#: ``info["termination"]`` codes, by code: why an episode ended.
+TERMINATION_NAMES: tuple[str, ...] = tuple(Batch.termination_names)
+
+_BOOL_INFO = frozenset({"crossing", "action_clipped", "action_altered"})
+_INT_INFO = frozenset({"violation_steps", "termination", "crossings"})
+_RESET_OPTIONS = frozenset({"reset_mask"})
+
+
+def make_batch(
+    num_envs: int,
+    task: str = "ride",
+    *,
+    seed: int | None = None,
+    first_rider: int = 0,
+    num_threads: int | None = None,
+    autoreset: str = "next_step",
+    pedal_mode: str | None = None,
+    controller: str | None = None,
+    control_period: float | None = None,
+    physics_dt: float | None = None,
+    time_limit: float | None = None,
+    params: Mapping[str, float | str] | None = None,
+    config: Mapping[str, Any] | None = None,
+) -> Batch:
+    """A native :class:`unirider._core.Batch` from the environments' keyword arguments.
+
+    The named arguments are shortcuts: ``pedal_mode`` is a model parameter (``params``),
+    ``controller``, ``control_period``, ``physics_dt`` and ``time_limit`` are fields of the
+    task preset (``config``). ``num_threads=None`` (or 0) uses every core.
+    """
+    params = dict(params or {})
+    config = dict(config or {})
+    if pedal_mode is not None:
+        params["pedal_mode"] = pedal_mode
+    for name, value in (
+        ("controller", controller),
+        ("control_period", control_period),
+        ("physics_dt", physics_dt),
+        ("time_limit", time_limit),
+    ):
+        if value is not None:
+            config[name] = value
+    if config.get("controller") is None:
+        config.pop("controller", None)
+    if num_threads is None:
+        num_threads = 0
+    if isinstance(num_threads, bool) or not isinstance(num_threads, (int, np.integer)) or num_threads < 0:
+        raise ValueError(f"num_threads must be an int >= 0 (0 = every core), got {num_threads!r}")
+    if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+        raise ValueError(f"num_envs must be an int >= 1, got {num_envs!r}")
+    return Batch(
+        int(num_envs),
+        task,
+        seed=seed,
+        first_rider=first_rider,
+        num_threads=int(num_threads),
+        autoreset=autoreset,
+        params=params,
+        config=config,
+    )
+
+
+def single_spaces(batch: Batch) -> tuple[spaces.Box, spaces.Box]:
+    """(observation space, action space) of one rider."""
+    low, high = batch.observation_bounds()
+    observation_space = spaces.Box(low, high, dtype=np.float32)
+    action_space = spaces.Box(-1.0, 1.0, shape=(3,), dtype=np.float32)
+    return observation_space, action_space
+
+
+def check_actions(actions: Any, num_envs: int, *, single: bool = False) -> np.ndarray:
+    """Actions as a finite float64 (num_envs, 3) array, or ``ValueError`` naming the problem."""
+    try:
+        a = np.asarray(actions, dtype=np.float64)
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"actions must be numbers, got {type(actions).__name__}: {e}") from None
+    want = (3,) if single else (num_envs, 3)
+    if a.shape != want:
+        raise ValueError(f"action must have shape {want}, got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        bad = np.argwhere(~np.isfinite(a))[0]
+        raise ValueError(f"actions must be finite: entry {tuple(int(i) for i in bad)} is {a[tuple(bad)]}")
+    return a.reshape(num_envs, 3)
+
+
+def info_arrays(info: np.ndarray) -> dict[str, np.ndarray]:
+    """The (N, K) info matrix as a dict of (N,) arrays with their natural dtypes."""
+    out: dict[str, np.ndarray] = {}
+    for k, name in enumerate(INFO_NAMES):
+        column = info[:, k]
+        if name in _BOOL_INFO:
+            out[name] = column != 0.0
+        elif name in _INT_INFO:
+            out[name] = column.astype(np.int64)
+        else:
+            out[name] = column
+    return out
+
+
+def info_dict(row: np.ndarray) -> dict[str, Any]:
+    """One rider's info row as a dict of Python scalars."""
+    values = row.tolist()
+    out: dict[str, Any] = {}
+    for name, v in zip(INFO_NAMES, values):
+        if name in _BOOL_INFO:
+            out[name] = v != 0.0
+        elif name in _INT_INFO:
+            out[name] = int(v)
+        else:
+            out[name] = v
+    return out
+
+
+def check_options(options: Mapping[str, Any] | None, allowed: frozenset[str] = frozenset()) -> dict[str, Any]:
+    if options is None:
+        return {}
+    if not isinstance(options, Mapping):
+        raise ValueError(f"options must be a dict, got {type(options).__name__}")
+    unknown = set(options) - allowed
+    if unknown:
+        known = ", ".join(sorted(allowed)) or "none"
+        raise ValueError(f"unknown reset option(s) {sorted(unknown)} (known: {known})")
+    return dict(options)
+
+
+class IwaseAstromEnv(gym.Env[np.ndarray, np.ndarray]):
+    """A human riding a unicycle: the Iwase-Åström model (paper §III) in a Rust core.
+
+    The rider sits on the saddle of a unicycle: the hip rolls on the saddle on an arc, the
+    upper body turns about the hip joint, and both legs, each a two-link chain, push the
+    pedals of a crank rigid with the wheel. The feet only push (no clips). Three hip torques
+    drive it: on the upper body and on each thigh.
+
+    ## Action Space
+
+    ``Box(-1, 1, (3,), float32)``: (τb, τtL, τtR) / (τb_max, τt_max, τt_max), 150 N·m each
+    by default. Entries outside [-1, 1] are clipped (``info["action_clipped"]``); NaN, inf
+    or a wrong shape raise ``ValueError`` before anything is stepped. With
+    ``controller="trim_lqr" | "split_lqr"`` the torque is the controller's command plus
+    action·τmax (residual RL), clipped to the limits.
+
+    The feet only push (spec §6, ``pedal_mode``): ``"project"`` (default) replaces the torque,
+    at every physics sub-step, by the closest one (in units of the torque limits) with both
+    pedal forces ≥ 0; ``"clip"`` keeps τt ≥ 0 only (the paper's rule); ``"free"`` enforces
+    nothing. ``info["action_altered"]`` tells whether the applied torque differs from the
+    command, ``info["pedal_violation"]`` the largest remaining pull of the feet (N).
+
+    ## Observation Space
+
+    ``Box(low, high, (20,), float32)``; W = total weight of rider and unicycle (594 N):
+
+    | index | observation | bounds |
+    |---|---|---|
+    | 0, 1 | sin θw, cos θw (crank angle of the left pedal; θw = 0 is straight up) | ±1 |
+    | 2 | θs, saddle angle [rad] (clockwise from vertical, + leans forward) | ±2·theta_s_limit |
+    | 3 | φ = θh − θs, hip rolling angle on the saddle [rad] (cp = R φ) | ±2·saddle_half_length/R |
+    | 4 | θb, upper-body angle [rad] | ±2·theta_b_limit |
+    | 5 | θ̇w [rad/s] | ±100 |
+    | 6–8 | θ̇s, φ̇, θ̇b [rad/s] | ±50 |
+    | 9 | ω_ref, reference wheel speed [rad/s] | the task's range ± 1 |
+    | 10 | θ̇w − ω_ref, speed error [rad/s] | ±100 |
+    | 11 | θw − (θw0 + ω_ref t), wheel-angle error [rad] | ±10 (clipped) |
+    | 12 | t / time_limit | [0, 1] |
+    | 13 | mbp − cp [m] (0 where the MBP is undefined) | ±10 |
+    | 14, 15 | P_L / W, P_R / W, pedal forces (push > 0) | ±20 |
+    | 16 | f_saddle / W, saddle normal force | ±20 |
+    | 17–19 | previous action | ±1 |
+
+    Entries 13–16 are evaluated at the new state with the step's command held (at reset:
+    with the start posture's trim torques). Every bound is finite: angles at twice their
+    termination limit (a terminal state can overshoot it), rates and forces at generous clips
+    that only a failing rider reaches. Values are clipped into the box and are never NaN. The layout is shared with the baseline
+    controllers' ``predict`` (``rust/unirider/src/observation.rs``).
+
+    ## Rewards
+
+    Per control step (each term is in ``info["r_<term>"]``):
+
+    | term | value | default weight |
+    |---|---|---|
+    | upright | ``w_upright · exp(−½[((θs − θs*)/σs)² + ((θb − θb*)/σb)²])``, trim posture θs*, θb* at the current crank angle and speed | 1.0, σs = 0.05 rad, σb = 0.1 rad |
+    | speed | ``w_speed · exp(−½(r_w (θ̇w − ω_ref)/σv)²)`` (``balance``: ω_ref = 0, the wheel near rest) | 0.5, σv = 0.25 m/s |
+    | crossing | ``w_crossing`` per MBP/CP crossing: mbp − cp passing from below −ε to above +ε or back (ε = ``crossing_epsilon`` = 2 mm), paid for at most ``crossing_cap`` per second (token bucket of one second) | 1.0, 6 /s |
+    | effort | ``−w_effort · mean_k (τ_k/τ_k,max)²`` over the applied torques (sub-step mean) | 0.2 |
+    | action rate | ``−w_action_rate · mean_k ((a_k − a_k,prev)/2)²`` | 0.2 |
+    | violation | ``−w_violation · pedal_violation / W`` | 1.0 |
+
+    An upright rider at the reference speed earns about 1.5 per step (150 per second).
+    Chattering ±τmax to farm crossings costs up to 0.4 per step and earns at most 0.06.
+
+    ## Starting State
+
+    The trim posture (spec §8.2: θ̈s = θ̈h = θ̈b = 0, both feet pushing) of the episode's
+    reference speed at a uniformly random crank angle, plus uniform noise of half-width
+    (θs 0.02, φ 0.1, θb 0.05 rad; θ̇w 0.5, θ̇s 0.1, φ̇ 0.2, θ̇b 0.2 rad/s), redrawn until
+    it is a valid state. ``task="ride"`` draws the reference speed per episode uniformly on
+    0.5, 0.55, …, 1.5 m/s; ``"balance"`` uses 0; ``"paper"`` uses θ̇w = 10π rad/s (the paper's
+    run, no speed noise; ``config={"start": "upright"}`` starts with every angle 0 as the
+    paper does).
+
+    ## Episode End
+
+    Termination (``info["termination"]``, names in ``TERMINATION_NAMES``): |θs| >
+    ``theta_s_limit`` (0.5 rad), |θb| > ``theta_b_limit`` (0.8 rad), |cp| >
+    ``saddle_half_length`` (slid off, 0.12 m), f_saddle ≤ 0 (lifted off), a leg at ≥
+    ``reach_limit`` (99 %) of its length, or a state outside the model (never propagated:
+    the last valid state is kept). Truncation at ``time_limit`` (10 s = 1000 steps).
+
+    ## Arguments
+
+    ``gymnasium.make("unirider/IwaseAstrom-v0", task="ride", render_mode=None, pedal_mode=None,
+    controller=None, control_period=None, physics_dt=None, time_limit=None, params=None,
+    config=None)``: ``control_period`` 0.01 s and ``physics_dt`` 0.002 s (RK4) by default;
+    ``params`` overrides model parameters (spec §7), ``config`` any field of the task preset
+    (``Batch(1, task).config`` lists them: weights, noise, limits, speeds).
+
+    ## Info
+
+    Every step: ``cp``, ``mbp`` and its components ``mbp_w``, ``mbp_h``, ``mbp_b``, ``mbp_q``,
+    ``tau_s``, ``f_saddle``, ``f_saddle_t``, ``f_paper``, ``pedal_force_L``/``_R`` (N),
+    ``crossing``, ``action_clipped``, ``action_altered``, ``pedal_violation`` (N),
+    ``violation_steps`` (sub-steps with a violation), ``tau_b``/``tau_tL``/``tau_tR`` (applied,
+    sub-step mean, N·m), ``omega_ref``, ``speed`` (m/s), ``leg_reach``, ``termination``, the
+    reward terms ``r_*``, ``time`` and ``crossings`` (this episode).
+    """
+
+    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 100}
+
+    def __init__(
+        self,
+        task: str = "ride",
+        render_mode: str | None = None,
+        *,
+        pedal_mode: str | None = None,
+        controller: str | None = None,
+        control_period: float | None = None,
+        physics_dt: float | None = None,
+        time_limit: float | None = None,
+        params: Mapping[str, float | str] | None = None,
+        config: Mapping[str, Any] | None = None,
+    ) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
+        self._kwargs = dict(
+            task=task,
+            pedal_mode=pedal_mode,
+            controller=controller,
+            control_period=control_period,
+            physics_dt=physics_dt,
+            time_limit=time_limit,
+            params=dict(params or {}),
+            config=dict(config or {}),
+        )
+        self._batch = make_batch(1, num_threads=1, autoreset="disabled", seed=0, **self._kwargs)
+        self.task = task
+        self.render_mode = render_mode
+        self.observation_space, self.action_space = single_spaces(self._batch)
+        self.metadata = {**self.metadata, "render_fps": round(1.0 / self._batch.config["control_period"])}
+        self._seeded = False
+        self._renderer: Any = None
+
+    @property
+    def batch(self) -> Batch:
+        """The native one-rider batch behind this environment."""
+        return self._batch
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)
+        check_options(options)
+        if seed is not None:
+            self._batch.reset(seed=seed)
+        elif not self._seeded:
+            self._batch.reset(seed=int(self.np_random.integers(2**63)))
+        else:
+            self._batch.reset()
+        self._seeded = True
+        if self.render_mode == "human":
+            self.render()
+        return self._batch.obs[0].copy(), info_dict(self._batch.info[0])
+
+    def step(self, action: Any) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
+        if not self._seeded:
+            raise RuntimeError("call reset() before step()")
+        b = self._batch
+        b.step(check_actions(action, 1, single=True))
+        if self.render_mode == "human":
+            self.render()
+        return b.obs[0].copy(), float(b.rewards[0]), bool(b.terminated[0]), bool(b.truncated[0]), info_dict(b.info[0])
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode is None:
+            gym.logger.warn(
+                "You are calling render method without specifying any render mode. "
+                'Pass render_mode="rgb_array" or "human" to gymnasium.make.'
+            )
+            return None
+        from unirider.render import Renderer
+
+        if self._renderer is None:
+            self._renderer = Renderer(self._batch.model, fps=self.metadata["render_fps"])
+        frame = self._renderer.draw_rider(self._batch, 0)
+        if self.render_mode == "human":
+            self._renderer.show(frame)
+            return None
+        return frame
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+        super().close()
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        state["_renderer"] = None
+        return state

@@ -1,0 +1,159 @@
+"""The native Gymnasium ``VectorEnv``: N riders stepped in parallel in Rust.
+
+``gymnasium.make_vec("unirider/IwaseAstrom-v0", num_envs=N, vectorization_mode="vector_entry_point",
+num_threads=k, task=...)``. Next-step autoreset (Gymnasium's default): the step after a rider's
+episode ends returns its new start observation with reward 0, not done, ignoring its action.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Mapping
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from unirider._core import Batch
+from unirider.env import IwaseAstromEnv, check_actions, check_options, info_arrays, make_batch, single_spaces
+
+__all__ = ["IwaseAstromVectorEnv"]
+
+
+class IwaseAstromVectorEnv(VectorEnv):
+    """``num_envs`` Iwase-Åström riders in one native batch (see :class:`IwaseAstromEnv` for
+    the observation, action, reward, start and end of an episode).
+
+    ``info`` is a dict of (num_envs,) arrays (the names of :data:`unirider.env.INFO_NAMES`),
+    valid for every rider, so no ``_name`` masks are added. ``reset(options={"reset_mask":
+    mask})`` resets only the riders of a boolean mask; ``reset(seed=s)`` seeds rider i from
+    (s, i), ``seed=[s0, s1, …]`` one seed per rider. Results do not depend on
+    ``num_threads`` (default: every core).
+    """
+
+    metadata = {
+        "render_modes": ["rgb_array", "human"],
+        "render_fps": 100,
+        "autoreset_mode": AutoresetMode.NEXT_STEP,
+    }
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        task: str = "ride",
+        render_mode: str | None = None,
+        *,
+        num_threads: int | None = None,
+        max_episode_steps: int | None = None,
+        pedal_mode: str | None = None,
+        controller: str | None = None,
+        control_period: float | None = None,
+        physics_dt: float | None = None,
+        time_limit: float | None = None,
+        params: Mapping[str, float | str] | None = None,
+        config: Mapping[str, Any] | None = None,
+    ) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
+        config = dict(config or {})
+        if max_episode_steps is not None:
+            period = control_period or config.get("control_period") or 0.01
+            time_limit = max_episode_steps * period
+        self._kwargs: dict[str, Any] = dict(
+            task=task,
+            pedal_mode=pedal_mode,
+            controller=controller,
+            control_period=control_period,
+            physics_dt=physics_dt,
+            time_limit=time_limit,
+            params=dict(params or {}),
+            config=config,
+        )
+        self._batch = make_batch(num_envs, num_threads=num_threads, autoreset="next_step", seed=0, **self._kwargs)
+        self.num_envs = self._batch.num_envs
+        self.task = task
+        self.render_mode = render_mode
+        self.single_observation_space, self.single_action_space = single_spaces(self._batch)
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self.metadata = {**self.metadata, "render_fps": round(1.0 / self._batch.config["control_period"])}
+        self._seeded = False
+        self._renderer: Any = None
+
+    @property
+    def batch(self) -> Batch:
+        """The native batch (its arrays are overwritten by every step: copy what you keep)."""
+        return self._batch
+
+    @property
+    def num_threads(self) -> int:
+        return self._batch.num_threads
+
+    def reset(
+        self, *, seed: int | list[int] | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        options = check_options(options, frozenset({"reset_mask"}))
+        mask = options.get("reset_mask")
+        if mask is not None:
+            mask = np.asarray(mask)
+            if mask.shape != (self.num_envs,) or mask.dtype != np.bool_:
+                raise ValueError(f"reset_mask must be a bool array of shape ({self.num_envs},), got {mask.dtype} {mask.shape}")
+        if isinstance(seed, (list, tuple, np.ndarray)):
+            if len(seed) != self.num_envs:
+                raise ValueError(f"seed must be an int or a list of {self.num_envs} ints, got {len(seed)} seeds")
+            super().reset(seed=int(seed[0]))
+            self._batch.reset(seed=[int(s) for s in seed], mask=mask)
+        elif seed is not None:
+            super().reset(seed=seed)
+            self._batch.reset(seed=int(seed), mask=mask)
+        elif not self._seeded:
+            self._batch.reset(seed=int(self.np_random.integers(2**63)), mask=mask)
+        else:
+            self._batch.reset(mask=mask)
+        self._seeded = True
+        return self._batch.obs.copy(), info_arrays(self._batch.info.copy())
+
+    def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        if not self._seeded:
+            raise RuntimeError("call reset() before step()")
+        b = self._batch
+        b.step(check_actions(actions, self.num_envs))
+        return (
+            b.obs.copy(),
+            b.rewards.copy(),
+            b.terminated.copy(),
+            b.truncated.copy(),
+            info_arrays(b.info.copy()),
+        )
+
+    def render(self) -> tuple[np.ndarray, ...] | None:
+        """One frame per rider (``"rgb_array"``); ``"human"`` shows rider 0 in a window."""
+        if self.render_mode is None:
+            gym.logger.warn("You are calling render method without specifying any render mode.")
+            return None
+        from unirider.render import Renderer
+
+        if self._renderer is None:
+            self._renderer = Renderer(self._batch.model, fps=self.metadata["render_fps"])
+        states = self._batch.states()
+        if self.render_mode == "human":
+            self._renderer.show(self._renderer.draw_rider(self._batch, 0, states))
+            return None
+        return tuple(self._renderer.draw_rider(self._batch, i, states) for i in range(self.num_envs))
+
+    def close_extras(self, **kwargs: Any) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        state["_renderer"] = None
+        return state
+
+    def __repr__(self) -> str:
+        return f"IwaseAstromVectorEnv(num_envs={self.num_envs}, task={self.task!r}, num_threads={self.num_threads})"
+
+
+# Keep the single Env importable from here, as Gymnasium's classic-control modules do.
+__all__ += ["IwaseAstromEnv"]

@@ -1,0 +1,538 @@
+//! N riders stepped in parallel (rayon) into caller-owned buffers: the binding hands numpy's
+//! own memory here, so observations, rewards and infos reach Python without copies.
+//!
+//! Results are bit-identical for any thread count and any split of the riders between
+//! batches: rider i draws from its own generator seeded by (seed, first_rider + i), and no
+//! rider reads another's state.
+
+use rayon::prelude::*;
+
+use crate::control::split_lqr::SplitLqr;
+use crate::control::trim_lqr::TrimLqr;
+use crate::control::Controller;
+use crate::env::rider::{ControllerFactory, Rider, RiderSnapshot, Shared, Slot, INFO_SIZE};
+use crate::env::task::{ControllerKind, EnvConfig};
+use crate::error::{Error, Result};
+use crate::integrate::State;
+use crate::model::Model;
+use crate::observation as ob;
+
+/// What happens to a rider after its episode ends.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Autoreset {
+    /// Nothing: the caller resets (the single `Env`).
+    Disabled,
+    /// Gymnasium's next-step mode: the next `step` resets the rider instead of stepping it,
+    /// returning the start observation, reward 0 and not done.
+    NextStep,
+    /// SB3's same-step mode: the rider is reset within the step that ended it; the final
+    /// observation goes to `terminal_obs`, the returned one is the new start.
+    SameStep,
+}
+
+/// Which seeds a reset uses.
+#[derive(Clone, Copy, Debug)]
+pub enum Seeds<'a> {
+    /// Every rider continues its own random stream.
+    Keep,
+    /// Rider i is reseeded from (seed, first_rider + i).
+    One(u64),
+    /// Rider i is reseeded from (seeds[i], first_rider + i).
+    PerRider(&'a [u64]),
+}
+
+/// The caller's output buffers: row i belongs to rider i.
+pub struct Outputs<'a> {
+    /// N × observation::SIZE.
+    pub obs: &'a mut [f32],
+    pub reward: &'a mut [f64],
+    pub terminated: &'a mut [bool],
+    pub truncated: &'a mut [bool],
+    /// N × INFO_SIZE (names in `rider::INFO_NAMES`).
+    pub info: &'a mut [f64],
+    /// N × observation::SIZE: the final observation of the riders done at this step
+    /// (same-step autoreset only; other rows are stale).
+    pub terminal_obs: &'a mut [f32],
+}
+
+/// Owned buffers for Rust callers (tests, benchmarks).
+#[derive(Clone, Debug)]
+pub struct Buffers {
+    pub obs: Vec<f32>,
+    pub reward: Vec<f64>,
+    pub terminated: Vec<bool>,
+    pub truncated: Vec<bool>,
+    pub info: Vec<f64>,
+    pub terminal_obs: Vec<f32>,
+}
+
+impl Buffers {
+    pub fn new(n: usize) -> Buffers {
+        Buffers {
+            obs: vec![0.0; n * ob::SIZE],
+            reward: vec![0.0; n],
+            terminated: vec![false; n],
+            truncated: vec![false; n],
+            info: vec![0.0; n * INFO_SIZE],
+            terminal_obs: vec![0.0; n * ob::SIZE],
+        }
+    }
+
+    pub fn outputs(&mut self) -> Outputs<'_> {
+        Outputs {
+            obs: &mut self.obs,
+            reward: &mut self.reward,
+            terminated: &mut self.terminated,
+            truncated: &mut self.truncated,
+            info: &mut self.info,
+            terminal_obs: &mut self.terminal_obs,
+        }
+    }
+}
+
+/// The builder of the in-batch controller of a configuration, if any.
+pub fn controller_factory(kind: ControllerKind) -> Option<ControllerFactory> {
+    match kind {
+        ControllerKind::None => None,
+        ControllerKind::TrimLqr => Some(Box::new(|m: &Model, w: f64| {
+            Ok(Box::new(TrimLqr::new(m, w)?) as Box<dyn Controller>)
+        })),
+        ControllerKind::SplitLqr => Some(Box::new(|m: &Model, w: f64| {
+            Ok(Box::new(SplitLqr::new(m, w)?) as Box<dyn Controller>)
+        })),
+    }
+}
+
+pub struct Batch {
+    shared: Shared,
+    riders: Vec<Rider>,
+    pool: Option<rayon::ThreadPool>,
+    autoreset: Autoreset,
+    first_rider: u64,
+    num_threads: usize,
+}
+
+impl Batch {
+    /// `num_threads = 0` uses every available core; 1 steps on the calling thread.
+    pub fn new(
+        model: Model,
+        cfg: EnvConfig,
+        num_envs: usize,
+        seed: u64,
+        first_rider: u64,
+        num_threads: usize,
+        autoreset: Autoreset,
+    ) -> Result<Batch> {
+        if num_envs == 0 {
+            return Err(Error::Input("num_envs must be >= 1".into()));
+        }
+        let num_threads = if num_threads == 0 {
+            std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)
+        } else {
+            num_threads
+        };
+        let make_controller = controller_factory(cfg.controller);
+        let shared = Shared::new(model, cfg, make_controller)?;
+        if let Some(make) = &shared.make_controller {
+            for &w in &shared.omegas {
+                make(&shared.model, w).map_err(|e| {
+                    Error::Input(format!(
+                        "controller {:?} at ω = {w:.3} rad/s: {e}",
+                        shared.cfg.controller
+                    ))
+                })?;
+            }
+        }
+        let pool = if num_threads > 1 && num_envs > 1 {
+            Some(
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(num_threads)
+                    .thread_name(|i| format!("unirider-{i}"))
+                    .build()
+                    .map_err(|e| Error::Input(format!("cannot start {num_threads} threads: {e}")))?,
+            )
+        } else {
+            None
+        };
+        let riders = (0..num_envs as u64)
+            .map(|i| Rider::new(seed, first_rider + i))
+            .collect();
+        Ok(Batch {
+            shared,
+            riders,
+            pool,
+            autoreset,
+            first_rider,
+            num_threads,
+        })
+    }
+
+    pub fn num_envs(&self) -> usize {
+        self.riders.len()
+    }
+
+    pub fn num_threads(&self) -> usize {
+        self.num_threads
+    }
+
+    pub fn first_rider(&self) -> u64 {
+        self.first_rider
+    }
+
+    pub fn autoreset(&self) -> Autoreset {
+        self.autoreset
+    }
+
+    pub fn shared(&self) -> &Shared {
+        &self.shared
+    }
+
+    pub fn model(&self) -> &Model {
+        &self.shared.model
+    }
+
+    pub fn config(&self) -> &EnvConfig {
+        &self.shared.cfg
+    }
+
+    pub fn riders(&self) -> &[Rider] {
+        &self.riders
+    }
+
+    pub fn state(&self, i: usize) -> State {
+        self.riders[i].state
+    }
+
+    fn check_outputs(&self, out: &Outputs) -> Result<()> {
+        let n = self.riders.len();
+        let sizes = [
+            ("obs", out.obs.len(), n * ob::SIZE),
+            ("reward", out.reward.len(), n),
+            ("terminated", out.terminated.len(), n),
+            ("truncated", out.truncated.len(), n),
+            ("info", out.info.len(), n * INFO_SIZE),
+            ("terminal_obs", out.terminal_obs.len(), n * ob::SIZE),
+        ];
+        for (name, got, want) in sizes {
+            if got != want {
+                return Err(Error::Input(format!(
+                    "output buffer {name} has {got} entries, the batch needs {want}"
+                )));
+            }
+        }
+        Ok(())
+    }
+
+    /// Runs `f` on every rider with its rows of the buffers and of `actions` (3 per rider),
+    /// on the pool when there is one.
+    fn for_each<F>(&mut self, actions: &[f64], out: &mut Outputs, f: F)
+    where
+        F: Fn(&Shared, usize, &mut Rider, &[f64], Slot<'_>, &mut [f32]) + Sync,
+    {
+        let sh = &self.shared;
+        let n = self.riders.len();
+        let obs = out.obs.chunks_mut(ob::SIZE);
+        let info = out.info.chunks_mut(INFO_SIZE);
+        let term_obs = out.terminal_obs.chunks_mut(ob::SIZE);
+        match &self.pool {
+            None => {
+                let rows = self
+                    .riders
+                    .iter_mut()
+                    .zip(obs)
+                    .zip(info)
+                    .zip(out.reward.iter_mut())
+                    .zip(out.terminated.iter_mut())
+                    .zip(out.truncated.iter_mut())
+                    .zip(term_obs)
+                    .zip(actions.chunks(3));
+                for (i, (((((((rider, obs), info), reward), terminated), truncated), term_obs), action)) in
+                    rows.enumerate()
+                {
+                    f(
+                        sh,
+                        i,
+                        rider,
+                        action,
+                        Slot {
+                            obs,
+                            info,
+                            reward,
+                            terminated,
+                            truncated,
+                        },
+                        term_obs,
+                    );
+                }
+            }
+            Some(pool) => {
+                let min_len = (n / (4 * self.num_threads)).max(1);
+                let riders = &mut self.riders;
+                pool.install(|| {
+                    (
+                        riders.par_iter_mut(),
+                        out.obs.par_chunks_mut(ob::SIZE),
+                        out.info.par_chunks_mut(INFO_SIZE),
+                        out.reward.par_iter_mut(),
+                        out.terminated.par_iter_mut(),
+                        out.truncated.par_iter_mut(),
+                        out.terminal_obs.par_chunks_mut(ob::SIZE),
+                        actions.par_chunks(3),
+                    )
+                        .into_par_iter()
+                        .with_min_len(min_len)
+                        .enumerate()
+                        .for_each(
+                            |(i, (rider, obs, info, reward, terminated, truncated, term_obs, action))| {
+                                f(
+                                    sh,
+                                    i,
+                                    rider,
+                                    action,
+                                    Slot {
+                                        obs,
+                                        info,
+                                        reward,
+                                        terminated,
+                                        truncated,
+                                    },
+                                    term_obs,
+                                )
+                            },
+                        );
+                });
+            }
+        }
+    }
+
+    /// Resets the riders of `mask` (all when None): new start states, reward 0, not done.
+    pub fn reset(&mut self, seeds: Seeds, mask: Option<&[bool]>, out: &mut Outputs) -> Result<()> {
+        self.check_outputs(out)?;
+        let n = self.riders.len();
+        if let Some(m) = mask {
+            if m.len() != n {
+                return Err(Error::Input(format!(
+                    "reset_mask has {} entries, expected num_envs = {n}",
+                    m.len()
+                )));
+            }
+        }
+        if let Seeds::PerRider(list) = seeds {
+            if list.len() != n {
+                return Err(Error::Input(format!(
+                    "got {} seeds, expected one per rider (num_envs = {n})",
+                    list.len()
+                )));
+            }
+        }
+        let first = self.first_rider;
+        let zeros = vec![0.0; 3 * n];
+        self.for_each(&zeros, out, |sh, i, rider, _, slot, _| {
+            if mask.is_some_and(|m| !m[i]) {
+                return;
+            }
+            match seeds {
+                Seeds::Keep => {}
+                Seeds::One(s) => rider.reseed(s, first + i as u64),
+                Seeds::PerRider(list) => rider.reseed(list[i], first + i as u64),
+            }
+            rider.reset(sh, slot.obs, Some(slot.info));
+            *slot.reward = 0.0;
+            *slot.terminated = false;
+            *slot.truncated = false;
+        });
+        Ok(())
+    }
+
+    /// Steps every rider by one control period with its action row (N × 3, finite; each
+    /// entry is clipped into [−1, 1]). Fails before stepping anything on a bad action.
+    pub fn step(&mut self, actions: &[f64], out: &mut Outputs) -> Result<()> {
+        self.check_outputs(out)?;
+        let n = self.riders.len();
+        if actions.len() != 3 * n {
+            return Err(Error::Input(format!(
+                "actions must have shape ({n}, 3): got {} numbers for {n} riders",
+                actions.len()
+            )));
+        }
+        if let Some(j) = actions.iter().position(|a| !a.is_finite()) {
+            return Err(Error::Input(format!(
+                "action of rider {} entry {} is {}: actions must be finite",
+                j / 3,
+                j % 3,
+                actions[j]
+            )));
+        }
+        let mode = self.autoreset;
+        self.for_each(actions, out, |sh, _, rider, action, slot, term_obs| {
+            if mode == Autoreset::NextStep && rider.needs_reset {
+                rider.reset(sh, slot.obs, Some(slot.info));
+                *slot.reward = 0.0;
+                *slot.terminated = false;
+                *slot.truncated = false;
+                return;
+            }
+            let mut slot = slot;
+            rider.step(sh, action, &mut slot);
+            if mode == Autoreset::SameStep && rider.needs_reset {
+                term_obs.copy_from_slice(slot.obs);
+                rider.reset(sh, slot.obs, None);
+            }
+        });
+        Ok(())
+    }
+
+    /// Every rider's evolving state.
+    pub fn snapshot(&self) -> Vec<RiderSnapshot> {
+        self.riders.iter().map(|r| r.snapshot()).collect()
+    }
+
+    pub fn restore(&mut self, snapshots: &[RiderSnapshot]) -> Result<()> {
+        if snapshots.len() != self.riders.len() {
+            return Err(Error::Input(format!(
+                "the snapshot holds {} riders, this batch has {}",
+                snapshots.len(),
+                self.riders.len()
+            )));
+        }
+        for (r, s) in self.riders.iter_mut().zip(snapshots) {
+            r.restore(&self.shared, s)?;
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::env::rider::{info, Termination};
+    use crate::env::task::Task;
+    use crate::params::Params;
+
+    fn batch(task: Task, n: usize, seed: u64, first: u64, threads: usize, mode: Autoreset) -> Batch {
+        let p = Params::default();
+        let cfg = EnvConfig::preset(task, &p);
+        Batch::new(Model::new(p).unwrap(), cfg, n, seed, first, threads, mode).unwrap()
+    }
+
+    /// A deterministic, rider-dependent action sequence.
+    fn actions(n: usize, first: u64, step: usize) -> Vec<f64> {
+        (0..n * 3)
+            .map(|j| {
+                let (i, k) = (first as usize + j / 3, j % 3);
+                0.05 * ((0.37 * step as f64 + 1.3 * i as f64 + 2.1 * k as f64).sin())
+            })
+            .collect()
+    }
+
+    fn run(b: &mut Batch, steps: usize) -> Buffers {
+        let n = b.num_envs();
+        let mut buf = Buffers::new(n);
+        b.reset(Seeds::Keep, None, &mut buf.outputs()).unwrap();
+        let mut trace = Buffers::new(n);
+        trace.obs.clear();
+        trace.reward.clear();
+        trace.info.clear();
+        for s in 0..steps {
+            b.step(&actions(n, b.first_rider(), s), &mut buf.outputs()).unwrap();
+            trace.obs.extend_from_slice(&buf.obs);
+            trace.reward.extend_from_slice(&buf.reward);
+            trace.info.extend_from_slice(&buf.info);
+        }
+        trace
+    }
+
+    #[test]
+    fn results_do_not_depend_on_threads_or_splits() {
+        let steps = 60;
+        let one = run(&mut batch(Task::Ride, 4, 7, 0, 1, Autoreset::NextStep), steps);
+        let two = run(&mut batch(Task::Ride, 4, 7, 0, 2, Autoreset::NextStep), steps);
+        assert_eq!(one.obs, two.obs);
+        assert_eq!(
+            one.reward.iter().map(|r| r.to_bits()).collect::<Vec<_>>(),
+            two.reward.iter().map(|r| r.to_bits()).collect::<Vec<_>>()
+        );
+        // Riders 2 and 3 alone, in their own batch, see exactly the same.
+        let half = run(&mut batch(Task::Ride, 2, 7, 2, 2, Autoreset::NextStep), steps);
+        for s in 0..steps {
+            let whole = &one.obs[(s * 4 + 2) * ob::SIZE..(s * 4 + 4) * ob::SIZE];
+            assert_eq!(whole, &half.obs[s * 2 * ob::SIZE..(s + 1) * 2 * ob::SIZE], "step {s}");
+        }
+    }
+
+    #[test]
+    fn bad_actions_fail_before_stepping() {
+        let mut b = batch(Task::Balance, 2, 1, 0, 1, Autoreset::NextStep);
+        let mut buf = Buffers::new(2);
+        b.reset(Seeds::One(3), None, &mut buf.outputs()).unwrap();
+        let before = b.state(0);
+        let err = b
+            .step(&[0.0, 0.0, 0.0, 0.0, f64::NAN, 0.0], &mut buf.outputs())
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("rider 1 entry 1"), "{err}");
+        assert!(b
+            .step(&[0.0; 5], &mut buf.outputs())
+            .unwrap_err()
+            .to_string()
+            .contains("shape (2, 3)"));
+        assert_eq!(b.state(0), before);
+    }
+
+    #[test]
+    fn autoreset_modes() {
+        // Without torque the rider falls within a few seconds.
+        for mode in [Autoreset::NextStep, Autoreset::SameStep] {
+            let mut b = batch(Task::Balance, 1, 5, 0, 1, mode);
+            let mut buf = Buffers::new(1);
+            b.reset(Seeds::Keep, None, &mut buf.outputs()).unwrap();
+            let mut done_at = None;
+            for s in 0..1000 {
+                let prev = buf.obs.clone();
+                b.step(&[0.0; 3], &mut buf.outputs()).unwrap();
+                assert!(buf.obs.iter().all(|v| v.is_finite()));
+                if let Some(d) = done_at {
+                    if mode == Autoreset::NextStep && s == d + 1 {
+                        assert_eq!(buf.reward[0], 0.0);
+                        assert!(!buf.terminated[0] && !buf.truncated[0]);
+                        assert_ne!(buf.obs, prev);
+                        assert_eq!(b.riders()[0].steps, 0);
+                        break;
+                    }
+                }
+                if buf.terminated[0] {
+                    assert_ne!(buf.info[info::TERMINATION], Termination::None as u8 as f64);
+                    if mode == Autoreset::SameStep {
+                        // The returned observation is already the new start.
+                        assert_eq!(b.riders()[0].steps, 0);
+                        assert_ne!(buf.terminal_obs, buf.obs);
+                        break;
+                    }
+                    done_at = Some(s);
+                }
+            }
+            assert!(done_at.is_some() || mode == Autoreset::SameStep, "{mode:?}: never fell");
+        }
+    }
+
+    #[test]
+    fn trim_lqr_in_the_batch_rides() {
+        let p = Params::default();
+        let json = serde_json::json!({"controller": "trim_lqr", "speed_min": 0.9, "speed_max": 0.9});
+        let cfg = EnvConfig::with_overrides(Task::Ride, &p, &json).unwrap();
+        let mut b = Batch::new(Model::new(p).unwrap(), cfg, 2, 11, 0, 1, Autoreset::Disabled).unwrap();
+        let mut buf = Buffers::new(2);
+        b.reset(Seeds::Keep, None, &mut buf.outputs()).unwrap();
+        let mut crossings = 0.0;
+        for s in 0..200 {
+            b.step(&[0.0; 6], &mut buf.outputs()).unwrap();
+            assert!(
+                !buf.terminated[0] && !buf.terminated[1],
+                "fell at step {s}: {:?}",
+                &buf.info[info::TERMINATION]
+            );
+            crossings += buf.info[info::CROSSING];
+        }
+        assert!(crossings > 0.0);
+    }
+}

@@ -1,0 +1,357 @@
+//! Tasks: named presets of the reset distribution, the reference speed, the episode limits
+//! and the reward weights, all in one serde-overridable [`EnvConfig`].
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+use crate::params::Params;
+
+/// The three tasks of the environment.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Task {
+    /// Stay upright with the wheel near rest (reference speed 0).
+    Balance,
+    /// Ride at a reference speed drawn per episode (default 0.5–1.5 m/s).
+    Ride,
+    /// The paper's run: wheel speed 10π rad/s (spec §8.1, §8.3).
+    Paper,
+}
+
+impl Task {
+    pub fn from_name(name: &str) -> Result<Task> {
+        match name {
+            "balance" => Ok(Task::Balance),
+            "ride" => Ok(Task::Ride),
+            "paper" => Ok(Task::Paper),
+            _ => Err(Error::Input(format!(
+                "unknown task {name:?} (use \"balance\", \"ride\" or \"paper\")"
+            ))),
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Task::Balance => "balance",
+            Task::Ride => "ride",
+            Task::Paper => "paper",
+        }
+    }
+}
+
+/// A feedback controller run inside the batch; the action is then a residual on its command.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ControllerKind {
+    None,
+    /// The trim-scheduled LQR with push-only allocation (spec §8.2).
+    TrimLqr,
+    /// The paper's split LQR (spec §8.1).
+    SplitLqr,
+}
+
+/// Where an episode starts.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Start {
+    /// The trim posture of the episode's speed at a random crank angle, plus noise.
+    Trim,
+    /// The paper's literal start: every angle 0, θ̇w = ω_ref, plus noise.
+    Upright,
+}
+
+/// Everything that defines an episode, besides the model parameters. A task is a preset of
+/// these fields; any field can be overridden by name.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EnvConfig {
+    pub task: Task,
+    /// Seconds between actions (the torque command is held in between).
+    pub control_period: f64,
+    /// RK4 step (s); the control period must be a whole number of them.
+    pub physics_dt: f64,
+    /// Episodes are truncated at this time (s).
+    pub time_limit: f64,
+
+    /// Reference ground speed r_w ω_ref (m/s), uniform in [speed_min, speed_max] on a grid of
+    /// step speed_step (the trims and controllers are cached per grid speed).
+    pub speed_min: f64,
+    pub speed_max: f64,
+    pub speed_step: f64,
+
+    pub start: Start,
+    /// Crank angles per trim table (periodic interpolation in between).
+    pub trim_points: usize,
+    /// Half-widths of the uniform perturbations added to the start posture and rates.
+    pub noise_theta_s: f64,
+    pub noise_phi: f64,
+    pub noise_theta_b: f64,
+    pub noise_theta_w_dot: f64,
+    pub noise_theta_s_dot: f64,
+    pub noise_phi_dot: f64,
+    pub noise_theta_b_dot: f64,
+
+    /// Termination: |θs| (rad), |θb| (rad), leg span |J − x_p| / (l_c + l_t).
+    pub theta_s_limit: f64,
+    pub theta_b_limit: f64,
+    pub reach_limit: f64,
+
+    /// MBP/CP crossing hysteresis (m, spec §5).
+    pub crossing_epsilon: f64,
+    /// At most this many crossings per second earn the bonus (token bucket of one second).
+    pub crossing_cap: f64,
+
+    /// Reward weights (see `reward.rs` and the README).
+    pub w_upright: f64,
+    pub upright_theta_s_scale: f64,
+    pub upright_theta_b_scale: f64,
+    pub w_speed: f64,
+    pub speed_scale: f64,
+    pub w_crossing: f64,
+    pub w_effort: f64,
+    pub w_action_rate: f64,
+    pub w_violation: f64,
+
+    pub controller: ControllerKind,
+}
+
+impl EnvConfig {
+    /// The preset of a task for a parameter set (the paper's speed is 10π rad/s of the wheel).
+    pub fn preset(task: Task, params: &Params) -> EnvConfig {
+        let ride = EnvConfig {
+            task,
+            control_period: 0.01,
+            physics_dt: 0.002,
+            time_limit: 10.0,
+            speed_min: 0.5,
+            speed_max: 1.5,
+            speed_step: 0.05,
+            start: Start::Trim,
+            trim_points: 72,
+            noise_theta_s: 0.02,
+            noise_phi: 0.1,
+            noise_theta_b: 0.05,
+            noise_theta_w_dot: 0.5,
+            noise_theta_s_dot: 0.1,
+            noise_phi_dot: 0.2,
+            noise_theta_b_dot: 0.2,
+            theta_s_limit: 0.5,
+            theta_b_limit: 0.8,
+            reach_limit: 0.99,
+            crossing_epsilon: 0.002,
+            crossing_cap: 6.0,
+            w_upright: 1.0,
+            upright_theta_s_scale: 0.05,
+            upright_theta_b_scale: 0.1,
+            w_speed: 0.5,
+            speed_scale: 0.25,
+            w_crossing: 1.0,
+            w_effort: 0.2,
+            w_action_rate: 0.2,
+            w_violation: 1.0,
+            controller: ControllerKind::None,
+        };
+        match task {
+            Task::Ride => ride,
+            Task::Balance => EnvConfig {
+                speed_min: 0.0,
+                speed_max: 0.0,
+                ..ride
+            },
+            Task::Paper => {
+                let speed = 10.0 * std::f64::consts::PI * params.r_w;
+                EnvConfig {
+                    speed_min: speed,
+                    speed_max: speed,
+                    noise_theta_w_dot: 0.0,
+                    ..ride
+                }
+            }
+        }
+    }
+
+    /// The preset of `task` with the fields of a JSON object replaced (unknown names refused).
+    pub fn with_overrides(task: Task, params: &Params, overrides: &serde_json::Value) -> Result<EnvConfig> {
+        let mut value = serde_json::to_value(EnvConfig::preset(task, params)).expect("EnvConfig serialises");
+        let fields = value.as_object_mut().expect("EnvConfig is a JSON object");
+        if let Some(map) = overrides.as_object() {
+            for (key, v) in map {
+                if key == "task" {
+                    return Err(Error::Input(
+                        "give the task as its own argument, not as an override".into(),
+                    ));
+                }
+                if !fields.contains_key(key) {
+                    let mut known: Vec<&str> = fields.keys().map(|k| k.as_str()).collect();
+                    known.sort_unstable();
+                    return Err(Error::Input(format!(
+                        "unknown environment option {key:?} (known: {})",
+                        known.join(", ")
+                    )));
+                }
+                fields.insert(key.clone(), v.clone());
+            }
+        } else if !overrides.is_null() {
+            return Err(Error::Input("environment overrides must be a mapping".into()));
+        }
+        let cfg: EnvConfig =
+            serde_json::from_value(value).map_err(|e| Error::Input(format!("environment option: {e}")))?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    pub fn to_json(&self) -> serde_json::Value {
+        serde_json::to_value(self).expect("EnvConfig serialises")
+    }
+
+    /// Physics sub-steps per control step.
+    pub fn substeps(&self) -> usize {
+        (self.control_period / self.physics_dt).round() as usize
+    }
+
+    /// Control steps per episode before truncation.
+    pub fn max_steps(&self) -> u64 {
+        (self.time_limit / self.control_period - 1e-9).ceil().max(1.0) as u64
+    }
+
+    /// The reference wheel speeds of the grid (rad/s), ascending.
+    pub fn omega_grid(&self, params: &Params) -> Vec<f64> {
+        self.speed_grid().into_iter().map(|v| v / params.r_w).collect()
+    }
+
+    /// The reference ground speeds of the grid (m/s), ascending.
+    pub fn speed_grid(&self) -> Vec<f64> {
+        if self.speed_max == self.speed_min {
+            return vec![self.speed_min];
+        }
+        let n = ((self.speed_max - self.speed_min) / self.speed_step + 1e-9).floor() as usize;
+        (0..=n).map(|i| self.speed_min + i as f64 * self.speed_step).collect()
+    }
+
+    pub fn validate(&self) -> Result<()> {
+        let bad = |msg: String| Err(Error::Input(msg));
+        let positive = [
+            ("control_period", self.control_period),
+            ("physics_dt", self.physics_dt),
+            ("time_limit", self.time_limit),
+            ("theta_s_limit", self.theta_s_limit),
+            ("theta_b_limit", self.theta_b_limit),
+            ("reach_limit", self.reach_limit),
+            ("crossing_epsilon", self.crossing_epsilon),
+            ("upright_theta_s_scale", self.upright_theta_s_scale),
+            ("upright_theta_b_scale", self.upright_theta_b_scale),
+            ("speed_scale", self.speed_scale),
+        ];
+        for (name, v) in positive {
+            if !(v.is_finite() && v > 0.0) {
+                return bad(format!("{name} = {v} must be a positive finite number"));
+            }
+        }
+        let non_negative = [
+            ("noise_theta_s", self.noise_theta_s),
+            ("noise_phi", self.noise_phi),
+            ("noise_theta_b", self.noise_theta_b),
+            ("noise_theta_w_dot", self.noise_theta_w_dot),
+            ("noise_theta_s_dot", self.noise_theta_s_dot),
+            ("noise_phi_dot", self.noise_phi_dot),
+            ("noise_theta_b_dot", self.noise_theta_b_dot),
+            ("crossing_cap", self.crossing_cap),
+            ("w_upright", self.w_upright),
+            ("w_speed", self.w_speed),
+            ("w_crossing", self.w_crossing),
+            ("w_effort", self.w_effort),
+            ("w_action_rate", self.w_action_rate),
+            ("w_violation", self.w_violation),
+            ("speed_step", self.speed_step),
+        ];
+        for (name, v) in non_negative {
+            if !(v.is_finite() && v >= 0.0) {
+                return bad(format!("{name} = {v} must be finite and >= 0"));
+            }
+        }
+        if !(self.speed_min.is_finite() && self.speed_max.is_finite() && self.speed_min <= self.speed_max) {
+            return bad(format!(
+                "speed_min = {} must be <= speed_max = {} (both finite)",
+                self.speed_min, self.speed_max
+            ));
+        }
+        if self.speed_max > self.speed_min {
+            if self.speed_step <= 0.0 {
+                return bad(format!(
+                    "speed_step = {} must be > 0 when speed_min < speed_max (trims are cached per grid speed)",
+                    self.speed_step
+                ));
+            }
+            let n = (self.speed_max - self.speed_min) / self.speed_step;
+            if n > 1000.0 {
+                return bad(format!(
+                    "the speed grid has {n:.0} points: raise speed_step = {}",
+                    self.speed_step
+                ));
+            }
+        }
+        let ratio = self.control_period / self.physics_dt;
+        if ratio < 1.0 - 1e-9 || (ratio - ratio.round()).abs() > 1e-6 {
+            return bad(format!(
+                "control_period = {} must be a whole multiple of physics_dt = {}",
+                self.control_period, self.physics_dt
+            ));
+        }
+        if self.physics_dt > 0.01 {
+            return bad(format!(
+                "physics_dt = {} s is too coarse for RK4 on this model (use <= 0.01 s)",
+                self.physics_dt
+            ));
+        }
+        if self.reach_limit >= 1.0 {
+            return bad(format!(
+                "reach_limit = {} must be < 1 (the legs are singular at full reach)",
+                self.reach_limit
+            ));
+        }
+        if !(4..=10_000).contains(&self.trim_points) {
+            return bad(format!("trim_points = {} must be in 4..=10000", self.trim_points));
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn presets_are_valid() {
+        let p = Params::default();
+        for task in [Task::Balance, Task::Ride, Task::Paper] {
+            let cfg = EnvConfig::preset(task, &p);
+            cfg.validate().unwrap();
+            assert_eq!(cfg.substeps(), 5);
+            assert_eq!(cfg.max_steps(), 1000);
+        }
+        let grid = EnvConfig::preset(Task::Ride, &p).speed_grid();
+        assert_eq!(grid.len(), 21);
+        assert!((grid[20] - 1.5).abs() < 1e-12);
+        let paper = EnvConfig::preset(Task::Paper, &p).omega_grid(&p);
+        assert!((paper[0] - 10.0 * std::f64::consts::PI).abs() < 1e-12);
+    }
+
+    #[test]
+    fn overrides_are_checked() {
+        let p = Params::default();
+        let json = |s: &str| serde_json::from_str::<serde_json::Value>(s).unwrap();
+        let cfg =
+            EnvConfig::with_overrides(Task::Ride, &p, &json(r#"{"w_effort": 0.5, "controller": "trim_lqr"}"#)).unwrap();
+        assert_eq!(cfg.w_effort, 0.5);
+        assert_eq!(cfg.controller, ControllerKind::TrimLqr);
+        let err = |s: &str| {
+            EnvConfig::with_overrides(Task::Ride, &p, &json(s))
+                .unwrap_err()
+                .to_string()
+        };
+        assert!(err(r#"{"w_efort": 1}"#).contains("w_efort"));
+        assert!(err(r#"{"physics_dt": 0.003}"#).contains("whole multiple"));
+        assert!(err(r#"{"speed_step": 0}"#).contains("speed_step"));
+        assert!(err(r#"{"controller": "pid"}"#).contains("pid"));
+    }
+}

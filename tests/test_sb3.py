@@ -1,0 +1,116 @@
+"""The native SB3 VecEnv: same-step autoreset semantics, the VecEnv protocol, PPO and SAC."""
+
+import pickle
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+from stable_baselines3 import PPO, SAC  # noqa: E402
+from stable_baselines3.common.monitor import Monitor  # noqa: E402
+from stable_baselines3.common.vec_env import VecEnv, VecMonitor, VecNormalize  # noqa: E402
+
+from unirider import ENV_ID  # noqa: E402
+from unirider.sb3 import IwaseAstromVecEnv, make_vec_env  # noqa: E402
+
+
+def test_same_step_autoreset_matches_the_next_step_vector_env():
+    """Same seeds, same actions: SB3's terminal_observation is the Gymnasium env's last
+    observation of the episode, and SB3's returned observation its next start."""
+    n = 3
+    sb3 = make_vec_env(n, task="balance", seed=21, num_threads=2)
+    gym_env = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point", task="balance")
+    np.testing.assert_array_equal(sb3.reset(), gym_env.reset(seed=21)[0])
+    zero = np.zeros((n, 3), np.float32)
+    checked = 0
+    for _ in range(300):
+        obs, rewards, dones, infos = sb3.step(zero)
+        g_obs, g_rew, g_term, g_trunc, _ = gym_env.step(zero)
+        np.testing.assert_allclose(rewards, g_rew, rtol=1e-6)
+        np.testing.assert_array_equal(dones, g_term | g_trunc)
+        for i in np.flatnonzero(dones):
+            np.testing.assert_array_equal(infos[i]["terminal_observation"], g_obs[i])
+            assert infos[i]["TimeLimit.truncated"] == bool(g_trunc[i] and not g_term[i])
+            checked += 1
+        np.testing.assert_array_equal(obs[~dones], g_obs[~dones])
+        if dones.any():
+            g_obs, g_rew, *_ = gym_env.step(zero)  # the Gymnasium env resets one step later
+            np.testing.assert_array_equal(obs[dones], g_obs[dones])
+            assert np.all(g_rew[dones] == 0.0)
+            break
+    assert checked > 0
+
+
+def test_time_limit_truncation_is_flagged():
+    venv = make_vec_env(2, seed=0, controller="trim_lqr", time_limit=0.05, config={"speed_min": 1.0, "speed_max": 1.0})
+    venv.reset()
+    for _ in range(5):
+        obs, _, dones, infos = venv.step(np.zeros((2, 3), np.float32))
+    assert dones.all()
+    assert all(info["TimeLimit.truncated"] for info in infos)
+    assert all(info["terminal_observation"][12] == pytest.approx(1.0) for info in infos)
+    assert np.all(obs[:, 12] == 0.0)
+
+
+def test_vec_env_protocol():
+    venv = make_vec_env(4, task="ride", seed=1, num_threads=2, render_mode="rgb_array")
+    assert isinstance(venv, VecEnv)
+    venv.reset()
+    assert venv.get_attr("render_mode") == ["rgb_array"] * 4
+    assert venv.get_attr("task", indices=[0, 2]) == ["ride", "ride"]
+    omegas = venv.get_attr("omega_ref")
+    assert len(omegas) == 4 and all(2.0 < w < 7.0 for w in omegas)
+    assert np.asarray(venv.get_attr("state", indices=1)[0]).shape == (8,)
+    venv.set_attr("full_info", False)
+    assert venv.get_attr("full_info") == [False] * 4
+    _, _, _, infos = venv.step(np.zeros((4, 3), np.float32))
+    assert infos[0] == {} and "cp" in venv.last_info
+    venv.set_attr("full_info", True)
+    _, _, _, infos = venv.step(np.zeros((4, 3), np.float32))
+    assert {"cp", "mbp", "f_saddle", "pedal_force_L", "crossing", "action_altered"} <= set(infos[0])
+    assert venv.env_is_wrapped(Monitor) == [False] * 4
+    assert venv.env_method("render", indices=[3])[0].shape[2] == 3
+    assert venv.seed(7) == [7, 8, 9, 10]
+    first = venv.reset()
+    venv.seed(7)
+    np.testing.assert_array_equal(venv.reset(), first)
+    image = venv.render()
+    assert image.dtype == np.uint8 and image.ndim == 3
+    with pytest.raises(ValueError, match="finite"):
+        venv.step(np.full((4, 3), np.nan, np.float32))
+    venv.close()
+
+
+def test_pickled_vec_env_continues_identically():
+    venv = make_vec_env(2, seed=3)
+    venv.reset()
+    venv.step(np.zeros((2, 3), np.float32))
+    copy = pickle.loads(pickle.dumps(venv))
+    for _ in range(10):
+        a = np.full((2, 3), 0.03, np.float32)
+        np.testing.assert_array_equal(venv.step(a)[0], copy.step(a)[0])
+
+
+def test_ppo_learns_on_the_vec_env_directly():
+    venv = make_vec_env(8, task="balance", seed=0, num_threads=2)
+    model = PPO("MlpPolicy", venv, n_steps=32, batch_size=64, n_epochs=1, seed=0, device="cpu")
+    model.learn(256)
+    action, _ = model.predict(venv.reset(), deterministic=True)
+    assert action.shape == (8, 3)
+
+
+def test_sac_learns_under_vec_monitor_and_vec_normalize():
+    venv = VecNormalize(VecMonitor(make_vec_env(4, task="balance", seed=0, num_threads=2)))
+    model = SAC(
+        "MlpPolicy", venv, learning_starts=32, batch_size=32, buffer_size=1000, seed=0, device="cpu", policy_kwargs={"net_arch": [32, 32]}
+    )
+    model.learn(200)
+    assert model.num_timesteps >= 200
+
+
+def test_bad_constructor_arguments():
+    with pytest.raises(ValueError, match="num_envs"):
+        IwaseAstromVecEnv(0)
+    with pytest.raises(ValueError, match="render_mode"):
+        IwaseAstromVecEnv(2, render_mode="ascii")

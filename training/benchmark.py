@@ -1,0 +1,169 @@
+"""Throughput of the rider environment: env-steps/s and physics steps/s.
+
+For N riders and 1 or 2 threads, through the raw native batch, the Gymnasium VectorEnv, the
+SB3 VecEnv and the single Env, with uniformly random actions in [-s, s]³ (``--action-scale`` s,
+default 0.1: episodes of ~40 steps; s = 1, an untrained policy's torques, ends episodes within
+~5 steps, so resets weigh more and next-step autoreset turns 1 step in 5 into a reset-only step). Reference ratios from the same run: Gymnasium's CartPole-v1 SyncVectorEnv × 64
+and, when MuJoCo is installed, InvertedDoublePendulum-v5 through ``gymnasium.make_vec``.
+
+    python training/benchmark.py                         # the full table (a few minutes at most)
+    python training/benchmark.py --sizes 1 64 --threads 2 --seconds 0.5 --json out.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import time
+from typing import Any, Callable
+
+import numpy as np
+
+import gymnasium as gym
+import unirider
+from unirider import ENV_ID
+from unirider._core import Batch
+
+
+def measure(step: Callable[[int], None], num_envs: int, seconds: float, min_steps: int = 3) -> dict[str, float]:
+    """Calls step(k) for k = 0, 1, … for about `seconds` (after a short warm-up)."""
+    for k in range(2):
+        step(k)
+    steps, start = 0, time.perf_counter()
+    while True:
+        step(steps)
+        steps += 1
+        elapsed = time.perf_counter() - start
+        if elapsed >= seconds and steps >= min_steps:
+            break
+    return {"batch_steps": steps, "seconds": elapsed, "env_steps_per_s": steps * num_envs / elapsed}
+
+
+ACTION_SCALE = 0.1
+
+
+def random_actions(num_envs: int, count: int = 8, seed: int = 0) -> list[np.ndarray]:
+    rng = np.random.default_rng(seed)
+    return [rng.uniform(-ACTION_SCALE, ACTION_SCALE, (num_envs, 3)).astype(np.float32) for _ in range(count)]
+
+
+def bench_raw(n: int, threads: int, seconds: float) -> dict[str, float]:
+    b = Batch(n, "ride", seed=0, num_threads=threads)
+    b.reset()
+    acts = random_actions(n)
+    return measure(lambda k: b.step(acts[k % len(acts)]), n, seconds)
+
+
+def bench_vector(n: int, threads: int, seconds: float) -> dict[str, float]:
+    env = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point", num_threads=threads)
+    env.reset(seed=0)
+    acts = random_actions(n)
+    return measure(lambda k: env.step(acts[k % len(acts)]), n, seconds)
+
+
+def bench_sb3(n: int, threads: int, seconds: float) -> dict[str, float]:
+    from unirider.sb3 import make_vec_env
+
+    venv = make_vec_env(n, seed=0, num_threads=threads)
+    venv.reset()
+    acts = random_actions(n)
+    return measure(lambda k: venv.step(acts[k % len(acts)]), n, seconds)
+
+
+def bench_single(seconds: float) -> dict[str, float]:
+    env = gym.make(ENV_ID)
+    env.reset(seed=0)
+    acts = [a[0] for a in random_actions(1, 64)]
+
+    def step(k: int) -> None:
+        _, _, terminated, truncated, _ = env.step(acts[k % len(acts)])
+        if terminated or truncated:
+            env.reset()
+
+    return measure(step, 1, seconds)
+
+
+def bench_reference(env_id: str, n: int, seconds: float) -> dict[str, float] | None:
+    try:
+        env = gym.make_vec(env_id, num_envs=n, vectorization_mode="sync")
+    except Exception as e:  # noqa: BLE001 - the reference is optional (MuJoCo)
+        print(f"  ({env_id} unavailable: {type(e).__name__}: {e})", file=sys.stderr)
+        return None
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    acts = [env.action_space.sample() for _ in range(8)]
+    return measure(lambda k: env.step(acts[k % len(acts)]), n, seconds)
+
+
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--sizes", type=int, nargs="+", default=[1, 64, 1024, 16384], help="numbers of riders N")
+    ap.add_argument("--threads", type=int, nargs="+", default=[1, 2], help="thread counts")
+    ap.add_argument("--apis", nargs="+", default=["raw", "vector", "sb3"], choices=["raw", "vector", "sb3"])
+    ap.add_argument("--seconds", type=float, default=1.0, help="measuring time per configuration")
+    ap.add_argument("--action-scale", type=float, default=0.1, help="actions uniform in [-s, s]^3")
+    ap.add_argument("--no-reference", action="store_true", help="skip CartPole / MuJoCo references")
+    ap.add_argument("--json", default="benchmark.json", help="where to write the results")
+    args = ap.parse_args(argv)
+    global ACTION_SCALE
+    ACTION_SCALE = args.action_scale
+
+    substeps = Batch(1, "ride", seed=0).substeps
+    runs: list[dict[str, Any]] = []
+    benches = {"raw": bench_raw, "vector": bench_vector, "sb3": bench_sb3}
+
+    def record(api: str, n: int, threads: int, r: dict[str, float]) -> None:
+        row = {"api": api, "num_envs": n, "threads": threads, **r}
+        row["physics_steps_per_s"] = row["env_steps_per_s"] * substeps
+        row["us_per_rider_step_per_thread"] = 1e6 * threads / row["env_steps_per_s"]
+        runs.append(row)
+        print(
+            f"{api:>14} N={n:>6} threads={threads}  {row['env_steps_per_s']:>11,.0f} env-steps/s  "
+            f"{row['physics_steps_per_s']:>12,.0f} physics/s  {row['us_per_rider_step_per_thread']:6.1f} µs·thread/rider-step",
+            flush=True,
+        )
+
+    for n in args.sizes:
+        for threads in args.threads:
+            for api in args.apis:
+                record(api, n, threads, benches[api](n, threads, args.seconds))
+    record("single Env", 1, 1, bench_single(args.seconds))
+    references: dict[str, Any] = {}
+    if not args.no_reference:
+        for name, env_id in (("CartPole-v1 sync x64", "CartPole-v1"), ("InvertedDoublePendulum-v5 x64", "InvertedDoublePendulum-v5")):
+            r = bench_reference(env_id, 64, args.seconds)
+            if r is not None:
+                references[name] = r
+                print(f"{name:>30}  {r['env_steps_per_s']:>11,.0f} env-steps/s", flush=True)
+
+    print("\n| API | N | threads | env-steps/s | physics steps/s | µs·thread per rider-step |")
+    print("|---|---:|---:|---:|---:|---:|")
+    for r in runs:
+        print(
+            f"| {r['api']} | {r['num_envs']} | {r['threads']} | {r['env_steps_per_s']:,.0f} | "
+            f"{r['physics_steps_per_s']:,.0f} | {r['us_per_rider_step_per_thread']:.1f} |"
+        )
+    sb3_64 = [r for r in runs if r["api"] == "sb3" and r["num_envs"] == 64]
+    for name, ref in references.items():
+        for r in sb3_64:
+            print(f"SB3 VecEnv N=64, {r['threads']} threads / {name}: {r['env_steps_per_s'] / ref['env_steps_per_s']:.2f}×")
+
+    result = {
+        "unirider": unirider.__version__,
+        "machine": {"platform": platform.platform(), "python": platform.python_version(), "cpus": os.cpu_count()},
+        "substeps_per_control_step": substeps,
+        "actions": f"uniform random in [-{ACTION_SCALE}, {ACTION_SCALE}]^3",
+        "runs": runs,
+        "references": references,
+    }
+    with open(args.json, "w") as f:
+        json.dump(result, f, indent=2)
+    print(f"\nwrote {args.json}")
+    return result
+
+
+if __name__ == "__main__":
+    main()
