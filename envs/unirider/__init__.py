@@ -1,21 +1,26 @@
 """unirider: a Gymnasium environment of a human riding a unicycle.
 
 The Iwase-Åström human-unicycle model (Projection Method) runs in a Rust core
-(``unirider._core``); this package adds the friendly Python API on top.
+(``unirider._core``); this package adds the friendly Python API on top:
+
+- ``unirider.Model``: the physics of one rider (spec MODEL.md §3–§6);
+- ``unirider.control``: trims, the paper's split LQR and the trim-scheduled LQR (spec §8);
+- ``"unirider/IwaseAstrom-v0"``: the Gymnasium environment (``IwaseAstromEnv``) and its native
+  ``VectorEnv`` (``IwaseAstromVectorEnv``), registered on import;
+- ``unirider.sb3``: the native stable-baselines3 ``VecEnv`` (imported on first use, so that
+  SB3 and torch stay optional).
 """
 
+from gymnasium.envs.registration import register as _register
+from gymnasium.envs.registration import registry as _registry
+
+from unirider import control
 from unirider._core import Model, __version__
-from unirider import control  # noqa: E402  (baseline controllers, spec §8)
-
-__all__ = ["Model", "__version__"]
-
-# --- Gymnasium registration (env work) ---
-from gymnasium.envs.registration import register as _register, registry as _registry  # noqa: E402
-
-from unirider.env import INFO_NAMES, TERMINATION_NAMES, IwaseAstromEnv  # noqa: E402
-from unirider.vector import IwaseAstromVectorEnv  # noqa: E402
+from unirider.env import INFO_NAMES, TERMINATION_NAMES, IwaseAstromEnv
+from unirider.vector import IwaseAstromVectorEnv
 
 ENV_ID = "unirider/IwaseAstrom-v0"
+
 if ENV_ID not in _registry:
     _register(
         id=ENV_ID,
@@ -32,5 +37,13 @@ def __getattr__(name: str):  # PEP 562: ``unirider.sb3`` without importing SB3 u
     raise AttributeError(f"module 'unirider' has no attribute {name!r}")
 
 
-__all__ += ["ENV_ID", "INFO_NAMES", "TERMINATION_NAMES", "IwaseAstromEnv", "IwaseAstromVectorEnv"]
-# --- end of registration ---
+__all__ = [
+    "ENV_ID",
+    "INFO_NAMES",
+    "TERMINATION_NAMES",
+    "IwaseAstromEnv",
+    "IwaseAstromVectorEnv",
+    "Model",
+    "__version__",
+    "control",
+]
