@@ -44,12 +44,20 @@ pub fn rate(model: &Model, s: &State, tau: &[f64; 3]) -> Result<State> {
 /// One RK4 step of length dt. Fails (and leaves nothing changed) if any stage leaves the
 /// model's reach.
 pub fn rk4_step(model: &Model, s: &State, tau: &[f64; 3], dt: f64) -> Result<State> {
-    let k1 = rate(model, s, tau)?;
+    let qdd = model.accelerations(s.q, s.qd, *tau)?;
+    rk4_step_from(model, s, qdd, tau, dt)
+}
+
+/// One RK4 step whose first stage is q̈ already evaluated at `s` (the environment computes it
+/// for the pedal rule, so it is not evaluated twice).
+pub fn rk4_step_from(model: &Model, s: &State, qdd: [f64; NQ], tau: &[f64; 3], dt: f64) -> Result<State> {
+    let k1 = State { q: s.qd, qd: qdd };
     let k2 = rate(model, &s.advanced(&k1, dt / 2.0), tau)?;
     let k3 = rate(model, &s.advanced(&k2, dt / 2.0), tau)?;
     let k4 = rate(model, &s.advanced(&k3, dt), tau)?;
+    let weighted = |a: f64, b: f64, c: f64, d: f64| dt / 6.0 * (a + 2.0 * b + 2.0 * c + d);
     Ok(State {
-        q: std::array::from_fn(|i| s.q[i] + dt / 6.0 * (k1.q[i] + 2.0 * k2.q[i] + 2.0 * k3.q[i] + k4.q[i])),
-        qd: std::array::from_fn(|i| s.qd[i] + dt / 6.0 * (k1.qd[i] + 2.0 * k2.qd[i] + 2.0 * k3.qd[i] + k4.qd[i])),
+        q: std::array::from_fn(|i| s.q[i] + weighted(k1.q[i], k2.q[i], k3.q[i], k4.q[i])),
+        qd: std::array::from_fn(|i| s.qd[i] + weighted(k1.qd[i], k2.qd[i], k3.qd[i], k4.qd[i])),
     })
 }

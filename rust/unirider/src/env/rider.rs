@@ -15,7 +15,7 @@ use crate::dynamics::{Dynamics, NU};
 use crate::env::reward::{Crossings, RewardTerms, StepSummary};
 use crate::env::task::{EnvConfig, Start};
 use crate::error::Result;
-use crate::integrate::{rate, State};
+use crate::integrate::{rk4_step_from, State};
 use crate::kinematics::{idx, NQ};
 use crate::model::Model;
 use crate::observation as ob;
@@ -286,27 +286,6 @@ fn apply_pedal_rule(sh: &Shared, dy: &Dynamics<f64>, cmd: &[f64; NU]) -> Applied
         }
         PedalMode::Free => with(*cmd, false),
     }
-}
-
-fn advanced(s: &State, k: &State, h: f64) -> State {
-    State {
-        q: std::array::from_fn(|i| s.q[i] + h * k.q[i]),
-        qd: std::array::from_fn(|i| s.qd[i] + h * k.qd[i]),
-    }
-}
-
-/// One RK4 step (the same arithmetic as `integrate::rk4_step`) whose first stage reuses the
-/// q̈ already evaluated at `s` for the pedal rule.
-fn rk4_from(model: &Model, s: &State, qdd: [f64; NQ], tau: &[f64; NU], dt: f64) -> Result<State> {
-    let k1 = State { q: s.qd, qd: qdd };
-    let k2 = rate(model, &advanced(s, &k1, dt / 2.0), tau)?;
-    let k3 = rate(model, &advanced(s, &k2, dt / 2.0), tau)?;
-    let k4 = rate(model, &advanced(s, &k3, dt), tau)?;
-    let next = State {
-        q: std::array::from_fn(|i| s.q[i] + dt / 6.0 * (k1.q[i] + 2.0 * k2.q[i] + 2.0 * k3.q[i] + k4.q[i])),
-        qd: std::array::from_fn(|i| s.qd[i] + dt / 6.0 * (k1.qd[i] + 2.0 * k2.qd[i] + 2.0 * k3.qd[i] + k4.qd[i])),
-    };
-    Ok(next)
 }
 
 /// The largest leg span |J − x_p| / (l_c + l_t) of the two legs.
@@ -609,7 +588,7 @@ impl Rider {
                 violation = violation.max(applied.violation);
                 violation_steps += 1;
             }
-            match rk4_from(model, &self.state, applied.qdd, &applied.tau, cfg.physics_dt) {
+            match rk4_step_from(model, &self.state, applied.qdd, &applied.tau, cfg.physics_dt) {
                 Ok(next) if next.is_finite() => self.state = next,
                 _ => {
                     failed = true;
