@@ -2,8 +2,8 @@
 //! `Mq q̈ = Dᵀh − DᵀMḊq̇` with `Mq = DᵀMD`, and the constraint reaction `Cᵀλ`.
 
 use crate::error::Result;
-use crate::jet::Real;
-use crate::kinematics::{idx, kinematics, Kinematics, NQ, NX};
+use crate::jet::{Jet, Real};
+use crate::kinematics::{coordinates, idx, jet_frame, Angles, Kinematics, NQ, NX};
 use crate::params::Params;
 
 /// Number of actuators: τ = (τb, τtL, τtR).
@@ -60,75 +60,26 @@ pub struct Dynamics<S: Real> {
 impl<S: Real> Dynamics<S> {
     #[inline(always)]
     pub fn new(p: &Params, mass: &[f64; NX], q: [S; NQ], qd: [S; NQ]) -> Result<Self> {
-        let kin = kinematics(p, q, qd)?;
-        let h0 = applied_forces(p, mass, &qd, &[S::zero(); NU]);
-        let mut mq = [[S::zero(); NQ]; NQ];
-        let mut bias = [S::zero(); NQ];
-        // The first four rows of D are the identity (x starts with q itself).
-        for a in 0..NQ {
-            mq[a][a] = S::cst(mass[a]);
-            bias[a] = h0[a];
-        }
-        for i in NQ..NX {
-            let di = kin.d[i];
-            let force = h0[i] - kin.dd_qd[i] * mass[i];
-            for a in 0..NQ {
-                let mda = di[a] * mass[i];
-                for b in a..NQ {
-                    mq[a][b] = mq[a][b] + mda * di[b];
-                }
-                bias[a] = bias[a] + di[a] * force;
-            }
-        }
-        for a in 0..NQ {
-            for b in 0..a {
-                mq[a][b] = mq[b][a];
-            }
-        }
-        let mut actuation = [[S::zero(); NU]; NQ];
-        for (a, row) in actuation.iter_mut().enumerate() {
-            for (u, entry) in row.iter_mut().enumerate() {
-                *entry = kin.d[actuated_coordinate(u)][a] - kin.d[idx::TH_H][a];
-            }
-        }
-        let chol = cholesky(&mq);
+        let jf = jet_frame(p, q, qd, Angles::Values)?;
+        let jx = coordinates(&jf);
+        let Projection { mq, bias, actuation } = project(p, mass, &qd, &jx);
         Ok(Dynamics {
-            kin,
+            kin: Kinematics::from_jets(&jf, &jx),
             mq,
             bias,
             actuation,
-            chol,
+            chol: cholesky(&mq),
         })
     }
 
     /// Solves `Mq y = rhs`.
     pub fn solve(&self, rhs: [S; NQ]) -> [S; NQ] {
-        let l = &self.chol;
-        let mut y = rhs;
-        for i in 0..NQ {
-            for j in 0..i {
-                y[i] = y[i] - l[i][j] * y[j];
-            }
-            y[i] = y[i] / l[i][i];
-        }
-        for i in (0..NQ).rev() {
-            for j in i + 1..NQ {
-                y[i] = y[i] - l[j][i] * y[j];
-            }
-            y[i] = y[i] / l[i][i];
-        }
-        y
+        cholesky_solve(&self.chol, rhs)
     }
 
     /// The right side of eq. 27 for torques τ.
     pub fn generalized_force(&self, tau: &[S; NU]) -> [S; NQ] {
-        std::array::from_fn(|a| {
-            let mut f = self.bias[a];
-            for u in 0..NU {
-                f = f + self.actuation[a][u] * tau[u];
-            }
-            f
-        })
+        generalized_force(&self.bias, &self.actuation, tau)
     }
 
     /// q̈ for torques τ applied as given (eq. 27).
@@ -170,6 +121,116 @@ impl<S: Real> Dynamics<S> {
         let h = applied_forces(p, mass, qd, tau);
         std::array::from_fn(|i| self.coordinate_acceleration(i, qdd) * mass[i] - h[i])
     }
+}
+
+/// The rows of x below q that the projection sums: all but the feet's θp (a copy of θc).
+const PROJECTED_ROWS: [usize; NX - NQ - 2] = {
+    let mut rows = [0; NX - NQ - 2];
+    let (mut i, mut n) = (NQ, 0);
+    while i < NX {
+        if !(i >= idx::leg(0) && (i - idx::leg(0)) % (idx::leg(1) - idx::leg(0)) == idx::TH_P) {
+            rows[n] = i;
+            n += 1;
+        }
+        i += 1;
+    }
+    rows
+};
+
+/// The τ-independent parts of eq. 27 projected onto q.
+struct Projection<S> {
+    mq: [[S; NQ]; NQ],
+    bias: [S; NQ],
+    actuation: [[S; NU]; NQ],
+}
+
+/// `Mq = DᵀMD`, `Dᵀh − DᵀMḊq̇` at τ = 0 and `DᵀB` from the jets of x (gradient rows D, second
+/// derivatives Ḋq̇).
+#[inline(always)]
+fn project<S: Real>(p: &Params, mass: &[f64; NX], qd: &[S; NQ], jx: &[Jet<NQ, S>; NX]) -> Projection<S> {
+    let h0 = applied_forces(p, mass, qd, &[S::zero(); NU]);
+    let mut mq = [[S::zero(); NQ]; NQ];
+    let mut bias = [S::zero(); NQ];
+    // The first four rows of D are the identity (x starts with q itself).
+    for a in 0..NQ {
+        mq[a][a] = S::cst(mass[a]);
+        bias[a] = h0[a];
+    }
+    // The foot turns with the shank (eqs. 16, 18): θp has θc's row of D and Ḋq̇ and no applied
+    // force, so its inertia joins θc's and its row is left out of the sums.
+    let mut m = *mass;
+    for k in 0..2 {
+        m[idx::leg(k) + idx::TH_C] += m[idx::leg(k) + idx::TH_P];
+    }
+    for i in PROJECTED_ROWS {
+        let (xi, m) = (&jx[i], m[i]);
+        let di = xi.g;
+        let force = h0[i] - xi.h * m;
+        for a in 0..NQ {
+            let mda = di[a] * m;
+            for b in a..NQ {
+                mq[a][b] = mq[a][b] + mda * di[b];
+            }
+            bias[a] = bias[a] + di[a] * force;
+        }
+    }
+    for a in 0..NQ {
+        for b in 0..a {
+            mq[a][b] = mq[b][a];
+        }
+    }
+    // τ acts on its coordinate and is reacted on θh (eq. 8): rows of D, differenced.
+    let actuation =
+        std::array::from_fn(|a| std::array::from_fn(|u| jx[actuated_coordinate(u)].g[a] - jx[idx::TH_H].g[a]));
+    Projection { mq, bias, actuation }
+}
+
+/// q̈ for torques τ (eq. 27) without the rest of [`Dynamics`]: no plain values of x, no
+/// frame of plain numbers, and no leg angles (their `atan2`s enter neither D nor Ḋq̇).
+#[inline(always)]
+pub(crate) fn accelerations<S: Real>(
+    p: &Params,
+    mass: &[f64; NX],
+    q: [S; NQ],
+    qd: [S; NQ],
+    tau: &[S; NU],
+) -> Result<[S; NQ]> {
+    let jx = coordinates(&jet_frame(p, q, qd, Angles::RatesOnly)?);
+    let Projection { mq, bias, actuation } = project(p, mass, &qd, &jx);
+    Ok(cholesky_solve(
+        &cholesky(&mq),
+        generalized_force(&bias, &actuation, tau),
+    ))
+}
+
+#[inline(always)]
+fn generalized_force<S: Real>(bias: &[S; NQ], actuation: &[[S; NU]; NQ], tau: &[S; NU]) -> [S; NQ] {
+    std::array::from_fn(|a| {
+        let mut f = bias[a];
+        for u in 0..NU {
+            f = f + actuation[a][u] * tau[u];
+        }
+        f
+    })
+}
+
+/// Solves `L Lᵀ y = rhs` for a lower Cholesky factor L.
+#[inline(always)]
+fn cholesky_solve<S: Real>(l: &[[S; NQ]; NQ], rhs: [S; NQ]) -> [S; NQ] {
+    let mut y = rhs;
+    for i in 0..NQ {
+        for j in 0..i {
+            y[i] = y[i] - l[i][j] * y[j];
+        }
+        y[i] = y[i] / l[i][i];
+    }
+    for i in (0..NQ).rev() {
+        for j in i + 1..NQ {
+            y[i] = y[i] - l[j][i] * y[j];
+        }
+        y[i] = y[i] / l[i][i];
+    }
+    y
 }
 
 /// Lower Cholesky factor of a symmetric positive definite 4×4 matrix.

@@ -38,6 +38,15 @@ pub trait Real:
     /// The angle θ whose sine and cosine are given (s² + c² = 1): cheaper than `atan2` on
     /// jets, since dθ = c ds − s dc needs no transcendental beyond the value's.
     fn angle_of(sin: Self, cos: Self) -> Self;
+    /// [`angle_of`](Real::angle_of) with the angle itself left 0: on jets its derivatives need
+    /// only the sine and cosine, the value an `atan2` that the q̈-only path does without.
+    fn angle_rates_of(sin: Self, cos: Self) -> Self {
+        Self::angle_of(sin, cos)
+    }
+    /// `1 / self`: on jets one chain rule instead of a product with a reciprocal jet.
+    fn recip(self) -> Self {
+        Self::cst(1.0) / self
+    }
 }
 
 impl Real for f64 {
@@ -68,6 +77,14 @@ impl Real for f64 {
     #[inline(always)]
     fn angle_of(sin: Self, cos: Self) -> Self {
         f64::atan2(sin, cos)
+    }
+    #[inline(always)]
+    fn angle_rates_of(_sin: Self, _cos: Self) -> Self {
+        0.0
+    }
+    #[inline(always)]
+    fn recip(self) -> Self {
+        1.0 / self
     }
 }
 
@@ -164,8 +181,7 @@ impl<const N: usize, S: Real> Div for Jet<N, S> {
     type Output = Self;
     #[inline(always)]
     fn div(self, o: Self) -> Self {
-        let r = S::cst(1.0) / o.v;
-        self * o.chain(r, -r * r, r * r * r * 2.0)
+        self * o.recip()
     }
 }
 
@@ -238,7 +254,19 @@ impl<const N: usize, S: Real> Real for Jet<N, S> {
         self.chain(self.v.acos(), f1, f1 * self.v / w)
     }
     #[inline(always)]
+    fn recip(self) -> Self {
+        let r = self.v.recip();
+        self.chain(r, -r * r, r * r * r * 2.0)
+    }
+    #[inline(always)]
     fn angle_of(sin: Self, cos: Self) -> Self {
+        Jet {
+            v: S::angle_of(sin.v, cos.v),
+            ..Self::angle_rates_of(sin, cos)
+        }
+    }
+    #[inline(always)]
+    fn angle_rates_of(sin: Self, cos: Self) -> Self {
         // θ' = c s' − s c' and θ'' = c s'' − s c'' (the s'c' terms cancel) on the unit circle.
         let (s, c) = (sin.v, cos.v);
         let mut g = sin.g;
@@ -246,7 +274,7 @@ impl<const N: usize, S: Real> Real for Jet<N, S> {
             *gi = c * *gi - s * ci;
         }
         Jet {
-            v: S::angle_of(s, c),
+            v: S::zero(),
             g,
             d: c * sin.d - s * cos.d,
             h: c * sin.h - s * cos.h,

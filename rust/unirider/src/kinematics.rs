@@ -43,23 +43,31 @@ pub struct V2<S> {
 }
 
 impl<S: Real> V2<S> {
+    #[inline(always)]
     pub fn new(x: S, y: S) -> Self {
         V2 { x, y }
     }
+    #[inline(always)]
     pub fn dot(self, o: Self) -> S {
         self.x * o.x + self.y * o.y
     }
+    #[inline(always)]
     pub fn re(self) -> [f64; 2] {
         [self.x.re(), self.y.re()]
     }
     /// Multiplication by a plain number (cheaper than by a constant jet).
+    #[inline(always)]
     pub fn scaled(self, k: f64) -> Self {
-        V2 { x: self.x * k, y: self.y * k }
+        V2 {
+            x: self.x * k,
+            y: self.y * k,
+        }
     }
 }
 
 impl<S: Real> Add for V2<S> {
     type Output = Self;
+    #[inline(always)]
     fn add(self, o: Self) -> Self {
         V2 {
             x: self.x + o.x,
@@ -70,6 +78,7 @@ impl<S: Real> Add for V2<S> {
 
 impl<S: Real> Sub for V2<S> {
     type Output = Self;
+    #[inline(always)]
     fn sub(self, o: Self) -> Self {
         V2 {
             x: self.x - o.x,
@@ -80,6 +89,7 @@ impl<S: Real> Sub for V2<S> {
 
 impl<S: Real> Mul<S> for V2<S> {
     type Output = Self;
+    #[inline(always)]
     fn mul(self, k: S) -> Self {
         V2 {
             x: self.x * k,
@@ -89,11 +99,13 @@ impl<S: Real> Mul<S> for V2<S> {
 }
 
 /// `e(θ) = R(θ)[0, 1]ᵀ = [sin θ, cos θ]`: up at θ = 0, forward for θ > 0 (spec §1).
+#[inline(always)]
 pub fn e_dir<S: Real>(sin: S, cos: S) -> V2<S> {
     V2 { x: sin, y: cos }
 }
 
 /// `t(θ) = R(θ)[1, 0]ᵀ = [cos θ, −sin θ]`: the saddle-surface tangent (spec §1).
+#[inline(always)]
 pub fn t_dir<S: Real>(sin: S, cos: S) -> V2<S> {
     V2 { x: cos, y: -sin }
 }
@@ -140,6 +152,19 @@ pub const LEG_NAMES: [&str; 2] = ["L", "R"];
 /// The rider's posture for q (eqs. 9–22). Fails where a leg cannot reach its pedal.
 #[inline(always)]
 pub fn frame<S: Real>(p: &Params, q: [S; NQ]) -> Result<Frame<S>> {
+    posture(p, q, Angles::Values)
+}
+
+/// Whether the leg angles θc, θt are evaluated in full or, for a derivative-only pass on
+/// jets, without their plain values (which take an `atan2` each and do not enter D or Ḋq̇).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) enum Angles {
+    Values,
+    RatesOnly,
+}
+
+#[inline(always)]
+pub(crate) fn posture<S: Real>(p: &Params, q: [S; NQ], angles: Angles) -> Result<Frame<S>> {
     let [theta_w, theta_s, theta_h, theta_b] = q;
     let (sw, cw) = theta_w.sin_cos();
     let (ss, cs) = theta_s.sin_cos();
@@ -161,14 +186,9 @@ pub fn frame<S: Real>(p: &Params, q: [S; NQ]) -> Result<Frame<S>> {
     let body = hip_joint + e_dir(sb, cb).scaled(p.r_b);
 
     let crank = e_dir(sw, cw).scaled(p.r_p);
-    let pedals = [wheel + crank, wheel - crank]; // eqs. 13–14
-    let mut legs = [None, None];
-    for (k, pedal) in pedals.into_iter().enumerate() {
-        legs[k] = Some(leg(p, k, pedal, hip_joint, theta_w)?);
-    }
-    let [Some(left), Some(right)] = legs else {
-        unreachable!()
-    };
+    // eqs. 13–14: the pedals on opposite crank pins.
+    let left = leg(p, 0, wheel + crank, hip_joint, theta_w, angles)?;
+    let right = leg(p, 1, wheel - crank, hip_joint, theta_w, angles)?;
 
     Ok(Frame {
         q,
@@ -188,14 +208,12 @@ pub fn frame<S: Real>(p: &Params, q: [S; NQ]) -> Result<Frame<S>> {
 /// Two-link inverse kinematics closing `J = x_p + l_c e(θc) + l_t e(θt)` (eqs. 21–22) with the
 /// knee on the +x side of the pedal-to-hip line.
 #[inline(always)]
-fn leg<S: Real>(p: &Params, k: usize, pedal: V2<S>, hip_joint: V2<S>, theta_w: S) -> Result<Leg<S>> {
-    let c = S::cst;
+fn leg<S: Real>(p: &Params, k: usize, pedal: V2<S>, hip_joint: V2<S>, theta_w: S, angles: Angles) -> Result<Leg<S>> {
     let span = hip_joint - pedal;
     let dist2 = span.dot(span);
-    let dist = dist2.sqrt();
     let reach = p.l_c + p.l_t;
     let fold = (p.l_c - p.l_t).abs();
-    let d = dist.re();
+    let d = dist2.re().sqrt();
     if !(d < reach && d > fold) {
         let (op, limit, name) = if d > fold {
             (">=", reach, "l_c + l_t")
@@ -208,28 +226,30 @@ fn leg<S: Real>(p: &Params, k: usize, pedal: V2<S>, hip_joint: V2<S>, theta_w: S
             theta_w.re()
         )));
     }
-    // The pedal-to-hip line's direction (sin α, cos α), and the triangle's angles at the pedal
-    // (β) and at the hip (γ) by the law of cosines; θc = α + β (the shank turns clockwise,
-    // forward, off the line) and θt = α − γ (the thigh comes back from the knee to the hip).
-    // Angle sums by their sines and cosines: no inverse trigonometry on the hot path.
-    let (sa, ca) = (span.x / dist, span.y / dist);
-    let cos_b = (dist2 + (p.l_c * p.l_c - p.l_t * p.l_t)) / (dist * (2.0 * p.l_c));
-    let cos_g = (dist2 + (p.l_t * p.l_t - p.l_c * p.l_c)) / (dist * (2.0 * p.l_t));
-    let sin_b = (c(1.0) - cos_b * cos_b).sqrt();
-    let sin_g = (c(1.0) - cos_g * cos_g).sqrt();
-    let (sc, cc) = (sa * cos_b + ca * sin_b, ca * cos_b - sa * sin_b);
-    let (st, ct) = (sa * cos_g - ca * sin_g, ca * cos_g + sa * sin_g);
-    let theta_c = S::angle_of(sc, cc);
-    let theta_t = S::angle_of(st, ct);
-    let shank_dir = e_dir(sc, cc);
-    let knee = pedal + shank_dir.scaled(p.l_c);
+    // The knee by the law of cosines in the pedal–knee–hip triangle, in the frame of the span
+    // s = J − x_p and its clockwise normal n = (s_y, −s_x) (the knee in front, θc = α + β):
+    // l_c e(θc) = a s + b n with a = l_c cos β / |s| = ½ + (l_c² − l_t²)/(2|s|²) and
+    // b = l_c sin β / |s| = √(l_c²/|s|² − a²). Only one reciprocal and one square root of jets,
+    // no inverse trigonometry, and the thigh closes the triangle: l_t e(θt) = s − l_c e(θc).
+    let inv_dist2 = dist2.recip();
+    let along = inv_dist2 * (0.5 * (p.l_c * p.l_c - p.l_t * p.l_t)) + 0.5;
+    let across = (inv_dist2 * (p.l_c * p.l_c) - along * along).sqrt();
+    let normal = V2::new(span.y, -span.x);
+    let knee_offset = span * along + normal * across;
+    let knee = pedal + knee_offset;
+    let shank_dir = knee_offset.scaled(1.0 / p.l_c);
+    let thigh_dir = (hip_joint - knee).scaled(1.0 / p.l_t);
+    let angle = |e: V2<S>| match angles {
+        Angles::Values => S::angle_of(e.x, e.y),
+        Angles::RatesOnly => S::angle_rates_of(e.x, e.y),
+    };
     Ok(Leg {
         pedal,
         shank: pedal + shank_dir.scaled(p.r_c), // eqs. 15, 17
         knee,
-        thigh: knee + e_dir(st, ct).scaled(p.r_t), // eqs. 19–20
-        theta_c,
-        theta_t,
+        thigh: knee + thigh_dir.scaled(p.r_t), // eqs. 19–20
+        theta_c: angle(shank_dir),
+        theta_t: angle(thigh_dir),
         shank_dir,
     })
 }
@@ -291,21 +311,28 @@ impl<S: Real> Kinematics<S> {
 /// Evaluates x(q + s q̇) on jets: gradient = D, second s-derivative = Ḋq̇.
 #[inline(always)]
 pub fn kinematics<S: Real>(p: &Params, q: [S; NQ], qd: [S; NQ]) -> Result<Kinematics<S>> {
+    let jf = jet_frame(p, q, qd, Angles::Values)?;
+    Ok(Kinematics::from_jets(&jf, &coordinates(&jf)))
+}
+
+/// Every body's position and angle as a jet seeded with `g = I`, `u = q̇` (eq. 25).
+#[inline(always)]
+pub(crate) fn jet_frame<S: Real>(p: &Params, q: [S; NQ], qd: [S; NQ], angles: Angles) -> Result<Frame<Jet<NQ, S>>> {
     let seeds: [Jet<NQ, S>; NQ] = std::array::from_fn(|i| Jet::variable(q[i], i, qd[i]));
-    let jf = frame(p, seeds)?;
-    let jx = coordinates(&jf);
-    let mut k = Kinematics {
-        frame: map_frame(&jf, |j| j.v),
-        x: [S::zero(); NX],
-        d: [[S::zero(); NQ]; NX],
-        dd_qd: [S::zero(); NX],
-    };
-    for (i, j) in jx.iter().enumerate() {
-        k.x[i] = j.v;
-        k.d[i] = j.g;
-        k.dd_qd[i] = j.h;
+    posture(p, seeds, angles)
+}
+
+impl<S: Real> Kinematics<S> {
+    /// Splits the jets of a frame and of its coordinates into values, D and Ḋq̇.
+    #[inline(always)]
+    pub(crate) fn from_jets(jf: &Frame<Jet<NQ, S>>, jx: &[Jet<NQ, S>; NX]) -> Self {
+        Kinematics {
+            frame: map_frame(jf, |j| j.v),
+            x: jx.map(|j| j.v),
+            d: jx.map(|j| j.g),
+            dd_qd: jx.map(|j| j.h),
+        }
     }
-    Ok(k)
 }
 
 #[inline(always)]

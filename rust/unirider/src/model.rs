@@ -1,7 +1,7 @@
 //! The rider model: parameters plus everything evaluated from a state, behind one type.
 
 use crate::dynamics::HEIGHTS;
-use crate::dynamics::{Dynamics, NU};
+use crate::dynamics::{accelerations, Dynamics, NU};
 use crate::error::{check_finite, Error, Result};
 use crate::integrate::{rk4_step, State};
 use crate::kinematics::V2;
@@ -55,7 +55,8 @@ impl Model {
     /// q̈ for torques (τb, τtL, τtR) applied as given (eq. 27).
     pub fn accelerations(&self, q: [f64; NQ], qd: [f64; NQ], tau: [f64; NU]) -> Result<[f64; NQ]> {
         check_finite("tau", &tau)?;
-        let qdd = self.dynamics(q, qd)?.qdd(&tau);
+        self.check(&q, &qd)?;
+        let qdd = accelerations(&self.params, &self.mass, q, qd, &tau)?;
         check_finite("q̈", &qdd).map_err(|e| Error::State(e.to_string()))?;
         Ok(qdd)
     }
