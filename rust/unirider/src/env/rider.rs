@@ -200,24 +200,20 @@ pub struct Slot<'a> {
     pub truncated: &'a mut bool,
 }
 
-/// The per-rider random stream: xoshiro256++ seeded from (seed, rider index) by SplitMix64, so
-/// a rider's draws depend on nothing else (thread count, batch split).
+/// The per-rider random stream: xoshiro256++ seeded from (seed, rider index), so a rider's
+/// draws depend on nothing else (thread count, batch split). Both go through SplitMix64's
+/// finaliser before seeding: riders with neighbouring indices then start from unrelated states
+/// (xoring the index into the state directly left the first draws of all riders nearly equal).
 pub fn rider_rng(seed: u64, index: u64) -> Xoshiro256PlusPlus {
-    let mut z = seed;
-    let mut next = || {
-        z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut x = z;
-        x = (x ^ (x >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        x = (x ^ (x >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        x ^ (x >> 31)
-    };
-    let a = next();
-    let b = next() ^ index.wrapping_mul(0xD605_BBB5_8C8A_BB6B);
-    let mut bytes = [0u8; 32];
-    for (i, w) in [a, b, next(), next() ^ index].iter().enumerate() {
-        bytes[8 * i..8 * i + 8].copy_from_slice(&w.to_le_bytes());
-    }
-    Xoshiro256PlusPlus::from_seed(bytes)
+    Xoshiro256PlusPlus::seed_from_u64(splitmix64(seed ^ splitmix64(index)))
+}
+
+/// SplitMix64's output function of one step from state x.
+fn splitmix64(x: u64) -> u64 {
+    let mut z = x.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
 }
 
 /// Uniform in [0, 1) from the top 53 bits (exact and portable).
@@ -743,5 +739,23 @@ impl Rider {
             let v = (v as f32).clamp(low, high);
             *obs = if v.is_finite() { v } else { 0.0 };
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn riders_of_one_seed_draw_unrelated_first_numbers() {
+        // The first draw picks an episode's reference speed: neighbouring riders must not agree.
+        let firsts: Vec<f64> = (0..64).map(|i| uniform(&mut rider_rng(3, i))).collect();
+        let (lo, hi) = firsts.iter().fold((1.0f64, 0.0f64), |(lo, hi), &u| (lo.min(u), hi.max(u)));
+        assert!(hi - lo > 0.8, "first draws span only [{lo}, {hi}]");
+        let below_half = firsts.iter().filter(|&&u| u < 0.5).count();
+        assert!((16..=48).contains(&below_half), "{below_half} of 64 below 0.5");
+        // Same (seed, index), same stream: determinism is untouched.
+        assert_eq!(rider_rng(3, 5).next_u64(), rider_rng(3, 5).next_u64());
+        assert_ne!(rider_rng(3, 5).next_u64(), rider_rng(4, 5).next_u64());
     }
 }
