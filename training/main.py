@@ -1,0 +1,95 @@
+"""The README's main job: a short version of everything, with defaults, in a few minutes.
+
+    python -m training.main                      # writes under results/
+
+1. trains a residual PPO agent on the trim-scheduled LQR (``--timesteps``, default 1 000 000);
+2. evaluates it and both LQR baselines on the same ``--episodes`` episodes of the ride task;
+3. draws the paper's figures 11–16 and an animation for one episode of the LQR and of the agent;
+4. runs the paper's scenario (θ̇w(0) = 10π rad/s) with both baselines.
+
+The full comparison of the README uses ``training.train`` and ``training.evaluate`` with the
+budgets stated there.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+from typing import Sequence
+
+from training.common import write_json
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m training.main", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--out", default="results")
+    ap.add_argument("--episodes", type=int, default=50, help="evaluation episodes per policy")
+    ap.add_argument("--timesteps", type=int, default=1_000_000, help="residual PPO budget (0: no training)")
+    ap.add_argument("--num-envs", type=int, default=16)
+    ap.add_argument("--num-threads", type=int, default=2)
+    ap.add_argument("--seconds", type=float, default=3.0, help="length of the figures and animations")
+    ap.add_argument("--time-limit", type=float, default=None, help="episode length override (s), for quick checks")
+    ap.add_argument("--animation", default="gif", choices=["gif", "mp4", "none"])
+    ap.add_argument("--no-progress", action="store_true")
+    args = ap.parse_args(argv)
+
+    import torch
+
+    torch.set_num_threads(1)
+    from training.evaluate import evaluate
+    from training.figures import make_figures
+    from training.paper import run_paper
+    from training.train import TrainConfig, train
+
+    out = Path(args.out)
+    config = {"time_limit": args.time_limit} if args.time_limit else None
+    t0 = time.perf_counter()
+    policies: list[str] = ["lqr", "split-lqr"]
+    record = None
+    if args.timesteps > 0:
+        print(f"[1/4] residual PPO on the trim LQR, {args.timesteps} timesteps, {args.num_envs} envs")
+        cfg = TrainConfig(
+            algo="ppo",
+            residual="lqr",
+            timesteps=args.timesteps,
+            num_envs=args.num_envs,
+            num_threads=args.num_threads,
+            out=str(out / "agent"),
+            eval_freq=max(args.timesteps // 3, 1),
+            eval_episodes=min(args.episodes, 16),
+            checkpoint_freq=0,
+            env_config=dict(config or {}),
+            progress_bar=not args.no_progress,
+        )
+        record = train(cfg)
+        policies.append(str(out / "agent" / "model.zip"))
+    print(f"[2/4] evaluation, {args.episodes} episodes per policy")
+    summary = evaluate(policies, "ride", args.episodes, out=out, num_threads=args.num_threads, config=config, progress=not args.no_progress)
+    print("\n[3/4] figures and animations")
+    figures = {}
+    for spec in policies[:1] + policies[2:]:
+        name = "agent" if spec.endswith(".zip") else spec
+        figures[name] = make_figures(spec, "ride", 0, out / "figures" / name, args.seconds, args.animation, config=config)
+        print(f"  {out / 'figures' / name}/")
+    print("[4/4] the paper's scenario (θ̇w(0) = 10π rad/s)")
+    paper = run_paper(out / "paper", time_limit=args.time_limit or 10.0, quiet=False)
+    wall = time.perf_counter() - t0
+    write_json(
+        out / "main.json",
+        {
+            "wall_s": wall,
+            "episodes": args.episodes,
+            "timesteps": args.timesteps,
+            "train": record and {k: record.get(k) for k in ("wall_s", "timesteps_done", "final_eval", "out")},
+            "summary": summary,
+            "figures": figures,
+            "paper": paper,
+        },
+    )
+    print(f"\nDone in {wall:.0f} s: {out}/summary.md, {out}/figures/, {out}/paper/paper.md")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

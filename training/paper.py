@@ -1,0 +1,167 @@
+"""The paper's scenario (§V, Figs. 11–16): every angle 0 and θ̇w(0) = 10π rad/s, no noise.
+
+    python -m training.paper --out results/paper
+
+Runs the paper's split LQR (spec §8.1) and the working baseline (trim-scheduled LQR, §8.2) —
+and any agent given with ``--policy PATH.zip`` — from the paper's start, under two pedal
+rules: ``clip`` (the paper's literal τt ≥ 0) and ``project`` (the environment's default:
+torques projected so both feet push). The working baseline also runs from its own trim
+posture at 10π (``start = "trim"``). For each run it answers the paper's questions:
+
+- does the rider stay upright (how long, and why it ended);
+- do τtL, τtR and the saddle force F stay positive (paper Fig. 13, 14);
+- do MBP_w and MBP_h move in opposite phase (Fig. 15): their correlation over the run;
+- do MBP and CP cross, as for the paper's skilled rider (Fig. 16): crossings per second.
+
+Writes ``paper.json``, ``paper.md`` and, per run, the six figures in a sub-folder.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from training.common import Episode, Policy, load_policy, run_episodes, write_json
+from training.figures import plot_episode
+
+#: The paper's start: every angle 0, θ̇w = ω_ref = 10π rad/s (the paper task's speed), no noise.
+PAPER_START = {
+    "start": "upright",
+    "noise_theta_s": 0.0,
+    "noise_phi": 0.0,
+    "noise_theta_b": 0.0,
+    "noise_theta_w_dot": 0.0,
+    "noise_theta_s_dot": 0.0,
+    "noise_phi_dot": 0.0,
+    "noise_theta_b_dot": 0.0,
+}
+
+
+def findings(ep: Episode) -> dict[str, Any]:
+    """The paper's questions, answered for one run."""
+    tau = ep.tau
+    rows = slice(1, None) if ep.steps else slice(None)
+    mbp_w, mbp_h = ep.col("mbp_w")[rows], ep.col("mbp_h")[rows]
+    ok = np.isfinite(mbp_w) & np.isfinite(mbp_h)
+    corr = float(np.corrcoef(mbp_w[ok], mbp_h[ok])[0, 1]) if ok.sum() >= 3 else float("nan")
+    opposite = float(np.mean(np.sign(mbp_w[ok]) != np.sign(mbp_h[ok]))) if ok.any() else float("nan")
+    crossings = int(ep.col("crossing")[1:].sum())
+    return {
+        "policy": ep.policy,
+        "length_s": ep.length_s,
+        "time_limit_s": ep.time_limit,
+        "upright": bool(ep.truncated and not ep.terminated),
+        "termination": ep.termination,
+        "min_tau_tL": float(tau[:, 1].min()) if ep.steps else float("nan"),
+        "min_tau_tR": float(tau[:, 2].min()) if ep.steps else float("nan"),
+        "tau_t_positive": bool(ep.steps and (tau[:, 1:] >= 0).all()),
+        "min_f_saddle": float(ep.col("f_saddle").min()),
+        "min_f_paper": float(ep.col("f_paper").min()),
+        "f_positive": bool((ep.col("f_saddle") > 0).all() and (ep.col("f_paper") > 0).all()),
+        "min_pedal_force": float(min(ep.col("pedal_force_L").min(), ep.col("pedal_force_R").min())),
+        "pedal_violation_steps": int((ep.col("pedal_violation")[1:] > 0).sum()),
+        "corr_mbp_w_mbp_h": corr,
+        "opposite_sign_fraction": opposite,
+        "mbp_w_h_opposite_phase": bool(math.isfinite(corr) and corr < -0.3),
+        "samples": int(ok.sum()),
+        "crossings": crossings,
+        "crossings_per_s": crossings / ep.length_s if ep.steps else 0.0,
+        "max_abs_theta_s": float(np.abs(ep.states[:, 1]).max()),
+        "max_abs_cp": float(np.abs(ep.col("cp")).max()),
+    }
+
+
+def fine_phase(name: str, t_end: float, dt: float = 0.001) -> dict[str, Any]:
+    """MBP_w against MBP_h at every millisecond of the controller's own torques from the
+    paper's start (``Model.simulate``: no environment pedal rule, no termination), up to
+    ``t_end`` — the control-step rows of a 0.06 s fall are too few for a phase."""
+    import unirider
+    from unirider.control import SplitLQR, TrimLQR
+
+    omega = 10 * math.pi
+    ctrl = {"split-lqr": SplitLQR, "lqr": TrimLQR}[name](omega)
+    r = unirider.Model().simulate([0, 0, 0, 0], [omega, 0, 0, 0], t_end=max(t_end, 2 * dt), dt=dt, controller=ctrl, control_period=0.01)
+    w, h = np.asarray(r["mbp_w"]), np.asarray(r["mbp_h"])
+    ok = np.isfinite(w) & np.isfinite(h) & (np.asarray(r["t"]) <= t_end + 1e-9)
+    corr = float(np.corrcoef(w[ok], h[ok])[0, 1]) if ok.sum() >= 3 else float("nan")
+    return {"fine_corr_mbp_w_mbp_h": corr, "fine_samples": int(ok.sum()), "fine_dt": dt}
+
+
+def runs(extra: Sequence[str | Policy] = ()) -> list[tuple[str, str | Policy, dict, dict]]:
+    """(label, policy, config overrides, model parameters) of every run of the scenario."""
+    out: list[tuple[str, str | Policy, dict, dict]] = []
+    for pedal in ("clip", "project"):
+        for name in ("split-lqr", "lqr", *extra):
+            label = f"{name if isinstance(name, str) and not name.endswith('.zip') else 'agent'}-{pedal}"
+            out.append((label, name, dict(PAPER_START), {"pedal_mode": pedal}))
+    out.append(("lqr-from-trim-project", "lqr", {**PAPER_START, "start": "trim"}, {"pedal_mode": "project"}))
+    return out
+
+
+def run_paper(
+    out: str | Path = "results/paper",
+    time_limit: float = 10.0,
+    extra: Sequence[str | Policy] = (),
+    figures: bool = True,
+    quiet: bool = False,
+) -> dict[str, dict[str, Any]]:
+    out = Path(out)
+    results: dict[str, dict[str, Any]] = {}
+    for label, spec, config, params in runs(extra):
+        policy = load_policy(spec) if isinstance(spec, str) else spec
+        config = {**config, "time_limit": time_limit}
+        ep = run_episodes(policy, "paper", 1, 0, 0, 1, config, params)[0]
+        f = findings(ep)
+        f.update(pedal_mode=params["pedal_mode"], start=config["start"])
+        if spec in ("split-lqr", "lqr") and params["pedal_mode"] == "clip" and config["start"] == "upright":
+            f.update(fine_phase(spec, ep.length_s))
+        results[label] = f
+        if figures:
+            plot_episode(ep, out / label, title=f"paper scenario, {label}")
+    write_json(out / "paper.json", results)
+    table = markdown(results)
+    (out / "paper.md").write_text(table + "\n")
+    if not quiet:
+        print(table)
+    return results
+
+
+def markdown(results: dict[str, dict[str, Any]]) -> str:
+    yes = lambda b: "yes" if b else "no"  # noqa: E731
+    fine = lambda f: f"; {f['fine_corr_mbp_w_mbp_h']:+.2f} at 1 ms, {f['fine_samples']} samples" if "fine_samples" in f else ""  # noqa: E731
+    lines = [
+        "| run | start | pedal rule | upright? (time, end) | τt ≥ 0? (min τtL, τtR N·m) | F > 0? (min f_saddle, F eq. 32, N) "
+        "| MBP_w vs MBP_h (corr) | MBP/CP crossings (per s) |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for label, f in results.items():
+        lines.append(
+            f"| {label} | {f['start']} | {f['pedal_mode']} | {yes(f['upright'])} ({f['length_s']:.2f} s, {f['termination']}) "
+            f"| {yes(f['tau_t_positive'])} ({f['min_tau_tL']:.1f}, {f['min_tau_tR']:.1f}) "
+            f"| {yes(f['f_positive'])} ({f['min_f_saddle']:.0f}, {f['min_f_paper']:.0f}) "
+            f"| {'opposite' if f['mbp_w_h_opposite_phase'] else 'not opposite'} ({f['corr_mbp_w_mbp_h']:+.2f}, {f['samples']} samples{fine(f)}) "
+            f"| {f['crossings']} ({f['crossings_per_s']:.1f}) |"
+        )
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m training.paper", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--out", default="results/paper")
+    ap.add_argument("--time-limit", type=float, default=10.0)
+    ap.add_argument("--policy", action="append", default=[], help="an extra policy (PATH.zip), repeatable")
+    ap.add_argument("--no-figures", action="store_true")
+    args = ap.parse_args(argv)
+    import torch
+
+    torch.set_num_threads(1)
+    run_paper(args.out, args.time_limit, args.policy, not args.no_figures)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

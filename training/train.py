@@ -1,0 +1,412 @@
+"""Train a rider with Stable-Baselines3 on the native VecEnv.
+
+    python -m training.train --algo ppo --task ride --timesteps 1000000 --num-envs 16
+    python -m training.train --algo ppo --residual lqr --timesteps 500000     # residual RL
+
+Writes under ``--out`` (default ``runs/<algo>-<task>[-residual-<ctrl>]-s<seed>``):
+``model.zip`` (final), ``best_model.zip`` (best evaluation), ``ckpt_<steps>.zip``, each with its
+observation normalisation ``<name>.vecnormalize.pkl``; ``config.json`` (every setting, the
+environment's effective configuration, versions, wall time); ``evaluations.jsonl`` (the
+evaluation callback, on the same seeds as ``training.evaluate``); ``tb/`` when tensorboard is
+installed.
+
+``--residual lqr``: the in-batch trim-scheduled LQR (spec §8.2) produces the command and the
+agent's action is added to it, scaled by ``--action-scale`` (default 0.1 for residual agents, so
+an action of ±1 is ±15 N·m; unscaled, an exploration noise of 0.08·τmax already makes the LQR
+fall).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+import unirider
+
+from training.common import (
+    EVAL_SEED,
+    RESIDUALS,
+    Policy,
+    episode_metrics,
+    normalizer_path,
+    run_episodes,
+    sb3_policy,
+    summarize,
+    write_json,
+)
+
+
+@dataclass
+class TrainConfig:
+    algo: str = "ppo"
+    task: str = "ride"
+    timesteps: int = 1_000_000
+    num_envs: int = 16
+    seed: int = 0
+    residual: str = "none"
+    #: Agent action a → environment action scale · a (env action 1 = τmax).
+    action_scale: float | None = None
+    num_threads: int = 2
+    torch_threads: int = 1
+    out: str | None = None
+    eval_freq: int = 50_000
+    eval_episodes: int = 16
+    checkpoint_freq: int = 200_000
+    #: Environment overrides (reward weights, limits, …), as for ``gymnasium.make``.
+    env_config: dict = field(default_factory=dict)
+    learning_rate: float = 3e-4
+    gamma: float = 0.99
+    net_arch: tuple[int, ...] = (64, 64)
+    #: PPO.
+    n_steps: int = 256
+    batch_size: int = 512
+    n_epochs: int = 5
+    gae_lambda: float = 0.95
+    clip_range: float = 0.2
+    ent_coef: float = 0.0
+    log_std_init: float | None = None
+    #: SAC.
+    buffer_size: int = 300_000
+    learning_starts: int = 5_000
+    sac_batch_size: int = 256
+    train_freq: int = 1
+    gradient_steps: int = 2
+    progress_bar: bool = True
+    verbose: int = 0
+
+    def resolved(self) -> "TrainConfig":
+        c = TrainConfig(**asdict(self))
+        if c.residual not in RESIDUALS:
+            raise ValueError(f"unknown residual {c.residual!r} (use {', '.join(RESIDUALS)})")
+        if c.action_scale is None:
+            c.action_scale = 1.0 if c.residual == "none" else 0.1
+        if c.log_std_init is None:
+            c.log_std_init = -0.5 if c.residual == "none" else -1.0
+        if c.out is None:
+            res = "" if c.residual == "none" else f"-residual-{c.residual}"
+            c.out = f"runs/{c.algo}-{c.task}{res}-s{c.seed}"
+        return c
+
+    @property
+    def name(self) -> str:
+        return Path(self.out or "agent").name
+
+
+# --------------------------------------------------------------------------------------------
+# Environment
+# --------------------------------------------------------------------------------------------
+
+
+def make_vec_env(cfg: TrainConfig):
+    """The environment's native SB3 VecEnv (same-step autoreset), with the residual controller."""
+    from unirider.sb3 import make_vec_env as native
+
+    return native(
+        cfg.num_envs,
+        cfg.task,
+        seed=cfg.seed,
+        num_threads=cfg.num_threads,
+        controller=RESIDUALS[cfg.residual],
+        config=cfg.env_config,
+        full_info=False,
+    )
+
+
+def wrap(venv, cfg: TrainConfig):
+    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+
+    if cfg.action_scale != 1.0:
+        venv = ScaledActions(venv, cfg.action_scale)
+    venv = VecMonitor(venv)
+    return VecNormalize(venv, norm_obs=True, norm_reward=True, clip_obs=10.0, gamma=cfg.gamma)
+
+
+def _scaled_actions_class():
+    from stable_baselines3.common.vec_env import VecEnvWrapper
+
+    class ScaledActions(VecEnvWrapper):
+        """Multiplies the agent's actions by ``scale`` before the environment sees them."""
+
+        def __init__(self, venv, scale: float):
+            super().__init__(venv)
+            self.scale = float(scale)
+
+        def reset(self):
+            return self.venv.reset()
+
+        def step_async(self, actions: np.ndarray) -> None:
+            self.venv.step_async(np.clip(actions, -1.0, 1.0) * self.scale)
+
+        def step_wait(self):
+            return self.venv.step_wait()
+
+    return ScaledActions
+
+
+def ScaledActions(venv, scale: float):  # noqa: N802 (a class built lazily: SB3 imports late)
+    return _scaled_actions_class()(venv, scale)
+
+
+# --------------------------------------------------------------------------------------------
+# Callbacks
+# --------------------------------------------------------------------------------------------
+
+
+def agent_policy(model: Any, normalizer: Any, cfg: TrainConfig) -> Policy:
+    """The agent as evaluated: deterministic actions, scaled, on the residual controller."""
+    inner = sb3_policy(model, normalizer, RESIDUALS[cfg.residual], cfg.name)
+    scale = cfg.action_scale
+
+    def act(obs: np.ndarray) -> np.ndarray:
+        return np.clip(inner.act(obs), -1.0, 1.0) * scale
+
+    return Policy(cfg.name, inner.controller, act)
+
+
+def save_agent(model: Any, path: Path) -> None:
+    model.save(path)
+    venv = model.get_vec_normalize_env()
+    if venv is not None:
+        venv.save(normalizer_path(path.with_suffix(".zip")))
+
+
+def make_callbacks(cfg: TrainConfig, out: Path):
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class SeedEval(BaseCallback):
+        """Evaluates on the first ``eval_episodes`` episodes of ``EVAL_SEED`` (as ``evaluate``);
+        keeps the best model by (survival rate, mean length, mean return)."""
+
+        def __init__(self) -> None:
+            super().__init__()
+            self.next_eval = cfg.eval_freq
+            self.best: tuple[float, ...] | None = None
+            self.model_info = unirider.Model()
+            self.history: list[dict[str, Any]] = []
+            self.t0 = time.perf_counter()
+
+        def _on_training_start(self) -> None:
+            self.t0 = time.perf_counter()
+
+        def evaluate_now(self) -> dict[str, Any]:
+            normalizer = self.model.get_vec_normalize_env()
+            policy = agent_policy(self.model, normalizer, cfg)
+            eps = run_episodes(policy, cfg.task, cfg.eval_episodes, EVAL_SEED, 0, cfg.num_threads, cfg.env_config)
+            s = summarize([episode_metrics(self.model_info, e) for e in eps])
+            keys = ("survival_rate", "mean_length_s", "mean_return", "crossings_per_s", "action_rate")
+            row = {"timesteps": self.num_timesteps, "wall_s": time.perf_counter() - self.t0}
+            row.update({k: s[k] for k in keys})
+            row.update({f"rms_{n}": s[f"rms_{n}"] for n in ("tau_b", "tau_tL", "tau_tR")})
+            for k, v in row.items():
+                if k != "timesteps":
+                    self.logger.record(f"eval/{k}", v)
+            score = (s["survival_rate"], s["mean_length_s"], s["mean_return"])
+            if self.best is None or score > self.best:
+                self.best = score
+                save_agent(self.model, out / "best_model")
+                row["best"] = True
+            with open(out / "evaluations.jsonl", "a") as f:
+                f.write(json.dumps(row) + "\n")
+            self.history.append(row)
+            return row
+
+        def _on_step(self) -> bool:
+            if cfg.eval_freq > 0 and self.num_timesteps >= self.next_eval:
+                self.next_eval += cfg.eval_freq
+                self.evaluate_now()
+            return True
+
+    class Checkpoint(BaseCallback):
+        def __init__(self) -> None:
+            super().__init__()
+            self.next_save = cfg.checkpoint_freq
+
+        def _on_step(self) -> bool:
+            if cfg.checkpoint_freq > 0 and self.num_timesteps >= self.next_save:
+                self.next_save += cfg.checkpoint_freq
+                save_agent(self.model, out / f"ckpt_{self.num_timesteps}")
+            return True
+
+    return SeedEval(), Checkpoint()
+
+
+# --------------------------------------------------------------------------------------------
+# Training
+# --------------------------------------------------------------------------------------------
+
+
+def build_model(cfg: TrainConfig, venv, tensorboard_log: str | None):
+    import torch
+    from stable_baselines3 import PPO, SAC
+
+    if cfg.algo == "ppo":
+        return PPO(
+            "MlpPolicy",
+            venv,
+            learning_rate=cfg.learning_rate,
+            n_steps=cfg.n_steps,
+            batch_size=cfg.batch_size,
+            n_epochs=cfg.n_epochs,
+            gamma=cfg.gamma,
+            gae_lambda=cfg.gae_lambda,
+            clip_range=cfg.clip_range,
+            ent_coef=cfg.ent_coef,
+            policy_kwargs=dict(
+                net_arch=dict(pi=list(cfg.net_arch), vf=list(cfg.net_arch)),
+                activation_fn=torch.nn.Tanh,
+                log_std_init=cfg.log_std_init,
+            ),
+            tensorboard_log=tensorboard_log,
+            seed=cfg.seed,
+            device="cpu",
+            verbose=cfg.verbose,
+        )
+    if cfg.algo == "sac":
+        return SAC(
+            "MlpPolicy",
+            venv,
+            learning_rate=cfg.learning_rate,
+            buffer_size=cfg.buffer_size,
+            learning_starts=cfg.learning_starts,
+            batch_size=cfg.sac_batch_size,
+            gamma=cfg.gamma,
+            train_freq=cfg.train_freq,
+            gradient_steps=cfg.gradient_steps,
+            policy_kwargs=dict(net_arch=list(cfg.net_arch)),
+            tensorboard_log=tensorboard_log,
+            seed=cfg.seed,
+            device="cpu",
+            verbose=cfg.verbose,
+        )
+    raise ValueError(f"unknown algo {cfg.algo!r} (use ppo or sac)")
+
+
+def versions() -> dict[str, str]:
+    import gymnasium
+    import stable_baselines3
+    import torch
+
+    return {
+        "unirider": unirider.__version__,
+        "stable_baselines3": stable_baselines3.__version__,
+        "gymnasium": gymnasium.__version__,
+        "torch": torch.__version__,
+        "numpy": np.__version__,
+        "python": platform.python_version(),
+        "machine": platform.machine(),
+    }
+
+
+def train(cfg: TrainConfig) -> dict[str, Any]:
+    """Trains and saves; returns the saved configuration (with wall time and last evaluation)."""
+    import torch
+
+    cfg = cfg.resolved()
+    torch.set_num_threads(cfg.torch_threads)
+    out = Path(cfg.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "evaluations.jsonl").unlink(missing_ok=True)
+    try:
+        import tensorboard  # noqa: F401
+
+        tb = str(out / "tb")
+    except ImportError:
+        tb = None
+    raw = make_vec_env(cfg)
+    venv = wrap(raw, cfg)
+    record: dict[str, Any] = {"name": cfg.name, **asdict(cfg), "eval_seed": EVAL_SEED, "versions": versions()}
+    record["env_effective_config"] = _effective_config(raw)
+    write_json(out / "config.json", record)
+    model = build_model(cfg, venv, tb)
+    evaluator, checkpoint = make_callbacks(cfg, out)
+    t_start = time.perf_counter()
+    model.learn(cfg.timesteps, callback=[evaluator, checkpoint], progress_bar=cfg.progress_bar)
+    wall = time.perf_counter() - t_start
+    save_agent(model, out / "model")
+    final = evaluator.evaluate_now() if cfg.eval_episodes > 0 else {}
+    record.update(wall_s=wall, timesteps_done=int(model.num_timesteps), final_eval=final)
+    record["fps"] = model.num_timesteps / wall if wall > 0 else None
+    write_json(out / "config.json", record)
+    venv.close()
+    return record
+
+
+def _effective_config(venv) -> dict | None:
+    """The task preset with the overrides applied, as the native batch reports it."""
+    batch = getattr(venv, "batch", None)
+    return batch.config if batch is not None else None
+
+
+def parse_args(argv: Sequence[str] | None = None) -> TrainConfig:
+    d = TrainConfig()
+    ap = argparse.ArgumentParser(prog="python -m training.train", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--algo", default=d.algo, choices=["ppo", "sac"])
+    ap.add_argument("--task", default=d.task, choices=["ride", "balance", "paper"])
+    ap.add_argument("--timesteps", type=int, default=d.timesteps)
+    ap.add_argument("--num-envs", type=int, default=d.num_envs)
+    ap.add_argument("--seed", type=int, default=d.seed)
+    ap.add_argument("--residual", default=d.residual, choices=list(RESIDUALS), help="controller under the agent")
+    ap.add_argument("--action-scale", type=float, default=None, help="env action = scale · agent action")
+    ap.add_argument("--num-threads", type=int, default=d.num_threads, help="threads stepping the batch")
+    ap.add_argument("--torch-threads", type=int, default=d.torch_threads, help="torch.set_num_threads (1 is fastest on 2 cores)")
+    ap.add_argument("--out", default=None)
+    ap.add_argument("--eval-freq", type=int, default=d.eval_freq, help="timesteps between evaluations (0: none)")
+    ap.add_argument("--eval-episodes", type=int, default=d.eval_episodes)
+    ap.add_argument("--checkpoint-freq", type=int, default=d.checkpoint_freq, help="timesteps between checkpoints (0: none)")
+    ap.add_argument("--env-config", type=json.loads, default={}, help="environment overrides, a JSON object")
+    ap.add_argument("--learning-rate", type=float, default=d.learning_rate)
+    ap.add_argument("--n-steps", type=int, default=d.n_steps, help="PPO rollout length per env")
+    ap.add_argument("--batch-size", type=int, default=d.batch_size, help="PPO minibatch")
+    ap.add_argument("--n-epochs", type=int, default=d.n_epochs)
+    ap.add_argument("--log-std-init", type=float, default=None)
+    ap.add_argument("--gradient-steps", type=int, default=d.gradient_steps, help="SAC gradient steps per env step")
+    ap.add_argument("--learning-starts", type=int, default=d.learning_starts, help="SAC")
+    ap.add_argument("--no-progress", action="store_true")
+    ap.add_argument("--verbose", type=int, default=0)
+    a = ap.parse_args(argv)
+    return TrainConfig(
+        algo=a.algo,
+        task=a.task,
+        timesteps=a.timesteps,
+        num_envs=a.num_envs,
+        seed=a.seed,
+        residual=a.residual,
+        action_scale=a.action_scale,
+        num_threads=a.num_threads,
+        torch_threads=a.torch_threads,
+        out=a.out,
+        eval_freq=a.eval_freq,
+        eval_episodes=a.eval_episodes,
+        checkpoint_freq=a.checkpoint_freq,
+        env_config=a.env_config,
+        learning_rate=a.learning_rate,
+        n_steps=a.n_steps,
+        batch_size=a.batch_size,
+        n_epochs=a.n_epochs,
+        log_std_init=a.log_std_init,
+        gradient_steps=a.gradient_steps,
+        learning_starts=a.learning_starts,
+        progress_bar=not a.no_progress,
+        verbose=a.verbose,
+    )
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    record = train(parse_args(argv))
+    final = record.get("final_eval") or {}
+    print(
+        f"saved {record['out']}/model.zip: {record['timesteps_done']} timesteps in {record['wall_s']:.0f} s; "
+        f"eval survival {final.get('survival_rate', float('nan')):.2f}, mean length {final.get('mean_length_s', float('nan')):.2f} s"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
