@@ -142,3 +142,13 @@ def test_pickled_vector_env_continues_identically():
     for s in range(5, 30):
         a = actions(3, s)
         np.testing.assert_array_equal(env.step(a)[0], copy.step(a)[0])
+
+
+def test_riders_of_one_seed_start_differently():
+    # One integer seed for the whole batch: each rider still draws its own speed and start.
+    env = make(16, task="ride")
+    obs, _ = env.reset(seed=3)
+    omega_refs = obs[:, 9]
+    assert len(np.unique(omega_refs)) >= 6, omega_refs
+    assert len(np.unique(obs[:, 2])) == 16
+    env.close()
