@@ -95,6 +95,8 @@ def test_bad_arguments_raise_value_error():
         IwaseAstromEnv(physics_dt=0.003)
     with pytest.raises(ValueError, match="glue"):
         IwaseAstromEnv(pedal_mode="glue")
+    with pytest.raises(ValueError, match="designed for control_period"):
+        IwaseAstromEnv(controller="trim_lqr", control_period=0.02)
     with pytest.raises(ValueError, match="render_mode"):
         IwaseAstromEnv(render_mode="ascii")
     env = IwaseAstromEnv()

@@ -290,6 +290,17 @@ impl EnvConfig {
                 ));
             }
         }
+        // The trim LQR's gains are a discrete design for its own hold period: at another control
+        // period they would be wrong, not just detuned.
+        if self.controller == ControllerKind::TrimLqr
+            && (self.control_period - crate::control::trim_lqr::CONTROL_PERIOD).abs() > 1e-12
+        {
+            return bad(format!(
+                "controller \"trim_lqr\" is designed for control_period = {} s, got {}",
+                crate::control::trim_lqr::CONTROL_PERIOD,
+                self.control_period
+            ));
+        }
         let ratio = self.control_period / self.physics_dt;
         if ratio < 1.0 - 1e-9 || (ratio - ratio.round()).abs() > 1e-6 {
             return bad(format!(
