@@ -119,9 +119,9 @@ def test_pedal_modes():
     assert clip["action_altered"] and clip["tau_tL"] == 0.0 and clip["tau_tR"] == 0.0
     project = pull_with_both_legs("project")
     assert project["action_altered"]
-    # Projected: the feet push (or the violation is reported when no torque makes them).
-    if project["pedal_violation"] == 0.0:
-        assert min(project["pedal_force_L"], project["pedal_force_R"]) > -1e-6
+    # Near the trim a torque that keeps both feet pushing exists: the projection finds it.
+    assert project["pedal_violation"] == 0.0 and project["violation_steps"] == 0
+    assert min(project["pedal_force_L"], project["pedal_force_R"]) > -1e-6
 
 
 def test_in_batch_controller_rides_with_zero_residual():

@@ -92,7 +92,7 @@ def test_pickled_vec_env_continues_identically():
         np.testing.assert_array_equal(venv.step(a)[0], copy.step(a)[0])
 
 
-def test_ppo_learns_on_the_vec_env_directly():
+def test_ppo_trains_on_the_vec_env_directly():
     venv = make_vec_env(8, task="balance", seed=0, num_threads=2)
     model = PPO("MlpPolicy", venv, n_steps=32, batch_size=64, n_epochs=1, seed=0, device="cpu")
     model.learn(256)
@@ -100,7 +100,7 @@ def test_ppo_learns_on_the_vec_env_directly():
     assert action.shape == (8, 3)
 
 
-def test_sac_learns_under_vec_monitor_and_vec_normalize():
+def test_sac_trains_under_vec_monitor_and_vec_normalize():
     venv = VecNormalize(VecMonitor(make_vec_env(4, task="balance", seed=0, num_threads=2)))
     model = SAC(
         "MlpPolicy", venv, learning_starts=32, batch_size=32, buffer_size=1000, seed=0, device="cpu", policy_kwargs={"net_arch": [32, 32]}

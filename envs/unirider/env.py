@@ -10,7 +10,7 @@ from gymnasium import spaces
 
 from unirider._core import Batch
 
-__all__ = ["IwaseAstromEnv", "INFO_NAMES", "TERMINATION_NAMES", "make_batch"]
+__all__ = ["IwaseAstromEnv", "INFO_NAMES", "RESET_OPTIONS", "TERMINATION_NAMES", "make_batch"]
 
 #: Names of the per-step info entries (``info[name]``), in the order of ``Batch.info``.
 INFO_NAMES: tuple[str, ...] = tuple(Batch.info_names)
@@ -19,7 +19,8 @@ TERMINATION_NAMES: tuple[str, ...] = tuple(Batch.termination_names)
 
 _BOOL_INFO = frozenset({"crossing", "action_clipped", "action_altered"})
 _INT_INFO = frozenset({"violation_steps", "termination", "crossings"})
-_RESET_OPTIONS = frozenset({"reset_mask"})
+#: The reset options the vector forms accept.
+RESET_OPTIONS = frozenset({"reset_mask"})
 
 
 def make_batch(
@@ -163,7 +164,7 @@ class IwaseAstromEnv(gym.Env[np.ndarray, np.ndarray]):
 
     ## Observation Space
 
-    ``Box(low, high, (20,), float32)``; W = total weight of rider and unicycle (594 N):
+    ``Box(low, high, (20,), float32)``; W = total weight of rider and unicycle (627 N):
 
     | index | observation | bounds |
     |---|---|---|

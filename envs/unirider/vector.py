@@ -15,7 +15,15 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from unirider._core import Batch
-from unirider.env import IwaseAstromEnv, check_actions, check_options, info_arrays, make_batch, single_spaces
+from unirider.env import (
+    RESET_OPTIONS,
+    IwaseAstromEnv,
+    check_actions,
+    check_options,
+    info_arrays,
+    make_batch,
+    single_spaces,
+)
 
 __all__ = ["IwaseAstromVectorEnv"]
 
@@ -57,6 +65,8 @@ class IwaseAstromVectorEnv(VectorEnv):
             raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
         config = dict(config or {})
         if max_episode_steps is not None:
+            if time_limit is not None or "time_limit" in config:
+                raise ValueError("give max_episode_steps or time_limit, not both")
             period = control_period or config.get("control_period") or 0.01
             time_limit = max_episode_steps * period
         self._kwargs: dict[str, Any] = dict(
@@ -92,7 +102,7 @@ class IwaseAstromVectorEnv(VectorEnv):
     def reset(
         self, *, seed: int | list[int] | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
-        options = check_options(options, frozenset({"reset_mask"}))
+        options = check_options(options, RESET_OPTIONS)
         mask = options.get("reset_mask")
         if mask is not None:
             mask = np.asarray(mask)

@@ -85,8 +85,8 @@ fn trim_table<'py>(
     model: Option<&Bound<'py, PyModel>>,
 ) -> PyResult<Bound<'py, PyList>> {
     let omega = scalar(omega, "omega")?;
-    if n < 4 {
-        return Err(PyValueError::new_err(format!("n must be >= 4 crank angles, got {n}")));
+    if !(4..=10_000).contains(&n) {
+        return Err(PyValueError::new_err(format!("n must be 4 to 10000 crank angles, got {n}")));
     }
     let model = model_of(model)?;
     let table = py

@@ -39,11 +39,6 @@ pub fn applied_forces<S: Real>(p: &Params, mass: &[f64; NX], qd: &[S; NQ], tau: 
 /// The coordinates of x that are heights y (gravity acts on them).
 pub const HEIGHTS: [usize; 10] = [5, 7, 9, 11, 13, 16, 19, 22, 25, 28];
 
-/// Whether coordinate i of x is a height y.
-pub fn is_height(i: usize) -> bool {
-    HEIGHTS.contains(&i)
-}
-
 /// Everything of eq. 27 at one state that does not depend on τ.
 #[derive(Clone, Copy, Debug)]
 pub struct Dynamics<S: Real> {

@@ -49,7 +49,15 @@ impl Model {
 
     pub fn dynamics(&self, q: [f64; NQ], qd: [f64; NQ]) -> Result<Dynamics<f64>> {
         self.check(&q, &qd)?;
-        Dynamics::new(&self.params, &self.mass, q, qd)
+        let dy = Dynamics::new(&self.params, &self.mass, q, qd)?;
+        // Finite inputs inside the legs' reach give a finite, positive definite Mq; check anyway
+        // at the boundary of reach, where D grows without bound.
+        if !dy.mq.iter().flatten().chain(&dy.bias).all(|v| v.is_finite()) {
+            return Err(Error::State(format!(
+                "Mq or the generalized forces are not finite at q = {q:?}, qd = {qd:?}"
+            )));
+        }
+        Ok(dy)
     }
 
     /// q̈ for torques (τb, τtL, τtR) applied as given (eq. 27).
@@ -65,7 +73,14 @@ impl Model {
     pub fn evaluate(&self, q: [f64; NQ], qd: [f64; NQ], tau: [f64; NU]) -> Result<Evaluation> {
         check_finite("tau", &tau)?;
         let dy = self.dynamics(q, qd)?;
-        Ok(self.evaluate_with(&dy, &tau))
+        let e = self.evaluate_with(&dy, &tau);
+        // The MBP may be NaN by definition (F ≤ 0); nothing else may.
+        let s = &e.saddle;
+        let forces = [s.cp, s.tau_s, s.f_paper, s.f_saddle, s.f_saddle_t, e.pedal_forces[0], e.pedal_forces[1]];
+        check_finite("q̈", &e.qdd)
+            .and_then(|_| check_finite("saddle and pedal forces", &forces))
+            .map_err(|err| Error::State(format!("{err} at q = {q:?}, qd = {qd:?}")))?;
+        Ok(e)
     }
 
     pub fn evaluate_with(&self, dy: &Dynamics<f64>, tau: &[f64; NU]) -> Evaluation {

@@ -165,6 +165,11 @@ impl Params {
         serde_json::to_value(self).expect("Params serialise to JSON")
     }
 
+    /// The actuator limits in the order of τ = (τb, τtL, τtR).
+    pub fn tau_max(&self) -> [f64; 3] {
+        [self.tau_b_max, self.tau_t_max, self.tau_t_max]
+    }
+
     /// The numeric parameters with their names, in spec order.
     pub fn numeric(&self) -> [(&'static str, f64); 31] {
         [

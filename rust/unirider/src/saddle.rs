@@ -76,3 +76,31 @@ impl Saddle {
         }
     }
 }
+
+/// The side of the ±ε band that `mbp − cp` was last seen on (spec §5): −1 below −ε, +1 above
+/// +ε, 0 before the first such sample. A crossing is a change from one side to the other, so
+/// the chatter of a rider at rest (mbp = cp) is not counted; NaN (undefined MBP) keeps the side.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct CrossingSide(i8);
+
+impl CrossingSide {
+    pub fn new(epsilon: f64, mbp_minus_cp: f64) -> Self {
+        let mut side = CrossingSide(0);
+        side.update(epsilon, mbp_minus_cp);
+        side
+    }
+
+    /// Takes the next sample; true when it completes a crossing.
+    pub fn update(&mut self, epsilon: f64, mbp_minus_cp: f64) -> bool {
+        let now = if mbp_minus_cp > epsilon {
+            1
+        } else if mbp_minus_cp < -epsilon {
+            -1
+        } else {
+            return false;
+        };
+        let crossed = self.0 != 0 && now != self.0;
+        self.0 = now;
+        crossed
+    }
+}

@@ -9,6 +9,9 @@ use crate::kinematics::NQ;
 use crate::model::Model;
 use crate::saddle::Saddle;
 
+/// The longest trajectory `simulate` records (≈ 1.5 GB of samples).
+pub const MAX_SAMPLES: f64 = 1e7;
+
 /// Where the torques come from.
 pub enum Torques<'a> {
     Constant([f64; NU]),
@@ -65,7 +68,13 @@ pub fn simulate(
     if !(t_end.is_finite() && t_end >= 0.0) {
         return Err(Error::Input(format!("t_end = {t_end} must be finite and >= 0")));
     }
-    let steps = (t_end / dt).round() as usize;
+    let steps = (t_end / dt).round();
+    if steps > MAX_SAMPLES {
+        return Err(Error::Input(format!(
+            "t_end/dt = {steps:.0} steps: at most {MAX_SAMPLES:.0} samples fit in one trajectory"
+        )));
+    }
+    let steps = steps as usize;
     match &torques {
         Torques::PerStep(list) if list.len() != steps => {
             return Err(Error::Input(format!(

@@ -83,6 +83,9 @@ pub fn zoh<const N: usize, const M: usize>(
     aug.view_mut((0, 0), (N, N)).copy_from(&(a * ts));
     aug.view_mut((0, N), (N, M)).copy_from(&(b * ts));
     let e = aug.exp();
+    if !e.iter().all(|v| v.is_finite()) {
+        return Err(Error::Input(format!("zoh: exp([A B; 0 0]·Ts) overflows for Ts = {ts}")));
+    }
     Ok((
         e.fixed_view::<N, N>(0, 0).into_owned(),
         e.fixed_view::<N, M>(0, N).into_owned(),

@@ -1,5 +1,6 @@
 //! The measures of spec §8 item 6 for one closed-loop run, from a recorded [`Trajectory`].
 
+use crate::saddle::CrossingSide;
 use crate::simulate::Trajectory;
 
 /// Survival and the saddle, pedal and torque figures of one run.
@@ -26,24 +27,8 @@ pub struct RunSummary {
 /// Counts hysteresis crossings of `mbp − cp` (spec §5): a crossing is a pass from below −ε
 /// to above +ε or back; NaN samples (undefined MBP) are skipped.
 pub fn count_crossings(mbp_minus_cp: impl IntoIterator<Item = f64>, epsilon: f64) -> usize {
-    let mut side = 0i8;
-    let mut count = 0;
-    for d in mbp_minus_cp {
-        let now = if d > epsilon {
-            1
-        } else if d < -epsilon {
-            -1
-        } else {
-            0
-        };
-        if now != 0 {
-            if side != 0 && now != side {
-                count += 1;
-            }
-            side = now;
-        }
-    }
-    count
+    let mut side = CrossingSide::default();
+    mbp_minus_cp.into_iter().filter(|&d| side.update(epsilon, d)).count()
 }
 
 impl RunSummary {

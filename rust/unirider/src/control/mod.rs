@@ -88,6 +88,6 @@ pub fn torques_from_observations(kind: Baseline, model: &Model, obs: &[f32]) -> 
 /// environment's action scaling, so that `predict` returns what `step` takes).
 pub fn actions_from_torques(model: &Model, tau: &[f64; 3]) -> [f32; 3] {
     let p = &model.params;
-    let scale = [p.tau_b_max, p.tau_t_max, p.tau_t_max];
+    let scale = p.tau_max();
     std::array::from_fn(|i| (tau[i] / scale[i]).clamp(-1.0, 1.0) as f32)
 }

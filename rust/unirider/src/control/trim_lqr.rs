@@ -191,7 +191,7 @@ impl TrimLqr {
     pub fn step(&self, model: &Model, q: &[f64; NQ], qd: &[f64; NQ], wheel_error: f64) -> TrimLqrStep {
         let command = self.command(q, qd, wheel_error);
         let p = &model.params;
-        let bounds = [p.tau_b_max, p.tau_t_max, p.tau_t_max];
+        let bounds = p.tau_max();
         let allocation = match model.dynamics(*q, *qd) {
             Ok(dy) if command.iter().all(|v| v.is_finite()) => allocate(model, &dy, &command, &bounds),
             _ => Allocation {

@@ -7,9 +7,7 @@
 
 use rayon::prelude::*;
 
-use crate::control::split_lqr::SplitLqr;
-use crate::control::trim_lqr::TrimLqr;
-use crate::control::Controller;
+use crate::control::Baseline;
 use crate::env::rider::{ControllerFactory, Rider, RiderSnapshot, Shared, Slot, INFO_SIZE};
 use crate::env::task::{ControllerKind, EnvConfig};
 use crate::error::{Error, Result};
@@ -92,16 +90,16 @@ impl Buffers {
 
 /// The builder of the in-batch controller of a configuration, if any.
 pub fn controller_factory(kind: ControllerKind) -> Option<ControllerFactory> {
-    match kind {
-        ControllerKind::None => None,
-        ControllerKind::TrimLqr => Some(Box::new(|m: &Model, w: f64| {
-            Ok(Box::new(TrimLqr::new(m, w)?) as Box<dyn Controller>)
-        })),
-        ControllerKind::SplitLqr => Some(Box::new(|m: &Model, w: f64| {
-            Ok(Box::new(SplitLqr::new(m, w)?) as Box<dyn Controller>)
-        })),
-    }
+    let baseline = match kind {
+        ControllerKind::None => return None,
+        ControllerKind::TrimLqr => Baseline::TrimLqr,
+        ControllerKind::SplitLqr => Baseline::SplitLqr,
+    };
+    Some(Box::new(move |m: &Model, w: f64| baseline.controller(m, w)))
 }
+
+/// More riders than this is a mistake (≈ 1 GiB of state and buffers), not a workload.
+pub const MAX_RIDERS: usize = 1 << 20;
 
 pub struct Batch {
     shared: Shared,
@@ -123,8 +121,8 @@ impl Batch {
         num_threads: usize,
         autoreset: Autoreset,
     ) -> Result<Batch> {
-        if num_envs == 0 {
-            return Err(Error::Input("num_envs must be >= 1".into()));
+        if !(1..=MAX_RIDERS).contains(&num_envs) {
+            return Err(Error::Input(format!("num_envs = {num_envs} must be 1 to {MAX_RIDERS}")));
         }
         let num_threads = if num_threads == 0 {
             std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)
@@ -312,7 +310,7 @@ impl Batch {
         if let Some(m) = mask {
             if m.len() != n {
                 return Err(Error::Input(format!(
-                    "reset_mask has {} entries, expected num_envs = {n}",
+                    "mask (reset_mask) has {} entries, expected num_envs = {n}",
                     m.len()
                 )));
             }
@@ -487,6 +485,7 @@ mod tests {
             let mut buf = Buffers::new(1);
             b.reset(Seeds::Keep, None, &mut buf.outputs()).unwrap();
             let mut done_at = None;
+            let mut fell = false;
             for s in 0..1000 {
                 let prev = buf.obs.clone();
                 b.step(&[0.0; 3], &mut buf.outputs()).unwrap();
@@ -502,6 +501,7 @@ mod tests {
                 }
                 if buf.terminated[0] {
                     assert_ne!(buf.info[info::TERMINATION], Termination::None as u8 as f64);
+                    fell = true;
                     if mode == Autoreset::SameStep {
                         // The returned observation is already the new start.
                         assert_eq!(b.riders()[0].steps, 0);
@@ -511,7 +511,7 @@ mod tests {
                     done_at = Some(s);
                 }
             }
-            assert!(done_at.is_some() || mode == Autoreset::SameStep, "{mode:?}: never fell");
+            assert!(fell, "{mode:?}: never fell");
         }
     }
 

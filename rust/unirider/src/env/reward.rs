@@ -12,35 +12,23 @@
 use serde::{Deserialize, Serialize};
 
 use crate::env::task::EnvConfig;
+use crate::saddle::CrossingSide;
 
 /// Counts MBP/CP crossings with hysteresis (spec §5) and pays for at most `crossing_cap` of
 /// them per second (a token bucket holding one second's worth).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Crossings {
-    /// The side (−1, +1) of the last |mbp − cp| > ε, 0 before the first.
-    side: i8,
+    side: CrossingSide,
     tokens: f64,
     pub count: u32,
 }
 
 impl Crossings {
     pub fn new(cfg: &EnvConfig, mbp_minus_cp: f64) -> Crossings {
-        let mut c = Crossings {
-            side: 0,
+        Crossings {
+            side: CrossingSide::new(cfg.crossing_epsilon, mbp_minus_cp),
             tokens: cfg.crossing_cap,
             count: 0,
-        };
-        c.side = c.side_of(cfg, mbp_minus_cp);
-        c
-    }
-
-    fn side_of(&self, cfg: &EnvConfig, d: f64) -> i8 {
-        if d > cfg.crossing_epsilon {
-            1
-        } else if d < -cfg.crossing_epsilon {
-            -1
-        } else {
-            self.side
         }
     }
 
@@ -48,14 +36,7 @@ impl Crossings {
     /// side of the ±ε band to the other, and whether the bonus is paid for it.
     pub fn update(&mut self, cfg: &EnvConfig, mbp_minus_cp: f64) -> (bool, bool) {
         self.tokens = (self.tokens + cfg.crossing_cap * cfg.control_period).min(cfg.crossing_cap);
-        let side = if mbp_minus_cp.is_finite() {
-            self.side_of(cfg, mbp_minus_cp)
-        } else {
-            self.side
-        };
-        let crossed = self.side != 0 && side != self.side;
-        self.side = side;
-        if !crossed {
+        if !self.side.update(cfg.crossing_epsilon, mbp_minus_cp) {
             return (false, false);
         }
         self.count += 1;

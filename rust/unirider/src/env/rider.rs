@@ -1,5 +1,5 @@
 //! One rider: reset from a trim posture, one control step of RK4 sub-steps with the pedal
-//! rule applied at each, termination, observation and reward. Allocation-free.
+//! rule applied at each, termination, observation and reward. Allocation-free per step.
 
 use std::f64::consts::TAU;
 use std::sync::Arc;
@@ -124,7 +124,7 @@ impl Shared {
             .iter()
             .map(|&w| TrimTable::shared(&model, w, cfg.trim_points))
             .collect::<Result<Vec<_>>>()?;
-        let tau_max = [p.tau_b_max, p.tau_t_max, p.tau_t_max];
+        let tau_max = p.tau_max();
         let mut hessian = [[0.0; NU]; NU];
         for u in 0..NU {
             hessian[u][u] = 1.0 / (tau_max[u] * tau_max[u]);
@@ -273,7 +273,8 @@ fn apply_pedal_rule(sh: &Shared, dy: &Dynamics<f64>, cmd: &[f64; NU]) -> Applied
                 qdd,
                 pedals,
                 altered,
-                violation: if a.feasible { 0.0 } else { a.violation },
+                // The same measure as the other modes (sum over the feet), not the QP's worst foot.
+                violation: if a.feasible { 0.0 } else { shortfall(&pedals) },
             }
         }
         PedalMode::Clip => {
