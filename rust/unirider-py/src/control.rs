@@ -86,7 +86,9 @@ fn trim_table<'py>(
 ) -> PyResult<Bound<'py, PyList>> {
     let omega = scalar(omega, "omega")?;
     if !(4..=10_000).contains(&n) {
-        return Err(PyValueError::new_err(format!("n must be 4 to 10000 crank angles, got {n}")));
+        return Err(PyValueError::new_err(format!(
+            "n must be 4 to 10000 crank angles, got {n}"
+        )));
     }
     let model = model_of(model)?;
     let table = py

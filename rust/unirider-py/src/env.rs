@@ -243,7 +243,9 @@ impl PyBatch {
                 let v: Vec<bool> = m
                     .call_method0("__iter__")
                     .and_then(|it| it.try_iter()?.map(|x| x?.is_truthy()).collect::<PyResult<Vec<bool>>>())
-                    .map_err(|_| PyValueError::new_err(format!("mask (reset_mask) must be a sequence of {n} booleans")))?;
+                    .map_err(|_| {
+                        PyValueError::new_err(format!("mask (reset_mask) must be a sequence of {n} booleans"))
+                    })?;
                 Some(v)
             }
         };

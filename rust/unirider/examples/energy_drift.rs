@@ -4,7 +4,11 @@
 use unirider::{Model, Params, State};
 
 fn main() {
-    let model = Model::new(Params { C_ws: 0.0, ..Params::default() }).expect("valid parameters");
+    let model = Model::new(Params {
+        C_ws: 0.0,
+        ..Params::default()
+    })
+    .expect("valid parameters");
     let horizon = 0.5;
     println!("Passive motion from q = (0.3, -0.05, -0.05, 0), q̇ = (2, 0.3, -0.2, 0.1), {horizon} s:\n");
     println!("| dt | steps | max abs(E − E0) [J] | relative | ratio to previous |");
@@ -17,12 +21,20 @@ fn main() {
         let steps = (horizon / dt as f64).round() as usize;
         let mut worst: f64 = 0.0;
         for _ in 0..steps {
-            s = model.step(&s, [0.0; 3], dt).expect("passive motion stays in reach for 0.5 s");
+            s = model
+                .step(&s, [0.0; 3], dt)
+                .expect("passive motion stays in reach for 0.5 s");
             let (t, v) = model.energy(s.q, s.qd).expect("valid state");
             worst = worst.max((t + v - e0).abs());
         }
-        let ratio = previous.map(|p| format!("{:.1}", p / worst)).unwrap_or_else(|| "–".into());
-        println!("| {} ms | {steps} | {worst:.2e} | {:.1e} | {ratio} |", dt * 1e3, worst / e0.abs());
+        let ratio = previous
+            .map(|p| format!("{:.1}", p / worst))
+            .unwrap_or_else(|| "–".into());
+        println!(
+            "| {} ms | {steps} | {worst:.2e} | {:.1e} | {ratio} |",
+            dt * 1e3,
+            worst / e0.abs()
+        );
         previous = Some(worst);
     }
 }

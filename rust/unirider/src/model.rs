@@ -76,7 +76,15 @@ impl Model {
         let e = self.evaluate_with(&dy, &tau);
         // The MBP may be NaN by definition (F ≤ 0); nothing else may.
         let s = &e.saddle;
-        let forces = [s.cp, s.tau_s, s.f_paper, s.f_saddle, s.f_saddle_t, e.pedal_forces[0], e.pedal_forces[1]];
+        let forces = [
+            s.cp,
+            s.tau_s,
+            s.f_paper,
+            s.f_saddle,
+            s.f_saddle_t,
+            e.pedal_forces[0],
+            e.pedal_forces[1],
+        ];
         check_finite("q̈", &e.qdd)
             .and_then(|_| check_finite("saddle and pedal forces", &forces))
             .map_err(|err| Error::State(format!("{err} at q = {q:?}, qd = {qd:?}")))?;

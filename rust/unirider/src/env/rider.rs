@@ -751,7 +751,9 @@ mod tests {
     fn riders_of_one_seed_draw_unrelated_first_numbers() {
         // The first draw picks an episode's reference speed: neighbouring riders must not agree.
         let firsts: Vec<f64> = (0..64).map(|i| uniform(&mut rider_rng(3, i))).collect();
-        let (lo, hi) = firsts.iter().fold((1.0f64, 0.0f64), |(lo, hi), &u| (lo.min(u), hi.max(u)));
+        let (lo, hi) = firsts
+            .iter()
+            .fold((1.0f64, 0.0f64), |(lo, hi), &u| (lo.min(u), hi.max(u)));
         assert!(hi - lo > 0.8, "first draws span only [{lo}, {hi}]");
         let below_half = firsts.iter().filter(|&&u| u < 0.5).count();
         assert!((16..=48).contains(&below_half), "{below_half} of 64 below 0.5");
