@@ -1,7 +1,7 @@
 //! Conversions between Python objects and the core's fixed-size arrays, with the checks that
 //! make bad input a clear `ValueError` instead of a panic or a silent NaN.
 
-use numpy::{AllowTypeChange, PyArrayLikeDyn, PyArrayMethods, PyUntypedArrayMethods};
+use numpy::{AllowTypeChange, PyArrayLikeDyn, PyUntypedArrayMethods};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
