@@ -128,6 +128,15 @@ def info_dict(row: np.ndarray) -> dict[str, Any]:
     return out
 
 
+#: The render modes of every form of the environment.
+RENDER_MODES = ("rgb_array", "human")
+
+
+def check_render_mode(render_mode: str | None) -> None:
+    if render_mode is not None and render_mode not in RENDER_MODES:
+        raise ValueError(f"render_mode must be None or one of {list(RENDER_MODES)}, got {render_mode!r}")
+
+
 def check_options(options: Mapping[str, Any] | None, allowed: frozenset[str] = frozenset()) -> dict[str, Any]:
     if options is None:
         return {}
@@ -241,7 +250,7 @@ class IwaseAstromEnv(gym.Env[np.ndarray, np.ndarray]):
     reward terms ``r_*``, ``time`` and ``crossings`` (this episode).
     """
 
-    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 100}
+    metadata = {"render_modes": list(RENDER_MODES), "render_fps": 100}
 
     def __init__(
         self,
@@ -256,8 +265,7 @@ class IwaseAstromEnv(gym.Env[np.ndarray, np.ndarray]):
         params: Mapping[str, float | str] | None = None,
         config: Mapping[str, Any] | None = None,
     ) -> None:
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
+        check_render_mode(render_mode)
         self._kwargs = dict(
             task=task,
             pedal_mode=pedal_mode,

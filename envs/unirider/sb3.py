@@ -18,7 +18,7 @@ except ImportError as e:  # pragma: no cover - exercised only without SB3
     raise ImportError("unirider.sb3 needs stable-baselines3: pip install 'unirider[train]'") from e
 
 from unirider._core import Batch
-from unirider.env import INFO_NAMES, TERMINATION_NAMES, check_actions, make_batch, single_spaces
+from unirider.env import INFO_NAMES, TERMINATION_NAMES, check_actions, check_render_mode, make_batch, single_spaces
 
 __all__ = ["IwaseAstromVecEnv", "make_vec_env"]
 
@@ -57,8 +57,7 @@ class IwaseAstromVecEnv(VecEnv):
         params: Mapping[str, float | str] | None = None,
         config: Mapping[str, Any] | None = None,
     ) -> None:
-        if render_mode is not None and render_mode not in ("rgb_array", "human"):
-            raise ValueError(f"render_mode must be None, 'rgb_array' or 'human', got {render_mode!r}")
+        check_render_mode(render_mode)
         self._kwargs: dict[str, Any] = dict(
             task=task,
             pedal_mode=pedal_mode,

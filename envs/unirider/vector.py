@@ -16,10 +16,12 @@ from gymnasium.vector.utils import batch_space
 
 from unirider._core import Batch
 from unirider.env import (
+    RENDER_MODES,
     RESET_OPTIONS,
     IwaseAstromEnv,
     check_actions,
     check_options,
+    check_render_mode,
     info_arrays,
     make_batch,
     single_spaces,
@@ -40,7 +42,7 @@ class IwaseAstromVectorEnv(VectorEnv):
     """
 
     metadata = {
-        "render_modes": ["rgb_array", "human"],
+        "render_modes": list(RENDER_MODES),
         "render_fps": 100,
         "autoreset_mode": AutoresetMode.NEXT_STEP,
     }
@@ -61,8 +63,7 @@ class IwaseAstromVectorEnv(VectorEnv):
         params: Mapping[str, float | str] | None = None,
         config: Mapping[str, Any] | None = None,
     ) -> None:
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
+        check_render_mode(render_mode)
         config = dict(config or {})
         if max_episode_steps is not None:
             if time_limit is not None or "time_limit" in config:
