@@ -12,7 +12,7 @@ use unirider::{Model, Params, PedalMode};
 use crate::control::controller_from;
 use crate::convert::{rows, scalar, value_error, vector};
 use crate::guard::{guarded, native};
-use crate::params::{params_from_dict, params_to_dict, PyModel};
+use crate::params::{overrides_json, params_from_dict, params_to_dict, PyModel};
 
 fn point<'py>(py: Python<'py>, v: V2<f64>) -> Bound<'py, PyArray1<f64>> {
     PyArray1::from_slice(py, &v.re())
@@ -33,6 +33,20 @@ impl PyModel {
     #[staticmethod]
     fn from_file(path: std::path::PathBuf) -> PyResult<Self> {
         let params = Params::from_file(&path).map_err(value_error)?;
+        Ok(PyModel {
+            inner: Model::new(params).map_err(value_error)?,
+        })
+    }
+
+    /// The rider of a height [m] and a mass [kg]: segments from Winter's anthropometric
+    /// fractions, the unicycle sized for the rider (spec §7's rule), the saddle and friction
+    /// of the paper's Table I; any parameter given by name in `opts` replaces the derived one
+    /// (and the symbols derived from it follow it).
+    #[staticmethod]
+    #[pyo3(signature = (height=1.70, mass=60.0, **opts))]
+    fn from_body(height: f64, mass: f64, opts: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
+        let given = overrides_json(opts)?;
+        let params = Params::from_body_with(height, mass, &given).map_err(value_error)?;
         Ok(PyModel {
             inner: Model::new(params).map_err(value_error)?,
         })

@@ -20,6 +20,11 @@ pub struct PyModel {
 
 /// Parameters from a dict of overrides, through serde so that unknown keys are refused.
 pub fn params_from_dict(overrides: Option<&Bound<'_, PyDict>>) -> PyResult<Params> {
+    Params::with_overrides(&overrides_json(overrides)?).map_err(value_error)
+}
+
+/// A dict of parameter overrides as a JSON object (numbers and strings; non-finite refused).
+pub fn overrides_json(overrides: Option<&Bound<'_, PyDict>>) -> PyResult<serde_json::Value> {
     let mut map = serde_json::Map::new();
     if let Some(d) = overrides {
         for (key, value) in d.iter() {
@@ -39,7 +44,7 @@ pub fn params_from_dict(overrides: Option<&Bound<'_, PyDict>>) -> PyResult<Param
             map.insert(key, json);
         }
     }
-    Params::with_overrides(&serde_json::Value::Object(map)).map_err(value_error)
+    Ok(serde_json::Value::Object(map))
 }
 
 pub fn params_to_dict<'py>(py: Python<'py>, p: &Params) -> PyResult<Bound<'py, PyDict>> {

@@ -1,9 +1,10 @@
 //! unirider: the Iwase-Åström human-unicycle model by the Projection Method, in pure Rust.
 //!
-//! Data flows one way: [`params`] → [`kinematics`] → [`dynamics`] → [`saddle`], [`pedals`] →
+//! Data flows one way: [`params`] (a rider's from its height and mass: [`body`]) → [`kinematics`] → [`dynamics`] → [`saddle`], [`pedals`] →
 //! [`integrate`]; [`model::Model`] puts them behind one validated type. No module imports one
 //! that imports it back, directly or around a ring (`tests/module_graph.rs` checks both crates).
 
+pub mod body;
 pub mod cache;
 pub mod constraints;
 pub mod control;
@@ -23,6 +24,7 @@ pub mod saddle;
 pub mod schema;
 pub mod simulate;
 
+pub use body::Body;
 pub use control::pedal_rule::PedalMode;
 pub use error::{Error, Result};
 pub use integrate::State;

@@ -248,13 +248,21 @@ impl Params {
 
     /// The defaults with the overrides of a JSON object applied (the Python dict path).
     pub fn with_overrides(overrides: &serde_json::Value) -> Result<Params> {
+        Self::check_overrides(overrides)?;
+        let p: Params = serde_json::from_value(overrides.clone()).map_err(|e| Error::Params(e.to_string()))?;
+        p.validate()?;
+        Ok(p)
+    }
+
+    /// Checks a JSON object of overrides key by key (known names, a number for a numeric
+    /// parameter, a string for `mbp_force`), so that every message names the parameter at fault.
+    pub fn check_overrides(overrides: &serde_json::Value) -> Result<()> {
         if !(overrides.is_object() || overrides.is_null()) {
             return Err(Error::Params(format!(
                 "parameter overrides must be an object of name: value pairs, got {}",
                 json_kind(overrides)
             )));
         }
-        // Check key by key first, so that every message names the parameter at fault.
         if let Some(map) = overrides.as_object() {
             refuse_moved(map.keys().map(String::as_str))?;
             let defaults = Params::default().to_json();
@@ -272,9 +280,7 @@ impl Params {
                 }
             }
         }
-        let p: Params = serde_json::from_value(overrides.clone()).map_err(|e| Error::Params(e.to_string()))?;
-        p.validate()?;
-        Ok(p)
+        Ok(())
     }
 
     pub fn to_json(&self) -> serde_json::Value {

@@ -290,6 +290,22 @@ mod tests {
     }
 
     #[test]
+    fn rides_a_child_and_a_heavy_adult_ten_seconds_from_their_trims_at_4_rad_s() {
+        // Each rider's own trims and gains (Params::from_body), from two crank angles.
+        for (height, mass) in [(1.30, 30.0), (1.90, 100.0)] {
+            let model = Model::new(Params::from_body(height, mass).unwrap()).unwrap();
+            for theta_w0 in [0.0, std::f64::consts::FRAC_PI_2] {
+                let s = super::tests_support::run_from(&model, 4.0, theta_w0, [0.0; NQ], [0.0; NQ], 10.0);
+                assert!(s.survived, "{height} m, {mass} kg from θw = {theta_w0}: {s:?}");
+                assert!(
+                    s.min_f_saddle > 0.0 && s.max_abs_theta_s < 0.1,
+                    "{height} m, {mass} kg: {s:?}"
+                );
+            }
+        }
+    }
+
+    #[test]
     fn holds_still_from_hip_body_and_wheel_perturbations() {
         let model = Model::new(Params::default()).unwrap();
         for (dq, dqd) in [
