@@ -61,11 +61,14 @@ class Renderer:
             self.ground_px - float(point[1]) * self.scale,
         )
 
-    def draw(self, q: np.ndarray, cp: float = math.nan, mbp: float = math.nan, text: str = "") -> np.ndarray:
-        """One frame of the rider at q = (θw, θs, θh, θb)."""
-        p = self.params
+    def draw(
+        self, q: np.ndarray, cp: float = math.nan, mbp: float = math.nan, text: str = "", model: Any = None
+    ) -> np.ndarray:
+        """One frame of the rider at q = (θw, θs, θh, θb), of ``model`` (default: the renderer's)."""
+        model = self.model if model is None else model
+        p = self.params if model is self.model else model.params
         q = np.asarray(q, dtype=np.float64)
-        pos = self.model.positions(q)
+        pos = model.positions(q)
         ss, s = self.ss, self.scale
         img = Image.new("RGB", (self.width * ss, self.height * ss), _BACKGROUND)
         d = ImageDraw.Draw(img)
@@ -141,7 +144,14 @@ class Renderer:
         speed = info[names.index("speed")]
         t = info[names.index("time")]
         text = f"t = {t:5.2f} s   v = {speed:+.2f} m/s   CP (red) / MBP (blue)"
-        return self.draw(states[i, :4], info[names.index("cp")], info[names.index("mbp")], text)
+        model = None
+        if batch.config.get("bodies") is not None:
+            # Riders of different bodies: each is drawn with its own episode's parameters.
+            from unirider._core import Model
+
+            model = Model(batch.rider_params(i))
+            text += f"   {info[names.index('height')]:.2f} m, {info[names.index('mass')]:.0f} kg"
+        return self.draw(states[i, :4], info[names.index("cp")], info[names.index("mbp")], text, model)
 
     def show(self, frame: np.ndarray) -> None:
         """Shows a frame in a matplotlib window (nothing, with one warning, without a display)."""

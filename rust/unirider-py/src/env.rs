@@ -371,10 +371,24 @@ impl PyBatch {
     fn max_steps(&self) -> u64 {
         self.batch.config().max_steps()
     }
-    /// Total weight of rider and unicycle W (N): pedal and saddle forces are observed / W.
+    /// Total weight of rider and unicycle W (N) of the batch's parameter set: pedal and saddle
+    /// forces are observed / W (with `bodies`, each rider's own: `rider_weights()`).
     #[getter]
     fn weight(&self) -> f64 {
-        self.batch.shared().weight
+        unirider::env::shared::weight(&self.batch.model().params)
+    }
+    /// (num_envs,) each rider's W (N) in its current episode.
+    fn rider_weights<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        let sh = self.batch.shared();
+        PyArray1::from_vec(py, self.batch.riders().iter().map(|r| r.cell(sh).weight).collect())
+    }
+    /// Rider i's parameters in its current episode (with `bodies`, its body's; else `params`).
+    fn rider_params<'py>(&self, py: Python<'py>, i: usize) -> PyResult<Bound<'py, PyDict>> {
+        let riders = self.batch.riders();
+        let rider = riders
+            .get(i)
+            .ok_or_else(|| PyValueError::new_err(format!("rider {i} does not exist (num_envs = {})", riders.len())))?;
+        params_to_dict(py, &rider.cell(self.batch.shared()).model.params)
     }
     /// (low, high) float32 bounds of one observation.
     fn observation_bounds<'py>(&self, py: Python<'py>) -> (Bound<'py, PyArray1<f32>>, Bound<'py, PyArray1<f32>>) {

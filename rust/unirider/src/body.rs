@@ -99,9 +99,15 @@ fn check(name: &str, value: f64, unit: &str, [lo, hi]: [f64; 2]) -> Result<()> {
     Ok(())
 }
 
+/// Parameters given by name: the numeric ones and `mbp_force`.
+struct Given {
+    numbers: Vec<(String, f64)>,
+    mbp_force: Option<MbpForce>,
+}
+
 /// The overrides of `given`, checked: parameter names, numbers for the numeric ones, a string
 /// for `mbp_force`.
-fn given_values(given: &serde_json::Value) -> Result<(Vec<(String, f64)>, Option<MbpForce>)> {
+fn given_values(given: &serde_json::Value) -> Result<Given> {
     Params::check_overrides(given)?;
     let mut numbers = Vec::new();
     let mut mbp = None;
@@ -113,7 +119,10 @@ fn given_values(given: &serde_json::Value) -> Result<(Vec<(String, f64)>, Option
             numbers.push((key.clone(), v));
         }
     }
-    Ok((numbers, mbp))
+    Ok(Given {
+        numbers,
+        mbp_force: mbp,
+    })
 }
 
 impl Params {
@@ -128,7 +137,7 @@ impl Params {
     /// m_w move J_w).
     pub fn from_body_with(height: f64, mass: f64, given: &serde_json::Value) -> Result<Params> {
         let body = Body::new(height, mass)?;
-        let (numbers, mbp) = given_values(given)?;
+        let Given { numbers, mbp_force } = given_values(given)?;
         let pick = |name: &str, derived: f64| numbers.iter().find(|(n, _)| n == name).map_or(derived, |&(_, v)| v);
         let spec = Params::default();
         // Geometric similarity to the spec's adult (module doc).
@@ -193,7 +202,7 @@ impl Params {
             tau_b_max: pick("tau_b_max", spec.tau_b_max * body.mass / SPEC_ADULT.mass * length),
             tau_t_max: pick("tau_t_max", spec.tau_t_max * body.mass / SPEC_ADULT.mass * length),
             saddle_half_length: pick("saddle_half_length", spec.saddle_half_length),
-            mbp_force: mbp.unwrap_or(spec.mbp_force),
+            mbp_force: mbp_force.unwrap_or(spec.mbp_force),
         };
         p.validate().map_err(|e| {
             Error::Params(format!(

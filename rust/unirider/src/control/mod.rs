@@ -29,4 +29,7 @@ pub trait Controller: Send + Sync {
     fn reset(&mut self, q0: [f64; NQ]);
     /// Torques (τb, τtL, τtR) in N·m at time t since reset (already push-only for TrimLqr).
     fn act(&mut self, model: &Model, q: [f64; NQ], qd: [f64; NQ], t: f64) -> [f64; 3];
+    /// A copy in its current state: the batch keeps one controller per body and speed, never
+    /// reset, and starts each episode with a copy of it (no rebuild, no cache lookup).
+    fn boxed_clone(&self) -> Box<dyn Controller>;
 }

@@ -309,6 +309,10 @@ impl Controller for Mpc {
             .expect("at least two candidates");
         self.advance(model, &start, t, &candidates[best])
     }
+
+    fn boxed_clone(&self) -> Box<dyn Controller> {
+        Box::new(self.clone())
+    }
 }
 
 impl Mpc {

@@ -227,6 +227,10 @@ impl Controller for SplitLqr {
         let wheel_error = q[0] - (self.theta_w0 + self.omega * t);
         self.torque(model, &q, &qd, wheel_error)
     }
+
+    fn boxed_clone(&self) -> Box<dyn Controller> {
+        Box::new(self.clone())
+    }
 }
 
 #[cfg(test)]

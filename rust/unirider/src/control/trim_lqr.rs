@@ -238,6 +238,10 @@ impl Controller for TrimLqr {
         let wheel_error = q[0] - (self.theta_w0 + self.gains.omega * t);
         self.torque(model, &q, &qd, wheel_error)
     }
+
+    fn boxed_clone(&self) -> Box<dyn Controller> {
+        Box::new(self.clone())
+    }
 }
 
 #[cfg(test)]

@@ -8,7 +8,7 @@
 use rayon::prelude::*;
 
 use crate::env::rider::{Rider, RiderSnapshot, Slot};
-use crate::env::shared::{ControllerFactory, Shared};
+use crate::env::shared::Shared;
 use crate::env::step_info::{EpisodeStats, INFO_SIZE};
 use crate::env::task::EnvConfig;
 use crate::error::{Error, Result};
@@ -221,18 +221,6 @@ impl Batch {
             num_threads
         };
         let num_threads = requested.min(num_envs);
-        let kind = cfg.controller;
-        let mpc = cfg.mpc_settings();
-        let make_controller =
-            kind.map(|kind| -> ControllerFactory { Box::new(move |m: &Model, w: f64| kind.controller(m, w, &mpc)) });
-        let shared = Shared::new(model, cfg, make_controller)?;
-        if let (Some(make), Some(kind)) = (&shared.make_controller, kind) {
-            for &w in &shared.grid.omegas {
-                interrupt::poll()?;
-                make(&shared.model, w)
-                    .map_err(|e| Error::Input(format!("controller {:?} at ω = {w:.3} rad/s: {e}", kind.name())))?;
-            }
-        }
         let pool = if num_threads > 1 && num_envs > 1 {
             Some(
                 rayon::ThreadPoolBuilder::new()
@@ -244,6 +232,8 @@ impl Batch {
         } else {
             None
         };
+        let kind = cfg.controller;
+        let shared = Shared::new(model, cfg, kind, pool.as_ref())?;
         let riders = (0..num_envs as u64)
             .map(|i| Rider::new(seed, first_rider + i))
             .collect();
@@ -481,9 +471,11 @@ impl Batch {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::control::trim::TrimTable;
     use crate::env::step_info::{info, Termination};
     use crate::env::task::Task;
     use crate::params::Params;
+    use std::sync::Arc;
 
     fn batch(task: Task, n: usize, seed: u64, first: u64, threads: usize, mode: Autoreset) -> Batch {
         let p = Params::default();
@@ -534,6 +526,83 @@ mod tests {
             let whole = &one.obs[(s * 4 + 2) * ob::SIZE..(s * 4 + 4) * ob::SIZE];
             assert_eq!(whole, &half.obs[s * 2 * ob::SIZE..(s + 1) * 2 * ob::SIZE], "step {s}");
         }
+    }
+
+    /// A ride batch at one speed whose riders draw their bodies from a 3 × 3 grid.
+    fn bodies_batch(n: usize, seed: u64, first: u64, threads: usize) -> Batch {
+        let p = Params::default();
+        let json = serde_json::json!({
+            "speed_min": 1.0, "speed_max": 1.0,
+            "bodies": {"height": [1.3, 1.9], "mass": [30, 100], "height_step": 0.3, "mass_step": 35},
+        });
+        let cfg = EnvConfig::with_overrides(Task::Ride, &p, &json).unwrap();
+        Batch::new(
+            Model::new(p).unwrap(),
+            cfg,
+            n,
+            seed,
+            first,
+            threads,
+            Autoreset::NextStep,
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn randomized_bodies_do_not_depend_on_threads_or_splits() {
+        let steps = 150;
+        let one = run(&mut bodies_batch(6, 9, 0, 1), steps);
+        let two = run(&mut bodies_batch(6, 9, 0, 2), steps);
+        assert_eq!(one.obs, two.obs);
+        assert_eq!(
+            one.info.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+            two.info.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+        );
+        let half = run(&mut bodies_batch(3, 9, 3, 2), steps);
+        for s in 0..steps {
+            let whole = &one.info[(s * 6 + 3) * INFO_SIZE..(s * 6 + 6) * INFO_SIZE];
+            let part = &half.info[s * 3 * INFO_SIZE..(s + 1) * 3 * INFO_SIZE];
+            assert_eq!(
+                whole.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                part.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                "step {s}"
+            );
+        }
+        // The bodies really differ: over the episodes of 150 steps, several heights and masses.
+        let column = |k: usize| -> std::collections::BTreeSet<u64> {
+            one.info.chunks(INFO_SIZE).map(|row| row[k].to_bits()).collect()
+        };
+        assert!(column(info::HEIGHT).len() >= 2 && column(info::MASS).len() >= 2);
+    }
+
+    #[test]
+    fn each_rider_reads_its_own_body() {
+        let mut b = bodies_batch(16, 4, 0, 1);
+        assert_eq!(b.shared().cells.len(), 9);
+        let mut buf = Buffers::new(16);
+        b.reset(Seeds::Keep, None, &mut buf.outputs()).unwrap();
+        let mut bodies = std::collections::BTreeSet::new();
+        for (i, rider) in b.riders().iter().enumerate() {
+            let cell = rider.cell(b.shared());
+            let body = cell.body.unwrap();
+            let row = &buf.info[i * INFO_SIZE..(i + 1) * INFO_SIZE];
+            assert_eq!((row[info::HEIGHT], row[info::MASS]), (body.height, body.mass));
+            assert_eq!(cell.model.params, Params::from_body(body.height, body.mass).unwrap());
+            // Forces are observed per the rider's own weight; the speed is its wheel's.
+            let f = buf.obs[i * ob::SIZE + ob::F_SADDLE] as f64 * cell.weight;
+            assert!(
+                (f - row[info::F_SADDLE]).abs() < 1e-4 * cell.weight,
+                "{f} vs {}",
+                row[info::F_SADDLE]
+            );
+            assert!((rider.omega_ref * cell.model.params.r_w - 1.0).abs() < 1e-12);
+            bodies.insert((body.height.to_bits(), body.mass.to_bits()));
+        }
+        assert!(bodies.len() >= 4, "16 riders drew {} bodies", bodies.len());
+        // The trim posture of the reward and the start is the rider's own.
+        let r = &b.riders()[0];
+        let own = TrimTable::shared(&r.cell(b.shared()).model, r.omega_ref, 72).unwrap();
+        assert!(Arc::ptr_eq(&own, &r.cell(b.shared()).grid.trims[0]));
     }
 
     #[test]

@@ -1,8 +1,10 @@
-//! The rider environment (spec §5–§7 applied to episodes): task presets ([`task`]), what a
+//! The rider environment (spec §5–§7 applied to episodes): task presets ([`task`]), riders
+//! of different bodies ([`bodies`]), what a
 //! step returns ([`step_info`]), the reward ([`reward`]), what riders share ([`shared`]), one
 //! rider ([`rider`]) and the parallel batch ([`batch`]).
 
 pub mod batch;
+pub mod bodies;
 pub mod reward;
 pub mod rider;
 pub mod shared;

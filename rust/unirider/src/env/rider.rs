@@ -13,7 +13,7 @@ use crate::control::pedal_rule::Applied;
 use crate::control::Controller;
 use crate::dynamics::{Dynamics, NU};
 use crate::env::reward::{Crossings, RewardTerms, StepSummary};
-use crate::env::shared::Shared;
+use crate::env::shared::{BodyCell, Shared};
 use crate::env::step_info::{actuator_angles, EpisodeAccumulator, EpisodeStats, StepInfo, Termination};
 use crate::env::task::{EnvConfig, Start};
 use crate::episode_end::{leg_reach, termination};
@@ -51,6 +51,11 @@ fn splitmix64(x: u64) -> u64 {
 /// Uniform in [0, 1) from the top 53 bits (exact and portable).
 fn uniform(rng: &mut Xoshiro256PlusPlus) -> f64 {
     (rng.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
+}
+
+/// Uniform on 0 … n − 1 (Lemire's multiply-shift: one draw, no modulo bias worth the name).
+fn index_below(rng: &mut Xoshiro256PlusPlus, n: usize) -> usize {
+    ((rng.next_u64() as u128 * n as u128) >> 64) as usize
 }
 
 /// Uniform in [−h, h].
@@ -111,6 +116,10 @@ pub struct RiderSnapshot {
     pub theta_w0: f64,
     pub q0: [f64; NQ],
     pub grid: usize,
+    /// The episode's body (its cell of the batch's body grid); absent in snapshots from
+    /// before bodies existed, whose riders all had cell 0.
+    #[serde(default)]
+    pub body: usize,
     pub prev_action: [f64; NU],
     pub crossings: Crossings,
     pub rng: Xoshiro256PlusPlus,
@@ -131,6 +140,8 @@ pub struct Rider {
     /// The start posture (the controller's reset point).
     q0: [f64; NQ],
     grid: usize,
+    /// The episode's body: its cell in `Shared::cells` (0 without bodies).
+    body: usize,
     prev_action: [f64; NU],
     crossings: Crossings,
     rng: Xoshiro256PlusPlus,
@@ -150,6 +161,7 @@ impl Rider {
             theta_w0: 0.0,
             q0: [0.0; NQ],
             grid: 0,
+            body: 0,
             prev_action: [0.0; NU],
             crossings: Crossings::default(),
             rng: rider_rng(seed, index),
@@ -191,24 +203,34 @@ impl Rider {
         self.steps as f64 * cfg.control_period
     }
 
-    /// The reward's trim saddle angle θs* at crank angle θw for this episode's speed.
-    fn theta_s_trim(&self, sh: &Shared, theta_w: f64) -> f64 {
-        sh.grid.trims[self.grid].at(theta_w).q[idx::TH_S]
+    /// The episode's body: its model, trims, actuation, weight and controllers.
+    pub fn cell<'a>(&self, sh: &'a Shared) -> &'a BodyCell {
+        &sh.cells[self.body]
     }
 
-    /// Draws a start state: the trim of a grid speed at a random crank angle plus uniform
-    /// noise, redrawn (at most 64 times) until it is a valid, non-terminal state.
+    /// The reward's trim saddle angle θs* at crank angle θw for this episode's body and speed.
+    fn theta_s_trim(&self, sh: &Shared, theta_w: f64) -> f64 {
+        self.cell(sh).grid.trims[self.grid].at(theta_w).q[idx::TH_S]
+    }
+
+    /// Draws a start: with bodies, the episode's body (uniform on the grid, one draw before
+    /// everything else, so that a batch without bodies draws as it always did); then the trim of
+    /// a grid speed at a random crank angle plus uniform noise, redrawn (at most 64 times) until
+    /// it is a valid, non-terminal state.
     fn draw_start(&mut self, sh: &Shared) -> (State, [f64; NU]) {
         let cfg = &sh.cfg;
-        let n = sh.grid.omegas.len() as u128;
-        self.grid = ((self.rng.next_u64() as u128 * n) >> 64) as usize;
-        let omega = sh.grid.omegas[self.grid];
+        if sh.has_bodies() {
+            self.body = index_below(&mut self.rng, sh.cells.len());
+        }
+        let cell = &sh.cells[self.body];
+        self.grid = index_below(&mut self.rng, cell.grid.omegas.len());
+        let omega = cell.grid.omegas[self.grid];
         self.omega_ref = omega;
         let mut fallback = None;
         for _ in 0..64 {
             let (q, qd, tau) = match cfg.start {
                 Start::Trim => {
-                    let trim = sh.grid.trims[self.grid].at(TAU * uniform(&mut self.rng));
+                    let trim = cell.grid.trims[self.grid].at(TAU * uniform(&mut self.rng));
                     (trim.q, trim.qd, trim.tau)
                 }
                 Start::Upright => ([0.0; NQ], [omega, 0.0, 0.0, 0.0], [0.0; NU]),
@@ -230,7 +252,7 @@ impl Rider {
                 qd[3] + d_theta_b_dot,
             ];
             let s = State::new(q, qd);
-            if let Ok(dy) = sh.model.dynamics(q, qd) {
+            if let Ok(dy) = cell.model.dynamics(q, qd) {
                 let (readout, _) = self.read(sh, &dy, &tau);
                 if self.termination(sh, &s, &readout) == Termination::None {
                     return (s, tau);
@@ -253,7 +275,8 @@ impl Rider {
         self.episode = EpisodeAccumulator::default();
         self.episode.sample(&s.q, self.theta_s_trim(sh, s.q[idx::TH_W]));
         // The start is observed under the start posture's trim torques.
-        let readout = sh
+        let readout = self
+            .cell(sh)
             .model
             .dynamics(s.q, s.qd)
             .map(|dy| self.read(sh, &dy, &tau0).0)
@@ -269,10 +292,7 @@ impl Rider {
     }
 
     fn start_controller(&mut self, sh: &Shared) {
-        self.controller = sh
-            .make_controller
-            .as_ref()
-            .and_then(|make| make(&sh.model, self.omega_ref).ok());
+        self.controller = self.cell(sh).controllers.get(self.grid).map(|c| c.boxed_clone());
         if let Some(c) = self.controller.as_mut() {
             c.reset(self.q0);
         }
@@ -288,6 +308,7 @@ impl Rider {
             theta_w0: self.theta_w0,
             q0: self.q0,
             grid: self.grid,
+            body: self.body,
             prev_action: self.prev_action,
             crossings: self.crossings,
             rng: self.rng.clone(),
@@ -301,14 +322,17 @@ impl Rider {
     /// a restored clock, speed or state outside the episode's reach would misreport silently.
     pub fn check_snapshot(sh: &Shared, s: &RiderSnapshot) -> Result<()> {
         let bad = |what: String| Err(crate::error::Error::Input(format!("invalid rider snapshot: {what}")));
-        if s.grid >= sh.grid.omegas.len() || s.obs.len() != ob::SIZE {
-            return bad("it does not fit this environment's configuration (speed grid, observation size)".into());
+        if s.body >= sh.cells.len() || s.grid >= sh.cells[s.body].grid.omegas.len() || s.obs.len() != ob::SIZE {
+            return bad(
+                "it does not fit this environment's configuration (body grid, speed grid, observation size)".into(),
+            );
         }
+        let cell = &sh.cells[s.body];
         // A rider never reset has no speed of its own yet.
-        if !never_reset(s.needs_reset, s.steps) && s.omega_ref.to_bits() != sh.grid.omegas[s.grid].to_bits() {
+        if !never_reset(s.needs_reset, s.steps) && s.omega_ref.to_bits() != cell.grid.omegas[s.grid].to_bits() {
             return bad(format!(
                 "omega_ref = {} is not the speed of its grid point ({})",
-                s.omega_ref, sh.grid.omegas[s.grid]
+                s.omega_ref, cell.grid.omegas[s.grid]
             ));
         }
         if s.steps > sh.cfg.max_steps() {
@@ -330,7 +354,7 @@ impl Rider {
         if s.prev_action.iter().any(|a| a.abs() > 1.0) || !s.crossings.is_valid(&sh.cfg) {
             return bad("its previous action or crossing counter is out of range".into());
         }
-        if !s.needs_reset && sh.model.dynamics(s.q, s.qd).is_err() {
+        if !s.needs_reset && cell.model.dynamics(s.q, s.qd).is_err() {
             return bad(format!("its state q = {:?} is outside the model's reach", s.q));
         }
         Ok(())
@@ -345,6 +369,7 @@ impl Rider {
         self.theta_w0 = s.theta_w0;
         self.q0 = s.q0;
         self.grid = s.grid;
+        self.body = s.body;
         self.prev_action = s.prev_action;
         self.crossings = s.crossings;
         self.rng = s.rng.clone();
@@ -358,20 +383,21 @@ impl Rider {
     /// The saddle and pedal quantities at a state for a command held there, and the torque
     /// the pedal rule makes of it.
     fn read(&self, sh: &Shared, dy: &Dynamics<f64>, cmd: &[f64; NU]) -> (Readout, Applied) {
-        let applied = sh.actuation.pedal_rule.apply(dy, &sh.model.params, cmd);
-        let saddle = Saddle::new(dy, &sh.model.params, sh.model.mass(), &applied.qdd, &applied.tau);
+        let cell = self.cell(sh);
+        let applied = cell.actuation.pedal_rule.apply(dy, &cell.model.params, cmd);
+        let saddle = Saddle::new(dy, &cell.model.params, cell.model.mass(), &applied.qdd, &applied.tau);
         (
             Readout {
                 saddle,
                 pedal_forces: applied.pedals,
-                reach: leg_reach(&sh.model, dy),
+                reach: leg_reach(&cell.model, dy),
             },
             applied,
         )
     }
 
     fn termination(&self, sh: &Shared, s: &State, r: &Readout) -> Termination {
-        termination(&sh.model, &sh.cfg.limits(), s, &r.saddle, r.reach)
+        termination(&self.cell(sh).model, &sh.cfg.limits(), s, &r.saddle, r.reach)
     }
 
     /// One control step with action a ∈ ℝ³ (finite; clipped into [−1, 1]³ here).
@@ -384,7 +410,7 @@ impl Rider {
         let end = if sub.failed {
             None
         } else {
-            sh.model.dynamics(self.state.q, self.state.qd).ok()
+            self.cell(sh).model.dynamics(self.state.q, self.state.qd).ok()
         };
         let (readout, reason) = match &end {
             Some(dy) => {
@@ -445,12 +471,13 @@ impl Rider {
     /// Phase 1, the command: the action clipped into [−1, 1]³, added (times τmax) to the
     /// in-batch controller's torque, within the actuator limits.
     fn command(&mut self, sh: &Shared, action: &[f64]) -> Command {
-        let tau_max = &sh.actuation.tau_max;
+        let cell = &sh.cells[self.body];
+        let tau_max = &cell.actuation.tau_max;
         let raw: [f64; NU] = std::array::from_fn(|u| action[u]);
         let a = raw.map(|v| v.clamp(-1.0, 1.0));
         let base = match self.controller.as_mut() {
             Some(c) => c.act(
-                &sh.model,
+                &cell.model,
                 self.state.q,
                 self.state.qd,
                 self.steps as f64 * sh.cfg.control_period,
@@ -477,8 +504,9 @@ impl Rider {
     /// Phase 2, the sub-steps: RK4 over the control period with the command held and the pedal
     /// rule applied at every sub-step; the episode statistics gather work, peaks, violations.
     fn integrate(&mut self, sh: &Shared, cmd: &[f64; NU]) -> SubSteps {
-        let (model, cfg) = (&sh.model, &sh.cfg);
-        let tau_max = &sh.actuation.tau_max;
+        let cell = &sh.cells[self.body];
+        let (model, cfg) = (&cell.model, &sh.cfg);
+        let tau_max = &cell.actuation.tau_max;
         let mut sub = SubSteps::default();
         let mut done = 0usize;
         // The last completed sub-step's torque and actuator angles before it, for its work.
@@ -492,7 +520,7 @@ impl Rider {
             if let Some((tau, before)) = pending.take() {
                 self.episode.work(&tau, &before, &psi);
             }
-            let applied = sh.actuation.pedal_rule.apply(&dy, &model.params, cmd);
+            let applied = cell.actuation.pedal_rule.apply(&dy, &model.params, cmd);
             sub.altered |= applied.altered;
             if applied.violation > 0.0 {
                 sub.violation = sub.violation.max(applied.violation);
@@ -522,8 +550,9 @@ impl Rider {
 
     /// Phase 4, the reward of the step (the state is already the step's end).
     fn reward(&mut self, sh: &Shared, command: &Command, sub: &SubSteps, paid_crossing: bool) -> RewardTerms {
+        let cell = &sh.cells[self.body];
         let q = &self.state.q;
-        let trim = sh.grid.trims[self.grid].at(q[idx::TH_W]);
+        let trim = cell.grid.trims[self.grid].at(q[idx::TH_W]);
         self.episode.sample(q, trim.q[idx::TH_S]);
         RewardTerms::new(
             &sh.cfg,
@@ -538,8 +567,8 @@ impl Rider {
                 action: command.action,
                 prev_action: self.prev_action,
                 violation: sub.violation,
-                weight: sh.weight,
-                r_w: sh.model.params.r_w,
+                weight: cell.weight,
+                r_w: cell.model.params.r_w,
             },
         )
     }
@@ -547,6 +576,9 @@ impl Rider {
     /// The info entries that describe the current state (the step's events left at zero).
     fn state_info(&self, sh: &Shared, r: &Readout) -> StepInfo {
         let s = &r.saddle;
+        let cell = self.cell(sh);
+        // NaN only where no body describes the parameters (given directly, not the defaults).
+        let body = cell.body.map_or((f64::NAN, f64::NAN), |b| (b.height, b.mass));
         StepInfo {
             cp: s.cp,
             mbp: s.mbp,
@@ -561,10 +593,12 @@ impl Rider {
             pedal_force_L: r.pedal_forces[0],
             pedal_force_R: r.pedal_forces[1],
             omega_ref: self.omega_ref,
-            speed: self.state.qd[idx::TH_W] * sh.model.params.r_w,
+            speed: self.state.qd[idx::TH_W] * cell.model.params.r_w,
             leg_reach: r.reach,
             time: self.time(&sh.cfg),
             crossings: self.crossings.count,
+            height: body.0,
+            mass: body.1,
             ..StepInfo::default()
         }
     }
@@ -590,9 +624,10 @@ impl Rider {
         o[ob::TIME_FRACTION] = t / cfg.time_limit;
         let d = r.saddle.mbp - r.saddle.cp;
         o[ob::MBP_MINUS_CP] = if d.is_finite() { d } else { 0.0 };
-        o[ob::PEDAL_L] = r.pedal_forces[0] / sh.weight;
-        o[ob::PEDAL_R] = r.pedal_forces[1] / sh.weight;
-        o[ob::F_SADDLE] = r.saddle.f_saddle / sh.weight;
+        let weight = self.cell(sh).weight;
+        o[ob::PEDAL_L] = r.pedal_forces[0] / weight;
+        o[ob::PEDAL_R] = r.pedal_forces[1] / weight;
+        o[ob::F_SADDLE] = r.saddle.f_saddle / weight;
         o[ob::PREV_ACTION..ob::PREV_ACTION + NU].copy_from_slice(&self.prev_action);
         let bounds = &sh.obs_box;
         for (((obs, &v), &low), &high) in self.obs.iter_mut().zip(&o).zip(&bounds.low).zip(&bounds.high) {

@@ -1,20 +1,26 @@
-//! What every rider of a batch shares, in the parts it is made of: the model, the episode
-//! definition, the speed grid with its trim tables, the actuation (limits and pedal rule), the
-//! observation box and the in-batch controller's factory.
+//! What the riders of a batch share, in the parts it is made of: the episode definition, the
+//! observation box, and one [`BodyCell`] per body the riders can have (one when every rider is
+//! the batch's parameter set; the grid of the `bodies` option otherwise, `bodies.rs`), each with
+//! its model, its speed grid and trim tables, its actuation (limits and pedal rule), its weight
+//! and its in-batch controllers.
 
 use std::sync::Arc;
 
+use rayon::prelude::*;
+
+use crate::body::{Body, SPEC_ADULT};
+use crate::control::kind::ControllerKind;
 use crate::control::pedal_rule::PedalRule;
 use crate::control::trim::TrimTable;
 use crate::control::Controller;
 use crate::dynamics::NU;
+use crate::env::bodies::MAX_TABLES;
 use crate::env::task::EnvConfig;
-use crate::error::Result;
+use crate::error::{Error, Result};
+use crate::interrupt;
 use crate::model::Model;
 use crate::observation as ob;
-
-/// Builds the in-batch controller for a reference wheel speed (rad/s).
-pub type ControllerFactory = Box<dyn Fn(&Model, f64) -> Result<Box<dyn Controller>> + Send + Sync>;
+use crate::params::Params;
 
 /// The reference wheel speeds of the task (rad/s) and the trim table of each.
 pub struct SpeedGrid {
@@ -34,41 +40,149 @@ pub struct ObservationBox {
     pub high: [f32; ob::SIZE],
 }
 
-pub struct Shared {
+/// Everything about one body that a rider of it reads: built once per batch, picked at reset.
+pub struct BodyCell {
+    /// The height and mass it was built from (`None`: parameters given directly, which no body
+    /// describes).
+    pub body: Option<Body>,
     pub model: Model,
-    pub cfg: EnvConfig,
+    /// The task's ground speeds as wheel speeds of this body's wheel, with their trim tables.
     pub grid: SpeedGrid,
     pub actuation: Actuation,
-    pub obs_box: ObservationBox,
-    pub make_controller: Option<ControllerFactory>,
     /// Total weight W of rider and unicycle (N): forces are observed and penalised per W.
     pub weight: f64,
+    /// The in-batch controller of each grid speed, never reset: a rider starts an episode with
+    /// a clone (empty without a controller).
+    pub controllers: Vec<Box<dyn Controller>>,
 }
 
-impl Shared {
-    pub fn new(model: Model, cfg: EnvConfig, make_controller: Option<ControllerFactory>) -> Result<Shared> {
-        cfg.validate()?;
+impl BodyCell {
+    /// The cell of a model: trims of every grid speed (from the process-wide cache) and, with a
+    /// controller kind, that controller for each.
+    pub fn new(body: Option<Body>, model: Model, cfg: &EnvConfig, kind: Option<ControllerKind>) -> Result<BodyCell> {
         let p = &model.params;
         let omegas = cfg.omega_grid(p);
         let trims = omegas
             .iter()
             .map(|&w| TrimTable::shared(&model, w, cfg.trim_points))
             .collect::<Result<Vec<_>>>()?;
+        let mpc = cfg.mpc_settings();
+        let controllers = match kind {
+            None => Vec::new(),
+            Some(kind) => omegas
+                .iter()
+                .map(|&w| {
+                    interrupt::poll()?;
+                    kind.controller(&model, w, &mpc)
+                        .map_err(|e| Error::Input(format!("controller {:?} at ω = {w:.3} rad/s: {e}", kind.name())))
+                })
+                .collect::<Result<Vec<_>>>()?,
+        };
         let actuation = Actuation {
             tau_max: p.tau_max(),
             pedal_rule: PedalRule::new(cfg.pedal_mode, p),
         };
-        let weight = (p.m_w + p.m_s + p.m_h + p.m_b + 2.0 * (p.m_t + p.m_c + p.m_p)) * p.g;
-        let (low, high) = observation_bounds(&model, &cfg, &omegas);
+        let weight = weight(p);
+        Ok(BodyCell {
+            body,
+            model,
+            grid: SpeedGrid { omegas, trims },
+            actuation,
+            weight,
+            controllers,
+        })
+    }
+}
+
+/// Total weight W of rider and unicycle (N).
+pub fn weight(p: &Params) -> f64 {
+    (p.m_w + p.m_s + p.m_h + p.m_b + 2.0 * (p.m_t + p.m_c + p.m_p)) * p.g
+}
+
+/// The parameters a user set (those that differ from the defaults), as given values for
+/// [`Params::from_body_with`]: with `bodies`, they hold for every body.
+pub fn given_parameters(params: &Params) -> serde_json::Value {
+    let (mine, defaults) = (params.to_json(), Params::default().to_json());
+    let given = mine
+        .as_object()
+        .expect("Params serialise to an object")
+        .iter()
+        .filter(|(k, v)| defaults.get(k.as_str()) != Some(v))
+        .map(|(k, v)| (k.clone(), v.clone()))
+        .collect();
+    serde_json::Value::Object(given)
+}
+
+pub struct Shared {
+    /// The batch's parameter set: every rider's without `bodies`; with them, the given values
+    /// every body keeps ([`given_parameters`]).
+    pub model: Model,
+    pub cfg: EnvConfig,
+    /// The bodies riders can have: one without `bodies`, the grid's (height-major) with them.
+    pub cells: Vec<BodyCell>,
+    pub obs_box: ObservationBox,
+}
+
+impl Shared {
+    /// Builds every body's cell, on `pool` when given (bodies in chunks, with an interrupt poll
+    /// between chunks on the calling thread, whose hook the workers do not see).
+    pub fn new(
+        model: Model,
+        cfg: EnvConfig,
+        kind: Option<ControllerKind>,
+        pool: Option<&rayon::ThreadPool>,
+    ) -> Result<Shared> {
+        cfg.validate()?;
+        let cells = match &cfg.bodies {
+            None => {
+                // The default parameter set is the spec's adult (§7).
+                let body = (model.params == Params::default()).then_some(SPEC_ADULT);
+                vec![BodyCell::new(body, model.clone(), &cfg, kind)?]
+            }
+            Some(ranges) => {
+                let bodies = ranges.bodies()?;
+                let tables = bodies.len() * cfg.speed_grid().len();
+                if tables > MAX_TABLES {
+                    return Err(Error::Input(format!(
+                        "bodies × speeds = {} × {} = {tables} trim tables to prepare, at most {MAX_TABLES}: raise \
+                         bodies.height_step or bodies.mass_step, or speed_step",
+                        bodies.len(),
+                        cfg.speed_grid().len()
+                    )));
+                }
+                let given = given_parameters(&model.params);
+                let build = |b: &Body| -> Result<BodyCell> {
+                    let at = |e: Error| Error::Input(format!("body {} m, {} kg: {e}", b.height, b.mass));
+                    let params = Params::from_body_with(b.height, b.mass, &given).map_err(at)?;
+                    BodyCell::new(Some(*b), Model::new(params).map_err(at)?, &cfg, kind).map_err(at)
+                };
+                let chunk = pool.map_or(1, |p| 4 * p.current_num_threads());
+                let mut cells = Vec::with_capacity(bodies.len());
+                for part in bodies.chunks(chunk) {
+                    interrupt::poll()?;
+                    let built: Vec<Result<BodyCell>> = match pool {
+                        Some(pool) => pool.install(|| part.par_iter().map(build).collect()),
+                        None => part.iter().map(build).collect(),
+                    };
+                    for cell in built {
+                        cells.push(cell?);
+                    }
+                }
+                cells
+            }
+        };
+        let (low, high) = observation_bounds(&cfg, &cells);
         Ok(Shared {
             model,
             cfg,
-            grid: SpeedGrid { omegas, trims },
-            actuation,
+            cells,
             obs_box: ObservationBox { low, high },
-            make_controller,
-            weight,
         })
+    }
+
+    /// Whether each episode draws its rider's body.
+    pub fn has_bodies(&self) -> bool {
+        self.cfg.bodies.is_some()
     }
 }
 
@@ -83,14 +197,18 @@ pub const FORCE_CLIP: f64 = 20.0;
 
 /// The observation Box, finite everywhere: angles at twice their termination limit (the
 /// terminal step may overshoot it), rates and forces at generous clips that only a failing
-/// rider reaches. Observations are clipped into it.
-pub fn observation_bounds(model: &Model, cfg: &EnvConfig, omegas: &[f64]) -> ([f32; ob::SIZE], [f32; ob::SIZE]) {
-    let p = &model.params;
+/// rider reaches; with bodies, wide enough for every body of the grid. Observations are
+/// clipped into it.
+pub fn observation_bounds(cfg: &EnvConfig, cells: &[BodyCell]) -> ([f32; ob::SIZE], [f32; ob::SIZE]) {
     let mut high = [0.0f32; ob::SIZE];
     high[ob::SIN_THETA_W] = 1.0;
     high[ob::COS_THETA_W] = 1.0;
     high[ob::THETA_S] = (2.0 * cfg.theta_s_limit) as f32;
-    high[ob::PHI] = (2.0 * p.saddle_half_length / p.R) as f32;
+    let phi = cells
+        .iter()
+        .map(|c| 2.0 * c.model.params.saddle_half_length / c.model.params.R)
+        .fold(0.0, f64::max);
+    high[ob::PHI] = phi as f32;
     high[ob::THETA_B] = (2.0 * cfg.theta_b_limit) as f32;
     high[ob::THETA_W_DOT] = WHEEL_RATE_CLIP as f32;
     high[ob::THETA_S_DOT] = RATE_CLIP as f32;
@@ -108,8 +226,9 @@ pub fn observation_bounds(model: &Model, cfg: &EnvConfig, omegas: &[f64]) -> ([f
     }
     let mut low = high.map(|h| -h);
     low[ob::TIME_FRACTION] = 0.0;
-    let (w_lo, w_hi) = omegas
+    let (w_lo, w_hi) = cells
         .iter()
+        .flat_map(|c| &c.grid.omegas)
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &w| (a.min(w), b.max(w)));
     // ω_ref is constant per episode; the margin keeps the box non-degenerate (balance: 0).
     low[ob::OMEGA_REF] = (w_lo - 1.0) as f32;

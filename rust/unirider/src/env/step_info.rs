@@ -87,6 +87,10 @@ record! {
         time: f64 ["s"],
         /// MBP/CP crossings so far in this episode
         crossings: u32 ["count"],
+        /// the rider's height (config `bodies`; NaN where parameters were given that no body describes)
+        height: f64 ["m"],
+        /// the rider's mass (not counting the unicycle; NaN as for height)
+        mass: f64 ["kg"],
     }
 }
 
@@ -106,6 +110,9 @@ pub mod info {
     pub const TERMINATION: usize = index_of(INFO_FIELDS, "termination");
     pub const TIME: usize = index_of(INFO_FIELDS, "time");
     pub const CROSSINGS: usize = index_of(INFO_FIELDS, "crossings");
+    pub const F_SADDLE: usize = index_of(INFO_FIELDS, "f_saddle");
+    pub const HEIGHT: usize = index_of(INFO_FIELDS, "height");
+    pub const MASS: usize = index_of(INFO_FIELDS, "mass");
 }
 
 record! {

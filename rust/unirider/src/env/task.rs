@@ -6,6 +6,7 @@ use serde::{Deserialize, Deserializer, Serialize};
 use crate::control::kind::ControllerKind;
 use crate::control::mpc::MpcSettings;
 use crate::control::pedal_rule::PedalMode;
+use crate::env::bodies::{optional_ranges, BodyRanges};
 use crate::episode_end::Limits;
 use crate::error::{Error, Result};
 use crate::params::Params;
@@ -141,6 +142,12 @@ pub struct EnvConfig {
     pub mpc_seed: u64,
     /// Sample only when the warm start is predicted to fall within the horizon.
     pub mpc_screen: bool,
+    /// Riders of different bodies (`bodies.rs`): null (the default) makes every rider the
+    /// batch's parameter set; `{"height": [lo, hi], "mass": [lo, hi]}` (m, kg; optional
+    /// `height_step`, `mass_step`) draws each episode's body uniformly on that grid, its
+    /// parameters from `Params::from_body` with the batch's own overrides kept.
+    #[serde(default, deserialize_with = "optional_ranges")]
+    pub bodies: Option<BodyRanges>,
 }
 
 impl EnvConfig {
@@ -184,6 +191,7 @@ impl EnvConfig {
             mpc_sigma: MpcSettings::DEFAULT.sigma,
             mpc_seed: MpcSettings::DEFAULT.seed,
             mpc_screen: MpcSettings::DEFAULT.screen,
+            bodies: None,
         };
         match task {
             Task::Ride => ride,
@@ -387,6 +395,9 @@ impl EnvConfig {
             }
         }
         self.mpc_settings().validate()?;
+        if let Some(bodies) = &self.bodies {
+            bodies.validate()?;
+        }
         if ratio < 1.0 - 1e-9 || (ratio - ratio.round()).abs() > 1e-6 {
             return bad(format!(
                 "control_period = {} must be a whole multiple of physics_dt = {}",
