@@ -168,9 +168,11 @@ pub fn optional_ranges<'de, D: Deserializer<'de>>(d: D) -> std::result::Result<O
     if value.is_null() {
         return Ok(None);
     }
-    BodyRanges::from_json(&value)
-        .map(Some)
-        .map_err(|e| serde::de::Error::custom(e.to_string()))
+    // The message alone: the config's own error adds "invalid input: environment option".
+    BodyRanges::from_json(&value).map(Some).map_err(|e| match e {
+        Error::Input(message) => serde::de::Error::custom(message),
+        other => serde::de::Error::custom(other),
+    })
 }
 
 #[cfg(test)]

@@ -1,0 +1,270 @@
+"""Riders as data: the parameters of a body, and a policy's survival over a grid of bodies.
+
+    python -m training.bodies table          # the README's tables: from_body(1.70, 60) against
+                                             # the defaults, and a few bodies' parameters
+    python -m training.bodies grid --policy lqr --policy runs/ppo-ride-residual-lqr-bodies-s0/model.zip \\
+        --episodes 20 --out results/bodies   # survival heat maps over height × mass
+
+``grid`` runs every policy on the same episodes of every body of a height × mass grid: body
+(h, m) is the environment with ``config={"bodies": {"height": h, "mass": m}}`` (its trims, its
+trim-LQR gains and its observation scaling are its own), episodes ``0 … episodes − 1`` of the
+test stream (the same seeds, so the same draws of speed, crank angle and noise, for every body
+and policy). It writes ``grid.json`` (per policy and body: episodes survived, Wilson 95 %
+interval, mean length, termination reasons) and ``survival_<policy>.png`` (the heat map; the
+training range of an agent trained on randomized bodies is outlined), into ``--out`` as a whole:
+a folder that exists is refused unless ``--overwrite``, and replaced only once the new one is
+complete.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+import unirider
+from training.cli import add_stream_args, chosen_seed, int_at_least
+from training.policies import Policy
+from training.reports import json_text, replace_folder, safe_name, staging_folder
+from training.rollouts import TERMINATIONS, check_episodes, run_episodes
+from training.stats import wilson
+
+#: The README's bodies: children, the spec's adult, tall and heavy adults.
+TABLE_BODIES = ((1.20, 25.0), (1.30, 30.0), (1.50, 45.0), (1.70, 60.0), (1.90, 100.0), (1.95, 110.0))
+#: The symbols of the bodies table.
+TABLE_SYMBOLS = ("l_t", "l_c", "l_s", "r_w", "r_p", "m_h", "m_b", "m_t", "J_b", "J_t", "tau_b_max")
+
+
+def differences() -> list[tuple[str, float, float, float]]:
+    """(symbol, from_body(1.70, 60), default, relative difference) for every numeric parameter."""
+    derived, default = unirider.Model.from_body(1.70, 60.0).params, unirider.Model().params
+    rows = []
+    for name, d in default.items():
+        if isinstance(d, str):
+            continue
+        rows.append((name, derived[name], d, abs(derived[name] - d) / abs(d)))
+    return rows
+
+
+def table_text() -> str:
+    """The two Markdown tables of the README."""
+    lines = [
+        "| symbol | from_body(1.70, 60) | default (spec §7) | relative difference |",
+        "|---|---|---|---|",
+    ]
+    exact = []
+    for name, d, s, rel in differences():
+        if rel < 1e-12:
+            exact.append(f"`{name}`")
+        else:
+            lines.append(f"| `{name}` | {d:.6g} | {s:g} | {100 * rel:.2f} % |")
+    lines.append(f"| every other symbol ({', '.join(exact)}) | | | < 1e-12 |")
+    lines += ["", "| height (m) | mass (kg) | " + " | ".join(f"`{s}`" for s in TABLE_SYMBOLS) + " | W (N) |"]
+    lines.append("|---|---|" + "---|" * (len(TABLE_SYMBOLS) + 1))
+    for h, m in TABLE_BODIES:
+        p = unirider.Model.from_body(h, m).params
+        batch = unirider._core.Batch(1, "balance", seed=0, num_threads=1, config={"bodies": {"height": h, "mass": m}})
+        cells = " | ".join(f"{p[s]:.3g}" for s in TABLE_SYMBOLS)
+        lines.append(f"| {h:.2f} | {m:.0f} | {cells} | {batch.rider_weights()[0]:.0f} |")
+    return "\n".join(lines)
+
+
+def axis(lo: float, hi: float, step: float) -> list[float]:
+    """lo, lo + step, … up to hi (rounded to the grid's own precision)."""
+    n = int(np.floor((hi - lo) / step + 1e-9))
+    return [round(lo + i * step, 6) for i in range(n + 1)]
+
+
+def survived(episodes: Sequence[Any]) -> np.ndarray:
+    return np.array([ep.truncated and not ep.terminated for ep in episodes], bool)
+
+
+def evaluate_grid(
+    policies: Sequence[Policy],
+    heights: Sequence[float],
+    masses: Sequence[float],
+    task: str = "ride",
+    episodes: int = 20,
+    seed: int = 0,
+    num_threads: int = 2,
+    config: dict | None = None,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Every policy on episodes 0 … episodes − 1 of ``seed`` for every body (module doc)."""
+    check_episodes(seed, 0, episodes)
+    result: dict[str, Any] = {
+        "task": task,
+        "episodes": episodes,
+        "seed": seed,
+        "heights": list(heights),
+        "masses": list(masses),
+        "config": config or {},
+        "policies": {},
+    }
+    for p in policies:
+        result["policies"][p.name] = {"controller": p.controller, "cells": [], "wall_s": 0.0}
+    total, done = len(heights) * len(masses), 0
+    for h in heights:
+        for m in masses:
+            cfg = {**(config or {}), "bodies": {"height": h, "mass": m}}
+            # Body by body, every policy: the body's trims and gains are then built once.
+            for p in policies:
+                t0 = time.perf_counter()
+                eps = run_episodes(p, task, episodes, seed, 0, num_threads, cfg)
+                ok = survived(eps)
+                lo, hi = wilson(int(ok.sum()), len(ok))
+                ends = [ep.termination for ep, alive in zip(eps, ok) if not alive]
+                cell = {
+                    "height": h,
+                    "mass": m,
+                    "survived": int(ok.sum()),
+                    "episodes": len(ok),
+                    "survival": float(ok.mean()),
+                    "survival_ci95": [lo, hi],
+                    "mean_length_s": float(np.mean([ep.length_s for ep in eps])),
+                    "terminations": {name: ends.count(name) for name in TERMINATIONS if ends.count(name)},
+                }
+                entry = result["policies"][p.name]
+                entry["cells"].append(cell)
+                entry["wall_s"] += time.perf_counter() - t0
+            done += 1
+            if progress:
+                print(f"\r{done}/{total} bodies", end="", file=sys.stderr, flush=True)
+    if progress:
+        print(file=sys.stderr)
+    return result
+
+
+def survival_matrix(result: dict[str, Any], name: str) -> np.ndarray:
+    """(heights, masses) survival fractions of one policy."""
+    hs, ms = result["heights"], result["masses"]
+    grid = np.full((len(hs), len(ms)), np.nan)
+    for c in result["policies"][name]["cells"]:
+        grid[hs.index(c["height"]), ms.index(c["mass"])] = c["survival"]
+    return grid
+
+
+def training_range(policy: Policy) -> dict[str, Any] | None:
+    """The ``bodies`` an agent was trained on (from its ``config.json``), if any."""
+    env = policy.meta.get("env_config") or {}
+    return env.get("bodies") if isinstance(env, dict) else None
+
+
+def heat_map(result: dict[str, Any], name: str, trained_on: dict[str, Any] | None) -> bytes:
+    """The survival heat map of one policy as PNG bytes."""
+    import io
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Rectangle
+
+    hs, ms = result["heights"], result["masses"]
+    grid = 100 * survival_matrix(result, name)
+    fig, ax = plt.subplots(figsize=(1.2 + 0.48 * len(ms), 1.0 + 0.36 * len(hs)), dpi=110)
+    im = ax.imshow(grid, origin="lower", cmap="RdYlGn", vmin=0, vmax=100, aspect="auto")
+    for i in range(len(hs)):
+        for j in range(len(ms)):
+            if np.isfinite(grid[i, j]):
+                ax.text(j, i, f"{grid[i, j]:.0f}", ha="center", va="center", fontsize=7)
+    ax.set_xticks(range(len(ms)), [f"{m:g}" for m in ms], fontsize=7)
+    ax.set_yticks(range(len(hs)), [f"{h:.2f}" for h in hs], fontsize=7)
+    ax.set_xlabel("mass (kg)")
+    ax.set_ylabel("height (m)")
+    if 1.70 in hs and 60.0 in ms:
+        ax.add_patch(Rectangle((ms.index(60.0) - 0.5, hs.index(1.70) - 0.5), 1, 1, fill=False, lw=1.5, ec="black"))
+    if trained_on is not None:
+        (h0, h1), (m0, m1) = _span(trained_on["height"]), _span(trained_on["mass"])
+        x0, x1 = np.interp([m0, m1], ms, range(len(ms)))
+        y0, y1 = np.interp([h0, h1], hs, range(len(hs)))
+        ax.add_patch(Rectangle((x0 - 0.5, y0 - 0.5), x1 - x0 + 1, y1 - y0 + 1, fill=False, lw=1.5, ls="--", ec="navy"))
+    n = result["episodes"]
+    ax.set_title(f"{name}: survival (%) of {n} episodes of 10 s per body", fontsize=9)
+    fig.colorbar(im, ax=ax, fraction=0.04, pad=0.02)
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png")
+    plt.close(fig)
+    return buf.getvalue()
+
+
+def _span(value: Any) -> tuple[float, float]:
+    """[lo, hi] or one number, as (lo, hi)."""
+    if isinstance(value, (int, float)):
+        return float(value), float(value)
+    return float(value[0]), float(value[1])
+
+
+def write_folder(out: Path, files: dict[str, bytes], overwrite: bool) -> None:
+    """Writes ``files`` into a new folder and puts it at ``out`` in one rename."""
+    if out.exists() and not overwrite:
+        raise FileExistsError(f"--out {out} exists: pass --overwrite to replace it, or choose another --out")
+    stage = staging_folder(out)
+    try:
+        for name, data in files.items():
+            (stage / name).write_bytes(data)
+        replace_folder(stage, out)
+    except BaseException:
+        import shutil
+
+        shutil.rmtree(stage, ignore_errors=True)
+        raise
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    prog = "python -m training.bodies"
+    ap = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n\n")[0])
+    sub = ap.add_subparsers(dest="command", required=True)
+    sub.add_parser("table", help="print the README's tables of bodies and their parameters")
+    g = sub.add_parser("grid", help="survival of policies over a height × mass grid (heat maps)")
+    g.add_argument("--policy", action="append", help="lqr, split-lqr, zero or PATH.zip (repeatable; default lqr)")
+    g.add_argument("--task", default="ride", choices=["ride", "balance", "paper"])
+    g.add_argument("--heights", type=float, nargs=3, default=[1.20, 1.95, 0.05], metavar=("LO", "HI", "STEP"))
+    g.add_argument("--masses", type=float, nargs=3, default=[25.0, 110.0, 5.0], metavar=("LO", "HI", "STEP"))
+    g.add_argument("--episodes", type=int_at_least(1), default=20, help="episodes per body and policy")
+    add_stream_args(g)
+    g.add_argument("--num-threads", type=int_at_least(1), default=2)
+    g.add_argument("--out", default="results/bodies")
+    g.add_argument("--overwrite", action="store_true")
+    g.add_argument("--trust", action="store_true", help="load agent folders that do not match their manifest")
+    g.add_argument("--no-progress", action="store_true")
+    args = ap.parse_args(argv)
+    if args.command == "table":
+        print(table_text())
+        return 0
+    from training.evaluate import load_all
+
+    try:
+        out = Path(args.out)
+        if out.exists() and not args.overwrite:
+            raise FileExistsError(f"--out {out} exists: pass --overwrite to replace it, or choose another --out")
+        import torch
+
+        torch.set_num_threads(1)
+        policies = [p for _, p in load_all(args.policy or ["lqr"], args.trust)]
+        heights, masses = axis(*args.heights), axis(*args.masses)
+        t0 = time.perf_counter()
+        result = evaluate_grid(policies, heights, masses, args.task, args.episodes, chosen_seed(args),
+                               args.num_threads, progress=not args.no_progress)  # fmt: skip
+        result["wall_s"] = time.perf_counter() - t0
+        files = {"grid.json": json_text(result).encode()}
+        for p in policies:
+            files[f"survival_{safe_name(p.name)}.png"] = heat_map(result, p.name, training_range(p))
+        write_folder(out, files, args.overwrite)
+    except (ValueError, OSError) as e:
+        print(f"{prog}: error: {e}", file=sys.stderr)
+        return 2
+    for name in result["policies"]:
+        grid = survival_matrix(result, name)
+        print(f"{name}: mean survival {100 * np.nanmean(grid):.1f} % over {grid.size} bodies")
+    print(f"wrote {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
