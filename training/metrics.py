@@ -14,12 +14,12 @@ from typing import Any, Sequence
 import numpy as np
 
 import unirider
-from unirider._core import Batch
+from unirider._core import OBSERVATION_FIELDS
 from training.rollouts import TAU_NAMES, Episode
 from training.stats import bootstrap_means, percentile_interval, wilson
 
-#: The speed error θ̇w − ω_ref in the observation (its layout is the core's).
-OBS_SPEED_ERROR = Batch.observation_names.index("speed_error")
+#: The speed error θ̇w − ω_ref in the observation (a base entry: the same in every layout).
+OBS_SPEED_ERROR = [f["name"] for f in OBSERVATION_FIELDS if f["block"] == "base"].index("speed_error")
 
 
 def crossings(ep: Episode) -> int:

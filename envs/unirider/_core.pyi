@@ -18,8 +18,13 @@ class _FieldSpec(TypedDict):
     unit: str
     doc: str
 
+class _ObservationFieldSpec(_FieldSpec):
+    """An observation entry, with the block it belongs to ("base": in every observation)."""
+
+    block: str
+
 INFO_FIELDS: tuple[_FieldSpec, ...]
-OBSERVATION_FIELDS: tuple[_FieldSpec, ...]
+OBSERVATION_FIELDS: tuple[_ObservationFieldSpec, ...]
 EPISODE_FIELDS: tuple[_FieldSpec, ...]
 TERMINATION_NAMES: tuple[str, ...]
 
@@ -128,8 +133,11 @@ class Batch:
 
     info_names: list[str]
     termination_names: list[str]
-    observation_names: list[str]
     episode_stat_names: list[str]
+    @property
+    def observation_names(self) -> list[str]: ...
+    @property
+    def observation_size(self) -> int: ...
     def __init__(
         self,
         num_envs: int,

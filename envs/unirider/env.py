@@ -11,7 +11,17 @@ from gymnasium import spaces
 
 from unirider._core import INFO_FIELDS, Batch
 
-__all__ = ["EnvOptions", "IwaseAstromEnv", "INFO_NAMES", "RESET_OPTIONS", "TERMINATION_NAMES", "make_batch"]
+__all__ = [
+    "EnvOptions",
+    "IwaseAstromEnv",
+    "INFO_NAMES",
+    "LATEST_VERSION",
+    "RESET_OPTIONS",
+    "TERMINATION_NAMES",
+    "VERSIONS",
+    "make_batch",
+    "version_config",
+]
 
 #: Names of the per-step info entries (``info[name]``), in the order of ``Batch.info``.
 INFO_NAMES: tuple[str, ...] = tuple(Batch.info_names)
@@ -23,6 +33,27 @@ _BOOL_INFO = frozenset(f["name"] for f in INFO_FIELDS if f["dtype"] == "bool")
 _INT_INFO = frozenset(f["name"] for f in INFO_FIELDS if f["dtype"] == "int64")
 #: The reset options the vector forms accept.
 RESET_OPTIONS = frozenset({"reset_mask"})
+
+#: The environment's versions (``unirider/IwaseAstrom-v<N>``): the fields of the task preset
+#: that bring back version N, applied under the user's own ``config``. The latest version is
+#: the core's preset itself. v1 changed the reward: crossings are paid once per window of
+#: ``crossing_window`` seconds instead of each up to ``crossing_cap`` per second, the action
+#: rate has a first-order term (``w_action_rate_abs``), and ``w_crossing`` is 2 — so that no
+#: dither pays (``training.adversaries``).
+VERSIONS: dict[int, dict[str, Any]] = {
+    0: {"crossing_pay": "bucket", "w_crossing": 1.0, "w_action_rate_abs": 0.0, "w_pull": 0.0, "actuator": "direct"},
+    1: {},
+}
+LATEST_VERSION = max(VERSIONS)
+
+
+def version_config(version: int | None) -> dict[str, Any]:
+    """The preset fields that make the latest environment version ``version`` (None: latest)."""
+    if version is None:
+        return {}
+    if isinstance(version, bool) or not isinstance(version, (int, np.integer)) or int(version) not in VERSIONS:
+        raise ValueError(f"version must be one of {sorted(VERSIONS)} (or None for the latest), got {version!r}")
+    return dict(VERSIONS[int(version)])
 
 
 def make_batch(
@@ -40,16 +71,18 @@ def make_batch(
     time_limit: float | None = None,
     params: Mapping[str, float | str] | None = None,
     config: Mapping[str, Any] | None = None,
+    version: int | None = None,
 ) -> Batch:
     """A native :class:`unirider._core.Batch` from the environments' keyword arguments.
 
     The named arguments are shortcuts: ``pedal_mode``, ``controller``, ``control_period``,
     ``physics_dt`` and ``time_limit`` are fields of the task preset (``config``; ``pedal_mode``
     is an environment rule, no model parameter: ``params={"pedal_mode": ...}`` is refused).
-    ``num_threads=None`` (or 0) uses every core.
+    ``num_threads=None`` (or 0) uses every core. ``version``: the environment version whose
+    preset to start from (``VERSIONS``; None, the latest).
     """
     params = dict(params or {})
-    config = dict(config or {})
+    config = {**version_config(version), **dict(config or {})}
     for name, value in (
         ("pedal_mode", pedal_mode),
         ("controller", controller),
@@ -91,6 +124,7 @@ class EnvOptions:
     time_limit: float | None = None
     params: Mapping[str, float | str] | None = None
     config: Mapping[str, Any] | None = None
+    version: int | None = None
 
     def make_batch(self, num_envs: int, **batch: Any) -> Batch:
         """The native batch of these options (``batch``: seed, first_rider, num_threads, autoreset)."""
@@ -232,7 +266,9 @@ class IwaseAstromEnv(gym.Env[np.ndarray, np.ndarray]):
 
     ## Observation Space
 
-    ``Box(low, high, (20,), float32)``; W = total weight of rider and unicycle (627 N):
+    ``Box(low, high, (20,), float32)`` (26 with ``config={"actuator": "muscle"}``: entries 20–25
+    are the agonist and antagonist activations of τb, τtL, τtR in [0, 1]); W = total weight of
+    rider and unicycle (627 N):
 
     | index | observation | bounds |
     |---|---|---|
@@ -265,13 +301,15 @@ class IwaseAstromEnv(gym.Env[np.ndarray, np.ndarray]):
     |---|---|---|
     | upright | ``w_upright · exp(−½[((θs − θs*)/σs)² + ((θb − θb*)/σb)²])``, trim posture θs*, θb* at the current crank angle and speed | 1.0, σs = 0.05 rad, σb = 0.1 rad |
     | speed | ``w_speed · exp(−½(r_w (θ̇w − ω_ref)/σv)²)`` (``balance``: ω_ref = 0, the wheel near rest) | 0.5, σv = 0.25 m/s |
-    | crossing | ``w_crossing`` per MBP/CP crossing: mbp − cp passing from below −ε to above +ε or back (ε = ``crossing_epsilon`` = 2 mm), paid for at most ``crossing_cap`` per second (token bucket of one second) | 1.0, 6 /s |
+    | crossing | ``w_crossing`` for the first MBP/CP crossing (mbp − cp passing from below −ε to above +ε or back, ε = ``crossing_epsilon`` = 2 mm) of each ``crossing_window`` on the episode clock | 2.0, 0.5 s |
     | effort | ``−w_effort · mean_k (τ_k/τ_k,max)²`` over the applied torques (sub-step mean) | 0.2 |
-    | action rate | ``−w_action_rate · mean_k ((a_k − a_k,prev)/2)²`` | 0.2 |
-    | violation | ``−w_violation · pedal_violation / W`` | 1.0 |
+    | action rate | ``−mean_k [w_action_rate ((a_k − a_k,prev)/2)² + w_action_rate_abs abs(a_k − a_k,prev)/2]`` | 0.2, 3.0 |
+    | violation | ``−w_violation · pedal_violation / W − w_pull · mean_k abs(τ_k − τ_k,applied)/τ_k,max`` (what the pedal rule removed) | 1.0, 2.0 |
 
-    An upright rider at the reference speed earns about 1.5 per step (150 per second).
-    Chattering ±τmax to farm crossings costs up to 0.4 per step and earns at most 0.06.
+    An upright rider at the reference speed earns about 1.5 per step (150 per second). No
+    scripted dither earns more per step than the plain trim LQR (``training.adversaries``).
+    ``version=0`` (``unirider/IwaseAstrom-v0``) restores v0's reward: each crossing paid, at
+    most ``crossing_cap`` = 6 per second, no absolute rate or pull terms.
 
     ## Starting State
 
@@ -293,9 +331,10 @@ class IwaseAstromEnv(gym.Env[np.ndarray, np.ndarray]):
 
     ## Arguments
 
-    ``gymnasium.make("unirider/IwaseAstrom-v0", task="ride", render_mode=None, pedal_mode=None,
+    ``gymnasium.make("unirider/IwaseAstrom-v1", task="ride", render_mode=None, pedal_mode=None,
     controller=None, control_period=None, physics_dt=None, time_limit=None, params=None,
-    config=None)``: ``control_period`` 0.01 s and ``physics_dt`` 0.002 s (RK4) by default;
+    config=None, version=None)``: ``version`` picks an earlier version's preset (``VERSIONS``;
+    the registered ids pass their own); ``control_period`` 0.01 s and ``physics_dt`` 0.002 s (RK4) by default;
     ``params`` overrides model parameters (spec §7), ``config`` any field of the task preset
     (``Batch(1, task).config`` lists them: weights, noise, limits, speeds).
 
@@ -323,10 +362,12 @@ class IwaseAstromEnv(gym.Env[np.ndarray, np.ndarray]):
         time_limit: float | None = None,
         params: Mapping[str, float | str] | None = None,
         config: Mapping[str, Any] | None = None,
+        version: int | None = None,
     ) -> None:
         check_render_mode(render_mode)
         options = EnvOptions(task=task, pedal_mode=pedal_mode, controller=controller, control_period=control_period,
-                             physics_dt=physics_dt, time_limit=time_limit, params=params, config=config)
+                             physics_dt=physics_dt, time_limit=time_limit, params=params, config=config,
+                             version=version)
         self._batch = options.make_batch(1, num_threads=1, autoreset="disabled", seed=0)
         self.task = task
         self.render_mode = render_mode

@@ -65,10 +65,12 @@ class IwaseAstromVecEnv(VecEnv):
         time_limit: float | None = None,
         params: Mapping[str, float | str] | None = None,
         config: Mapping[str, Any] | None = None,
+        version: int | None = None,
     ) -> None:
         check_render_mode(render_mode)
         options = EnvOptions(task=task, pedal_mode=pedal_mode, controller=controller, control_period=control_period,
-                             physics_dt=physics_dt, time_limit=time_limit, params=params, config=config)
+                             physics_dt=physics_dt, time_limit=time_limit, params=params, config=config,
+                             version=version)
         self._batch = options.make_batch(num_envs, num_threads=num_threads, autoreset="same_step", seed=seed)
         self.task = task
         self.render_mode = render_mode

@@ -1,6 +1,6 @@
 """The native Gymnasium ``VectorEnv``: N riders stepped in parallel in Rust.
 
-``gymnasium.make_vec("unirider/IwaseAstrom-v0", num_envs=N, vectorization_mode="vector_entry_point",
+``gymnasium.make_vec("unirider/IwaseAstrom-v1", num_envs=N, vectorization_mode="vector_entry_point",
 num_threads=k, task=...)``. Next-step autoreset (Gymnasium's default): the step after a rider's
 episode ends returns its new start observation with reward 0, not done, ignoring its action.
 """
@@ -64,6 +64,7 @@ class IwaseAstromVectorEnv(VectorEnv):
         time_limit: float | None = None,
         params: Mapping[str, float | str] | None = None,
         config: Mapping[str, Any] | None = None,
+        version: int | None = None,
     ) -> None:
         check_render_mode(render_mode)
         config = dict(config or {})
@@ -73,7 +74,8 @@ class IwaseAstromVectorEnv(VectorEnv):
             period = control_period or config.get("control_period") or 0.01
             time_limit = max_episode_steps * period
         options = EnvOptions(task=task, pedal_mode=pedal_mode, controller=controller, control_period=control_period,
-                             physics_dt=physics_dt, time_limit=time_limit, params=params, config=config)
+                             physics_dt=physics_dt, time_limit=time_limit, params=params, config=config,
+                             version=version)
         self._batch = options.make_batch(num_envs, num_threads=num_threads, autoreset="next_step", seed=0)
         self.num_envs = self._batch.num_envs
         self.task = task

@@ -200,7 +200,8 @@ impl PyTrimLqr {
     ) -> PyResult<(Bound<'py, PyAny>, Option<Py<PyAny>>)> {
         let _ = (state, episode_start, deterministic);
         let (c, model) = (&self.inner, &self.model);
-        let torques = |rows: &[f32]| torques_at_own_reference(c.omega(), rows, |d| c.act_observed(model, d));
+        let torques =
+            |rows: &[f32], width| torques_at_own_reference(c.omega(), rows, width, |d| c.act_observed(model, d));
         Ok((predict_with(py, model, obs, torques)?, None))
     }
 
@@ -276,7 +277,8 @@ impl PySplitLqr {
     ) -> PyResult<(Bound<'py, PyAny>, Option<Py<PyAny>>)> {
         let _ = (state, episode_start, deterministic);
         let (c, model) = (&self.inner, &self.model);
-        let torques = |rows: &[f32]| torques_at_own_reference(c.omega(), rows, |d| c.act_observed(model, d));
+        let torques =
+            |rows: &[f32], width| torques_at_own_reference(c.omega(), rows, width, |d| c.act_observed(model, d));
         Ok((predict_with(py, model, obs, torques)?, None))
     }
 
@@ -296,7 +298,9 @@ fn baseline_actions<'py>(
 ) -> PyResult<Bound<'py, PyAny>> {
     let kind = ControllerKind::from_name(kind).map_err(value_error)?;
     let model = model_of(model)?;
-    predict_with(py, &model, obs, |rows| torques_from_observations(kind, &model, rows))
+    predict_with(py, &model, obs, |rows, width| {
+        torques_from_observations(kind, &model, rows, width)
+    })
 }
 
 /// `(A (8, 8), B (8, 3))` of ẋ = f(x, τ), x = [q, q̇], at (q, q̇, τ), exact (forward-mode AD).

@@ -8,7 +8,6 @@ use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyList, PyString, PyTuple};
 use unirider::env::rider::RiderSnapshot;
 use unirider::env::{Autoreset, Batch, EnvConfig, Outputs, Seeds, Task, EPISODE_FIELDS, INFO_FIELDS, INFO_SIZE};
-use unirider::observation::SIZE as OBS_SIZE;
 use unirider::schema::Dtype;
 use unirider::Model;
 
@@ -195,15 +194,15 @@ impl PyBatch {
         let batch = native(py, || {
             Batch::new(model, cfg, num_envs, seed, first_rider, num_threads, autoreset)
         })?;
-        let n = num_envs;
+        let (n, w) = (num_envs, batch.obs_size());
         Ok(PyBatch {
             batch,
-            obs: PyArray2::zeros(py, [n, OBS_SIZE], false).unbind(),
+            obs: PyArray2::zeros(py, [n, w], false).unbind(),
             rewards: PyArray1::zeros(py, n, false).unbind(),
             terminated: PyArray1::zeros(py, n, false).unbind(),
             truncated: PyArray1::zeros(py, n, false).unbind(),
             info: PyArray2::zeros(py, [n, INFO_SIZE], false).unbind(),
-            terminal_obs: PyArray2::zeros(py, [n, OBS_SIZE], false).unbind(),
+            terminal_obs: PyArray2::zeros(py, [n, w], false).unbind(),
         })
     }
 
@@ -314,10 +313,16 @@ impl PyBatch {
     fn termination_names() -> Vec<&'static str> {
         unirider::env::TERMINATION_NAMES.to_vec()
     }
-    /// The entries of one observation (the module's `OBSERVATION_FIELDS` documents them).
-    #[classattr]
-    fn observation_names() -> Vec<&'static str> {
-        names(unirider::observation::FIELDS)
+    /// The entries of one of this batch's observations: the base entries, then the blocks its
+    /// configuration asks for (the module's `OBSERVATION_FIELDS` documents them all).
+    #[getter]
+    fn observation_names(&self) -> Vec<&'static str> {
+        names(&self.batch.shared().obs_box.layout.fields())
+    }
+    /// Entries of one observation.
+    #[getter]
+    fn observation_size(&self) -> usize {
+        self.batch.obs_size()
     }
     /// The columns of `episode_stats()` (the module's `EPISODE_FIELDS` documents them).
     #[classattr]
@@ -459,8 +464,9 @@ impl PyBatch {
         let slice = rw
             .as_slice_mut()
             .map_err(|_| PyValueError::new_err("obs is not contiguous"))?;
-        for (row, r) in slice.chunks_mut(OBS_SIZE).zip(self.batch.riders()) {
-            row.copy_from_slice(r.observation());
+        let sh = self.batch.shared();
+        for (row, r) in slice.chunks_mut(self.batch.obs_size()).zip(self.batch.riders()) {
+            row.copy_from_slice(r.observation(sh));
         }
         Ok(())
     }

@@ -97,7 +97,8 @@ impl PyMpc {
         let _ = (state, episode_start, deterministic);
         let (inner, model) = (&mut self.inner, &self.model);
         let omega = inner.omega();
-        let torques = |rows: &[f32]| torques_at_own_reference(omega, rows, |d| inner.act_observed(model, d));
+        let torques =
+            |rows: &[f32], width| torques_at_own_reference(omega, rows, width, |d| inner.act_observed(model, d));
         Ok((predict_with(py, model, obs, torques)?, None))
     }
 

@@ -10,7 +10,7 @@ fn batch(n: usize, threads: usize) -> (Batch, Buffers) {
     let p = Params::default();
     let cfg = EnvConfig::preset(Task::Ride, &p);
     let mut b = Batch::new(Model::new(p).unwrap(), cfg, n, 0, 0, threads, Autoreset::NextStep).unwrap();
-    let mut buf = Buffers::new(n);
+    let mut buf = Buffers::new(n, unirider::observation::BASE_SIZE);
     b.reset(Seeds::Keep, None, &mut buf.outputs()).unwrap();
     (b, buf)
 }

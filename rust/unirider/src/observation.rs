@@ -2,6 +2,10 @@
 //! controllers' `predict` (which reads it back), so a baseline sees exactly what an agent sees.
 //!
 //! All entries are float32 in the observation; W = total weight of rider and unicycle (N).
+//!
+//! Every observation starts with the base entries ([`FIELDS`], [`BASE_SIZE`] of them, the
+//! indices below); optional blocks follow in a fixed order, each present when the
+//! configuration asks for it ([`Layout`]): the muscle activations when `actuator = "muscle"`.
 
 use crate::kinematics::NQ;
 use crate::schema::{Dtype, Field};
@@ -9,11 +13,14 @@ use crate::schema::{Dtype, Field};
 /// Declares the layout once: an index constant per entry and the table of [`Field`]s.
 macro_rules! layout {
     ($( $(#[doc = $doc:literal])* $index:ident = $name:literal [$unit:literal] ),* $(,)?) => {
+        layout!(FIELDS; $( $(#[doc = $doc])* $index = $name [$unit] ),*);
+    };
+    ($table:ident; $( $(#[doc = $doc:literal])* $index:ident = $name:literal [$unit:literal] ),* $(,)?) => {
         #[allow(non_camel_case_types, clippy::upper_case_acronyms, dead_code)]
         enum Entry { $($index),* }
         $( $(#[doc = $doc])* pub const $index: usize = Entry::$index as usize; )*
-        /// The observation's entries, in order.
-        pub const FIELDS: &[Field] = &[$(
+        /// The entries, in order.
+        pub const $table: &[Field] = &[$(
             Field { name: $name, dtype: Dtype::Float32, unit: $unit, doc: concat!($($doc),*) },
         )*];
     };
@@ -62,7 +69,76 @@ layout! {
     PREV_ACTION_TR = "prev_action_tR" ["–"],
 }
 
-pub const SIZE: usize = FIELDS.len();
+/// The base entries, present in every observation.
+pub const BASE_SIZE: usize = FIELDS.len();
+
+/// The muscle activation block (`actuator = "muscle"`, `env/actuator.rs`): each joint's
+/// agonist and antagonist activations in [0, 1], the net torque being τmax (a⁺ − a⁻). Both are
+/// state: the same net torque can be reached with more or less co-contraction, and each
+/// relaxes at its own rate.
+pub mod activation {
+    use crate::schema::{Dtype, Field};
+    layout! {
+        ACTIVATION_FIELDS;
+        /// a⁺ of τb, the activation pushing the upper body forward (θb increasing).
+        B_POS = "activation_b_pos" ["–"],
+        /// a⁻ of τb.
+        B_NEG = "activation_b_neg" ["–"],
+        /// a⁺ of τtL (pushing the left thigh forward, toward its pedal).
+        TL_POS = "activation_tL_pos" ["–"],
+        /// a⁻ of τtL.
+        TL_NEG = "activation_tL_neg" ["–"],
+        /// a⁺ of τtR.
+        TR_POS = "activation_tR_pos" ["–"],
+        /// a⁻ of τtR.
+        TR_NEG = "activation_tR_neg" ["–"],
+    }
+    pub const SIZE: usize = ACTIVATION_FIELDS.len();
+}
+
+/// The most entries any observation has (every block present).
+pub const MAX_SIZE: usize = BASE_SIZE + activation::SIZE;
+
+/// Which optional blocks an environment's observation has, and where each starts.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Layout {
+    /// Entries of one observation.
+    pub size: usize,
+    /// Start of the activation block, when present.
+    pub activation: Option<usize>,
+}
+
+impl Layout {
+    pub const BASE: Layout = Layout {
+        size: BASE_SIZE,
+        activation: None,
+    };
+
+    /// The base entries, then the blocks asked for, in their fixed order.
+    pub fn new(activation: bool) -> Layout {
+        let mut layout = Layout::BASE;
+        if activation {
+            layout.activation = Some(layout.size);
+            layout.size += activation::SIZE;
+        }
+        layout
+    }
+
+    /// The entries of this layout, in order.
+    pub fn fields(&self) -> Vec<Field> {
+        let mut fields = FIELDS.to_vec();
+        if self.activation.is_some() {
+            fields.extend_from_slice(activation::ACTIVATION_FIELDS);
+        }
+        fields
+    }
+
+    /// Whether `width` entries could be an observation of some layout: the controllers read
+    /// only the base entries, so they take any.
+    pub fn is_width(width: usize) -> bool {
+        (BASE_SIZE..=MAX_SIZE).contains(&width)
+    }
+}
 
 pub const WHEEL_ERROR_CLIP: f64 = 10.0;
 

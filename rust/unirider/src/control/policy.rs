@@ -6,13 +6,14 @@ use super::split_lqr::SplitLqr;
 use super::trim_lqr::TrimLqr;
 use crate::error::{Error, Result};
 use crate::model::Model;
-use crate::observation::{decode, Decoded, SIZE};
+use crate::observation::{decode, Decoded, Layout, BASE_SIZE};
 
-/// Checks that `obs` is whole finite rows of the observation layout.
-pub fn check_observations(obs: &[f32]) -> Result<()> {
-    if !obs.len().is_multiple_of(SIZE) {
+/// Checks that `obs` is whole finite rows of `width` entries, an observation layout's width
+/// (the controllers read the base entries, which every layout starts with).
+pub fn check_observations(obs: &[f32], width: usize) -> Result<()> {
+    if !Layout::is_width(width) || !obs.len().is_multiple_of(width) {
         return Err(Error::Input(format!(
-            "observations must be rows of {SIZE} values, got {} values",
+            "observations must be rows of an observation's entries ({BASE_SIZE} and more), got {} values in rows of {width}",
             obs.len()
         )));
     }
@@ -28,11 +29,16 @@ pub fn check_observations(obs: &[f32]) -> Result<()> {
 /// The baseline's torques (N·m) for each observation row (layout [`crate::observation`]),
 /// with the reference speed read from the row. Rows with the same ω_ref share one controller;
 /// a new ω_ref builds (or fetches) its gains.
-pub fn torques_from_observations(kind: ControllerKind, model: &Model, obs: &[f32]) -> Result<Vec<[f64; 3]>> {
-    check_observations(obs)?;
+pub fn torques_from_observations(
+    kind: ControllerKind,
+    model: &Model,
+    obs: &[f32],
+    width: usize,
+) -> Result<Vec<[f64; 3]>> {
+    check_observations(obs, width)?;
     let mut split: Vec<(u64, SplitLqr)> = Vec::new();
     let mut trim: Vec<(u64, TrimLqr)> = Vec::new();
-    obs.chunks_exact(SIZE)
+    obs.chunks_exact(width)
         .map(|row| {
             let d = decode(row);
             let key = d.omega_ref.to_bits();
@@ -72,11 +78,12 @@ pub fn torques_from_observations(kind: ControllerKind, model: &Model, obs: &[f32
 pub fn torques_at_own_reference(
     omega: f64,
     obs: &[f32],
+    width: usize,
     mut act: impl FnMut(&Decoded) -> [f64; 3],
 ) -> Result<Vec<[f64; 3]>> {
-    check_observations(obs)?;
+    check_observations(obs, width)?;
     let own = omega as f32 as f64;
-    obs.chunks_exact(SIZE)
+    obs.chunks_exact(width)
         .enumerate()
         .map(|(i, row)| {
             let d = decode(row);
@@ -109,7 +116,7 @@ mod tests {
     use crate::params::Params;
 
     fn row(omega_ref: f32, wheel_error: f32) -> Vec<f32> {
-        let mut o = vec![0.0f32; SIZE];
+        let mut o = vec![0.0f32; BASE_SIZE];
         o[1] = 1.0; // cos θw: θw = 0
         o[OMEGA_REF] = omega_ref;
         o[WHEEL_ERROR] = wheel_error;
@@ -124,19 +131,27 @@ mod tests {
         let omega = 10.0 * std::f64::consts::PI;
         let c = TrimLqr::new(&model, omega).unwrap();
         let obs: Vec<f32> = [row(omega as f32, 0.01), row(omega as f32, -0.02)].concat();
-        let own = torques_at_own_reference(omega, &obs, |d| c.act_observed(&model, d)).unwrap();
-        for (k, chunk) in obs.chunks_exact(SIZE).enumerate() {
+        let own = torques_at_own_reference(omega, &obs, BASE_SIZE, |d| c.act_observed(&model, d)).unwrap();
+        for (k, chunk) in obs.chunks_exact(BASE_SIZE).enumerate() {
             assert_eq!(own[k], c.act_observed(&model, &decode(chunk)));
         }
-        let per_row = torques_from_observations(ControllerKind::TrimLqr, &model, &obs).unwrap();
+        let per_row = torques_from_observations(ControllerKind::TrimLqr, &model, &obs, BASE_SIZE).unwrap();
         let rounded = TrimLqr::new(&model, omega as f32 as f64).unwrap();
-        assert_eq!(per_row[0], rounded.act_observed(&model, &decode(&obs[..SIZE])));
+        assert_eq!(per_row[0], rounded.act_observed(&model, &decode(&obs[..BASE_SIZE])));
         let other = [row(omega as f32, 0.0), row(2.0, 0.0)].concat();
-        let e = torques_at_own_reference(omega, &other, |d| c.act_observed(&model, d))
+        let e = torques_at_own_reference(omega, &other, BASE_SIZE, |d| c.act_observed(&model, d))
             .unwrap_err()
             .to_string();
         assert!(e.contains("row 1") && e.contains("ω_ref = 2 rad/s"), "{e}");
-        let bad = torques_at_own_reference(omega, &obs[..SIZE - 1], |d| c.act_observed(&model, d));
+        let bad = torques_at_own_reference(omega, &obs[..BASE_SIZE - 1], BASE_SIZE, |d| c.act_observed(&model, d));
         assert!(bad.unwrap_err().to_string().contains("rows of 20"));
+        // Rows wider than the base (an observation with blocks) read the same base entries.
+        let wide: Vec<f32> = obs
+            .chunks_exact(BASE_SIZE)
+            .flat_map(|r| [r, &[0.5; 6]].concat())
+            .collect();
+        let same = torques_at_own_reference(omega, &wide, BASE_SIZE + 6, |d| c.act_observed(&model, d)).unwrap();
+        assert_eq!(same, own);
+        assert!(torques_at_own_reference(omega, &wide, BASE_SIZE - 1, |d| c.act_observed(&model, d)).is_err());
     }
 }

@@ -15,7 +15,6 @@ use crate::error::{Error, Result};
 use crate::integrate::State;
 use crate::interrupt;
 use crate::model::Model;
-use crate::observation as ob;
 
 /// What happens to a rider after its episode ends.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -67,14 +66,15 @@ pub struct Buffers {
 }
 
 impl Buffers {
-    pub fn new(n: usize) -> Buffers {
+    /// Buffers for n riders of observations of `obs_size` entries ([`Batch::obs_size`]).
+    pub fn new(n: usize, obs_size: usize) -> Buffers {
         Buffers {
-            obs: vec![0.0; n * ob::SIZE],
+            obs: vec![0.0; n * obs_size],
             reward: vec![0.0; n],
             terminated: vec![false; n],
             truncated: vec![false; n],
             info: vec![0.0; n * INFO_SIZE],
-            terminal_obs: vec![0.0; n * ob::SIZE],
+            terminal_obs: vec![0.0; n * obs_size],
         }
     }
 
@@ -103,6 +103,8 @@ struct Rows<'a> {
     truncated: &'a mut [bool],
     terminal_obs: &'a mut [f32],
     actions: &'a [f64],
+    /// Entries of one observation.
+    width: usize,
 }
 
 impl Rows<'_> {
@@ -137,12 +139,12 @@ impl Rows<'_> {
                 let rows = self
                     .riders
                     .iter_mut()
-                    .zip(self.obs.chunks_mut(ob::SIZE))
+                    .zip(self.obs.chunks_mut(self.width))
                     .zip(self.info.chunks_mut(INFO_SIZE))
                     .zip(self.reward.iter_mut())
                     .zip(self.terminated.iter_mut())
                     .zip(self.truncated.iter_mut())
-                    .zip(self.terminal_obs.chunks_mut(ob::SIZE))
+                    .zip(self.terminal_obs.chunks_mut(self.width))
                     .zip(self.actions.chunks(3));
                 for (k, (((((((rider, obs), info), reward), terminated), truncated), term_obs), action)) in
                     rows.enumerate()
@@ -155,12 +157,12 @@ impl Rows<'_> {
                 pool.install(|| {
                     (
                         self.riders.par_iter_mut(),
-                        self.obs.par_chunks_mut(ob::SIZE),
+                        self.obs.par_chunks_mut(self.width),
                         self.info.par_chunks_mut(INFO_SIZE),
                         self.reward.par_iter_mut(),
                         self.terminated.par_iter_mut(),
                         self.truncated.par_iter_mut(),
-                        self.terminal_obs.par_chunks_mut(ob::SIZE),
+                        self.terminal_obs.par_chunks_mut(self.width),
                         self.actions.par_chunks(3),
                     )
                         .into_par_iter()
@@ -274,6 +276,11 @@ impl Batch {
         self.autoreset
     }
 
+    /// Entries of one observation (the base layout and the blocks the configuration asks for).
+    pub fn obs_size(&self) -> usize {
+        self.shared.obs_box.layout.size
+    }
+
     pub fn shared(&self) -> &Shared {
         &self.shared
     }
@@ -300,14 +307,14 @@ impl Batch {
     }
 
     fn check_outputs(&self, out: &Outputs) -> Result<()> {
-        let n = self.riders.len();
+        let (n, w) = (self.riders.len(), self.obs_size());
         let sizes = [
-            ("obs", out.obs.len(), n * ob::SIZE),
+            ("obs", out.obs.len(), n * w),
             ("reward", out.reward.len(), n),
             ("terminated", out.terminated.len(), n),
             ("truncated", out.truncated.len(), n),
             ("info", out.info.len(), n * INFO_SIZE),
-            ("terminal_obs", out.terminal_obs.len(), n * ob::SIZE),
+            ("terminal_obs", out.terminal_obs.len(), n * w),
         ];
         for (name, got, want) in sizes {
             if got != want {
@@ -333,7 +340,7 @@ impl Batch {
     where
         F: Fn(&Shared, usize, &mut Rider, &[f64], Slot<'_>, &mut [f32]) + Sync,
     {
-        let n = self.riders.len();
+        let (n, w) = (self.riders.len(), self.obs_size());
         let chunk = self.chunk_len();
         let mut start = 0;
         while start < n {
@@ -344,13 +351,14 @@ impl Batch {
             let end = (start + chunk).min(n);
             let rows = Rows {
                 riders: &mut self.riders[start..end],
-                obs: &mut out.obs[start * ob::SIZE..end * ob::SIZE],
+                obs: &mut out.obs[start * w..end * w],
                 info: &mut out.info[start * INFO_SIZE..end * INFO_SIZE],
                 reward: &mut out.reward[start..end],
                 terminated: &mut out.terminated[start..end],
                 truncated: &mut out.truncated[start..end],
-                terminal_obs: &mut out.terminal_obs[start * ob::SIZE..end * ob::SIZE],
+                terminal_obs: &mut out.terminal_obs[start * w..end * w],
                 actions: &actions[3 * start..3 * end],
+                width: w,
             };
             rows.run(&self.shared, self.pool.as_ref(), self.num_threads, start, &f);
             start = end;
@@ -455,7 +463,7 @@ impl Batch {
 
     /// Every rider's evolving state.
     pub fn snapshot(&self) -> Vec<RiderSnapshot> {
-        self.riders.iter().map(|r| r.snapshot()).collect()
+        self.riders.iter().map(|r| r.snapshot(&self.shared)).collect()
     }
 
     pub fn restore(&mut self, snapshots: &[RiderSnapshot]) -> Result<()> {
@@ -483,6 +491,7 @@ mod tests {
     use super::*;
     use crate::env::step_info::{info, Termination};
     use crate::env::task::Task;
+    use crate::observation as ob;
     use crate::params::Params;
 
     fn batch(task: Task, n: usize, seed: u64, first: u64, threads: usize, mode: Autoreset) -> Batch {
@@ -503,9 +512,9 @@ mod tests {
 
     fn run(b: &mut Batch, steps: usize) -> Buffers {
         let n = b.num_envs();
-        let mut buf = Buffers::new(n);
+        let mut buf = Buffers::new(n, ob::BASE_SIZE);
         b.reset(Seeds::Keep, None, &mut buf.outputs()).unwrap();
-        let mut trace = Buffers::new(n);
+        let mut trace = Buffers::new(n, ob::BASE_SIZE);
         trace.obs.clear();
         trace.reward.clear();
         trace.info.clear();
@@ -531,15 +540,16 @@ mod tests {
         // Riders 2 and 3 alone, in their own batch, see exactly the same.
         let half = run(&mut batch(Task::Ride, 2, 7, 2, 2, Autoreset::NextStep), steps);
         for s in 0..steps {
-            let whole = &one.obs[(s * 4 + 2) * ob::SIZE..(s * 4 + 4) * ob::SIZE];
-            assert_eq!(whole, &half.obs[s * 2 * ob::SIZE..(s + 1) * 2 * ob::SIZE], "step {s}");
+            let w = ob::BASE_SIZE;
+            let whole = &one.obs[(s * 4 + 2) * w..(s * 4 + 4) * w];
+            assert_eq!(whole, &half.obs[s * 2 * w..(s + 1) * 2 * w], "step {s}");
         }
     }
 
     #[test]
     fn bad_actions_fail_before_stepping() {
         let mut b = batch(Task::Balance, 2, 1, 0, 1, Autoreset::NextStep);
-        let mut buf = Buffers::new(2);
+        let mut buf = Buffers::new(2, ob::BASE_SIZE);
         b.reset(Seeds::One(3), None, &mut buf.outputs()).unwrap();
         let before = b.state(0);
         let err = b
@@ -560,7 +570,7 @@ mod tests {
         // Without torque the rider falls within a few seconds.
         for mode in [Autoreset::NextStep, Autoreset::SameStep] {
             let mut b = batch(Task::Balance, 1, 5, 0, 1, mode);
-            let mut buf = Buffers::new(1);
+            let mut buf = Buffers::new(1, ob::BASE_SIZE);
             b.reset(Seeds::Keep, None, &mut buf.outputs()).unwrap();
             let mut done_at = None;
             let mut fell = false;
@@ -599,7 +609,7 @@ mod tests {
         let json = serde_json::json!({"controller": "trim_lqr", "speed_min": 0.9, "speed_max": 0.9});
         let cfg = EnvConfig::with_overrides(Task::Ride, &p, &json).unwrap();
         let mut b = Batch::new(Model::new(p).unwrap(), cfg, 2, 11, 0, 1, Autoreset::Disabled).unwrap();
-        let mut buf = Buffers::new(2);
+        let mut buf = Buffers::new(2, ob::BASE_SIZE);
         b.reset(Seeds::Keep, None, &mut buf.outputs()).unwrap();
         let mut crossings = 0.0;
         for s in 0..200 {
@@ -622,7 +632,7 @@ mod tests {
         let cfg = EnvConfig::with_overrides(Task::Ride, &p, &json).unwrap();
         let n = 16;
         let mut b = Batch::new(Model::new(p).unwrap(), cfg, n, 1, 0, 1, Autoreset::NextStep).unwrap();
-        let mut buf = Buffers::new(n);
+        let mut buf = Buffers::new(n, ob::BASE_SIZE);
         b.reset(Seeds::Keep, None, &mut buf.outputs()).unwrap();
         // Two riders a chunk (10⁴ sub-steps each, ≈ 300 ms in all): the hook, first asked once
         // an interval has passed, stops the step after a chunk or more.

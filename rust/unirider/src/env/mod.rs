@@ -1,7 +1,9 @@
 //! The rider environment (spec §5–§7 applied to episodes): task presets ([`task`]), what a
-//! step returns ([`step_info`]), the reward ([`reward`]), what riders share ([`shared`]), one
+//! step returns ([`step_info`]), the reward ([`reward`]), the actuator
+//! ([`actuator`]), what riders share ([`shared`]), one
 //! rider ([`rider`]) and the parallel batch ([`batch`]).
 
+pub mod actuator;
 pub mod batch;
 pub mod reward;
 pub mod rider;

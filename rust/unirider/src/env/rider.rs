@@ -12,6 +12,7 @@ use serde::{Deserialize, Serialize};
 use crate::control::pedal_rule::Applied;
 use crate::control::Controller;
 use crate::dynamics::{Dynamics, NU};
+use crate::env::actuator::Muscles;
 use crate::env::reward::{Crossings, RewardTerms, StepSummary};
 use crate::env::shared::Shared;
 use crate::env::step_info::{actuator_angles, EpisodeAccumulator, EpisodeStats, StepInfo, Termination};
@@ -96,6 +97,9 @@ struct SubSteps {
     /// The largest pedal violation of a sub-step (N) and how many sub-steps had one.
     violation: f64,
     violation_steps: u32,
+    /// Sub-step mean of Σ_k abs(τ_k,body − τ_k,applied) / τ_k,max / 3: the part of the body's
+    /// torque the pedal rule removed (a foot asked to pull).
+    removed: f64,
     /// The last sub-step's torque and actuator angles before it: its work is counted with the
     /// angles at the step's end.
     last: Option<([f64; NU], [f64; NU])>,
@@ -119,6 +123,9 @@ pub struct RiderSnapshot {
     /// Absent in snapshots from before the statistics existed: they restart from zero.
     #[serde(default)]
     pub episode: EpisodeAccumulator,
+    /// The muscles' activations (`actuator = "muscle"`; zero otherwise).
+    #[serde(default)]
+    pub muscles: Muscles,
 }
 
 pub struct Rider {
@@ -137,8 +144,10 @@ pub struct Rider {
     controller: Option<Box<dyn Controller>>,
     /// Done at the last step, not reset since (for next-step autoreset).
     pub needs_reset: bool,
-    obs: [f32; ob::SIZE],
+    /// The last observation; its first `layout.size` entries are used.
+    obs: [f32; ob::MAX_SIZE],
     episode: EpisodeAccumulator,
+    muscles: Muscles,
 }
 
 impl Rider {
@@ -155,8 +164,9 @@ impl Rider {
             rng: rider_rng(seed, index),
             controller: None,
             needs_reset: true,
-            obs: [0.0; ob::SIZE],
+            obs: [0.0; ob::MAX_SIZE],
             episode: EpisodeAccumulator::default(),
+            muscles: Muscles::default(),
         }
     }
 
@@ -177,9 +187,9 @@ impl Rider {
         never_reset(self.needs_reset, self.steps)
     }
 
-    /// The last observation written.
-    pub fn observation(&self) -> &[f32; ob::SIZE] {
-        &self.obs
+    /// The last observation written, in the layout of `sh`.
+    pub fn observation(&self, sh: &Shared) -> &[f32] {
+        &self.obs[..sh.obs_box.layout.size]
     }
 
     /// The statistics of the current episode (of the one just ended, until the next reset).
@@ -249,6 +259,12 @@ impl Rider {
         self.q0 = s.q;
         self.prev_action = [0.0; NU];
         self.needs_reset = false;
+        // The muscles start at rest under the start posture's trim torques.
+        let tau_max = &sh.actuation.tau_max;
+        self.muscles = match sh.actuation.muscle {
+            Some(_) => Muscles::steady(&std::array::from_fn(|k| (tau0[k] / tau_max[k]).clamp(-1.0, 1.0))),
+            None => Muscles::default(),
+        };
         self.start_controller(sh);
         self.episode = EpisodeAccumulator::default();
         self.episode.sample(&s.q, self.theta_s_trim(sh, s.q[idx::TH_W]));
@@ -260,7 +276,7 @@ impl Rider {
             .unwrap_or_default();
         self.crossings = Crossings::new(&sh.cfg, readout.saddle.mbp - readout.saddle.cp);
         self.write_observation(sh, &readout);
-        obs.copy_from_slice(&self.obs);
+        obs.copy_from_slice(self.observation(sh));
         if let Some(info) = info {
             let mut row = self.state_info(sh, &readout);
             [row.tau_b, row.tau_tL, row.tau_tR] = tau0;
@@ -279,7 +295,7 @@ impl Rider {
     }
 
     /// Everything that evolves, for pickling and checkpoints.
-    pub fn snapshot(&self) -> RiderSnapshot {
+    pub fn snapshot(&self, sh: &Shared) -> RiderSnapshot {
         RiderSnapshot {
             q: self.state.q,
             qd: self.state.qd,
@@ -292,8 +308,9 @@ impl Rider {
             crossings: self.crossings,
             rng: self.rng.clone(),
             needs_reset: self.needs_reset,
-            obs: self.obs.to_vec(),
+            obs: self.obs[..sh.obs_box.layout.size].to_vec(),
             episode: self.episode,
+            muscles: self.muscles,
         }
     }
 
@@ -301,7 +318,7 @@ impl Rider {
     /// a restored clock, speed or state outside the episode's reach would misreport silently.
     pub fn check_snapshot(sh: &Shared, s: &RiderSnapshot) -> Result<()> {
         let bad = |what: String| Err(crate::error::Error::Input(format!("invalid rider snapshot: {what}")));
-        if s.grid >= sh.grid.omegas.len() || s.obs.len() != ob::SIZE {
+        if s.grid >= sh.grid.omegas.len() || s.obs.len() != sh.obs_box.layout.size {
             return bad("it does not fit this environment's configuration (speed grid, observation size)".into());
         }
         // A rider never reset has no speed of its own yet.
@@ -327,8 +344,14 @@ impl Rider {
         if !numbers.clone().all(|v| v.is_finite()) || !s.obs.iter().all(|v| v.is_finite()) {
             return bad("it holds a non-finite number".into());
         }
-        if s.prev_action.iter().any(|a| a.abs() > 1.0) || !s.crossings.is_valid(&sh.cfg) {
+        if s.prev_action.iter().any(|a| a.abs() > 1.0) || !s.crossings.is_valid(&sh.cfg, s.steps) {
             return bad("its previous action or crossing counter is out of range".into());
+        }
+        if !s.muscles.is_valid() || (sh.actuation.muscle.is_none() && s.muscles != Muscles::default()) {
+            return bad(format!(
+                "its muscle activations {:?} are not in [0, 1] (or not zero for direct actuation)",
+                s.muscles.0
+            ));
         }
         if !s.needs_reset && sh.model.dynamics(s.q, s.qd).is_err() {
             return bad(format!("its state q = {:?} is outside the model's reach", s.q));
@@ -349,8 +372,9 @@ impl Rider {
         self.crossings = s.crossings;
         self.rng = s.rng.clone();
         self.needs_reset = s.needs_reset;
-        self.obs.copy_from_slice(&s.obs);
+        self.obs[..s.obs.len()].copy_from_slice(&s.obs);
         self.episode = s.episode;
+        self.muscles = s.muscles;
         self.start_controller(sh);
         Ok(())
     }
@@ -368,6 +392,18 @@ impl Rider {
             },
             applied,
         )
+    }
+
+    /// The torque the body produces at the step's end for a command: the command itself, or
+    /// the muscles' net activation.
+    fn body_torque(&self, sh: &Shared, cmd: &[f64; NU]) -> [f64; NU] {
+        match sh.actuation.muscle {
+            Some(_) => {
+                let net = self.muscles.net();
+                std::array::from_fn(|k| net[k] * sh.actuation.tau_max[k])
+            }
+            None => *cmd,
+        }
     }
 
     fn termination(&self, sh: &Shared, s: &State, r: &Readout) -> Termination {
@@ -391,13 +427,15 @@ impl Rider {
                 if let Some((tau, before)) = sub.last {
                     self.episode.work(&tau, &before, &actuator_angles(dy));
                 }
-                let (r, _) = self.read(sh, dy, &command.tau);
+                let (r, _) = self.read(sh, dy, &self.body_torque(sh, &command.tau));
                 (r, self.termination(sh, &self.state, &r))
             }
             None => (Readout::default(), Termination::ModelFailure),
         };
         let (crossed, paid) = match end {
-            Some(_) => self.crossings.update(&sh.cfg, readout.saddle.mbp - readout.saddle.cp),
+            Some(_) => self
+                .crossings
+                .update(&sh.cfg, readout.saddle.mbp - readout.saddle.cp, self.steps),
             None => (false, false),
         };
 
@@ -415,7 +453,7 @@ impl Rider {
         if end.is_none() {
             self.obs[ob::MBP_MINUS_CP..=ob::F_SADDLE].copy_from_slice(&last_saddle_part);
         }
-        out.obs.copy_from_slice(&self.obs);
+        out.obs.copy_from_slice(self.observation(sh));
 
         let terminated = reason != Termination::None;
         let truncated = !terminated && self.steps >= sh.cfg.max_steps();
@@ -474,8 +512,9 @@ impl Rider {
         }
     }
 
-    /// Phase 2, the sub-steps: RK4 over the control period with the command held and the pedal
-    /// rule applied at every sub-step; the episode statistics gather work, peaks, violations.
+    /// Phase 2, the sub-steps: RK4 over the control period with the command held, through the
+    /// muscles' activation dynamics when there are muscles, and the pedal rule applied at every
+    /// sub-step; the episode statistics gather work, peaks, violations.
     fn integrate(&mut self, sh: &Shared, cmd: &[f64; NU]) -> SubSteps {
         let (model, cfg) = (&sh.model, &sh.cfg);
         let tau_max = &sh.actuation.tau_max;
@@ -492,11 +531,25 @@ impl Rider {
             if let Some((tau, before)) = pending.take() {
                 self.episode.work(&tau, &before, &psi);
             }
-            let applied = sh.actuation.pedal_rule.apply(&dy, &model.params, cmd);
+            let body = match &sh.actuation.muscle {
+                Some(m) => {
+                    let u = std::array::from_fn(|k| cmd[k] / tau_max[k]);
+                    let net = m.advance(&mut self.muscles, &u);
+                    std::array::from_fn(|k| net[k] * tau_max[k])
+                }
+                None => *cmd,
+            };
+            let applied = sh.actuation.pedal_rule.apply(&dy, &model.params, &body);
             sub.altered |= applied.altered;
             if applied.violation > 0.0 {
                 sub.violation = sub.violation.max(applied.violation);
                 sub.violation_steps += 1;
+            }
+            if applied.altered {
+                sub.removed += (0..NU)
+                    .map(|k| (body[k] - applied.tau[k]).abs() / tau_max[k])
+                    .sum::<f64>()
+                    / NU as f64;
             }
             match rk4_step_from(model, &self.state, applied.qdd, &applied.tau, cfg.physics_dt) {
                 Ok(next) if next.is_finite() => self.state = next,
@@ -516,6 +569,7 @@ impl Rider {
         sub.last = pending.filter(|_| !sub.failed);
         let done = done.max(1) as f64;
         sub.effort /= done;
+        sub.removed /= done;
         sub.tau_mean = sub.tau_mean.map(|v| v / done);
         sub
     }
@@ -538,6 +592,7 @@ impl Rider {
                 action: command.action,
                 prev_action: self.prev_action,
                 violation: sub.violation,
+                removed: sub.removed,
                 weight: sh.weight,
                 r_w: sh.model.params.r_w,
             },
@@ -574,7 +629,7 @@ impl Rider {
         let cfg = &sh.cfg;
         let (q, qd) = (&self.state.q, &self.state.qd);
         let t = self.time(cfg);
-        let mut o = [0.0f64; ob::SIZE];
+        let mut o = [0.0f64; ob::MAX_SIZE];
         o[ob::SIN_THETA_W] = q[idx::TH_W].sin();
         o[ob::COS_THETA_W] = q[idx::TH_W].cos();
         o[ob::THETA_S] = q[idx::TH_S];
@@ -594,6 +649,10 @@ impl Rider {
         o[ob::PEDAL_R] = r.pedal_forces[1] / sh.weight;
         o[ob::F_SADDLE] = r.saddle.f_saddle / sh.weight;
         o[ob::PREV_ACTION..ob::PREV_ACTION + NU].copy_from_slice(&self.prev_action);
+        let layout = &sh.obs_box.layout;
+        if let Some(start) = layout.activation {
+            o[start..start + ob::activation::SIZE].copy_from_slice(&self.muscles.flat());
+        }
         let bounds = &sh.obs_box;
         for (((obs, &v), &low), &high) in self.obs.iter_mut().zip(&o).zip(&bounds.low).zip(&bounds.high) {
             let v = (v as f32).clamp(low, high);

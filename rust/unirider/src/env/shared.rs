@@ -8,6 +8,7 @@ use crate::control::pedal_rule::PedalRule;
 use crate::control::trim::TrimTable;
 use crate::control::Controller;
 use crate::dynamics::NU;
+use crate::env::actuator::{Actuator, MuscleDynamics};
 use crate::env::task::EnvConfig;
 use crate::error::Result;
 use crate::model::Model;
@@ -22,16 +23,19 @@ pub struct SpeedGrid {
     pub trims: Vec<Arc<TrimTable>>,
 }
 
-/// How a command becomes the applied torque: the actuator limits, then the pedal rule.
+/// How a command becomes the applied torque: the actuator limits, the muscles' activation
+/// dynamics (`actuator = "muscle"`), then the pedal rule.
 pub struct Actuation {
     pub tau_max: [f64; NU],
+    pub muscle: Option<MuscleDynamics>,
     pub pedal_rule: PedalRule,
 }
 
-/// The observation's bounds; every observation is clipped into them.
+/// The observation's entries and their bounds; every observation is clipped into them.
 pub struct ObservationBox {
-    pub low: [f32; ob::SIZE],
-    pub high: [f32; ob::SIZE],
+    pub layout: ob::Layout,
+    pub low: Vec<f32>,
+    pub high: Vec<f32>,
 }
 
 pub struct Shared {
@@ -54,18 +58,22 @@ impl Shared {
             .iter()
             .map(|&w| TrimTable::shared(&model, w, cfg.trim_points))
             .collect::<Result<Vec<_>>>()?;
+        let muscle = (cfg.actuator == Actuator::Muscle)
+            .then(|| MuscleDynamics::new(cfg.muscle_activation_time, cfg.muscle_deactivation_time, cfg.physics_dt));
         let actuation = Actuation {
             tau_max: p.tau_max(),
+            muscle,
             pedal_rule: PedalRule::new(cfg.pedal_mode, p),
         };
         let weight = (p.m_w + p.m_s + p.m_h + p.m_b + 2.0 * (p.m_t + p.m_c + p.m_p)) * p.g;
-        let (low, high) = observation_bounds(&model, &cfg, &omegas);
+        let layout = ob::Layout::new(muscle.is_some());
+        let (low, high) = observation_bounds(&model, &cfg, &omegas, &layout);
         Ok(Shared {
             model,
             cfg,
             grid: SpeedGrid { omegas, trims },
             actuation,
-            obs_box: ObservationBox { low, high },
+            obs_box: ObservationBox { layout, low, high },
             make_controller,
             weight,
         })
@@ -83,10 +91,10 @@ pub const FORCE_CLIP: f64 = 20.0;
 
 /// The observation Box, finite everywhere: angles at twice their termination limit (the
 /// terminal step may overshoot it), rates and forces at generous clips that only a failing
-/// rider reaches. Observations are clipped into it.
-pub fn observation_bounds(model: &Model, cfg: &EnvConfig, omegas: &[f64]) -> ([f32; ob::SIZE], [f32; ob::SIZE]) {
+/// rider reaches; activations in [0, 1]. Observations are clipped into it.
+pub fn observation_bounds(model: &Model, cfg: &EnvConfig, omegas: &[f64], layout: &ob::Layout) -> (Vec<f32>, Vec<f32>) {
     let p = &model.params;
-    let mut high = [0.0f32; ob::SIZE];
+    let mut high = vec![0.0f32; layout.size];
     high[ob::SIN_THETA_W] = 1.0;
     high[ob::COS_THETA_W] = 1.0;
     high[ob::THETA_S] = (2.0 * cfg.theta_s_limit) as f32;
@@ -106,8 +114,12 @@ pub fn observation_bounds(model: &Model, cfg: &EnvConfig, omegas: &[f64]) -> ([f
     for k in 0..3 {
         high[ob::PREV_ACTION + k] = 1.0;
     }
-    let mut low = high.map(|h| -h);
+    let mut low: Vec<f32> = high.iter().map(|h| -h).collect();
     low[ob::TIME_FRACTION] = 0.0;
+    if let Some(start) = layout.activation {
+        low[start..start + ob::activation::SIZE].fill(0.0);
+        high[start..start + ob::activation::SIZE].fill(1.0);
+    }
     let (w_lo, w_hi) = omegas
         .iter()
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &w| (a.min(w), b.max(w)));

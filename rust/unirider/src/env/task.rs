@@ -6,6 +6,7 @@ use serde::{Deserialize, Deserializer, Serialize};
 use crate::control::kind::ControllerKind;
 use crate::control::mpc::MpcSettings;
 use crate::control::pedal_rule::PedalMode;
+use crate::env::actuator::Actuator;
 use crate::episode_end::Limits;
 use crate::error::{Error, Result};
 use crate::params::Params;
@@ -65,6 +66,47 @@ pub enum Start {
     Upright,
 }
 
+/// Which crossings earn the bonus. Serialised as its name.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(try_from = "String", into = "&'static str")]
+pub enum CrossingPay {
+    /// The first crossing of each window of `crossing_window` s on the episode clock (v1).
+    Window,
+    /// Every crossing, at most `crossing_cap` per second (a token bucket of one second; v0).
+    Bucket,
+}
+
+impl CrossingPay {
+    pub const ALL: [CrossingPay; 2] = [CrossingPay::Window, CrossingPay::Bucket];
+
+    pub const fn name(self) -> &'static str {
+        match self {
+            CrossingPay::Window => "window",
+            CrossingPay::Bucket => "bucket",
+        }
+    }
+
+    pub fn from_name(name: &str) -> Result<CrossingPay> {
+        Self::ALL
+            .into_iter()
+            .find(|c| c.name() == name)
+            .ok_or_else(|| Error::Input(format!("unknown crossing_pay {name:?} (use \"window\" or \"bucket\")")))
+    }
+}
+
+impl TryFrom<String> for CrossingPay {
+    type Error = Error;
+    fn try_from(name: String) -> Result<CrossingPay> {
+        CrossingPay::from_name(&name)
+    }
+}
+
+impl From<CrossingPay> for &'static str {
+    fn from(c: CrossingPay) -> &'static str {
+        c.name()
+    }
+}
+
 /// Most RK4 sub-steps in one control step: about 20 ms of one core per rider and step, so that
 /// no single step outlasts a Ctrl-C by long (`physics_dt = 1e-300` would otherwise loop for ever).
 pub const MAX_SUBSTEPS: f64 = 10_000.0;
@@ -111,7 +153,12 @@ pub struct EnvConfig {
 
     /// MBP/CP crossing hysteresis (m, spec §5).
     pub crossing_epsilon: f64,
-    /// At most this many crossings per second earn the bonus (token bucket of one second).
+    /// Which crossings earn the bonus (`reward.rs`): one per `crossing_window` seconds of the
+    /// episode clock ("window", from v1), or at most `crossing_cap` per second ("bucket", v0).
+    pub crossing_pay: CrossingPay,
+    pub crossing_window: f64,
+    /// At most this many crossings per second earn the bonus under "bucket" (a token bucket of
+    /// one second).
     pub crossing_cap: f64,
 
     /// Reward weights (see `reward.rs` and the README).
@@ -123,7 +170,20 @@ pub struct EnvConfig {
     pub w_crossing: f64,
     pub w_effort: f64,
     pub w_action_rate: f64,
+    /// Weight of the action rate's absolute value (first order in a dither's amplitude, so
+    /// that no small dither is free).
+    pub w_action_rate_abs: f64,
     pub w_violation: f64,
+    /// Weight of the torque the pedal rule removes (sub-step mean, units of τmax): asking a foot
+    /// to pull is effort for nothing, and a dither whose pulling half is cut off would
+    /// otherwise act as a free bias.
+    pub w_pull: f64,
+
+    /// How the command becomes the body's torque (`actuator.rs`): "direct" or "muscle"
+    /// (first-order activation dynamics with these time constants, s).
+    pub actuator: Actuator,
+    pub muscle_activation_time: f64,
+    pub muscle_deactivation_time: f64,
 
     /// How a commanded torque becomes the applied one at every physics sub-step, "feet only
     /// push" (spec §6): "project" (default), "clip" (the paper's τt ≥ 0) or "free". An
@@ -167,16 +227,23 @@ impl EnvConfig {
             theta_b_limit: 0.8,
             reach_limit: 0.99,
             crossing_epsilon: 0.002,
+            crossing_pay: CrossingPay::Window,
+            crossing_window: 0.5,
             crossing_cap: 6.0,
             w_upright: 1.0,
             upright_theta_s_scale: 0.05,
             upright_theta_b_scale: 0.1,
             w_speed: 0.5,
             speed_scale: 0.25,
-            w_crossing: 1.0,
+            w_crossing: 2.0,
             w_effort: 0.2,
             w_action_rate: 0.2,
+            w_action_rate_abs: 3.0,
             w_violation: 1.0,
+            w_pull: 2.0,
+            actuator: Actuator::Direct,
+            muscle_activation_time: 0.015,
+            muscle_deactivation_time: 0.050,
             pedal_mode: PedalMode::Project,
             controller: None,
             mpc_horizon: MpcSettings::DEFAULT.horizon,
@@ -301,6 +368,9 @@ impl EnvConfig {
             ("upright_theta_s_scale", self.upright_theta_s_scale),
             ("upright_theta_b_scale", self.upright_theta_b_scale),
             ("speed_scale", self.speed_scale),
+            ("crossing_window", self.crossing_window),
+            ("muscle_activation_time", self.muscle_activation_time),
+            ("muscle_deactivation_time", self.muscle_deactivation_time),
         ];
         for (name, v) in positive {
             if !(v.is_finite() && v > 0.0) {
@@ -313,7 +383,9 @@ impl EnvConfig {
             ("w_crossing", self.w_crossing),
             ("w_effort", self.w_effort),
             ("w_action_rate", self.w_action_rate),
+            ("w_action_rate_abs", self.w_action_rate_abs),
             ("w_violation", self.w_violation),
+            ("w_pull", self.w_pull),
         ];
         let non_negative = [
             ("noise_theta_s", self.noise_theta_s),
@@ -335,6 +407,21 @@ impl EnvConfig {
             if v > MAX_WEIGHT {
                 return bad(format!("{name} = {v} must be <= {MAX_WEIGHT:e}"));
             }
+        }
+        for (name, v) in [
+            ("muscle_activation_time", self.muscle_activation_time),
+            ("muscle_deactivation_time", self.muscle_deactivation_time),
+        ] {
+            // Below a microsecond the dynamics are direct actuation; above 10 s no muscle.
+            if !(1e-6..=10.0).contains(&v) {
+                return bad(format!("{name} = {v} s must be in [1e-6, 10] s"));
+            }
+        }
+        if self.crossing_window > MAX_TIME_LIMIT {
+            return bad(format!(
+                "crossing_window = {} s must be <= {MAX_TIME_LIMIT:e} s",
+                self.crossing_window
+            ));
         }
         if self.time_limit > MAX_TIME_LIMIT {
             return bad(format!(
