@@ -1,7 +1,15 @@
 """Train a rider with Stable-Baselines3 on the native VecEnv.
 
-    python -m training.train --algo ppo --task ride --timesteps 1000000 --num-envs 16
-    python -m training.train --algo ppo --residual lqr --timesteps 500000     # residual RL
+    python -m training.train --algo ppo                     # the shipped defaults for ride
+    python -m training.train --algo ppo --residual lqr      # residual RL on the trim LQR
+    python -m training.train --algo ppo --timesteps 500000  # any flag overrides a default
+    python -m training.train --bare                         # SB3's own defaults: PPO("MlpPolicy", env)
+
+The defaults come from ``training/hyperparams/<algo>.yml`` (the RL Zoo's format, one entry per
+task and residual controller, ``training.zoo``); a flag given on the command line overrides its
+setting, and ``config.json`` records every setting used. ``--bare`` ignores them and builds
+SB3's ``PPO("MlpPolicy", env)`` with nothing set (no normalisation either), on the same
+environment: what a newcomer gets.
 
 Writes under ``--out`` (default ``runs/<algo>-<task>[-residual-<ctrl>]-s<seed>``):
 ``model.zip`` (final), ``best_model.zip`` (best evaluation), ``ckpt_<steps>.zip``, each with its
@@ -44,6 +52,10 @@ from training.metrics import episode_metrics, summarize
 from training.policies import RESIDUALS, agent_policy, normalizer_path, scale_actions, write_manifest
 from training.reports import replace_folder, staging_folder, write_json
 from training.rollouts import TRAINING_SEED_LIMIT, VALIDATION_SEED, episode_batch, run_episodes
+from training import zoo
+
+#: The policy networks' activation functions by name (torch.nn classes).
+ACTIVATIONS = ("tanh", "relu")
 
 
 @dataclass
@@ -64,13 +76,18 @@ class TrainConfig:
     #: Replace an existing non-empty ``out`` (only once the new run has completed).
     overwrite: bool = False
     eval_freq: int = 50_000
-    eval_episodes: int = 16
+    eval_episodes: int = 32
     checkpoint_freq: int = 200_000
     #: Environment overrides (reward weights, limits, …), as for ``gymnasium.make``.
     env_config: dict = field(default_factory=dict)
+    #: SB3's own PPO("MlpPolicy", env), nothing set (every setting below ignored).
+    bare: bool = False
+    #: VecNormalize of observations and rewards.
+    normalize: bool = True
     learning_rate: float = 3e-4
     gamma: float = 0.99
     net_arch: tuple[int, ...] = (64, 64)
+    activation: str = "tanh"
     #: PPO.
     n_steps: int = 256
     batch_size: int = 512
@@ -85,6 +102,8 @@ class TrainConfig:
     sac_batch_size: int = 256
     train_freq: int = 1
     gradient_steps: int = 2
+    tau: float = 0.005
+    sac_ent_coef: str = "auto"
     progress_bar: bool = True
     verbose: int = 0
 
@@ -119,6 +138,10 @@ class TrainConfig:
             found.append(("gamma", f"must be in (0, 1], got {self.gamma}"))
         if self.log_std_init is not None and not math.isfinite(self.log_std_init):
             found.append(("log_std_init", f"must be finite, got {self.log_std_init}"))
+        if self.activation not in ACTIVATIONS:
+            found.append(("activation", f"unknown activation {self.activation!r} (use {', '.join(ACTIVATIONS)})"))
+        if self.bare and self.algo != "ppo":
+            found.append(("bare", "SB3's bare defaults are measured for PPO only (use --algo ppo)"))
         if self.algo not in ("ppo", "sac"):
             found.append(("algo", f"unknown algo {self.algo!r} (use ppo or sac)"))
         if self.residual not in RESIDUALS:
@@ -175,6 +198,8 @@ def wrap(venv, cfg: TrainConfig):
     if cfg.action_scale != 1.0:
         venv = ScaledActions(venv, cfg.action_scale)
     venv = VecMonitor(venv)
+    if cfg.bare or not cfg.normalize:
+        return venv
     return VecNormalize(venv, norm_obs=True, norm_reward=True, clip_obs=10.0, gamma=cfg.gamma)
 
 
@@ -286,6 +311,9 @@ def build_model(cfg: TrainConfig, venv, tensorboard_log: str | None):
     import torch
     from stable_baselines3 import PPO, SAC
 
+    activation = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}[cfg.activation]
+    if cfg.bare:
+        return PPO("MlpPolicy", venv, tensorboard_log=tensorboard_log, seed=cfg.seed, device="cpu", verbose=cfg.verbose)
     if cfg.algo == "ppo":
         return PPO(
             "MlpPolicy",
@@ -300,7 +328,7 @@ def build_model(cfg: TrainConfig, venv, tensorboard_log: str | None):
             ent_coef=cfg.ent_coef,
             policy_kwargs=dict(
                 net_arch=dict(pi=list(cfg.net_arch), vf=list(cfg.net_arch)),
-                activation_fn=torch.nn.Tanh,
+                activation_fn=activation,
                 log_std_init=cfg.log_std_init,
             ),
             tensorboard_log=tensorboard_log,
@@ -319,7 +347,9 @@ def build_model(cfg: TrainConfig, venv, tensorboard_log: str | None):
             gamma=cfg.gamma,
             train_freq=cfg.train_freq,
             gradient_steps=cfg.gradient_steps,
-            policy_kwargs=dict(net_arch=list(cfg.net_arch)),
+            tau=cfg.tau,
+            ent_coef=cfg.sac_ent_coef,
+            policy_kwargs=dict(net_arch=list(cfg.net_arch), activation_fn=activation, log_std_init=cfg.log_std_init),
             tensorboard_log=tensorboard_log,
             seed=cfg.seed,
             device="cpu",
@@ -420,64 +450,70 @@ def _effective_config(venv) -> dict | None:
     return batch.config if batch is not None else None
 
 
+#: Command-line flags of TrainConfig fields: (flag, field, type, help). A flag left out takes
+#: the shipped default (``training/hyperparams``), else the field's own.
+FLAGS: tuple[tuple[str, str, Any, str], ...] = (
+    ("--timesteps", "timesteps", int, "environment steps to train (>= 1)"),
+    ("--num-envs", "num_envs", int, "riders stepped together"),
+    ("--action-scale", "action_scale", float, "env action = scale · agent action"),
+    ("--num-threads", "num_threads", int, "threads stepping the batch"),
+    ("--torch-threads", "torch_threads", int, "torch.set_num_threads (1 is fastest on 2 cores)"),
+    ("--eval-freq", "eval_freq", int, "timesteps between evaluations (0: none)"),
+    ("--eval-episodes", "eval_episodes", int, "validation episodes per evaluation"),
+    ("--checkpoint-freq", "checkpoint_freq", int, "timesteps between checkpoints (0: none)"),
+    ("--env-config", "env_config", json.loads, "environment overrides, a JSON object"),
+    ("--learning-rate", "learning_rate", float, "optimiser step size"),
+    ("--gamma", "gamma", float, "discount"),
+    ("--n-steps", "n_steps", int, "PPO rollout length per env"),
+    ("--batch-size", "batch_size", int, "PPO minibatch"),
+    ("--n-epochs", "n_epochs", int, "PPO epochs per rollout"),
+    ("--ent-coef", "ent_coef", float, "PPO entropy bonus"),
+    ("--log-std-init", "log_std_init", float, "initial log σ of the policy's Gaussian"),
+    ("--gradient-steps", "gradient_steps", int, "SAC gradient steps per env step"),
+    ("--learning-starts", "learning_starts", int, "SAC steps before learning"),
+    ("--buffer-size", "buffer_size", int, "SAC replay buffer"),
+)
+
+
 def parse_args(argv: Sequence[str] | None = None) -> TrainConfig:
     d = TrainConfig()
     ap = argparse.ArgumentParser(prog="python -m training.train", description=__doc__.split("\n\n")[0])
     ap.add_argument("--algo", default=d.algo, choices=["ppo", "sac"])
     ap.add_argument("--task", default=d.task, choices=["ride", "balance", "paper"])
-    ap.add_argument("--timesteps", type=int, default=d.timesteps, help="environment steps to train (>= 1)")
-    ap.add_argument("--num-envs", type=int, default=d.num_envs)
     ap.add_argument("--seed", type=int, default=d.seed)
     ap.add_argument("--residual", default=d.residual, choices=list(RESIDUALS), help="controller under the agent")
-    ap.add_argument("--action-scale", type=float, default=None, help="env action = scale · agent action")
-    ap.add_argument("--num-threads", type=int, default=d.num_threads, help="threads stepping the batch")
-    ap.add_argument("--torch-threads", type=int, default=d.torch_threads, help="torch.set_num_threads (1 is fastest on 2 cores)")
     ap.add_argument("--out", default=None, help="run folder (default runs/<algo>-<task>[-residual-<ctrl>]-s<seed>)")
     ap.add_argument("--overwrite", action="store_true", help="replace an existing run at --out once the new one completes")
-    ap.add_argument("--eval-freq", type=int, default=d.eval_freq, help="timesteps between evaluations (0: none)")
-    ap.add_argument("--eval-episodes", type=int, default=d.eval_episodes)
-    ap.add_argument("--checkpoint-freq", type=int, default=d.checkpoint_freq, help="timesteps between checkpoints (0: none)")
-    ap.add_argument("--env-config", type=json.loads, default={}, help="environment overrides, a JSON object")
-    ap.add_argument("--learning-rate", type=float, default=d.learning_rate)
-    ap.add_argument("--n-steps", type=int, default=d.n_steps, help="PPO rollout length per env")
-    ap.add_argument("--batch-size", type=int, default=d.batch_size, help="PPO minibatch")
-    ap.add_argument("--n-epochs", type=int, default=d.n_epochs)
-    ap.add_argument("--log-std-init", type=float, default=None)
-    ap.add_argument("--gradient-steps", type=int, default=d.gradient_steps, help="SAC gradient steps per env step")
-    ap.add_argument("--learning-starts", type=int, default=d.learning_starts, help="SAC")
+    ap.add_argument("--bare", action="store_true", help="SB3's own PPO(\"MlpPolicy\", env): no shipped settings")
+    ap.add_argument("--no-normalize", action="store_true", help="no VecNormalize of observations and rewards")
+    for flag, name, kind, text in FLAGS:
+        ap.add_argument(flag, type=kind, default=None, help=f"{text} (default: shipped, else {getattr(d, name)!r})")
     ap.add_argument("--no-progress", action="store_true")
     ap.add_argument("--verbose", type=int, default=0)
     a = ap.parse_args(argv)
+    try:
+        shipped = {} if a.bare else zoo.load(a.algo, a.task, a.residual)
+    except ValueError as e:
+        ap.error(f"shipped hyperparameters: {e}")
+    given = {name: getattr(a, name) for _, name, _, _ in FLAGS if getattr(a, name) is not None}
+    if a.no_normalize:
+        given["normalize"] = False
     cfg = TrainConfig(
+        **{**shipped, **given},
         algo=a.algo,
         task=a.task,
-        timesteps=a.timesteps,
-        num_envs=a.num_envs,
         seed=a.seed,
         residual=a.residual,
-        action_scale=a.action_scale,
-        num_threads=a.num_threads,
-        torch_threads=a.torch_threads,
         out=a.out,
         overwrite=a.overwrite,
-        eval_freq=a.eval_freq,
-        eval_episodes=a.eval_episodes,
-        checkpoint_freq=a.checkpoint_freq,
-        env_config=a.env_config,
-        learning_rate=a.learning_rate,
-        n_steps=a.n_steps,
-        batch_size=a.batch_size,
-        n_epochs=a.n_epochs,
-        log_std_init=a.log_std_init,
-        gradient_steps=a.gradient_steps,
-        learning_starts=a.learning_starts,
+        bare=a.bare,
         progress_bar=not a.no_progress,
         verbose=a.verbose,
     )
     for name, message in cfg.problems():
         ap.error(f"argument --{name.replace('_', '-')}: {message}")
     if not isinstance(cfg.env_config, dict):
-        ap.error(f"argument --env-config: expected a JSON object, got {a.env_config!r}")
+        ap.error(f"argument --env-config: expected a JSON object, got {cfg.env_config!r}")
     try:  # an unknown option, or a controller refusing the control period, before any training
         episode_batch(1, cfg.task, RESIDUALS[cfg.residual], cfg.seed, config=cfg.env_config)
     except ValueError as e:

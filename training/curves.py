@@ -1,0 +1,160 @@
+"""Learning curves of training runs: validation survival and mean return against environment
+steps and against wall time, the mean over seeds with a band from the worst to the best seed,
+and the trim LQR (and the planner) on the same validation episodes as horizontal lines.
+
+    python -m training.curves runs/ppo-ride-s0 runs/ppo-ride-s1 runs/ppo-ride-s2 \\
+        runs/sac-ride-s0 --out docs/figures/learning_curves.png
+
+Each run folder is what ``training.train`` writes: ``evaluations.jsonl`` (one row per
+evaluation: ``timesteps``, ``wall_s``, ``survival_rate``, ``mean_return``) and ``config.json``.
+Runs are grouped by their name without the ``-s<seed>`` suffix. The baselines ride the first
+``eval_episodes`` episodes of the validation stream under the runs' own environment
+configuration, as the evaluations did. The PNG is written whole or not at all, and an existing
+file is kept unless ``--overwrite``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from training.policies import Policy, baseline
+from training.rollouts import VALIDATION_SEED, run_episodes
+
+
+@dataclass
+class Run:
+    name: str
+    group: str
+    steps: np.ndarray
+    wall_s: np.ndarray
+    survival: np.ndarray
+    mean_return: np.ndarray
+    config: dict
+
+
+def read_run(folder: Path) -> Run:
+    """A run's evaluations; ``ValueError`` naming what is missing."""
+    folder = Path(folder)
+    evals, cfg_path = folder / "evaluations.jsonl", folder / "config.json"
+    if not evals.is_file() or not cfg_path.is_file():
+        raise ValueError(f"{folder} is not a training run (needs evaluations.jsonl and config.json)")
+    rows = [json.loads(line) for line in evals.read_text().splitlines() if line.strip()]
+    if not rows:
+        raise ValueError(f"{evals} has no evaluations")
+    rows.sort(key=lambda r: r["timesteps"])
+    config = json.loads(cfg_path.read_text())
+    name = folder.name
+    return Run(
+        name=name,
+        group=re.sub(r"-s\d+$", "", name),
+        steps=np.array([r["timesteps"] for r in rows], float),
+        wall_s=np.array([r["wall_s"] for r in rows], float),
+        survival=np.array([r["survival_rate"] for r in rows], float),
+        mean_return=np.array([r["mean_return"] for r in rows], float),
+        config=config,
+    )
+
+
+def band(runs: Sequence[Run], x: str, y: str, points: int = 200) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(grid, mean, low, high) of ``y`` over the seeds, each seed interpolated on a common grid
+    of ``x`` up to the shortest run's end (no seed is extrapolated)."""
+    end = min(getattr(r, x)[-1] for r in runs)
+    start = max(getattr(r, x)[0] for r in runs)
+    grid = np.linspace(start, end, points) if end > start else np.array([end])
+    ys = np.stack([np.interp(grid, getattr(r, x), getattr(r, y)) for r in runs])
+    return grid, ys.mean(axis=0), ys.min(axis=0), ys.max(axis=0)
+
+
+def baseline_levels(runs: Sequence[Run], names: Sequence[str]) -> dict[str, tuple[float, float]]:
+    """(survival, mean return) of each baseline on the runs' validation episodes."""
+    cfg = runs[0].config
+    episodes = int(cfg.get("eval_episodes", 32))
+    out = {}
+    for name in names:
+        policy: Policy = baseline(name)
+        eps = run_episodes(policy, cfg.get("task", "ride"), episodes, VALIDATION_SEED, 0, 2, cfg.get("env_config") or {})
+        out[name] = (float(np.mean([e.truncated for e in eps])), float(np.mean([e.rewards.sum() for e in eps])))
+    return out
+
+
+LABELS = {"lqr": "trim LQR", "mpc": "planner (MPC)"}
+
+
+def draw(runs: Sequence[Run], levels: dict[str, tuple[float, float]], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    groups: dict[str, list[Run]] = {}
+    for r in runs:
+        groups.setdefault(r.group, []).append(r)
+    fig, axes = plt.subplots(2, 2, figsize=(11, 7), sharey="row")
+    for col, (x, xlabel, scale) in enumerate((("steps", "environment steps (millions)", 1e-6),
+                                              ("wall_s", "wall time (minutes)", 1 / 60))):  # fmt: skip
+        for row, (y, ylabel, k) in enumerate((("survival", "validation survival", 0), ("mean_return", "mean return", 1))):
+            ax = axes[row, col]
+            for group, members in groups.items():
+                grid, mean, lo, hi = band(members, x, y)
+                (line,) = ax.plot(grid * scale, mean, label=f"{group} ({len(members)} seed{'s' * (len(members) > 1)})")
+                if len(members) > 1:
+                    ax.fill_between(grid * scale, lo, hi, color=line.get_color(), alpha=0.2)
+            for name, value in levels.items():
+                style = "--" if name == "lqr" else ":"
+                ax.axhline(value[k], color="k", ls=style, lw=1, label=LABELS.get(name, name))
+            ax.set_xlabel(xlabel)
+            ax.set_ylabel(ylabel)
+            ax.grid(alpha=0.3)
+    axes[0, 0].legend(fontsize=8, loc="lower right")
+    fig.suptitle("Learning curves (mean over seeds; band: worst to best seed)")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp.png")
+    try:
+        fig.savefig(tmp, dpi=100)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+        plt.close(fig)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m training.curves", description=__doc__.split("\n\n")[0])
+    ap.add_argument("runs", nargs="+", type=Path, help="run folders written by training.train")
+    ap.add_argument("--out", type=Path, default=Path("results/learning_curves.png"))
+    ap.add_argument("--overwrite", action="store_true", help="replace an existing --out")
+    ap.add_argument("--baselines", nargs="*", default=["lqr", "mpc"], choices=["lqr", "mpc", "split-lqr"],
+                    help="horizontal lines (default: the trim LQR and the planner)")  # fmt: skip
+    a = ap.parse_args(argv)
+    if a.out.exists() and not a.overwrite:
+        print(f"python -m training.curves: error: {a.out} exists: pass --overwrite to replace it", flush=True)
+        return 2
+    try:
+        runs = [read_run(f) for f in a.runs]
+    except (ValueError, json.JSONDecodeError, KeyError) as e:
+        print(f"python -m training.curves: error: {e}", flush=True)
+        return 2
+    tasks = {r.config.get("task") for r in runs}
+    if len(tasks) > 1:
+        print(f"python -m training.curves: error: the runs are of different tasks {sorted(map(str, tasks))}")
+        return 2
+    levels = baseline_levels(runs, a.baselines)
+    draw(runs, levels, a.out)
+    for name, (surv, ret) in levels.items():
+        print(f"{LABELS.get(name, name)}: validation survival {surv:.2f}, mean return {ret:.0f}")
+    for r in runs:
+        print(f"{r.name}: last survival {r.survival[-1]:.2f} at {r.steps[-1]:.0f} steps, {r.wall_s[-1] / 60:.1f} min")
+    print(f"wrote {a.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

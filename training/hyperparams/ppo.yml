@@ -1,0 +1,54 @@
+# PPO's shipped defaults, in the RL Zoo's format: one entry per task (the residual variants as
+# "<task>-residual-<controller>"), read by `python -m training.train --algo ppo` as its
+# defaults; any flag overrides its setting. Keys as in rl-baselines3-zoo's hyperparams/*.yml;
+# `action_scale` and `env_kwargs` (the environment's `config`) are unirider's.
+# Measured in the README ("Learning from scratch"); environment unirider/IwaseAstrom-v1.
+
+ride:
+  n_envs: 16
+  n_timesteps: !!float 2e6
+  policy: 'MlpPolicy'
+  normalize: true
+  learning_rate: !!float 3e-4
+  n_steps: 256
+  batch_size: 512
+  n_epochs: 5
+  gamma: 0.99
+  gae_lambda: 0.95
+  clip_range: 0.2
+  ent_coef: 0.0
+  # A small initial exploration noise (σ = e^-1.5 = 0.22 of τmax): SB3's σ = 1 (±150 N·m)
+  # throws the rider off within a few control steps.
+  policy_kwargs: "dict(log_std_init=-1.5, activation_fn=nn.Tanh, net_arch=dict(pi=[64, 64], vf=[64, 64]))"
+
+balance:
+  n_envs: 16
+  n_timesteps: !!float 2e6
+  policy: 'MlpPolicy'
+  normalize: true
+  learning_rate: !!float 3e-4
+  n_steps: 256
+  batch_size: 512
+  n_epochs: 5
+  gamma: 0.99
+  gae_lambda: 0.95
+  clip_range: 0.2
+  ent_coef: 0.0
+  policy_kwargs: "dict(log_std_init=-1.5, activation_fn=nn.Tanh, net_arch=dict(pi=[64, 64], vf=[64, 64]))"
+
+# The agent's action is added to the in-batch trim LQR's command, scaled by 0.1 (±15 N·m).
+ride-residual-lqr:
+  n_envs: 16
+  n_timesteps: !!float 2e6
+  policy: 'MlpPolicy'
+  normalize: true
+  action_scale: 0.1
+  learning_rate: !!float 3e-4
+  n_steps: 256
+  batch_size: 512
+  n_epochs: 5
+  gamma: 0.99
+  gae_lambda: 0.95
+  clip_range: 0.2
+  ent_coef: 0.0
+  policy_kwargs: "dict(log_std_init=-1.0, activation_fn=nn.Tanh, net_arch=dict(pi=[64, 64], vf=[64, 64]))"

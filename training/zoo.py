@@ -1,0 +1,119 @@
+"""The shipped hyperparameters (``training/hyperparams/<algo>.yml``, the RL Zoo's format), as
+``TrainConfig`` fields.
+
+One entry per task, ``<task>`` or ``<task>-residual-<controller>``, with the Zoo's keys
+(``n_envs``, ``n_timesteps``, ``policy``, ``policy_kwargs``, ``normalize``, ``learning_rate``,
+``n_steps``, …) and two of unirider's own: ``action_scale`` and ``env_kwargs`` (the
+environment's ``config``). ``policy_kwargs`` is, as in the Zoo, a string ``"dict(...)"``; it is
+read with ``ast`` (literals, ``dict(...)`` and ``nn.Tanh``/``nn.ReLU`` only), never ``eval``.
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+from typing import Any
+
+FOLDER = Path(__file__).parent / "hyperparams"
+
+#: The Zoo's keys → TrainConfig fields, per algorithm.
+_COMMON = {
+    "n_envs": "num_envs",
+    "n_timesteps": "timesteps",
+    "normalize": "normalize",
+    "learning_rate": "learning_rate",
+    "gamma": "gamma",
+    "action_scale": "action_scale",
+    "env_kwargs": "env_config",
+}
+KEYS = {
+    "ppo": {
+        **_COMMON,
+        "n_steps": "n_steps",
+        "batch_size": "batch_size",
+        "n_epochs": "n_epochs",
+        "gae_lambda": "gae_lambda",
+        "clip_range": "clip_range",
+        "ent_coef": "ent_coef",
+    },
+    "sac": {
+        **_COMMON,
+        "buffer_size": "buffer_size",
+        "learning_starts": "learning_starts",
+        "batch_size": "sac_batch_size",
+        "tau": "tau",
+        "train_freq": "train_freq",
+        "gradient_steps": "gradient_steps",
+        "ent_coef": "sac_ent_coef",
+    },
+}
+#: ``policy_kwargs`` entries → TrainConfig fields.
+POLICY_KWARGS = {"log_std_init": "log_std_init", "activation_fn": "activation", "net_arch": "net_arch"}
+ACTIVATIONS = {"nn.Tanh": "tanh", "nn.ReLU": "relu"}
+
+
+def entry_name(task: str, residual: str) -> str:
+    return task if residual == "none" else f"{task}-residual-{residual}"
+
+
+def _literal(node: ast.AST, where: str) -> Any:
+    """A value of ``policy_kwargs``: literals, lists, ``dict(k=v, ...)``, ``nn.Tanh``/``nn.ReLU``."""
+    if isinstance(node, ast.Constant) and isinstance(node.value, (int, float, str, bool)):
+        return node.value
+    if isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.USub) and isinstance(node.operand, ast.Constant):
+        return -node.operand.value
+    if isinstance(node, (ast.List, ast.Tuple)):
+        return [_literal(e, where) for e in node.elts]
+    if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id == "dict" and not node.args:
+        return {k.arg: _literal(k.value, where) for k in node.keywords}
+    if isinstance(node, ast.Attribute) and ast.unparse(node) in ACTIVATIONS:
+        return ACTIVATIONS[ast.unparse(node)]
+    raise ValueError(f"{where}: cannot read {ast.unparse(node)!r} (literals, dict(...), nn.Tanh, nn.ReLU only)")
+
+
+def policy_kwargs(text: str | dict, where: str) -> dict[str, Any]:
+    """``policy_kwargs`` as TrainConfig fields (``net_arch``: the policy's layer sizes)."""
+    raw = text if isinstance(text, dict) else _literal(ast.parse(text, mode="eval").body, where)
+    if not isinstance(raw, dict):
+        raise ValueError(f"{where}: policy_kwargs must be dict(...), got {text!r}")
+    unknown = sorted(set(raw) - set(POLICY_KWARGS))
+    if unknown:
+        raise ValueError(f"{where}: unknown policy_kwargs {unknown} (known: {sorted(POLICY_KWARGS)})")
+    out = {POLICY_KWARGS[k]: v for k, v in raw.items()}
+    arch = out.get("net_arch")
+    if isinstance(arch, dict):  # PPO's dict(pi=[...], vf=[...]): one shape for both
+        if arch.get("pi") != arch.get("vf"):
+            raise ValueError(f"{where}: net_arch pi and vf must be the same, got {arch}")
+        arch = arch["pi"]
+    if arch is not None:
+        out["net_arch"] = tuple(int(n) for n in arch)
+    return out
+
+
+def load(algo: str, task: str, residual: str = "none", folder: Path = FOLDER) -> dict[str, Any]:
+    """The shipped defaults of (algo, task, residual) as TrainConfig fields ({} when the file
+    has no entry for it); ``ValueError`` on a key it does not know."""
+    import yaml
+
+    path = folder / f"{algo}.yml"
+    if not path.is_file():
+        return {}
+    entries = yaml.safe_load(path.read_text()) or {}
+    name = entry_name(task, residual)
+    if name not in entries:
+        return {}
+    where = f"{path.name}: {name}"
+    entry = dict(entries[name])
+    if entry.pop("policy", "MlpPolicy") != "MlpPolicy":
+        raise ValueError(f"{where}: only policy 'MlpPolicy' is supported")
+    fields: dict[str, Any] = {}
+    if "policy_kwargs" in entry:
+        fields.update(policy_kwargs(entry.pop("policy_kwargs"), where))
+    unknown = sorted(set(entry) - set(KEYS[algo]))
+    if unknown:
+        raise ValueError(f"{where}: unknown keys {unknown} (known: {sorted(KEYS[algo])})")
+    for key, value in entry.items():
+        fields[KEYS[algo][key]] = value
+    if "timesteps" in fields:
+        fields["timesteps"] = int(fields["timesteps"])
+    return fields
