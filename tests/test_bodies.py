@@ -17,7 +17,7 @@ HEIGHT = Batch.info_names.index("height")
 MASS = Batch.info_names.index("mass")
 OMEGA_REF = Batch.info_names.index("omega_ref")
 F_SADDLE_INFO = Batch.info_names.index("f_saddle")
-F_SADDLE_OBS = Batch.observation_names.index("f_saddle")
+F_SADDLE_OBS = list(Batch(1, "balance", seed=0).observation_names).index("f_saddle")
 #: A small grid at one speed: 9 bodies, one trim table each (fast to build).
 BODIES = {"height": [1.3, 1.9], "mass": [30, 100], "height_step": 0.3, "mass_step": 35}
 ONE_SPEED = {"speed_min": 1.0, "speed_max": 1.0}
@@ -159,7 +159,7 @@ def test_the_trim_lqr_rides_a_child_and_a_heavy_adult_10_s_from_their_trims_at_4
     r_w = unirider.Model.from_body(height, mass).params["r_w"]
     noise = {f"noise_{k}": 0.0 for k in ("theta_s", "phi", "theta_b", "theta_w_dot", "theta_s_dot", "phi_dot", "theta_b_dot")}
     config = {"bodies": {"height": height, "mass": mass}, "speed_min": 4.0 * r_w, "speed_max": 4.0 * r_w, **noise}
-    env = gym.make_vec("unirider/IwaseAstrom-v0", num_envs=4, vectorization_mode="vector_entry_point",
+    env = gym.make_vec(unirider.ENV_ID, num_envs=4, vectorization_mode="vector_entry_point",
                        num_threads=1, controller="trim_lqr", config=config)  # fmt: skip
     _, info = env.reset(seed=11)
     assert np.allclose(info["omega_ref"], 4.0) and np.all(info["height"] == height)

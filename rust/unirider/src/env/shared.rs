@@ -14,6 +14,7 @@ use crate::control::pedal_rule::PedalRule;
 use crate::control::trim::TrimTable;
 use crate::control::Controller;
 use crate::dynamics::NU;
+use crate::env::actuator::{Actuator, MuscleDynamics};
 use crate::env::bodies::MAX_TABLES;
 use crate::env::task::EnvConfig;
 use crate::error::{Error, Result};
@@ -28,16 +29,19 @@ pub struct SpeedGrid {
     pub trims: Vec<Arc<TrimTable>>,
 }
 
-/// How a command becomes the applied torque: the actuator limits, then the pedal rule.
+/// How a command becomes the applied torque: the actuator limits, the muscles' activation
+/// dynamics (`actuator = "muscle"`), then the pedal rule.
 pub struct Actuation {
     pub tau_max: [f64; NU],
+    pub muscle: Option<MuscleDynamics>,
     pub pedal_rule: PedalRule,
 }
 
-/// The observation's bounds; every observation is clipped into them.
+/// The observation's entries and their bounds; every observation is clipped into them.
 pub struct ObservationBox {
-    pub low: [f32; ob::SIZE],
-    pub high: [f32; ob::SIZE],
+    pub layout: ob::Layout,
+    pub low: Vec<f32>,
+    pub high: Vec<f32>,
 }
 
 /// Everything about one body that a rider of it reads: built once per batch, picked at reset.
@@ -78,8 +82,11 @@ impl BodyCell {
                 })
                 .collect::<Result<Vec<_>>>()?,
         };
+        let muscle = (cfg.actuator == Actuator::Muscle)
+            .then(|| MuscleDynamics::new(cfg.muscle_activation_time, cfg.muscle_deactivation_time, cfg.physics_dt));
         let actuation = Actuation {
             tau_max: p.tau_max(),
+            muscle,
             pedal_rule: PedalRule::new(cfg.pedal_mode, p),
         };
         let weight = weight(p);
@@ -171,12 +178,13 @@ impl Shared {
                 cells
             }
         };
-        let (low, high) = observation_bounds(&cfg, &cells);
+        let layout = ob::Layout::new(cfg.actuator == Actuator::Muscle);
+        let (low, high) = observation_bounds(&cfg, &cells, &layout);
         Ok(Shared {
             model,
             cfg,
             cells,
-            obs_box: ObservationBox { low, high },
+            obs_box: ObservationBox { layout, low, high },
         })
     }
 
@@ -197,10 +205,10 @@ pub const FORCE_CLIP: f64 = 20.0;
 
 /// The observation Box, finite everywhere: angles at twice their termination limit (the
 /// terminal step may overshoot it), rates and forces at generous clips that only a failing
-/// rider reaches; with bodies, wide enough for every body of the grid. Observations are
-/// clipped into it.
-pub fn observation_bounds(cfg: &EnvConfig, cells: &[BodyCell]) -> ([f32; ob::SIZE], [f32; ob::SIZE]) {
-    let mut high = [0.0f32; ob::SIZE];
+/// rider reaches; activations in [0, 1]; with bodies, wide enough for every body of the grid.
+/// Observations are clipped into it.
+pub fn observation_bounds(cfg: &EnvConfig, cells: &[BodyCell], layout: &ob::Layout) -> (Vec<f32>, Vec<f32>) {
+    let mut high = vec![0.0f32; layout.size];
     high[ob::SIN_THETA_W] = 1.0;
     high[ob::COS_THETA_W] = 1.0;
     high[ob::THETA_S] = (2.0 * cfg.theta_s_limit) as f32;
@@ -224,8 +232,12 @@ pub fn observation_bounds(cfg: &EnvConfig, cells: &[BodyCell]) -> ([f32; ob::SIZ
     for k in 0..3 {
         high[ob::PREV_ACTION + k] = 1.0;
     }
-    let mut low = high.map(|h| -h);
+    let mut low: Vec<f32> = high.iter().map(|h| -h).collect();
     low[ob::TIME_FRACTION] = 0.0;
+    if let Some(start) = layout.activation {
+        low[start..start + ob::activation::SIZE].fill(0.0);
+        high[start..start + ob::activation::SIZE].fill(1.0);
+    }
     let (w_lo, w_hi) = cells
         .iter()
         .flat_map(|c| &c.grid.omegas)
