@@ -168,3 +168,19 @@ def test_the_trim_lqr_rides_a_child_and_a_heavy_adult_10_s_from_their_trims_at_4
         assert not terminated.any(), f"fell at step {step}: {info['termination']}"
     assert truncated.all() and np.all(info["mass"] == mass)
     env.close()
+
+
+def test_observe_body_appends_height_and_mass_as_an_observation_block():
+    b = Batch(4, "ride", seed=0, config={**ONE_SPEED, "bodies": BODIES, "observe_body": True})
+    plain = Batch(4, "ride", seed=0, config={**ONE_SPEED, "bodies": BODIES})
+    assert list(b.observation_names) == [*plain.observation_names, "body_height", "body_mass"]
+    blocks = {f["name"]: f["block"] for f in unirider._core.OBSERVATION_FIELDS}
+    assert blocks["body_height"] == blocks["body_mass"] == "body"
+    b.reset(seed=2)
+    plain.reset(seed=2)
+    assert np.array_equal(b.obs[:, :-2], plain.obs), "the block changes nothing else"
+    assert np.array_equal(b.obs[:, -2:], b.info[:, [HEIGHT, MASS]].astype(np.float32))
+    low, high = b.observation_bounds()
+    assert (low[-2:] == np.float32([1.15, 20.0])).all() and (high[-2:] == np.float32([2.1, 150.0])).all()
+    with pytest.raises(ValueError, match="observe_body needs bodies"):
+        Batch(1, "ride", seed=0, config={"observe_body": True})

@@ -26,6 +26,7 @@ fn observation_table<'py>(py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
     let blocks = [
         ("base", unirider::observation::FIELDS),
         ("activation", unirider::observation::activation::ACTIVATION_FIELDS),
+        ("body", unirider::observation::body::BODY_FIELDS),
     ];
     let mut rows = Vec::new();
     for (block, fields) in blocks {

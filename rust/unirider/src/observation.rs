@@ -5,7 +5,8 @@
 //!
 //! Every observation starts with the base entries ([`FIELDS`], [`BASE_SIZE`] of them, the
 //! indices below); optional blocks follow in a fixed order, each present when the
-//! configuration asks for it ([`Layout`]): the muscle activations when `actuator = "muscle"`.
+//! configuration asks for it ([`Layout`]): the muscle activations when `actuator = "muscle"`,
+//! then the rider's height and mass when `observe_body` is set.
 
 use crate::kinematics::NQ;
 use crate::schema::{Dtype, Field};
@@ -96,8 +97,24 @@ pub mod activation {
     pub const SIZE: usize = ACTIVATION_FIELDS.len();
 }
 
+/// The rider's body block (`observe_body`, with `bodies`): off by default, since a policy that
+/// must infer the body from how the rider moves is the harder benchmark. Its bounds are the
+/// heights and masses `Params::from_body` supports, whatever the grid, so that policies trained
+/// on one range of bodies see the same observation space on another.
+pub mod body {
+    use crate::schema::{Dtype, Field};
+    layout! {
+        BODY_FIELDS;
+        /// The rider's height.
+        HEIGHT = "body_height" ["m"],
+        /// The rider's mass (not counting the unicycle).
+        MASS = "body_mass" ["kg"],
+    }
+    pub const SIZE: usize = BODY_FIELDS.len();
+}
+
 /// The most entries any observation has (every block present).
-pub const MAX_SIZE: usize = BASE_SIZE + activation::SIZE;
+pub const MAX_SIZE: usize = BASE_SIZE + activation::SIZE + body::SIZE;
 
 /// Which optional blocks an environment's observation has, and where each starts.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -106,20 +123,27 @@ pub struct Layout {
     pub size: usize,
     /// Start of the activation block, when present.
     pub activation: Option<usize>,
+    /// Start of the body block, when present.
+    pub body: Option<usize>,
 }
 
 impl Layout {
     pub const BASE: Layout = Layout {
         size: BASE_SIZE,
         activation: None,
+        body: None,
     };
 
     /// The base entries, then the blocks asked for, in their fixed order.
-    pub fn new(activation: bool) -> Layout {
+    pub fn new(activation: bool, body: bool) -> Layout {
         let mut layout = Layout::BASE;
         if activation {
             layout.activation = Some(layout.size);
             layout.size += activation::SIZE;
+        }
+        if body {
+            layout.body = Some(layout.size);
+            layout.size += body::SIZE;
         }
         layout
     }
@@ -129,6 +153,9 @@ impl Layout {
         let mut fields = FIELDS.to_vec();
         if self.activation.is_some() {
             fields.extend_from_slice(activation::ACTIVATION_FIELDS);
+        }
+        if self.body.is_some() {
+            fields.extend_from_slice(body::BODY_FIELDS);
         }
         fields
     }

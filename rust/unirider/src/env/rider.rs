@@ -692,6 +692,10 @@ impl Rider {
         if let Some(start) = layout.activation {
             o[start..start + ob::activation::SIZE].copy_from_slice(&self.muscles.flat());
         }
+        if let (Some(start), Some(body)) = (layout.body, self.cell(sh).body) {
+            o[start + ob::body::HEIGHT] = body.height;
+            o[start + ob::body::MASS] = body.mass;
+        }
         let bounds = &sh.obs_box;
         for (((obs, &v), &low), &high) in self.obs.iter_mut().zip(&o).zip(&bounds.low).zip(&bounds.high) {
             let v = (v as f32).clamp(low, high);

@@ -8,7 +8,7 @@ use std::sync::Arc;
 
 use rayon::prelude::*;
 
-use crate::body::{Body, SPEC_ADULT};
+use crate::body::{Body, HEIGHT_RANGE, MASS_RANGE, SPEC_ADULT};
 use crate::control::kind::ControllerKind;
 use crate::control::pedal_rule::PedalRule;
 use crate::control::trim::TrimTable;
@@ -178,7 +178,7 @@ impl Shared {
                 cells
             }
         };
-        let layout = ob::Layout::new(cfg.actuator == Actuator::Muscle);
+        let layout = ob::Layout::new(cfg.actuator == Actuator::Muscle, cfg.observe_body);
         let (low, high) = observation_bounds(&cfg, &cells, &layout);
         Ok(Shared {
             model,
@@ -237,6 +237,10 @@ pub fn observation_bounds(cfg: &EnvConfig, cells: &[BodyCell], layout: &ob::Layo
     if let Some(start) = layout.activation {
         low[start..start + ob::activation::SIZE].fill(0.0);
         high[start..start + ob::activation::SIZE].fill(1.0);
+    }
+    if let Some(start) = layout.body {
+        [low[start + ob::body::HEIGHT], high[start + ob::body::HEIGHT]] = HEIGHT_RANGE.map(|v| v as f32);
+        [low[start + ob::body::MASS], high[start + ob::body::MASS]] = MASS_RANGE.map(|v| v as f32);
     }
     let (w_lo, w_hi) = cells
         .iter()

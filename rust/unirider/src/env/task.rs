@@ -208,6 +208,11 @@ pub struct EnvConfig {
     /// parameters from `Params::from_body` with the batch's own overrides kept.
     #[serde(default, deserialize_with = "optional_ranges")]
     pub bodies: Option<BodyRanges>,
+    /// Put each rider's height and mass in the observation (a block after the base entries and
+    /// any activations; needs `bodies`). Off by default: a policy that must infer the body is
+    /// the harder benchmark.
+    #[serde(default)]
+    pub observe_body: bool,
 }
 
 impl EnvConfig {
@@ -259,6 +264,7 @@ impl EnvConfig {
             mpc_seed: MpcSettings::DEFAULT.seed,
             mpc_screen: MpcSettings::DEFAULT.screen,
             bodies: None,
+            observe_body: false,
         };
         match task {
             Task::Ride => ride,
@@ -484,6 +490,13 @@ impl EnvConfig {
         self.mpc_settings().validate()?;
         if let Some(bodies) = &self.bodies {
             bodies.validate()?;
+        }
+        if self.observe_body && self.bodies.is_none() {
+            return bad(
+                "observe_body needs bodies (the riders' heights and masses): give config bodies, e.g. \
+                 {\"height\": 1.7, \"mass\": 60}"
+                    .into(),
+            );
         }
         if ratio < 1.0 - 1e-9 || (ratio - ratio.round()).abs() > 1e-6 {
             return bad(format!(
