@@ -8,6 +8,13 @@ and, when MuJoCo is installed, InvertedDoublePendulum-v5 through ``gymnasium.mak
 
     python training/benchmark.py                         # the full table (a few minutes at most)
     python training/benchmark.py --sizes 1 64 --threads 2 --seconds 0.5 --json out.json
+    python training/benchmark.py --sizes 64 1024 --apis raw raw-bodies --body-grids 0.1,10 0.05,5 0.025,2.5
+
+``raw-bodies`` is the raw batch whose riders draw a new body every episode (``config={"bodies":
+BODIES}``, the issue's example ranges on the default 5 cm × 5 kg grid), against ``raw``'s one
+body; the grid is prepared once before its first row (``bodies_prepare_s``, not in the rows).
+``--body-grids`` measures the grid trade-off, each grid in a fresh process (cold caches): bodies,
+trim tables, preparation time, the memory the batch holds and the N = 64 throughput.
 """
 
 from __future__ import annotations
@@ -50,11 +57,59 @@ def random_actions(num_envs: int, count: int = 8, seed: int = 0) -> list[np.ndar
     return [rng.uniform(-ACTION_SCALE, ACTION_SCALE, (num_envs, 3)).astype(np.float32) for _ in range(count)]
 
 
-def bench_raw(n: int, threads: int, seconds: float) -> dict[str, float]:
-    b = Batch(n, "ride", seed=0, num_threads=threads)
+#: The randomized bodies of the ``raw-bodies`` rows (issue 10's example ranges, default grid).
+BODIES = {"height": [1.5, 1.9], "mass": [45, 95]}
+
+
+def bench_raw(n: int, threads: int, seconds: float, config: dict | None = None) -> dict[str, float]:
+    b = Batch(n, "ride", seed=0, num_threads=threads, config=config)
     b.reset()
     acts = random_actions(n)
     return measure(lambda k: b.step(acts[k % len(acts)]), n, seconds)
+
+
+def bench_raw_bodies(n: int, threads: int, seconds: float) -> dict[str, float]:
+    return bench_raw(n, threads, seconds, {"bodies": BODIES})
+
+
+GRID_PROBE = """
+import json, os, sys, time
+import numpy as np
+from unirider._core import Batch
+hstep, mstep, seconds = float(sys.argv[1]), float(sys.argv[2]), float(sys.argv[3])
+def resident_mb():  # the process's resident memory now (Linux), in MB
+    with open("/proc/self/statm") as f:
+        return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
+base = resident_mb()
+bodies = {**json.loads(sys.argv[4]), "height_step": hstep, "mass_step": mstep}
+t0 = time.perf_counter()
+b = Batch(64, "ride", seed=0, num_threads=1, config={"bodies": bodies})
+prepare = time.perf_counter() - t0
+rss = resident_mb() - base
+b.reset()
+rng = np.random.default_rng(0)
+acts = [rng.uniform(-0.1, 0.1, (64, 3)) for _ in range(8)]
+steps, t0 = 0, time.perf_counter()
+while time.perf_counter() - t0 < seconds:
+    b.step(acts[steps % 8])
+    steps += 1
+count = lambda lo, hi, step: int(np.floor((hi - lo) / step + 1e-9)) + 1
+n_bodies = count(*bodies["height"], hstep) * count(*bodies["mass"], mstep)
+c = b.config
+speeds = count(c["speed_min"], c["speed_max"], c["speed_step"])
+print(json.dumps({"height_step": hstep, "mass_step": mstep, "bodies": n_bodies,
+                  "trim_tables": n_bodies * speeds, "prepare_s": prepare, "memory_mb": rss,
+                  "env_steps_per_s": 64 * steps / (time.perf_counter() - t0)}))
+"""
+
+
+def bench_body_grid(height_step: float, mass_step: float, seconds: float) -> dict[str, float]:
+    """One body grid in a fresh process: its preparation from cold caches, then N = 64, 1 thread."""
+    import subprocess
+
+    args = [sys.executable, "-c", GRID_PROBE, str(height_step), str(mass_step), str(seconds), json.dumps(BODIES)]
+    done = subprocess.run(args, check=True, capture_output=True, text=True)
+    return json.loads(done.stdout.strip().splitlines()[-1])
 
 
 def bench_vector(n: int, threads: int, seconds: float) -> dict[str, float]:
@@ -102,7 +157,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--sizes", type=int, nargs="+", default=[1, 64, 1024, 16384], help="numbers of riders N")
     ap.add_argument("--threads", type=int, nargs="+", default=[1, 2], help="thread counts")
-    ap.add_argument("--apis", nargs="+", default=["raw", "vector", "sb3"], choices=["raw", "vector", "sb3"])
+    ap.add_argument("--apis", nargs="+", default=["raw", "raw-bodies", "vector", "sb3"],
+                    choices=["raw", "raw-bodies", "vector", "sb3"])  # fmt: skip
+    ap.add_argument("--body-grids", nargs="*", default=[], metavar="HSTEP,MSTEP",
+                    help="body grids (height step m, mass step kg) whose trade-off to measure")  # fmt: skip
     ap.add_argument("--seconds", type=float, default=1.0, help="measuring time per configuration")
     ap.add_argument("--action-scale", type=float, default=0.1, help="actions uniform in [-s, s]^3")
     ap.add_argument("--no-reference", action="store_true", help="skip CartPole / MuJoCo references")
@@ -113,7 +171,13 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
 
     substeps = Batch(1, "ride", seed=0).substeps
     runs: list[dict[str, Any]] = []
-    benches = {"raw": bench_raw, "vector": bench_vector, "sb3": bench_sb3}
+    benches = {"raw": bench_raw, "raw-bodies": bench_raw_bodies, "vector": bench_vector, "sb3": bench_sb3}
+    bodies_prepare_s = None
+    if "raw-bodies" in args.apis:
+        t0 = time.perf_counter()
+        Batch(1, "ride", seed=0, num_threads=max(args.threads), config={"bodies": BODIES})
+        bodies_prepare_s = time.perf_counter() - t0
+        print(f"bodies grid prepared in {bodies_prepare_s:.1f} s ({max(args.threads)} threads)", flush=True)
 
     def record(api: str, n: int, threads: int, r: dict[str, float]) -> None:
         row = {"api": api, "num_envs": n, "threads": threads, **r}
@@ -131,6 +195,16 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             for api in args.apis:
                 record(api, n, threads, benches[api](n, threads, args.seconds))
     record("single Env", 1, 1, bench_single(args.seconds))
+    grids = []
+    for spec in args.body_grids:
+        hstep, mstep = (float(v) for v in spec.split(","))
+        g = bench_body_grid(hstep, mstep, args.seconds)
+        grids.append(g)
+        print(
+            f"grid {hstep} m × {mstep} kg: {g['bodies']} bodies, {g['trim_tables']} trim tables, prepared in "
+            f"{g['prepare_s']:.1f} s, +{g['memory_mb']:.0f} MB, {g['env_steps_per_s']:,.0f} env-steps/s at N=64",
+            flush=True,
+        )
     references: dict[str, Any] = {}
     if not args.no_reference:
         for name, env_id in (("CartPole-v1 sync x64", "CartPole-v1"), ("InvertedDoublePendulum-v5 x64", "InvertedDoublePendulum-v5")):
@@ -146,6 +220,17 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             f"| {r['api']} | {r['num_envs']} | {r['threads']} | {r['env_steps_per_s']:,.0f} | "
             f"{r['physics_steps_per_s']:,.0f} | {r['us_per_rider_step_per_thread']:.1f} |"
         )
+    for r in runs:
+        if r["api"] == "raw-bodies":
+            fixed = [f for f in runs if f["api"] == "raw" and f["num_envs"] == r["num_envs"] and f["threads"] == r["threads"]]
+            for f in fixed:
+                print(f"raw-bodies / raw, N={r['num_envs']}, {r['threads']} threads: {r['env_steps_per_s'] / f['env_steps_per_s']:.2f}×")
+    if grids:
+        print("\n| grid (m × kg) | bodies | trim tables | preparation (s, 1 thread) | memory held (MB) | env-steps/s, N = 64 |")
+        print("|---|---:|---:|---:|---:|---:|")
+        for g in grids:
+            print(f"| {g['height_step']} × {g['mass_step']} | {g['bodies']} | {g['trim_tables']} | {g['prepare_s']:.1f} | "
+                  f"{g['memory_mb']:.0f} | {g['env_steps_per_s']:,.0f} |")  # fmt: skip
     sb3_64 = [r for r in runs if r["api"] == "sb3" and r["num_envs"] == 64]
     for name, ref in references.items():
         for r in sb3_64:
@@ -157,6 +242,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "substeps_per_control_step": substeps,
         "actions": f"uniform random in [-{ACTION_SCALE}, {ACTION_SCALE}]^3",
         "runs": runs,
+        "bodies": BODIES,
+        "bodies_prepare_s": bodies_prepare_s,
+        "body_grids": grids,
         "references": references,
     }
     with open(args.json, "w") as f:
