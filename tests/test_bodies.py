@@ -184,3 +184,17 @@ def test_observe_body_appends_height_and_mass_as_an_observation_block():
     assert (low[-2:] == np.float32([1.15, 20.0])).all() and (high[-2:] == np.float32([2.1, 150.0])).all()
     with pytest.raises(ValueError, match="observe_body needs bodies"):
         Batch(1, "ride", seed=0, config={"observe_body": True})
+
+
+def test_evaluation_measures_each_episode_with_its_own_wheel():
+    from training.metrics import episode_metrics
+    from training.policies import baseline
+    from training.rollouts import run_episodes
+
+    eps = run_episodes(baseline("lqr"), "ride", 4, 0, config={**ONE_SPEED, "bodies": BODIES, "time_limit": 0.2})
+    for ep in eps:
+        r_w = unirider.Model.from_body(ep.col("height")[0], ep.col("mass")[0]).params["r_w"]
+        assert ep.r_w == r_w
+        row = episode_metrics(unirider.Model(), ep)
+        assert row["distance_m"] == pytest.approx(r_w * abs(ep.states[-1, 0] - ep.states[0, 0]))
+    assert len({ep.r_w for ep in eps}) >= 2

@@ -31,7 +31,7 @@ def episode_metrics(model: unirider.Model, ep: Episode) -> dict[str, Any]:
     """The per-episode metrics (one CSV row)."""
     theta_s = ep.states[:, 1]
     tau = ep.tau if ep.steps else np.zeros((1, 3))
-    r_w = model.params["r_w"]
+    r_w = model.params["r_w"] if ep.r_w is None else ep.r_w
     speed_err = r_w * ep.obs[:, OBS_SPEED_ERROR].astype(np.float64)
     distance = r_w * abs(ep.states[-1, 0] - ep.states[0, 0])
     # Work (Σ τ·Δψ over every physics sub-step) and the trim error (against the reward's own

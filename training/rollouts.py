@@ -85,6 +85,9 @@ class Episode:
     #: The environment's own episode statistics (``Batch.episode_stat_names``), taken at the
     #: step that ended the episode: work, trim error, peaks, violations, crossings.
     stats: dict[str, float] = field(default_factory=dict)
+    #: The rider's wheel radius (m) where the batch draws bodies (``config["bodies"]``), whose
+    #: wheels differ; None: the batch's parameter set's.
+    r_w: float | None = None
 
     @property
     def steps(self) -> int:
@@ -189,6 +192,7 @@ def run_episodes(
     # One seed per episode (seed + index): the batch's first draw (the reference speed) of
     # riders sharing one seed is nearly the same, whatever their index.
     batch.reset(seed=episode_seeds(seed, first, n))
+    r_ws = [batch.rider_params(i)["r_w"] for i in range(n)] if batch.config.get("bodies") else [None] * n
     # One row per step actually taken (memory follows the episodes, not the time limit): an
     # hour-long limit would not fit preallocated.
     obs = [np.array(batch.obs, np.float32)]
@@ -247,6 +251,7 @@ def run_episodes(
             terminated=bool(terminated[i]),
             truncated=bool(truncated[i]),
             stats=stats[i],
+            r_w=r_ws[i],
         )
         for i in range(n)
     ]
