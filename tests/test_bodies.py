@@ -198,3 +198,17 @@ def test_evaluation_measures_each_episode_with_its_own_wheel():
         row = episode_metrics(unirider.Model(), ep)
         assert row["distance_m"] == pytest.approx(r_w * abs(ep.states[-1, 0] - ep.states[0, 0]))
     assert len({ep.r_w for ep in eps}) >= 2
+
+
+def test_a_batch_of_bodies_pickles_with_each_riders_body():
+    import pickle
+
+    b = bodies_batch(6, 1)
+    b.reset(seed=8)
+    b.step(np.zeros((6, 3)))
+    copy = pickle.loads(pickle.dumps(b))
+    assert copy.config["bodies"] == b.config["bodies"]
+    assert [copy.rider_params(i) for i in range(6)] == [b.rider_params(i) for i in range(6)]
+    for batch in (b, copy):
+        batch.step(np.full((6, 3), 0.05))
+    assert np.array_equal(copy.obs, b.obs) and np.array_equal(copy.info, b.info, equal_nan=True)
