@@ -16,6 +16,7 @@ pub mod interrupt;
 pub mod jet;
 pub mod kinematics;
 pub mod model;
+pub mod named;
 pub mod observation;
 pub mod params;
 pub mod pedals;

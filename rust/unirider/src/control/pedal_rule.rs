@@ -7,58 +7,21 @@
 //! `simulate`'s; it is no model parameter: the model computes q̈ and the pedal forces for
 //! whatever torque it is given.
 
-use serde::{Deserialize, Serialize};
-
 use super::allocation::push_only;
 use crate::dynamics::{Dynamics, NU};
-use crate::error::{Error, Result};
 use crate::kinematics::NQ;
 use crate::params::Params;
 use crate::pedals::{pedal_forces, PedalAffine};
 
-/// How the "feet only push" rule (spec §6) is enforced. Serialised as its name.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(try_from = "String", into = "&'static str")]
-pub enum PedalMode {
-    /// At every physics sub-step, the torques closest to the command with both pedal forces ≥ 0.
-    Project,
-    /// The paper's literal rule: thigh torques ≥ 0, nothing else.
-    Clip,
-    /// No enforcement (analysis only).
-    Free,
-}
-
-impl PedalMode {
-    pub const ALL: [PedalMode; 3] = [PedalMode::Project, PedalMode::Clip, PedalMode::Free];
-
-    pub const fn name(self) -> &'static str {
-        match self {
-            PedalMode::Project => "project",
-            PedalMode::Clip => "clip",
-            PedalMode::Free => "free",
-        }
-    }
-
-    /// The mode of a name (the one parser: serde goes through it too).
-    pub fn from_name(name: &str) -> Result<PedalMode> {
-        Self::ALL.into_iter().find(|m| m.name() == name).ok_or_else(|| {
-            Error::Input(format!(
-                "unknown pedal_mode {name:?} (use \"project\", \"clip\" or \"free\")"
-            ))
-        })
-    }
-}
-
-impl TryFrom<String> for PedalMode {
-    type Error = Error;
-    fn try_from(name: String) -> Result<PedalMode> {
-        PedalMode::from_name(&name)
-    }
-}
-
-impl From<PedalMode> for &'static str {
-    fn from(mode: PedalMode) -> &'static str {
-        mode.name()
+crate::named_enum! {
+    /// How the "feet only push" rule (spec §6) is enforced. Serialised as its name.
+    pub enum PedalMode ("pedal_mode") {
+        /// At every physics sub-step, the torques closest to the command with both pedal forces ≥ 0.
+        Project = "project",
+        /// The paper's literal rule: thigh torques ≥ 0, nothing else.
+        Clip = "clip",
+        /// No enforcement (analysis only).
+        Free = "free",
     }
 }
 

@@ -25,46 +25,14 @@
 use serde::{Deserialize, Serialize};
 
 use crate::dynamics::NU;
-use crate::error::{Error, Result};
 
-/// The `actuator` option. Serialised as its name.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(try_from = "String", into = "&'static str")]
-pub enum Actuator {
-    /// The commanded torque is applied at once.
-    Direct,
-    /// The commanded torque excites first-order muscle activation dynamics.
-    Muscle,
-}
-
-impl Actuator {
-    pub const ALL: [Actuator; 2] = [Actuator::Direct, Actuator::Muscle];
-
-    pub const fn name(self) -> &'static str {
-        match self {
-            Actuator::Direct => "direct",
-            Actuator::Muscle => "muscle",
-        }
-    }
-
-    pub fn from_name(name: &str) -> Result<Actuator> {
-        Self::ALL
-            .into_iter()
-            .find(|a| a.name() == name)
-            .ok_or_else(|| Error::Input(format!("unknown actuator {name:?} (use \"direct\" or \"muscle\")")))
-    }
-}
-
-impl TryFrom<String> for Actuator {
-    type Error = Error;
-    fn try_from(name: String) -> Result<Actuator> {
-        Actuator::from_name(&name)
-    }
-}
-
-impl From<Actuator> for &'static str {
-    fn from(a: Actuator) -> &'static str {
-        a.name()
+crate::named_enum! {
+    /// The `actuator` option. Serialised as its name.
+    pub enum Actuator ("actuator") {
+        /// The commanded torque is applied at once.
+        Direct = "direct",
+        /// The commanded torque excites first-order muscle activation dynamics.
+        Muscle = "muscle",
     }
 }
 

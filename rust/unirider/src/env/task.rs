@@ -66,44 +66,13 @@ pub enum Start {
     Upright,
 }
 
-/// Which crossings earn the bonus. Serialised as its name.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(try_from = "String", into = "&'static str")]
-pub enum CrossingPay {
-    /// The first crossing of each window of `crossing_window` s on the episode clock (v1).
-    Window,
-    /// Every crossing, at most `crossing_cap` per second (a token bucket of one second; v0).
-    Bucket,
-}
-
-impl CrossingPay {
-    pub const ALL: [CrossingPay; 2] = [CrossingPay::Window, CrossingPay::Bucket];
-
-    pub const fn name(self) -> &'static str {
-        match self {
-            CrossingPay::Window => "window",
-            CrossingPay::Bucket => "bucket",
-        }
-    }
-
-    pub fn from_name(name: &str) -> Result<CrossingPay> {
-        Self::ALL
-            .into_iter()
-            .find(|c| c.name() == name)
-            .ok_or_else(|| Error::Input(format!("unknown crossing_pay {name:?} (use \"window\" or \"bucket\")")))
-    }
-}
-
-impl TryFrom<String> for CrossingPay {
-    type Error = Error;
-    fn try_from(name: String) -> Result<CrossingPay> {
-        CrossingPay::from_name(&name)
-    }
-}
-
-impl From<CrossingPay> for &'static str {
-    fn from(c: CrossingPay) -> &'static str {
-        c.name()
+crate::named_enum! {
+    /// Which crossings earn the bonus (`reward.rs`). Serialised as its name.
+    pub enum CrossingPay ("crossing_pay") {
+        /// The first crossing of each window of `crossing_window` s on the episode clock (v1).
+        Window = "window",
+        /// Every crossing, at most `crossing_cap` per second (a token bucket of one second; v0).
+        Bucket = "bucket",
     }
 }
 
