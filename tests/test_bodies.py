@@ -212,3 +212,21 @@ def test_a_batch_of_bodies_pickles_with_each_riders_body():
     for batch in (b, copy):
         batch.step(np.full((6, 3), 0.05))
     assert np.array_equal(copy.obs, b.obs) and np.array_equal(copy.info, b.info, equal_nan=True)
+
+
+def test_the_grid_evaluation_writes_survival_per_body_and_its_heat_map():
+    from training import bodies
+    from training.policies import baseline
+
+    config = {**ONE_SPEED, "time_limit": 0.3}
+    policies = [baseline("lqr"), baseline("zero")]
+    result = bodies.evaluate_grid(policies, [1.3, 1.7], [30.0, 60.0], episodes=3, seed=0, num_threads=1,
+                                  config=config, progress=False)  # fmt: skip
+    lqr = bodies.survival_matrix(result, "lqr")
+    assert lqr.shape == (2, 2) and np.isfinite(lqr).all()
+    cell = result["policies"]["zero"]["cells"][0]
+    assert (cell["height"], cell["mass"], cell["episodes"]) == (1.3, 30.0, 3)
+    assert cell["survived"] == sum(cell["outcomes"]) and sum(cell["terminations"].values()) == 3 - cell["survived"]
+    assert bodies.heat_map(result, "lqr", {"height": [1.3, 1.7], "mass": 60}).startswith(b"\x89PNG")
+    text = bodies.summary_text(result)
+    assert "| every body | 4 |" in text and "zero − lqr" in text

@@ -3,7 +3,8 @@
     python -m training.bodies table          # the README's tables: from_body(1.70, 60) against
                                              # the defaults, and a few bodies' parameters
     python -m training.bodies grid --policy lqr --policy runs/ppo-ride-residual-lqr-bodies-s0/model.zip \\
-        --episodes 20 --out results/bodies   # survival heat maps over height × mass
+        --episodes 16 --out results/bodies   # survival heat maps over height × mass
+    python -m training.bodies summary results/bodies/grid.json   # survival by region, with intervals
 
 ``grid`` runs every policy on the same episodes of every body of a height × mass grid: body
 (h, m) is the environment with ``config={"bodies": {"height": h, "mass": m}}`` (its trims, its
@@ -31,7 +32,7 @@ from training.cli import add_stream_args, chosen_seed, int_at_least
 from training.policies import Policy
 from training.reports import json_text, replace_folder, safe_name, staging_folder
 from training.rollouts import TERMINATIONS, check_episodes, run_episodes
-from training.stats import wilson
+from training.stats import bootstrap_means, percentile_interval, wilson
 
 #: The README's bodies: children, the spec's adult, tall and heavy adults.
 TABLE_BODIES = ((1.20, 25.0), (1.30, 30.0), (1.50, 45.0), (1.70, 60.0), (1.90, 100.0), (1.95, 110.0))
@@ -127,6 +128,9 @@ def evaluate_grid(
                     "survival_ci95": [lo, hi],
                     "mean_length_s": float(np.mean([ep.length_s for ep in eps])),
                     "terminations": {name: ends.count(name) for name in TERMINATIONS if ends.count(name)},
+                    # Episode by episode (episode k is the same start in every cell), for the
+                    # intervals of `summary`, which resample episodes, not cells.
+                    "outcomes": ok.astype(int).tolist(),
                 }
                 entry = result["policies"][p.name]
                 entry["cells"].append(cell)
@@ -146,6 +150,51 @@ def survival_matrix(result: dict[str, Any], name: str) -> np.ndarray:
     for c in result["policies"][name]["cells"]:
         grid[hs.index(c["height"]), ms.index(c["mass"])] = c["survival"]
     return grid
+
+
+#: The regions of the summary: name → which bodies (height m, mass kg) it holds.
+REGIONS: dict[str, Any] = {
+    "every body": lambda h, m: True,
+    "mass 25–40 kg": lambda h, m: m <= 40,
+    "mass 45–60 kg": lambda h, m: 45 <= m <= 60,
+    "mass 65–110 kg": lambda h, m: m >= 65,
+    "height 1.20–1.30 m, mass ≥ 45 kg": lambda h, m: h <= 1.30 + 1e-9 and m >= 45,
+    "height ≥ 1.50 m, mass ≥ 45 kg": lambda h, m: h >= 1.50 - 1e-9 and m >= 45,
+}
+
+
+def region_outcomes(result: dict[str, Any], name: str, region: Any) -> np.ndarray:
+    """(episodes,) the share of the region's bodies that episode k survived, per episode."""
+    cells = [c for c in result["policies"][name]["cells"] if region(c["height"], c["mass"])]
+    return np.mean([c["outcomes"] for c in cells], axis=0)
+
+
+def summary_text(result: dict[str, Any]) -> str:
+    """Survival by region for every policy, and each policy's difference from the first one.
+
+    Episode k starts alike in every body (the same seed), so the bodies of a region are not
+    independent samples: the intervals are percentile bootstraps over the episodes (each
+    replicate redraws episodes, every body of an episode kept together), the difference paired
+    on them."""
+    names = list(result["policies"])
+    head = ["region", "bodies", *(f"{n} survival [95 % CI]" for n in names)]
+    head += [f"{n} − {names[0]} (points) [95 % CI]" for n in names[1:]]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for label, region in REGIONS.items():
+        count = sum(region(c["height"], c["mass"]) for c in result["policies"][names[0]]["cells"])
+        if count == 0:
+            continue
+        per = {n: region_outcomes(result, n, region) for n in names}
+        row = [label, str(count)]
+        for n in names:
+            lo, hi = percentile_interval(bootstrap_means(per[n]))[:, 0]
+            row.append(f"{100 * per[n].mean():.1f} % [{100 * lo:.1f}, {100 * hi:.1f}]")
+        for n in names[1:]:
+            d = per[n] - per[names[0]]
+            lo, hi = percentile_interval(bootstrap_means(d))[:, 0]
+            row.append(f"{100 * d.mean():+.1f} [{100 * lo:+.1f}, {100 * hi:+.1f}]")
+        lines.append("| " + " | ".join(row) + " |")
+    return "\n".join(lines)
 
 
 def training_range(policy: Policy) -> dict[str, Any] | None:
@@ -221,6 +270,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n\n")[0])
     sub = ap.add_subparsers(dest="command", required=True)
     sub.add_parser("table", help="print the README's tables of bodies and their parameters")
+    sm = sub.add_parser("summary", help="survival by region of a grid.json, with intervals")
+    sm.add_argument("grid", help="the grid.json of `grid`")
     g = sub.add_parser("grid", help="survival of policies over a height × mass grid (heat maps)")
     g.add_argument("--policy", action="append", help="lqr, split-lqr, zero or PATH.zip (repeatable; default lqr)")
     g.add_argument("--task", default="ride", choices=["ride", "balance", "paper"])
@@ -236,6 +287,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.command == "table":
         print(table_text())
+        return 0
+    if args.command == "summary":
+        import json
+
+        try:
+            print(summary_text(json.loads(Path(args.grid).read_text())))
+        except (OSError, ValueError, KeyError) as e:
+            print(f"{prog}: error: {args.grid}: {e}", file=sys.stderr)
+            return 2
         return 0
     from training.evaluate import load_all
 
