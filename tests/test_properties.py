@@ -56,8 +56,10 @@ pytestmark = pytest.mark.filterwarnings("ignore:overflow encountered in cast:Run
 #: Outputs documented as possibly NaN: the MBP family, undefined where the saddle force F <= 0
 #: (``rust/unirider/src/saddle.rs``; in ``Model.saddle``, ``Model.simulate``, ``Batch.info``,
 #: ``Batch.info_dicts`` and the environments' info). Everything else must be finite, the
-#: observation included ("clipped into the box and never NaN").
-NAN_OK = frozenset({"mbp", "mbp_w", "mbp_h", "mbp_b", "mbp_q"})
+#: observation included ("clipped into the box and never NaN"). And the rider's body in the
+#: info, ``height`` and ``mass``: NaN where the parameters were given directly, which no body
+#: describes (docs/environment.md, "Riders of different bodies").
+NAN_OK = frozenset({"mbp", "mbp_w", "mbp_h", "mbp_b", "mbp_q", "height", "mass"})
 
 #: The refusals the API may raise.
 REFUSALS = (ValueError, TypeError, OverflowError)
