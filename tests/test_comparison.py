@@ -12,11 +12,12 @@ import pytest
 
 pytest.importorskip("stable_baselines3")
 
-from training import compare, evaluate, stats
+from unirider import compare, stats
+from unirider import evaluation as evaluate
 from training import train as train_module
-from training.compare import Evaluated
-from training.metrics import MEANS, summarize
-from training.rollouts import (
+from unirider.compare import Evaluated
+from unirider.metrics import MEANS, summarize
+from unirider.rollouts import (
     STREAM_EPISODES,
     STREAMS,
     TEST_SEED,
@@ -280,7 +281,7 @@ def test_the_summary_has_an_interval_next_to_every_rate_and_mean(tmp_path):
 
 def test_summaries_are_reproducible():
     eps = run_episodes(evaluate.load_policy("lqr"), episodes=3, config=SHORT)
-    from training.metrics import episode_metrics
+    from unirider.metrics import episode_metrics
     import unirider
 
     rows = [episode_metrics(unirider.Model(), e) for e in eps]

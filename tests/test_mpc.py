@@ -6,8 +6,8 @@ import pytest
 
 from unirider import control
 from unirider._core import Batch
-from training.policies import baseline
-from training.rollouts import run_episodes
+from unirider.policies import baseline
+from unirider.rollouts import run_episodes
 
 #: Episodes of the test stream whose start the trim LQR loses within half a second.
 LQR_LOSES = (37, 59)

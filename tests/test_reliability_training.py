@@ -17,11 +17,13 @@ import pytest
 
 pytest.importorskip("stable_baselines3")
 
-from training import evaluate, figures, main, paper
+from unirider import evaluation as evaluate
+from unirider import figures
+from training import main, paper
 from training import train as train_cli
-from training.policies import MANIFEST, Policy, UntrustedAgentError, baseline, load_agent
-from training.reports import replace_folder
-from training.rollouts import run_episodes
+from unirider.policies import MANIFEST, Policy, UntrustedAgentError, baseline, load_agent
+from unirider.reports import replace_folder
+from unirider.rollouts import run_episodes
 from training.train import TrainConfig, train
 
 SHORT = {"time_limit": 0.2}

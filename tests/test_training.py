@@ -8,10 +8,12 @@ import pytest
 pytest.importorskip("stable_baselines3")
 
 import unirider
-from training import evaluate, figures, main, paper
-from training.metrics import episode_metrics
-from training.policies import baseline
-from training.rollouts import TEST_SEED, run_episodes
+from unirider import evaluation as evaluate
+from unirider import figures
+from training import main, paper
+from unirider.metrics import episode_metrics
+from unirider.policies import baseline
+from unirider.rollouts import TEST_SEED, run_episodes
 from training.train import TrainConfig, train
 
 SHORT = {"time_limit": 0.3}

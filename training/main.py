@@ -8,7 +8,7 @@
 3. draws the paper's figures 11–16 and an animation for one episode of the LQR and of the agent;
 4. runs the paper's scenario (θ̇w(0) = 10π rad/s) with both baselines.
 
-The full comparison of the README uses ``training.train`` and ``training.evaluate`` with the
+The full comparison of the README uses ``training.train`` and ``unirider.evaluation`` with the
 budgets stated there.
 
 Each run replaces the previous one's results under ``--out``: the agent (``agent/``, replaced
@@ -22,8 +22,8 @@ import time
 from pathlib import Path
 from typing import Sequence
 
-from training.cli import int_at_least
-from training.reports import write_json
+from unirider.cli import int_at_least
+from unirider.reports import write_json
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -42,8 +42,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     import torch
 
     torch.set_num_threads(1)
-    from training.evaluate import evaluate
-    from training.figures import make_figures
+    from unirider.evaluation import evaluate
+    from unirider.figures import make_figures
     from training.paper import run_paper
     from training.train import TrainConfig, train
 

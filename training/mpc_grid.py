@@ -11,10 +11,10 @@ import time
 from pathlib import Path
 from typing import Any, Sequence
 
-from training.cli import int_at_least
-from training.policies import baseline
-from training.reports import write_json
-from training.rollouts import run_episodes
+from unirider.cli import int_at_least
+from unirider.policies import baseline
+from unirider.reports import write_json
+from unirider.rollouts import run_episodes
 
 #: (samples, horizon) pairs tried; the default is 32 × 30.
 SETTINGS = ((8, 30), (16, 30), (32, 15), (32, 30), (64, 30))

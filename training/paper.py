@@ -27,11 +27,11 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from training.figures import plot_episode
-from training.metrics import crossings as count_crossings
-from training.policies import Policy, load_policy
-from training.reports import write_json
-from training.rollouts import Episode, run_episodes
+from unirider.figures import plot_episode
+from unirider.metrics import crossings as count_crossings
+from unirider.policies import Policy, load_policy
+from unirider.reports import write_json
+from unirider.rollouts import Episode, run_episodes
 
 #: The paper's start: every angle 0, θ̇w = ω_ref = 10π rad/s (the paper task's speed), no noise.
 PAPER_START = {

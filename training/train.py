@@ -8,8 +8,8 @@ Writes under ``--out`` (default ``runs/<algo>-<task>[-residual-<ctrl>]-s<seed>``
 observation normalisation ``<name>.vecnormalize.pkl``; ``config.json`` (every setting, the
 environment's effective configuration, versions, wall time); ``evaluations.jsonl`` (the
 evaluation callback, on the *validation* stream of episodes, so ``best_model.zip`` is not chosen
-on the *test* episodes that ``training.evaluate`` reports; the training riders are a third
-stream, see ``training.rollouts``); ``tb/`` when tensorboard is
+on the *test* episodes that ``unirider.evaluation`` reports; the training riders are a third
+stream, see ``unirider.rollouts``); ``tb/`` when tensorboard is
 installed; ``manifest.json`` last (the sha256 of every other file: ``load_agent`` refuses an agent
 whose files do not match it, since its pickles run code when loaded).
 
@@ -40,10 +40,10 @@ import numpy as np
 
 import unirider
 
-from training.metrics import episode_metrics, summarize
-from training.policies import RESIDUALS, agent_policy, normalizer_path, scale_actions, write_manifest
-from training.reports import replace_folder, staging_folder, write_json
-from training.rollouts import TRAINING_SEED_LIMIT, VALIDATION_SEED, episode_batch, run_episodes
+from unirider.metrics import episode_metrics, summarize
+from unirider.policies import RESIDUALS, agent_policy, normalizer_path, scale_actions, write_manifest
+from unirider.reports import replace_folder, staging_folder, write_json
+from unirider.rollouts import TRAINING_SEED_LIMIT, VALIDATION_SEED, episode_batch, run_episodes
 
 
 @dataclass

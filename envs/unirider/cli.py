@@ -4,6 +4,7 @@ stream, and the progress bar."""
 from __future__ import annotations
 
 import argparse
+import importlib.util
 from typing import Any, Callable
 
 
@@ -25,7 +26,7 @@ def int_at_least(bound: int) -> Callable[[str], int]:
 
 def add_stream_args(ap: argparse.ArgumentParser) -> None:
     """``--stream test|validation`` (default test) and ``--seed`` (any seed, overrides it)."""
-    from training.rollouts import STREAMS
+    from unirider.rollouts import STREAMS
 
     ap.add_argument("--stream", choices=list(STREAMS), default="test",
                     help="the episodes: test (the reported ones, default) or validation (the training callback's)")  # fmt: skip
@@ -45,7 +46,7 @@ seed_type.__name__ = "seed"
 
 def chosen_seed(args: argparse.Namespace) -> int:
     """The base seed of ``add_stream_args``' flags: ``--seed`` if given, else the stream's."""
-    from training.rollouts import STREAMS
+    from unirider.rollouts import STREAMS
 
     return args.seed if args.seed is not None else STREAMS[args.stream]
 
@@ -55,3 +56,12 @@ def progress_bar(desc: str, enabled: bool = True) -> Any:
     from tqdm.auto import tqdm
 
     return tqdm(total=None, desc=desc, unit="step", disable=not enabled, leave=False)
+
+
+def limit_torch_threads() -> None:
+    """One torch thread for the agents' forward passes (the batch has its own threads), when
+    torch is installed at all: the LQR baselines need none of it."""
+    if importlib.util.find_spec("torch") is not None:
+        import torch
+
+        torch.set_num_threads(1)

@@ -17,7 +17,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from training.rollouts import TAU_NAMES
+from unirider.rollouts import TAU_NAMES
 
 
 def safe_name(name: str) -> str:

@@ -13,7 +13,7 @@ Three disjoint streams of episodes
   its generator. Its (seed, index) pairs so have seed < 2**32 + num_envs.
 - *validation* (``VALIDATION_SEED = 2**63``): the training's evaluation callback, which picks
   ``best_model.zip``.
-- *test* (``TEST_SEED = 2**63 + 2**62``): the default of ``training.evaluate``, ``figures`` and
+- *test* (``TEST_SEED = 2**63 + 2**62``): the default of ``unirider.evaluation``, ``figures`` and
   every README table.
 
 Why they never meet. The core seeds rider i of seed s from (s, i) alone. (1) As pairs, the
@@ -45,13 +45,13 @@ from unirider._core import Batch
 from unirider.env import make_batch
 
 if TYPE_CHECKING:
-    from training.policies import Policy
+    from unirider.policies import Policy
 
 #: Training runs' seeds are below this (SB3 seeds riders ``seed + i``, numpy's seeds < 2**32).
 TRAINING_SEED_LIMIT = 2**32
 #: The evaluation callback's episodes (``best_model.zip`` is chosen on them).
 VALIDATION_SEED = 2**63
-#: The reported episodes: ``training.evaluate``'s default, the figures' and the README's.
+#: The reported episodes: ``unirider.evaluation``'s default, the figures' and the README's.
 TEST_SEED = 2**63 + 2**62
 #: The named streams of ``--stream``.
 STREAMS = {"test": TEST_SEED, "validation": VALIDATION_SEED}

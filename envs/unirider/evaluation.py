@@ -1,0 +1,300 @@
+"""Headless evaluation on fixed seeds: the same episodes for every policy.
+
+    python -m unirider.evaluation --policy lqr --policy split-lqr --policy runs/ppo/model.zip \\
+        --task ride --episodes 100 --num-threads 2 --out results/ --against lqr
+    python -m unirider.evaluation --policy lqr --policy runs/ppo/model.zip --first-episode 17 --episodes 1
+
+The episodes are those of the *test* stream by default (``--stream test``; ``--stream
+validation`` gives the training callback's, ``--seed`` any other seed; see
+``unirider.rollouts``): episodes ``--first-episode`` K … K + N − 1 for ``--episodes`` N, episode i
+being rider i, so a single hard episode can be re-run alone by every policy.
+
+Writes ``summary.json`` (policy name → metrics, each rate and mean with its 95 % interval
+``<key>_ci95``, see ``unirider.metrics``), ``episodes_<policy>.csv`` (one row per episode,
+identified by seed and episode index), ``summary.md`` (the Markdown table, also printed),
+``evaluation.json`` (the settings) and, with ``--against NAME``, ``comparison.json`` and
+``comparison.md``: every policy paired against NAME on these episodes (``unirider.compare``).
+Every policy is evaluated first; the files are then written into a temporary folder and moved
+into ``--out`` together, so a failed run leaves an earlier evaluation untouched. A
+folder that already holds an evaluation is refused unless ``--overwrite`` is given, which
+replaces those files (and removes that evaluation's other CSVs); other files in ``--out`` (the
+main job's ``agent/``, ``figures/`` …) are left alone.
+
+Policies: ``lqr`` (trim-scheduled LQR with push-only allocation, spec §8.2), ``split-lqr``
+(the paper's split LQR, §8.1), ``zero`` (no torque), or the ``.zip`` of an agent saved by
+``training.train`` (its residual controller and observation normalisation are read from the
+files next to it). An agent folder is code (its files hold pickles): it is loaded only if its
+files match the ``manifest.json`` that ``training.train`` wrote, or with ``--trust``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import sys
+import time
+from pathlib import Path
+from typing import Any, Sequence
+
+import unirider
+
+from unirider.cli import add_stream_args, chosen_seed, int_at_least, limit_torch_threads, progress_bar
+from unirider.compare import COMPARISON_FILES, compare, comparison_files, episode_span, from_rows, markdown
+from unirider.metrics import episode_metrics, summarize
+from unirider.policies import Policy, load_policy
+from unirider.reports import csv_text, json_text, markdown_table, safe_name, staging_folder
+from unirider.rollouts import TEST_SEED, check_episodes, run_episodes, stream_name
+
+#: What ``evaluate`` writes into ``--out`` (and replaces there with ``overwrite``; a comparison
+#: of an earlier evaluation goes with it).
+RESULT_FILES = ("summary.json", "evaluation.json", "summary.md", *COMPARISON_FILES)
+RESULT_PATTERN = "episodes_*.csv"
+
+
+def evaluate_policy(
+    policy: Policy,
+    task: str = "ride",
+    episodes: int = 100,
+    seed: int = TEST_SEED,
+    num_threads: int = 2,
+    config: dict | None = None,
+    params: dict | None = None,
+    progress: bool = True,
+    first: int = 0,
+) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+    """(summary, per-episode rows) of one policy on episodes first … first + episodes − 1 of ``seed``."""
+    model = unirider.Model(params)
+    with progress_bar(f"{policy.name} ({episodes} episodes)", progress) as bar:
+        eps = run_episodes(policy, task, episodes, seed, first, num_threads, config, params, bar)
+    rows = [episode_metrics(model, ep) for ep in eps]
+    return summarize(rows), rows
+
+
+def previous_results(out: Path) -> list[Path]:
+    """The files of an earlier evaluation in ``out`` (none if ``out`` is missing)."""
+    if not out.is_dir():
+        return []
+    return sorted(p for p in [*(out / n for n in RESULT_FILES), *out.glob(RESULT_PATTERN)] if p.is_file())
+
+
+def check_out(out: Path, overwrite: bool) -> None:
+    """Refuses an ``out`` that is a file, or holds an earlier evaluation unless ``overwrite``."""
+    if out.exists() and not out.is_dir():
+        raise FileExistsError(f"--out {out} exists and is not a folder: choose another --out")
+    found = previous_results(out)
+    if found and not overwrite:
+        raise FileExistsError(
+            f"--out {out} already holds an evaluation ({', '.join(p.name for p in found[:3])}"
+            f"{', …' if len(found) > 3 else ''}): pass --overwrite to replace it, or choose another --out"
+        )
+
+
+def write_results(out: Path, files: dict[str, str], overwrite: bool) -> None:
+    """Writes ``files`` (name → text) into ``out`` as one step: all of them are written into a
+    temporary folder first, then moved in at once (see ``swap_in``). Nothing in ``out`` changes
+    if writing fails."""
+    check_out(out, overwrite)
+    stage = staging_folder(out)
+    try:
+        for name, text in files.items():
+            (stage / name).write_text(text, newline="" if name.endswith(".csv") else None)
+        if out.exists():
+            swap_in(stage, out, list(files))
+        else:
+            os.replace(stage, out)
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+
+
+def swap_in(stage: Path, out: Path, names: Sequence[str]) -> None:
+    """Moves an earlier evaluation's files from ``out`` aside (into ``stage``), moves the new
+    ``names`` from ``stage`` into ``out``; puts the earlier files back if that fails."""
+    aside = stage / ".previous"
+    aside.mkdir()
+    old = previous_results(out)
+    moved_in: list[str] = []
+    try:
+        for path in old:
+            os.replace(path, aside / path.name)
+        for name in names:
+            os.replace(stage / name, out / name)
+            moved_in.append(name)
+    except BaseException:
+        for name in moved_in:
+            os.replace(out / name, stage / name)
+        for path in old:
+            if (aside / path.name).exists():
+                os.replace(aside / path.name, path)
+        raise
+
+
+def episodes_text(meta: dict[str, Any]) -> str:
+    """``100 episodes (0–99) of the test stream (seed …)``, from an evaluation's settings."""
+    return episode_span(meta["seed"], meta.get("first_episode", 0), meta["episodes"])
+
+
+def result_files(
+    summary: dict[str, dict[str, Any]],
+    rows: dict[str, list[dict[str, Any]]],
+    meta: dict[str, Any],
+    table: str,
+    comparison: dict[str, Any] | None = None,
+) -> dict[str, str]:
+    """The evaluation's files: name → text."""
+    files = {f"episodes_{safe_name(name)}.csv": csv_text(r) for name, r in rows.items()}
+    files["summary.json"] = json_text(summary)
+    files["evaluation.json"] = json_text(meta)
+    files["summary.md"] = (
+        f"Task `{meta['task']}`, {episodes_text(meta)}: episode i is rider i reset with seed + i. "
+        f"Survival with its Wilson 95 % interval, mean length with a bootstrap 95 % interval over the episodes.\n\n{table}\n"
+    )
+    if comparison is not None:
+        files.update(comparison_files(comparison))
+    return files
+
+
+def load_all(policies: Sequence[str | Policy], trust: bool = False) -> list[tuple[str, Policy]]:
+    """(source, policy) of every spec, loaded before any is evaluated; a repeated name gets a '."""
+    loaded: list[tuple[str, Policy]] = []
+    names: set[str] = set()
+    for spec in policies:
+        policy = load_policy(spec, trust) if isinstance(spec, str) else spec
+        while policy.name in names:
+            policy.name += "'"
+        names.add(policy.name)
+        loaded.append((spec if isinstance(spec, str) else policy.name, policy))
+    return loaded
+
+
+def check_against(against: str, names: Sequence[str]) -> None:
+    """Refuses a reference that is not among the evaluated policies, or that is alone."""
+    if against not in names:
+        raise ValueError(f"--against {against}: no such policy among {', '.join(names)} (add --policy {against})")
+    if len(names) < 2:
+        raise ValueError(f"--against {against}: nothing to compare it with (add another --policy)")
+
+
+def evaluate(
+    policies: Sequence[str | Policy],
+    task: str = "ride",
+    episodes: int = 100,
+    seed: int = TEST_SEED,
+    num_threads: int = 2,
+    out: str | Path | None = "results",
+    config: dict | None = None,
+    params: dict | None = None,
+    progress: bool = True,
+    quiet: bool = False,
+    overwrite: bool = False,
+    trust: bool = False,
+    first: int = 0,
+    against: str | None = None,
+) -> dict[str, dict[str, Any]]:
+    """Evaluates every policy on episodes ``first … first + episodes − 1`` of ``seed``; then
+    writes the files under ``out`` (if given) together. ``overwrite``: replace an earlier
+    evaluation in ``out``; ``trust``: load agents whose folder does not match its manifest (see
+    ``load_agent``); ``against``: also pair every policy against the one of that name
+    (``comparison.json``)."""
+    if episodes < 1:
+        raise ValueError(f"episodes must be >= 1 (got {episodes})")
+    check_episodes(seed, first, episodes)
+    if out is not None:
+        check_out(Path(out), overwrite)
+    loaded = load_all(policies, trust)
+    if against is not None:
+        check_against(against, [p.name for _, p in loaded])
+    summary: dict[str, dict[str, Any]] = {}
+    rows: dict[str, list[dict[str, Any]]] = {}
+    for source, policy in loaded:
+        t0 = time.perf_counter()
+        s, rows[policy.name] = evaluate_policy(policy, task, episodes, seed, num_threads, config, params, progress, first)
+        s["wall_s"] = time.perf_counter() - t0
+        s["source"] = source
+        if policy.meta:
+            s["trained"] = {k: policy.meta.get(k) for k in ("algo", "residual", "timesteps", "seed", "wall_s")}
+        summary[policy.name] = s
+    table = markdown_table(summary)
+    meta = {
+        "task": task,
+        "episodes": episodes,
+        "first_episode": first,
+        "seed": seed,
+        "stream": stream_name(seed),
+        "config": config or {},
+        "params": params or {},
+    }
+    comparison = None
+    if against is not None:
+        comparison = compare([from_rows(name, summary[name], r, meta) for name, r in rows.items()], against)
+    if out is not None:
+        write_results(Path(out), result_files(summary, rows, meta, table, comparison), overwrite)
+    if not quiet:
+        print(f"\nTask {task}, {episodes_text(meta)}\n")
+        print(table)
+        if comparison is not None:
+            print("\n" + markdown(comparison))
+    return summary
+
+
+def parse_json(text: str | None) -> dict | None:
+    if not text:
+        return None
+    if Path(text).is_file():
+        text = Path(text).read_text()
+    value = json.loads(text)
+    if not isinstance(value, dict):
+        raise argparse.ArgumentTypeError("expected a JSON object")
+    return value
+
+
+def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.evaluation") -> int:
+    ap = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n\n")[0])
+    ap.add_argument(
+        "--policy",
+        action="append",
+        help="lqr, split-lqr, zero or PATH.zip (repeatable; default: lqr and split-lqr)",
+    )
+    ap.add_argument("--task", default="ride", choices=["ride", "balance", "paper"])
+    ap.add_argument("--episodes", type=int_at_least(1), default=100, help="episodes per policy (>= 1)")
+    ap.add_argument("--first-episode", type=int_at_least(0), default=0, metavar="K", help="evaluate episodes K … K + episodes − 1 (default 0)")
+    add_stream_args(ap)
+    ap.add_argument("--num-threads", type=int_at_least(1), default=2, help="threads stepping the batch")
+    ap.add_argument("--out", default="results", help="output folder")
+    ap.add_argument("--overwrite", action="store_true", help="replace an earlier evaluation in --out")
+    ap.add_argument("--against", metavar="NAME", help="pair every policy against this one (writes comparison.json)")
+    ap.add_argument(
+        "--trust",
+        action="store_true",
+        help="load agent folders whose files do not match their manifest.json (their pickles run code)",
+    )
+    ap.add_argument("--config", type=parse_json, help="environment overrides (JSON object or file)")
+    ap.add_argument("--params", type=parse_json, help="model parameter overrides (JSON object or file)")
+    ap.add_argument("--no-progress", action="store_true")
+    args = ap.parse_args(argv)
+    limit_torch_threads()
+    try:
+        evaluate(
+            args.policy or ["lqr", "split-lqr"],
+            args.task,
+            args.episodes,
+            chosen_seed(args),
+            args.num_threads,
+            args.out,
+            args.config,
+            args.params,
+            progress=not args.no_progress,
+            overwrite=args.overwrite,
+            trust=args.trust,
+            first=args.first_episode,
+            against=args.against,
+        )
+    except (ValueError, OSError) as e:  # bad paths, parameters, configurations; untrusted agents
+        print(f"{prog}: error: {e}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

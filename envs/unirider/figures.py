@@ -1,0 +1,262 @@
+"""The paper's figures 11–16 for one episode of a policy, plus an animation.
+
+    python -m unirider.figures --policy lqr --task ride --episode 0 --out results/figures
+    python -m unirider.figures --policy runs/ppo/model.zip --seconds 3 --animation gif
+
+Writes ``fig11_angles.png`` (θs, θh, θb), ``fig12_wheel.png`` (θw), ``fig13_torques.png``
+(τb, τtL, τtR), ``fig14_saddle_force.png`` (f_saddle and the paper's F), ``fig15_mbp_parts.png``
+(MBP_w, MBP_h, MBP_b), ``fig16_mbp_cp.png`` (MBP and CP against time, and MBP against CP),
+``episode.npz`` (the recorded arrays) and ``animation.gif`` (or ``.mp4``) from the environment's
+renderer. The episode is episode ``--episode`` of the test stream (``--stream``, or ``--seed``):
+the same start as that row of ``unirider.evaluation``.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from unirider._core import Batch
+
+from unirider.policies import Policy, load_policy
+from unirider.cli import add_stream_args, chosen_seed, int_at_least, limit_torch_threads
+from unirider.rollouts import TEST_SEED, Episode, run_episodes
+
+FIGURES = (
+    "fig11_angles.png",
+    "fig12_wheel.png",
+    "fig13_torques.png",
+    "fig14_saddle_force.png",
+    "fig15_mbp_parts.png",
+    "fig16_mbp_cp.png",
+)
+
+
+def record(
+    policy: Policy,
+    task: str = "ride",
+    episode: int = 0,
+    seed: int = TEST_SEED,
+    config: dict | None = None,
+    params: dict | None = None,
+) -> Episode:
+    """Episode ``episode`` of ``seed`` under ``policy``."""
+    return run_episodes(policy, task, 1, seed, episode, 1, config, params)[0]
+
+
+def _window(ep: Episode, seconds: float | None) -> slice:
+    if seconds is None:
+        return slice(None)
+    return slice(0, int(round(seconds / ep.control_period)) + 1)
+
+
+def _robust_limit(*arrays: np.ndarray, floor: float = 5.0) -> float:
+    """A y-range that shows the typical values: MBP = cp + τs/F spikes where F dips."""
+    v = np.abs(np.concatenate([a[np.isfinite(a)] for a in arrays])) if arrays else np.zeros(1)
+    if not len(v):
+        return floor
+    return float(max(floor, min(v.max(), 3.0 * np.percentile(v, 90)))) * 1.05
+
+
+def _clip_axis(ax: Any, lim: float, *arrays: np.ndarray) -> None:
+    ax.set_ylim(-lim, lim)
+    if any(np.nanmax(np.abs(a)) > lim for a in arrays if np.isfinite(a).any()):
+        ax.text(0.01, 0.02, "y-axis clipped (MBP spikes where F dips)", transform=ax.transAxes, fontsize=7, color="gray")
+
+
+def _save(fig: Any, path: Path) -> None:
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
+
+
+def plot_episode(ep: Episode, out: str | Path, seconds: float | None = None, title: str | None = None) -> list[Path]:
+    """The six figures of the paper's §V for this episode; returns their paths."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    w = _window(ep, seconds)
+    t = ep.t[w]
+    q = ep.states[w, :4]
+    title = title or f"{ep.policy}, task {ep.task}, episode {ep.index}"
+    ended = f" (ended: {ep.termination})" if ep.terminated else ""
+    paths = [out / name for name in FIGURES]
+
+    fig, ax = plt.subplots(figsize=(7, 3.6))
+    for k, label in [(1, r"$\theta_s$ saddle"), (2, r"$\theta_h$ hip"), (3, r"$\theta_b$ body")]:
+        ax.plot(t, q[:, k], label=label)
+    ax.set(xlabel="t [s]", ylabel="angle [rad]", title=f"Fig. 11 — angles: {title}{ended}")
+    ax.legend()
+    ax.grid(alpha=0.3)
+    _save(fig, paths[0])
+
+    fig, ax = plt.subplots(figsize=(7, 3.6))
+    ax.plot(t, q[:, 0], label=r"$\theta_w$")
+    omega = ep.col("omega_ref")[0]
+    ax.plot(t, q[0, 0] + omega * t, "--", color="gray", label=r"$\theta_{w0} + \omega_{ref} t$")
+    ax.set(xlabel="t [s]", ylabel="wheel angle [rad]", title="Fig. 12 — wheel angle")
+    ax.legend()
+    ax.grid(alpha=0.3)
+    _save(fig, paths[1])
+
+    fig, ax = plt.subplots(figsize=(7, 3.6))
+    tau = ep.tau
+    tt = ep.t[1:][w][: len(tau)] if seconds is not None else ep.t[1:]
+    tau = tau[: len(tt)]
+    for u, label in enumerate([r"$\tau_b$ body", r"$\tau_{tL}$ left thigh", r"$\tau_{tR}$ right thigh"]):
+        ax.step(tt - ep.control_period, tau[:, u], where="post", label=label)
+    ax.axhline(0, color="k", lw=0.5)
+    ax.set(xlabel="t [s]", ylabel="torque [N·m]", title="Fig. 13 — applied torques")
+    ax.legend()
+    ax.grid(alpha=0.3)
+    _save(fig, paths[2])
+
+    fig, ax = plt.subplots(figsize=(7, 3.6))
+    ax.plot(t, ep.col("f_saddle")[w], label=r"$f_{saddle}$ (saddle contact force)")
+    ax.plot(t, ep.col("f_paper")[w], label=r"$F$ of eq. 32 (hip load)")
+    ax.axhline(0, color="k", lw=0.5)
+    ax.set(xlabel="t [s]", ylabel="force [N]", title="Fig. 14 — saddle force")
+    ax.legend()
+    ax.grid(alpha=0.3)
+    _save(fig, paths[3])
+
+    fig, ax = plt.subplots(figsize=(7, 3.6))
+    parts = [1000 * ep.col(name)[w] for name in ("mbp_w", "mbp_h", "mbp_b")]
+    for values, label in zip(parts, [r"MBP$_w$", r"MBP$_h$", r"MBP$_b$"]):
+        ax.plot(t, values, label=label)
+    _clip_axis(ax, _robust_limit(*parts), *parts)
+    ax.axhline(0, color="k", lw=0.5)
+    ax.set(xlabel="t [s]", ylabel="[mm]", title="Fig. 15 — MBP components (wheel, hip, body)")
+    ax.legend()
+    ax.grid(alpha=0.3)
+    _save(fig, paths[4])
+
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 3.8), gridspec_kw={"width_ratios": [2, 1]})
+    mbp, cp = 1000 * ep.col("mbp")[w], 1000 * ep.col("cp")[w]
+    a1.plot(t, mbp, label="MBP")
+    a1.plot(t, cp, label="CP")
+    cross = np.flatnonzero(ep.col("crossing")[w] > 0)
+    if len(cross):
+        a1.plot(t[cross], cp[cross], "k|", ms=10, label=f"crossings ({len(cross)})")
+    lim = _robust_limit(mbp, cp)
+    _clip_axis(a1, lim, mbp, cp)
+    a1.set(xlabel="t [s]", ylabel="[mm]", title="Fig. 16 — MBP and CP")
+    a1.legend()
+    a1.grid(alpha=0.3)
+    a2.plot(cp, mbp, lw=0.7)
+    a2.plot([-lim, lim], [-lim, lim], "k--", lw=0.5, label="MBP = CP")
+    a2.set_ylim(-lim, lim)
+    a2.set(xlabel="CP [mm]", ylabel="MBP [mm]", title="MBP against CP")
+    a2.legend()
+    a2.grid(alpha=0.3)
+    _save(fig, paths[5])
+    return paths
+
+
+def save_arrays(ep: Episode, path: str | Path) -> None:
+    np.savez_compressed(
+        path,
+        t=ep.t,
+        states=ep.states,
+        obs=ep.obs,
+        info=ep.info,
+        info_names=np.array(Batch.info_names),
+        actions=ep.actions,
+        rewards=ep.rewards,
+    )
+
+
+def animate(ep: Episode, path: str | Path, fps: int = 25, seconds: float | None = None, params: dict | None = None) -> Path:
+    """An animation of the recorded episode, drawn by the environment's renderer.
+
+    GIF through Pillow (a dependency); MP4 needs imageio with its ffmpeg plugin
+    (``imageio[ffmpeg]``).
+    """
+    from unirider import render
+
+    path = Path(path)
+    if path.suffix not in (".gif", ".mp4"):
+        raise ValueError(f"animation {path.name}: use a .gif or .mp4 file")
+    every = max(1, int(round(1.0 / (fps * ep.control_period))))
+    rows = range(0, len(ep.states) if seconds is None else min(len(ep.states), _window(ep, seconds).stop), every)
+    import unirider
+
+    renderer = render.Renderer(unirider.Model(params))
+    frames = [frame_of(renderer, ep, k) for k in rows]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if path.suffix == ".gif":
+        from PIL import Image
+
+        images = [Image.fromarray(f) for f in frames]
+        images[0].save(path, save_all=True, append_images=images[1:], duration=1000.0 / fps, loop=0)
+    else:
+        try:
+            import imageio.v3 as iio
+        except ImportError as e:
+            raise ImportError("an .mp4 animation needs imageio and its ffmpeg plugin: pip install 'imageio[ffmpeg]'") from e
+        iio.imwrite(path, np.stack(frames), fps=fps)
+    return path
+
+
+def frame_of(renderer: Any, ep: Episode, k: int) -> np.ndarray:
+    """One RGB frame of row k (q, CP and MBP of that row)."""
+    text = f"{ep.policy}  t = {k * ep.control_period:5.2f} s"
+    return renderer.draw(ep.states[k, :4], cp=float(ep.col("cp")[k]), mbp=float(ep.col("mbp")[k]), text=text)
+
+
+def make_figures(
+    policy: str | Policy,
+    task: str = "ride",
+    episode: int = 0,
+    out: str | Path = "results/figures",
+    seconds: float | None = None,
+    animation: str | None = "gif",
+    fps: int = 25,
+    seed: int = TEST_SEED,
+    config: dict | None = None,
+    params: dict | None = None,
+) -> dict[str, Any]:
+    """Records the episode, draws the figures and the animation; returns what it wrote."""
+    policy = load_policy(policy) if isinstance(policy, str) else policy
+    ep = record(policy, task, episode, seed, config, params)
+    out = Path(out)
+    paths = plot_episode(ep, out, seconds)
+    save_arrays(ep, out / "episode.npz")
+    written: dict[str, Any] = {"figures": [str(p) for p in paths], "arrays": str(out / "episode.npz")}
+    if animation and animation != "none":
+        written["animation"] = str(animate(ep, out / f"animation.{animation}", fps, seconds, params))
+    written["episode"] = {"length_s": ep.length_s, "termination": ep.termination, "policy": ep.policy}
+    return written
+
+
+def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.figures") -> int:
+    ap = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n\n")[0])
+    ap.add_argument("--policy", default="lqr", help="lqr, split-lqr, zero or PATH.zip")
+    ap.add_argument("--task", default="ride", choices=["ride", "balance", "paper"])
+    ap.add_argument("--episode", type=int_at_least(0), default=0, help="episode index in the stream (or of --seed)")
+    add_stream_args(ap)
+    ap.add_argument("--out", default="results/figures")
+    ap.add_argument("--seconds", type=float, default=None, help="plot and animate only the first seconds")
+    ap.add_argument("--animation", default="gif", choices=["gif", "mp4", "none"])
+    ap.add_argument("--fps", type=int, default=25)
+    ap.add_argument("--trust", action="store_true", help="load an agent folder that does not match its manifest.json (its pickles run code)")
+    args = ap.parse_args(argv)
+    limit_torch_threads()
+    written = make_figures(load_policy(args.policy, args.trust), args.task, args.episode, args.out, args.seconds, args.animation, args.fps, chosen_seed(args))
+    for p in written["figures"] + [written.get("animation", "")]:
+        if p:
+            print(p)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
