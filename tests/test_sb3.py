@@ -114,3 +114,73 @@ def test_bad_constructor_arguments():
         IwaseAstromVecEnv(0)
     with pytest.raises(ValueError, match="render_mode"):
         IwaseAstromVecEnv(2, render_mode="ascii")
+
+
+def same_info(a: dict, b: dict) -> bool:
+    """Same keys in the same order, same types, same values (NaN equal to NaN)."""
+    if list(a) != list(b):
+        return False
+    return all(type(a[k]) is type(b[k]) and (a[k] == b[k] or (a[k] != a[k] and b[k] != b[k])) for k in a)
+
+
+def test_lazy_step_infos_are_the_eager_dicts():
+    """StepInfo, filled on use, equals the core's eager per-rider dicts entry by entry (values
+    and Python types), whether read one key at a time or whole; episode-end entries come after
+    the step's, as before; copies and pickles are plain dicts."""
+    import copy
+    import json
+
+    from unirider.env import INFO_NAMES
+    from unirider.sb3 import StepInfo
+
+    venv = make_vec_env(6, task="balance", seed=5, num_threads=2)
+    venv.reset()
+    seen_done = False
+    for step in range(200):
+        _, _, dones, infos = venv.step(np.full((6, 3), 0.6 * np.sin(step), np.float32))
+        eager = venv.batch.info_dicts()
+        for i, (lazy, want) in enumerate(zip(infos, eager)):
+            assert isinstance(lazy, dict) and type(lazy) is StepInfo
+            assert lazy.get("episode") is None and "episode" not in lazy and "cp" in lazy
+            assert lazy.get("is_success", "absent") == "absent"
+            for name in INFO_NAMES[::7]:  # single entries, before any fill
+                assert same_info({name: lazy[name]}, {name: want[name]})
+            if dones[i]:
+                seen_done = True
+                assert list(lazy)[: len(INFO_NAMES)] == list(INFO_NAMES)
+                assert list(lazy)[len(INFO_NAMES) :] == ["terminal_observation", "TimeLimit.truncated", "termination_reason"]
+                assert same_info({k: lazy[k] for k in INFO_NAMES}, want)
+                continue
+            assert same_info(lazy, want)
+            if not any(v != v for v in want.values()):  # == itself (NaN is never equal)
+                assert lazy == want and want == lazy and not (lazy != want)
+        if seen_done and step > 20:
+            break
+    assert seen_done
+    lazy = StepInfo.of_step(venv.batch.info.copy())[0]
+    plain = pickle.loads(pickle.dumps(lazy))
+    assert type(plain) is dict and same_info(plain, venv.batch.info_dicts()[0])
+    for other in (copy.copy(lazy), copy.deepcopy(lazy), lazy.copy(), dict(lazy), {**lazy}):
+        assert type(other) is dict and same_info(other, plain)
+    text = json.dumps(StepInfo.of_step(venv.batch.info.copy())[1])
+    assert text == json.dumps(venv.batch.info_dicts()[1])
+    lazy = StepInfo.of_step(venv.batch.info.copy())[2]
+    lazy["episode"] = {"r": 1.0}  # what VecMonitor adds: the step's entries stay first
+    assert list(lazy)[-1] == "episode" and len(lazy) == len(INFO_NAMES) + 1
+    assert lazy.pop("cp") == venv.batch.info_dicts()[2]["cp"] and "cp" not in lazy
+
+
+def test_vec_monitor_and_vec_normalize_see_the_episode_end_entries():
+    venv = VecNormalize(VecMonitor(make_vec_env(4, task="balance", seed=2)))
+    venv.reset()
+    ended = 0
+    for step in range(300):
+        _, _, dones, infos = venv.step(np.full((4, 3), 0.8 * np.sign(np.sin(step / 3)), np.float32))
+        for i in np.flatnonzero(dones):
+            info = infos[i]
+            assert {"episode", "terminal_observation", "TimeLimit.truncated", "cp"} <= set(info)
+            assert info["episode"]["l"] >= 1 and info["terminal_observation"].shape == (venv.observation_space.shape[0],)
+            ended += 1
+        if ended >= 2:
+            break
+    assert ended >= 2

@@ -3,11 +3,15 @@
 Same-step autoreset, as SB3 expects: when a rider's episode ends, ``step_wait`` returns its new
 start observation, and its info holds ``terminal_observation`` (the last observation of the
 episode) and ``TimeLimit.truncated``.
+
+The per-rider info dicts are :class:`StepInfo`: real dicts, filled from the step's info matrix
+only when a rider's dict is read whole, so a step costs what the physics costs (SB3 itself
+reads only ``episode``, ``is_success``, ``terminal_observation`` and ``TimeLimit.truncated``).
 """
 
 from __future__ import annotations
 
-from typing import Any, Mapping, Sequence
+from typing import Any, Iterator, Mapping, Sequence
 
 import gymnasium as gym
 import numpy as np
@@ -17,7 +21,7 @@ try:
 except ImportError as e:  # pragma: no cover - exercised only without SB3
     raise ImportError("unirider.sb3 needs stable-baselines3: pip install 'unirider[train]'") from e
 
-from unirider._core import Batch
+from unirider._core import INFO_FIELDS, Batch
 from unirider.env import (
     INFO_NAMES,
     TERMINATION_NAMES,
@@ -25,13 +29,176 @@ from unirider.env import (
     Frames,
     check_actions,
     check_render_mode,
+    info_dict,
     render_fps,
     single_spaces,
 )
 
-__all__ = ["IwaseAstromVecEnv", "make_vec_env"]
+__all__ = ["IwaseAstromVecEnv", "StepInfo", "make_vec_env"]
 
 _TERMINATION = INFO_NAMES.index("termination")
+_COLUMN = {name: k for k, name in enumerate(INFO_NAMES)}
+_KIND = {f["name"]: f["dtype"] for f in INFO_FIELDS}
+
+
+def _scalar(name: str, value: float) -> Any:
+    """One info entry as ``info_dict`` gives it: bool, int or float, by the schema's dtype."""
+    kind = _KIND[name]
+    if kind == "bool":
+        return value != 0.0
+    if kind == "int64":
+        return int(value)
+    return value
+
+
+class StepInfo(dict):
+    """One rider's info of one step: a ``dict`` equal to ``info_dict`` of its row, filled on use.
+
+    Reading one entry (``info["cp"]``, ``info.get("episode")``, ``"cp" in info``) converts only
+    that entry; anything that needs them all (iterating, ``len``, ``copy``, ``==``, printing,
+    pickling, changing it) fills the dict first, in the order of :data:`INFO_NAMES`. Entries
+    the VecEnv adds at an episode's end come after them, as before. A pickled or copied
+    ``StepInfo`` is a plain ``dict``.
+    """
+
+    __slots__ = ("_rows", "_index")
+
+    _rows: np.ndarray | None
+    _index: int
+
+    @classmethod
+    def of_step(cls, rows: np.ndarray) -> list["StepInfo"]:
+        """One lazy dict per row of the step's (num_envs, K) info matrix (which it keeps).
+
+        Each starts out holding its ``termination`` entry: C code that reads a dict's storage
+        directly instead of through its methods (json's test for an empty dict) so never
+        mistakes one for an empty dict."""
+        new, put = cls.__new__, dict.__setitem__
+        infos = []
+        for i, code in enumerate(rows[:, _TERMINATION].astype(np.int64).tolist()):
+            d = new(cls)
+            put(d, "termination", code)
+            d._rows = rows
+            d._index = i
+            infos.append(d)
+        return infos
+
+    def _fill(self) -> None:
+        if self._rows is not None:
+            row = info_dict(self._rows[self._index])
+            dict.clear(self)  # the termination entry goes back in its place
+            dict.update(self, row)
+            self._rows = None
+
+    # --- single entries: no fill ---
+    def __getitem__(self, key: Any) -> Any:
+        if self._rows is not None and key in _COLUMN and not dict.__contains__(self, key):
+            return _scalar(key, float(self._rows[self._index, _COLUMN[key]]))
+        return dict.__getitem__(self, key)
+
+    def get(self, key: Any, default: Any = None) -> Any:
+        if self._rows is not None and key in _COLUMN and not dict.__contains__(self, key):
+            return _scalar(key, float(self._rows[self._index, _COLUMN[key]]))
+        return dict.get(self, key, default)
+
+    def __contains__(self, key: object) -> bool:
+        return dict.__contains__(self, key) or (self._rows is not None and key in _COLUMN)
+
+    # --- the whole dict: fill first ---
+    def __iter__(self) -> Iterator[Any]:
+        self._fill()
+        return dict.__iter__(self)
+
+    def __reversed__(self) -> Iterator[Any]:
+        self._fill()
+        return dict.__reversed__(self)
+
+    def __len__(self) -> int:
+        self._fill()
+        return dict.__len__(self)
+
+    def keys(self):  # type: ignore[override]
+        self._fill()
+        return dict.keys(self)
+
+    def values(self):  # type: ignore[override]
+        self._fill()
+        return dict.values(self)
+
+    def items(self):  # type: ignore[override]
+        self._fill()
+        return dict.items(self)
+
+    def copy(self) -> dict[str, Any]:  # type: ignore[override]
+        self._fill()
+        return dict(dict.items(self))
+
+    def __eq__(self, other: object) -> bool:
+        self._fill()
+        if isinstance(other, StepInfo):
+            other._fill()
+        return dict.__eq__(self, other)
+
+    def __ne__(self, other: object) -> bool:
+        result = self.__eq__(other)
+        return result if result is NotImplemented else not result
+
+    __hash__ = None  # type: ignore[assignment]
+
+    def __repr__(self) -> str:
+        self._fill()
+        return dict.__repr__(self)
+
+    def __reduce_ex__(self, protocol: Any) -> Any:
+        return (dict, (self.copy(),))
+
+    def __copy__(self) -> dict[str, Any]:
+        return self.copy()
+
+    def __deepcopy__(self, memo: dict) -> dict[str, Any]:
+        import copy
+
+        return copy.deepcopy(self.copy(), memo)
+
+    def __setitem__(self, key: Any, value: Any) -> None:
+        self._fill()
+        dict.__setitem__(self, key, value)
+
+    def __delitem__(self, key: Any) -> None:
+        self._fill()
+        dict.__delitem__(self, key)
+
+    def setdefault(self, key: Any, default: Any = None) -> Any:
+        self._fill()
+        return dict.setdefault(self, key, default)
+
+    def pop(self, key: Any, *default: Any) -> Any:
+        self._fill()
+        return dict.pop(self, key, *default)
+
+    def popitem(self) -> tuple[Any, Any]:
+        self._fill()
+        return dict.popitem(self)
+
+    def update(self, *args: Any, **kwargs: Any) -> None:
+        self._fill()
+        dict.update(self, *args, **kwargs)
+
+    def clear(self) -> None:
+        self._rows = None
+        dict.clear(self)
+
+    def __or__(self, other: Any) -> Any:
+        self._fill()
+        return dict.__or__(self, other)
+
+    def __ror__(self, other: Any) -> Any:
+        self._fill()
+        return dict.__ror__(self, other)
+
+    def __ior__(self, other: Any) -> "StepInfo":
+        self._fill()
+        return dict.__ior__(self, other)
 
 
 class IwaseAstromVecEnv(VecEnv):
@@ -39,9 +206,10 @@ class IwaseAstromVecEnv(VecEnv):
     episode rules: :class:`unirider.env.IwaseAstromEnv`).
 
     ``infos[i]`` holds every per-step quantity of :data:`unirider.env.INFO_NAMES` when
-    ``full_info=True`` (the default); ``full_info=False`` keeps only the episode-end entries
-    (``terminal_observation``, ``TimeLimit.truncated``, ``termination``), which is faster for
-    many riders. Either way :attr:`last_info` holds the step's info as a dict of arrays.
+    ``full_info=True`` (the default; a :class:`StepInfo`, converted only as far as it is read);
+    ``full_info=False`` keeps only the episode-end entries (``terminal_observation``,
+    ``TimeLimit.truncated``, ``termination``). Either way :attr:`last_info` holds the step's
+    info as a dict of arrays.
 
     ``get_attr``/``set_attr``/``env_method`` address the riders: ``get_attr("omega_ref")``,
     ``get_attr("state")`` and ``get_attr("episode_steps")`` are per rider; any other name is
@@ -73,7 +241,8 @@ class IwaseAstromVecEnv(VecEnv):
         self.task = task
         self.render_mode = render_mode
         self.full_info = bool(full_info)
-        self.last_info: dict[str, np.ndarray] = {}
+        self._last_rows: np.ndarray | None = None
+        self._last_info: dict[str, np.ndarray] | None = None
         self._actions: np.ndarray | None = None
         self._frames = Frames()
         self._started = False
@@ -86,6 +255,14 @@ class IwaseAstromVecEnv(VecEnv):
     @property
     def batch(self) -> Batch:
         return self._batch
+
+    @property
+    def last_info(self) -> dict[str, np.ndarray]:
+        """The last step's info as a dict of (num_envs,) float64 columns ({} before a step)."""
+        if self._last_info is None:
+            rows = self._last_rows
+            self._last_info = {} if rows is None else {name: rows[:, k] for k, name in enumerate(INFO_NAMES)}
+        return self._last_info
 
     @property
     def num_threads(self) -> int:
@@ -108,7 +285,7 @@ class IwaseAstromVecEnv(VecEnv):
         self._reset_options()
         self._started = True
         self.reset_infos = [{} for _ in range(self.num_envs)]
-        self.last_info = {}
+        self._last_rows, self._last_info = None, None
         return self._batch.obs.copy()
 
     def step_async(self, actions: np.ndarray) -> None:
@@ -127,9 +304,10 @@ class IwaseAstromVecEnv(VecEnv):
         terminated, truncated = b.terminated.copy(), b.truncated.copy()
         dones = terminated | truncated
         info = b.info.copy()
-        self.last_info = {name: info[:, k] for k, name in enumerate(INFO_NAMES)}
+        self._last_rows, self._last_info = info, None
+        infos: list[dict[str, Any]]
         if self.full_info:
-            infos = b.info_dicts()
+            infos = StepInfo.of_step(info)  # each filled only if read whole
         else:
             infos = [{} for _ in range(self.num_envs)]
         for i in np.flatnonzero(dones):
