@@ -42,6 +42,7 @@ import unirider
 
 from unirider.metrics import episode_metrics, summarize
 from unirider.policies import RESIDUALS, agent_policy, normalizer_path, scale_actions, write_manifest
+from unirider.reports import check_run_out as check_out
 from unirider.reports import replace_folder, staging_folder, write_json
 from unirider.rollouts import TRAINING_SEED_LIMIT, VALIDATION_SEED, episode_batch, run_episodes
 
@@ -342,17 +343,6 @@ def versions() -> dict[str, str]:
         "python": platform.python_version(),
         "machine": platform.machine(),
     }
-
-
-def check_out(out: Path, overwrite: bool) -> None:
-    """Refuses an existing non-empty ``out`` unless ``overwrite`` (``FileExistsError``)."""
-    if out.exists() and not out.is_dir():
-        raise FileExistsError(f"--out {out} exists and is not a folder: choose another --out")
-    if not overwrite and out.is_dir() and any(out.iterdir()):
-        raise FileExistsError(
-            f"--out {out} exists and is not empty (an earlier run?): pass --overwrite to replace it "
-            "once the new run completes, or choose another --out"
-        )
 
 
 def train(cfg: TrainConfig) -> dict[str, Any]:

@@ -149,6 +149,25 @@ def verify_agent_files(model_path: Path, paths: Sequence[Path]) -> None:
     """Raises ``UntrustedAgentError`` unless each of ``paths`` (present or not) agrees with the
     manifest: listed and present with the listed sha256, or neither listed nor present."""
     folder, files = _manifest_of(model_path)
+    _verify(folder, files, paths, model_path)
+
+
+def verify_folder_files(folder: Path, paths: Sequence[Path], subject: Path) -> None:
+    """``verify_agent_files`` against the manifest of the run folder ``folder`` (for agents
+    whose files lie deeper in it, as an RLlib checkpoint's); ``subject`` names the agent."""
+    path = folder / MANIFEST
+    if not path.is_file():
+        raise UntrustedAgentError(f"refusing to load {subject}: no {MANIFEST} in {folder}; {TRUST_HINT}")
+    try:
+        files = json.loads(path.read_text())["files"]
+    except (ValueError, KeyError, TypeError) as e:
+        raise UntrustedAgentError(f"refusing to load {subject}: unreadable {path} ({e}); {TRUST_HINT}") from None
+    if not isinstance(files, dict):
+        raise UntrustedAgentError(f"refusing to load {subject}: unreadable {path}; {TRUST_HINT}")
+    _verify(folder, files, paths, subject)
+
+
+def _verify(folder: Path, files: dict[str, str], paths: Sequence[Path], subject: Path) -> None:
     for path in paths:
         try:
             key = path.resolve().relative_to(folder.resolve()).as_posix()
@@ -165,7 +184,7 @@ def verify_agent_files(model_path: Path, paths: Sequence[Path]) -> None:
             problem = f"{path} does not match its sha256 in {folder / MANIFEST}"
         else:
             continue
-        raise UntrustedAgentError(f"refusing to load {model_path}: {problem}; {TRUST_HINT}")
+        raise UntrustedAgentError(f"refusing to load {subject}: {problem}; {TRUST_HINT}")
 
 
 # --------------------------------------------------------------------------------------------
@@ -207,9 +226,16 @@ def load_agent(path: str | Path, trust: bool = False) -> Policy:
 
 
 def load_policy(spec: str, trust: bool = False) -> Policy:
-    """``lqr``, ``split-lqr``, ``zero`` or the path of a trained model (``.zip``; see ``load_agent``)."""
+    """``lqr``, ``split-lqr``, ``zero``, the path of a trained SB3 model (``.zip``; see
+    ``load_agent``) or an RLlib run folder or checkpoint (``unirider.rllib.load_agent``)."""
     if spec in BASELINES:
         return baseline(spec)
     if spec.endswith(".zip") or Path(spec).is_file():
         return load_agent(spec, trust)
-    raise ValueError(f"unknown policy {spec!r}: use {', '.join(BASELINES)} or PATH.zip")
+    if Path(spec).is_dir():
+        from unirider import rllib
+
+        if rllib.is_rllib_run(spec):
+            return rllib.load_agent(spec, trust)
+        raise ValueError(f"{spec} is a folder but no RLlib run (python -m unirider.rllib writes one): use {', '.join(BASELINES)}, PATH.zip or an RLlib run")
+    raise ValueError(f"unknown policy {spec!r}: use {', '.join(BASELINES)}, PATH.zip or an RLlib run folder")

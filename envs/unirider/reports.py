@@ -111,6 +111,17 @@ def staging_folder(out: Path) -> Path:
     return Path(tempfile.mkdtemp(dir=out.parent, prefix=f"{out.name}.tmp-"))
 
 
+def check_run_out(out: Path, overwrite: bool) -> None:
+    """Refuses an existing non-empty run folder ``out`` unless ``overwrite`` (``FileExistsError``)."""
+    if out.exists() and not out.is_dir():
+        raise FileExistsError(f"--out {out} exists and is not a folder: choose another --out")
+    if not overwrite and out.is_dir() and any(out.iterdir()):
+        raise FileExistsError(
+            f"--out {out} exists and is not empty (an earlier run?): pass --overwrite to replace it "
+            "once the new run completes, or choose another --out"
+        )
+
+
 def replace_folder(new: Path, out: Path) -> None:
     """Puts the folder ``new`` at ``out``; an existing ``out`` is removed only once ``new`` is
     there (and put back if the move fails)."""
