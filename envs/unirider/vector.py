@@ -65,6 +65,8 @@ class IwaseAstromVectorEnv(VectorEnv):
         params: Mapping[str, float | str] | None = None,
         config: Mapping[str, Any] | None = None,
     ) -> None:
+        # First: Gymnasium's VectorEnv.__del__ (1.2) closes even an env whose construction failed.
+        self._frames = Frames()
         check_render_mode(render_mode)
         config = dict(config or {})
         if max_episode_steps is not None:
@@ -83,7 +85,6 @@ class IwaseAstromVectorEnv(VectorEnv):
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.metadata = {**self.metadata, "render_fps": render_fps(self._batch)}
         self._seeded = False
-        self._frames = Frames()
 
     @property
     def batch(self) -> Batch:
