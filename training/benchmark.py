@@ -8,17 +8,32 @@ and, when MuJoCo is installed, InvertedDoublePendulum-v5 through ``gymnasium.mak
 
     python training/benchmark.py                         # the full table (a few minutes at most)
     python training/benchmark.py --sizes 1 64 --threads 2 --seconds 0.5 --json out.json
+    python training/benchmark.py --sizes 64 --threads 2 --sampling      # + RLlib against SB3 sampling
+
+Every size and thread count measured with both the raw batch and the SB3 VecEnv gets the ratio
+of their env-steps/s (the SB3 VecEnv's per-rider info dicts are filled only when read, so the
+ratio is the cost of the VecEnv protocol itself).
+
+``--sampling``: env-steps/s of collecting PPO rollouts with a policy network in the loop (64 × 64,
+one torch thread): Ray RLlib's env runners (``unirider.rllib``'s PPO configuration, 1 and 2
+runners of 8 riders each on a local Ray of 2 CPUs, ``synchronous_parallel_sample`` of a
+4000-step train batch, as PPO's training step does) against SB3's
+``collect_rollouts`` on ``training.train``'s VecEnv (8 and 16 riders, VecMonitor + VecNormalize).
+The median of ``--sampling-repeats`` batches after one warm-up batch.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import sys
 import time
+from pathlib import Path
 from typing import Any, Callable
+
+if __package__ in (None, ""):  # run as a script (python training/benchmark.py): the checkout's root on the path
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np
 
@@ -98,6 +113,77 @@ def bench_reference(env_id: str, n: int, seconds: float) -> dict[str, float] | N
     return measure(lambda k: env.step(acts[k % len(acts)]), n, seconds)
 
 
+SAMPLING_STEPS = 4000
+SAMPLING_RIDERS_PER_RUNNER = 8
+
+
+def bench_sb3_sampling(num_envs: int, repeats: int) -> dict[str, Any]:
+    """SB3 PPO's rollout collection (policy forward passes included) on training.train's VecEnv."""
+    import torch
+    from stable_baselines3 import PPO
+
+    from training.train import TrainConfig, make_vec_env, wrap
+
+    torch.set_num_threads(1)
+    cfg = TrainConfig(num_envs=num_envs, num_threads=2, n_steps=SAMPLING_STEPS // num_envs).resolved()
+    venv = wrap(make_vec_env(cfg), cfg)
+    model = PPO("MlpPolicy", venv, n_steps=cfg.n_steps, batch_size=cfg.n_steps * num_envs, seed=0, device="cpu",
+                policy_kwargs={"net_arch": list(cfg.net_arch)})  # fmt: skip
+    _, callback = model._setup_learn(10**9, None)
+    callback.on_training_start(locals(), globals())
+    rates = []
+    for k in range(repeats + 1):
+        t0 = time.perf_counter()
+        model.collect_rollouts(model.env, callback, model.rollout_buffer, n_rollout_steps=cfg.n_steps)
+        if k:  # the first batch warms up
+            rates.append(cfg.n_steps * num_envs / (time.perf_counter() - t0))
+    venv.close()
+    return {"api": f"SB3 PPO collect_rollouts, {num_envs} riders", "env_steps_per_s": float(np.median(rates)), "samples": rates}
+
+
+def bench_rllib_sampling(num_env_runners: int, repeats: int) -> dict[str, Any]:
+    """RLlib's env runners collecting PPO's train batch, as its training step does."""
+    import ray
+    from ray.rllib.execution.rollout_ops import synchronous_parallel_sample
+
+    from unirider import rllib
+
+    cfg = rllib.RLlibConfig(num_env_runners=num_env_runners, envs_per_runner=SAMPLING_RIDERS_PER_RUNNER,
+                            train_batch_size=SAMPLING_STEPS).resolved()  # fmt: skip
+    started = not ray.is_initialized()
+    if started:
+        ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    algo = rllib.ppo_config(cfg, rllib.register()).build_algo()
+    try:
+        rates = []
+        for k in range(repeats + 1):
+            t0 = time.perf_counter()
+            episodes = synchronous_parallel_sample(worker_set=algo.env_runner_group, max_env_steps=SAMPLING_STEPS,
+                                                   _uses_new_env_runners=True)  # fmt: skip
+            steps = sum(len(e) for e in episodes)
+            if k:
+                rates.append(steps / (time.perf_counter() - t0))
+    finally:
+        algo.stop()
+        if started:
+            ray.shutdown()
+    return {
+        "api": f"RLlib env runners: {num_env_runners} × {SAMPLING_RIDERS_PER_RUNNER} riders",
+        "env_steps_per_s": float(np.median(rates)),
+        "samples": rates,
+    }
+
+
+def sb3_raw_ratios(runs: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """SB3 VecEnv env-steps/s over the raw batch's, for every (N, threads) measured with both."""
+    raw = {(r["num_envs"], r["threads"]): r["env_steps_per_s"] for r in runs if r["api"] == "raw"}
+    return [
+        {"num_envs": r["num_envs"], "threads": r["threads"], "sb3_over_raw": r["env_steps_per_s"] / raw[(r["num_envs"], r["threads"])]}
+        for r in runs
+        if r["api"] == "sb3" and (r["num_envs"], r["threads"]) in raw
+    ]
+
+
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--sizes", type=int, nargs="+", default=[1, 64, 1024, 16384], help="numbers of riders N")
@@ -106,6 +192,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap.add_argument("--seconds", type=float, default=1.0, help="measuring time per configuration")
     ap.add_argument("--action-scale", type=float, default=0.1, help="actions uniform in [-s, s]^3")
     ap.add_argument("--no-reference", action="store_true", help="skip CartPole / MuJoCo references")
+    ap.add_argument("--sampling", action="store_true", help="also RLlib env runners (1, 2) against SB3 rollout collection")
+    ap.add_argument("--sampling-repeats", type=int, default=5, help="batches measured per sampling configuration")
     ap.add_argument("--json", default="benchmark.json", help="where to write the results")
     args = ap.parse_args(argv)
     global ACTION_SCALE
@@ -150,6 +238,22 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     for name, ref in references.items():
         for r in sb3_64:
             print(f"SB3 VecEnv N=64, {r['threads']} threads / {name}: {r['env_steps_per_s'] / ref['env_steps_per_s']:.2f}×")
+    ratios = sb3_raw_ratios(runs)
+    for q in ratios:
+        print(f"SB3 VecEnv / raw batch, N={q['num_envs']}, {q['threads']} threads: {q['sb3_over_raw']:.2f}×")
+    sampling: list[dict[str, Any]] = []
+    if args.sampling:
+        print(f"\nSampling PPO rollouts ({SAMPLING_STEPS} env steps per batch, median of {args.sampling_repeats}):", flush=True)
+        for n in (SAMPLING_RIDERS_PER_RUNNER, 2 * SAMPLING_RIDERS_PER_RUNNER):
+            sampling.append(bench_sb3_sampling(n, args.sampling_repeats))
+            print(f"  {sampling[-1]['api']:>40}  {sampling[-1]['env_steps_per_s']:>9,.0f} env-steps/s", flush=True)
+        for k in (1, 2):
+            sampling.append(bench_rllib_sampling(k, args.sampling_repeats))
+            print(f"  {sampling[-1]['api']:>40}  {sampling[-1]['env_steps_per_s']:>9,.0f} env-steps/s", flush=True)
+        base = sampling[0]["env_steps_per_s"]
+        print("\n| sampler | env-steps/s | / SB3 with 8 riders |\n|---|---:|---:|")
+        for r in sampling:
+            print(f"| {r['api']} | {r['env_steps_per_s']:,.0f} | {r['env_steps_per_s'] / base:.2f}× |")
 
     result = {
         "unirider": unirider.__version__,
@@ -158,9 +262,12 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "actions": f"uniform random in [-{ACTION_SCALE}, {ACTION_SCALE}]^3",
         "runs": runs,
         "references": references,
+        "sb3_over_raw": ratios,
+        "sampling": sampling,
     }
-    with open(args.json, "w") as f:
-        json.dump(result, f, indent=2)
+    from unirider.reports import write_json
+
+    write_json(args.json, result)  # atomically
     print(f"\nwrote {args.json}")
     return result
 
