@@ -41,6 +41,10 @@ def test_the_creator_passes_env_config_through():
     action = np.array([[1.0, -0.4, 3.0], [0.2, 0.0, -1.0]], np.float32)
     # The agent's action is clipped to the box, then scaled: as unirider.policies.scale_actions.
     np.testing.assert_array_equal(scaled.step(action)[0], plain.step(0.5 * np.clip(action, -1, 1))[0])
+    quiet = rllib.make_env({"task": "balance", "num_envs": 2, "infos": False})
+    assert quiet.reset(seed=0)[1] == {} and quiet.step(np.zeros((2, 3), np.float32))[4] == {}
+    assert rllib.make_env({"task": "balance", "infos": False}).reset(seed=0)[1] == {}
+    assert "cp" in plain.step(np.zeros((2, 3), np.float32))[4]
     with pytest.raises(ValueError, match=r"unknown env_config key\(s\) \['num_env'\]"):
         rllib.make_env({"num_env": 4})
     with pytest.raises(ValueError, match="action_scale"):

@@ -15,7 +15,9 @@ native :class:`unirider.IwaseAstromVectorEnv`, one Rust batch stepping all of a 
 without it (``SYNC``/``ASYNC``), one :class:`unirider.IwaseAstromEnv`. The ``env_config`` keys are
 the environments' own (``task``, ``config``, ``params``, ``controller``, ``time_limit``, …,
 ``num_threads`` for the batch) plus ``action_scale`` (environment action = scale · agent action,
-clipped to [-1, 1] first, as ``training.train`` does for residual agents).
+clipped to [-1, 1] first, as ``training.train`` does for residual agents) and ``infos`` (False:
+the steps' info dicts are left empty; RLlib copies every rider's info into its episodes at every
+step and PPO reads none of it, so the command trains without them unless ``--infos``).
 
 The command trains PPO (RLlib's new API stack) and writes its run folder ``--out`` as
 ``training.train`` does: into a temporary folder beside it, moved into place only when the run
@@ -63,7 +65,7 @@ FRAMEWORK = "rllib"
 #: ``num_envs`` and ``action_scale``.
 ENV_KEYS = frozenset(
     {"task", "config", "params", "pedal_mode", "controller", "control_period", "physics_dt", "time_limit",
-     "render_mode", "num_threads", "num_envs", "action_scale"}  # fmt: skip
+     "render_mode", "num_threads", "num_envs", "action_scale", "infos"}  # fmt: skip
 )
 
 
@@ -88,6 +90,9 @@ def make_env(env_config: Mapping[str, Any] | None = None) -> Any:
         raise ValueError(f"unknown env_config key(s) {unknown} (known: {', '.join(sorted(ENV_KEYS))})")
     num_envs = options.pop("num_envs", None)
     scale = options.pop("action_scale", None)
+    infos = options.pop("infos", True)
+    if not isinstance(infos, bool):
+        raise ValueError(f"env_config infos must be True or False, got {infos!r}")
     if scale is not None and not (isinstance(scale, (int, float)) and math.isfinite(scale) and scale > 0):
         raise ValueError(f"env_config action_scale must be a positive finite number, got {scale!r}")
     if num_envs is None:
@@ -97,13 +102,31 @@ def make_env(env_config: Mapping[str, Any] | None = None) -> Any:
             from gymnasium.wrappers import TransformAction
 
             env = TransformAction(env, lambda a: scale_actions(np.asarray(a, np.float64), scale), env.action_space)
-        return env
+        return env if infos else _without_infos(env)
     env = IwaseAstromVectorEnv(num_envs, **options)
     if scale is not None and scale != 1.0:
         from gymnasium.wrappers.vector import TransformAction as VectorTransformAction
 
         env = VectorTransformAction(env, lambda a: scale_actions(np.asarray(a, np.float64), scale))
-    return env
+    return env if infos else _without_infos(env)
+
+
+def _without_infos(env: Any) -> Any:
+    """``env`` returning empty info dicts from ``reset`` and ``step``."""
+    import gymnasium as gym
+
+    base = gym.vector.VectorWrapper if isinstance(env, gym.vector.VectorEnv) else gym.Wrapper
+
+    class WithoutInfos(base):  # type: ignore[valid-type, misc]
+        def reset(self, **kwargs: Any) -> Any:
+            obs, _ = self.env.reset(**kwargs)
+            return obs, {}
+
+        def step(self, actions: Any) -> Any:
+            obs, rewards, terminated, truncated, _ = self.env.step(actions)
+            return obs, rewards, terminated, truncated, {}
+
+    return WithoutInfos(env)
 
 
 def register(name: str = DEFAULT_NAME) -> str:
@@ -133,6 +156,8 @@ class RLlibConfig:
     envs_per_runner: int = 8
     #: Threads of each runner's native batch (1: the runners are the parallelism).
     num_threads: int = 1
+    #: Keep the environment's per-step info in RLlib's episodes (PPO reads none of it).
+    infos: bool = False
     #: An existing cluster (``auto``, ``HOST:PORT``, ``ray://…``); None starts a local one.
     address: str | None = None
     #: CPUs of the local cluster (None: every core); ignored with ``address``.
@@ -200,7 +225,7 @@ class RLlibConfig:
 
     def env_config_for_rllib(self) -> dict[str, Any]:
         """The ``env_config`` every env runner's creator receives."""
-        env: dict[str, Any] = {"task": self.task, "num_threads": self.num_threads}
+        env: dict[str, Any] = {"task": self.task, "num_threads": self.num_threads, "infos": self.infos}
         if self.env_config:
             env["config"] = dict(self.env_config)
         if self.params:
@@ -477,6 +502,7 @@ def parse_args(argv: Sequence[str] | None, prog: str) -> tuple[RLlibConfig, bool
     ap.add_argument("--residual", default=d.residual, choices=list(RESIDUALS), help="controller under the agent")
     ap.add_argument("--action-scale", type=float, default=None, help="env action = scale · agent action (default 1, residual 0.1)")
     ap.add_argument("--num-threads", type=int_at_least(1), default=d.num_threads, help="threads of each runner's batch")
+    ap.add_argument("--infos", action="store_true", help="keep the per-step info dicts in RLlib's episodes (slower; PPO needs none)")
     ap.add_argument("--num-cpus", type=int_at_least(1), default=None, help="CPUs of the local cluster (default: every core)")
     ap.add_argument("--seed", type=int_at_least(0), default=d.seed)
     ap.add_argument("--train-batch-size", type=int_at_least(1), default=d.train_batch_size, help="env steps per iteration")
@@ -494,7 +520,7 @@ def parse_args(argv: Sequence[str] | None, prog: str) -> tuple[RLlibConfig, bool
     a = ap.parse_args(argv)
     cfg = RLlibConfig(
         task=a.task, iterations=a.iterations, num_env_runners=a.num_env_runners, envs_per_runner=a.envs_per_runner,
-        num_threads=a.num_threads, address=a.address, num_cpus=a.num_cpus, residual=a.residual,
+        num_threads=a.num_threads, infos=a.infos, address=a.address, num_cpus=a.num_cpus, residual=a.residual,
         action_scale=a.action_scale, seed=a.seed, train_batch_size=a.train_batch_size,
         minibatch_size=a.minibatch_size, num_epochs=a.num_epochs, lr=a.lr, gamma=a.gamma, hidden=tuple(a.hidden),
         checkpoint_every=a.checkpoint_every, out=a.out, overwrite=a.overwrite, env_config=a.env_config, params=a.params,
