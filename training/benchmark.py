@@ -10,7 +10,9 @@ and, when MuJoCo is installed, InvertedDoublePendulum-v5 through ``gymnasium.mak
     python training/benchmark.py --sizes 1 64 --threads 2 --seconds 0.5 --json out.json
     python training/benchmark.py --sizes 64 --threads 2 --sampling      # + RLlib against SB3 sampling
 
-Every size and thread count measured with both the raw batch and the SB3 VecEnv gets the ratio
+The APIs of one size and thread count are measured in turn, ``--repeats`` times (default 5 of
+``--seconds`` 0.5 s each), and each reports the median: a change of the machine's load meets
+them alike. Every size and thread count measured with both the raw batch and the SB3 VecEnv gets the ratio
 of their env-steps/s (the SB3 VecEnv's per-rider info dicts are filled only when read, so the
 ratio is the cost of the VecEnv protocol itself).
 
@@ -65,27 +67,39 @@ def random_actions(num_envs: int, count: int = 8, seed: int = 0) -> list[np.ndar
     return [rng.uniform(-ACTION_SCALE, ACTION_SCALE, (num_envs, 3)).astype(np.float32) for _ in range(count)]
 
 
-def bench_raw(n: int, threads: int, seconds: float) -> dict[str, float]:
+def stepper_raw(n: int, threads: int) -> Callable[[int], None]:
     b = Batch(n, "ride", seed=0, num_threads=threads)
     b.reset()
     acts = random_actions(n)
-    return measure(lambda k: b.step(acts[k % len(acts)]), n, seconds)
+    return lambda k: b.step(acts[k % len(acts)])
 
 
-def bench_vector(n: int, threads: int, seconds: float) -> dict[str, float]:
+def stepper_vector(n: int, threads: int) -> Callable[[int], None]:
     env = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point", num_threads=threads)
     env.reset(seed=0)
     acts = random_actions(n)
-    return measure(lambda k: env.step(acts[k % len(acts)]), n, seconds)
+    return lambda k: env.step(acts[k % len(acts)])
 
 
-def bench_sb3(n: int, threads: int, seconds: float) -> dict[str, float]:
+def stepper_sb3(n: int, threads: int) -> Callable[[int], None]:
     from unirider.sb3 import make_vec_env
 
     venv = make_vec_env(n, seed=0, num_threads=threads)
     venv.reset()
     acts = random_actions(n)
-    return measure(lambda k: venv.step(acts[k % len(acts)]), n, seconds)
+    return lambda k: venv.step(acts[k % len(acts)])
+
+
+def bench_interleaved(apis: list[str], n: int, threads: int, seconds: float, repeats: int) -> dict[str, dict[str, Any]]:
+    """Each API's env-steps/s, measured ``repeats`` times in turn (raw, vector, sb3, raw, …) so
+    that a change of the machine's load meets them alike; the median of the repeats."""
+    makers = {"raw": stepper_raw, "vector": stepper_vector, "sb3": stepper_sb3}
+    steps = {api: makers[api](n, threads) for api in apis}
+    samples: dict[str, list[float]] = {api: [] for api in apis}
+    for _ in range(repeats):
+        for api in apis:
+            samples[api].append(measure(steps[api], n, seconds)["env_steps_per_s"])
+    return {api: {"env_steps_per_s": float(np.median(v)), "samples": v} for api, v in samples.items()}
 
 
 def bench_single(seconds: float) -> dict[str, float]:
@@ -189,7 +203,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap.add_argument("--sizes", type=int, nargs="+", default=[1, 64, 1024, 16384], help="numbers of riders N")
     ap.add_argument("--threads", type=int, nargs="+", default=[1, 2], help="thread counts")
     ap.add_argument("--apis", nargs="+", default=["raw", "vector", "sb3"], choices=["raw", "vector", "sb3"])
-    ap.add_argument("--seconds", type=float, default=1.0, help="measuring time per configuration")
+    ap.add_argument("--seconds", type=float, default=0.5, help="measuring time per configuration and repeat")
+    ap.add_argument("--repeats", type=int, default=5, help="interleaved measurements per configuration (their median is reported)")
     ap.add_argument("--action-scale", type=float, default=0.1, help="actions uniform in [-s, s]^3")
     ap.add_argument("--no-reference", action="store_true", help="skip CartPole / MuJoCo references")
     ap.add_argument("--sampling", action="store_true", help="also RLlib env runners (1, 2) against SB3 rollout collection")
@@ -201,7 +216,6 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
 
     substeps = Batch(1, "ride", seed=0).substeps
     runs: list[dict[str, Any]] = []
-    benches = {"raw": bench_raw, "vector": bench_vector, "sb3": bench_sb3}
 
     def record(api: str, n: int, threads: int, r: dict[str, float]) -> None:
         row = {"api": api, "num_envs": n, "threads": threads, **r}
@@ -216,8 +230,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
 
     for n in args.sizes:
         for threads in args.threads:
-            for api in args.apis:
-                record(api, n, threads, benches[api](n, threads, args.seconds))
+            for api, r in bench_interleaved(args.apis, n, threads, args.seconds, args.repeats).items():
+                record(api, n, threads, r)
     record("single Env", 1, 1, bench_single(args.seconds))
     references: dict[str, Any] = {}
     if not args.no_reference:
