@@ -65,7 +65,7 @@ FRAMEWORK = "rllib"
 #: ``num_envs`` and ``action_scale``.
 ENV_KEYS = frozenset(
     {"task", "config", "params", "pedal_mode", "controller", "control_period", "physics_dt", "time_limit",
-     "render_mode", "num_threads", "num_envs", "action_scale", "infos"}  # fmt: skip
+     "render_mode", "version", "num_threads", "num_envs", "action_scale", "infos"}  # fmt: skip
 )
 
 
