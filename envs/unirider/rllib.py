@@ -62,7 +62,7 @@ DEFAULT_NAME = "unirider"
 FRAMEWORK = "rllib"
 
 #: The ``env_config`` keys :func:`make_env` accepts: the environments' keyword arguments, RLlib's
-#: ``num_envs`` and ``action_scale``.
+#: ``num_envs``, ``action_scale`` and ``infos``.
 ENV_KEYS = frozenset(
     {"task", "config", "params", "pedal_mode", "controller", "control_period", "physics_dt", "time_limit",
      "render_mode", "version", "num_threads", "num_envs", "action_scale", "infos"}  # fmt: skip
@@ -93,7 +93,7 @@ def make_env(env_config: Mapping[str, Any] | None = None) -> Any:
     infos = options.pop("infos", True)
     if not isinstance(infos, bool):
         raise ValueError(f"env_config infos must be True or False, got {infos!r}")
-    if scale is not None and not (isinstance(scale, (int, float)) and math.isfinite(scale) and scale > 0):
+    if scale is not None and (isinstance(scale, bool) or not (isinstance(scale, (int, float)) and math.isfinite(scale) and scale > 0)):
         raise ValueError(f"env_config action_scale must be a positive finite number, got {scale!r}")
     if num_envs is None:
         options.pop("num_threads", None)
