@@ -166,7 +166,9 @@ def test_lazy_step_infos_are_the_eager_dicts():
     assert text == json.dumps(venv.batch.info_dicts()[1])
     lazy = StepInfo.of_step(venv.batch.info.copy())[2]
     lazy["episode"] = {"r": 1.0}  # what VecMonitor adds: the step's entries stay first
+    lazy["speed"] = -1.0  # set before the fill: it wins, in its place
     assert list(lazy)[-1] == "episode" and len(lazy) == len(INFO_NAMES) + 1
+    assert list(lazy).index("speed") == INFO_NAMES.index("speed") and lazy["speed"] == -1.0
     assert lazy.pop("cp") == venv.batch.info_dicts()[2]["cp"] and "cp" not in lazy
 
 

@@ -55,9 +55,10 @@ class StepInfo(dict):
     """One rider's info of one step: a ``dict`` equal to ``info_dict`` of its row, filled on use.
 
     Reading one entry (``info["cp"]``, ``info.get("episode")``, ``"cp" in info``) converts only
-    that entry; anything that needs them all (iterating, ``len``, ``copy``, ``==``, printing,
-    pickling, changing it) fills the dict first, in the order of :data:`INFO_NAMES`. Entries
-    the VecEnv adds at an episode's end come after them, as before. A pickled or copied
+    that entry, and setting one (``info["episode"] = …``) converts none; anything that needs
+    them all (iterating, ``len``, ``copy``, ``==``, printing, pickling, deleting) fills the dict
+    first, in the order of :data:`INFO_NAMES`, with what was set on it after them (or in its
+    place, for a name of the step's), as the eager dicts had it. A pickled or copied
     ``StepInfo`` is a plain ``dict``.
     """
 
@@ -85,9 +86,10 @@ class StepInfo(dict):
 
     def _fill(self) -> None:
         if self._rows is not None:
-            row = info_dict(self._rows[self._index])
-            dict.clear(self)  # the termination entry goes back in its place
-            dict.update(self, row)
+            entries = info_dict(self._rows[self._index])
+            entries.update(dict.items(self))  # what was set on it wins, and keeps its place after the step's
+            dict.clear(self)
+            dict.update(self, entries)
             self._rows = None
 
     # --- single entries: no fill ---
@@ -160,8 +162,7 @@ class StepInfo(dict):
 
         return copy.deepcopy(self.copy(), memo)
 
-    def __setitem__(self, key: Any, value: Any) -> None:
-        self._fill()
+    def __setitem__(self, key: Any, value: Any) -> None:  # no fill: ``_fill`` keeps what is set here
         dict.__setitem__(self, key, value)
 
     def __delitem__(self, key: Any) -> None:
