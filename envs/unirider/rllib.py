@@ -25,7 +25,7 @@ completes (an interrupted or failed run leaves nothing, and an earlier run stays
 existing non-empty ``--out`` is refused unless ``--overwrite``. In it: ``checkpoint/`` (the
 final ``Algorithm.save_to_path``), ``checkpoints/iteration_NNNN/`` every ``--checkpoint-every``
 iterations, ``results.json`` (per iteration: env steps sampled, episode return and length,
-sampling and iteration times), ``config.json`` (every setting, the environment's effective
+sampling, environment-step and iteration times), ``config.json`` (every setting, the environment's effective
 configuration, versions) and ``manifest.json`` last (the sha256 of every file: checkpoints hold
 pickles, so :func:`load_agent` refuses files that do not match it unless trusted).
 
@@ -306,6 +306,8 @@ def iteration_record(result: Mapping[str, Any]) -> dict[str, Any]:
         # RLlib's own timers (exponential moving averages over the iterations).
         "sampling_timer_s": timers.get("env_runner_sampling_timer"),
         "learner_update_timer_s": timers.get("learner_update_timer"),
+        # One step of a runner's environment (all its riders), beside the whole sampling time.
+        "env_step_timer_s": runners.get("env_step_timer"),
         "healthy_env_runners": result.get("fault_tolerance", {}).get("num_healthy_workers"),
     }
 
