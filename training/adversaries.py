@@ -23,9 +23,9 @@ from typing import Callable
 
 import numpy as np
 
-from training.policies import Policy
-from training.rollouts import TEST_SEED, Episode, run_episodes
-from training.stats import bootstrap_means, percentile_interval
+from unirider.policies import Policy
+from unirider.rollouts import TEST_SEED, Episode, run_episodes
+from unirider.stats import bootstrap_means, percentile_interval
 
 #: Amplitudes (units of τmax) of the square waves, the random-sign dither and the relay.
 SQUARE_AMPLITUDE = 0.06

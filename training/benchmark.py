@@ -8,24 +8,41 @@ and, when MuJoCo is installed, InvertedDoublePendulum-v5 through ``gymnasium.mak
 
     python training/benchmark.py                         # the full table (a few minutes at most)
     python training/benchmark.py --sizes 1 64 --threads 2 --seconds 0.5 --json out.json
+    python training/benchmark.py --sizes 64 --threads 2 --sampling      # + RLlib against SB3 sampling
     python training/benchmark.py --sizes 64 1024 --apis raw raw-bodies --body-grids 0.1,10 0.05,5 0.025,2.5
 
+The APIs of one size and thread count are measured in turn, ``--repeats`` times (default 5 of
+``--seconds`` 0.5 s each), and each reports the median: a change of the machine's load meets
+them alike. Every size and thread count measured with both the raw batch and the SB3 VecEnv gets the ratio
+of their env-steps/s (the SB3 VecEnv's per-rider info dicts are filled only when read, so the
+ratio is the cost of the VecEnv protocol itself).
+
+``--sampling``: env-steps/s of collecting PPO rollouts with a policy network in the loop (64 × 64,
+one torch thread): Ray RLlib's env runners (``unirider.rllib``'s PPO configuration, 1 and 2
+runners of 8 riders each on a local Ray of 2 CPUs, ``synchronous_parallel_sample`` of a
+4000-step train batch, as PPO's training step does) against SB3's
+``collect_rollouts`` on ``training.train``'s VecEnv (8 and 16 riders, VecMonitor + VecNormalize).
+The median of ``--sampling-repeats`` batches after one warm-up batch.
+
 ``raw-bodies`` is the raw batch whose riders draw a new body every episode (``config={"bodies":
-BODIES}``, the issue's example ranges on the default 5 cm × 5 kg grid), against ``raw``'s one
-body; the grid is prepared once before its first row (``bodies_prepare_s``, not in the rows).
-``--body-grids`` measures the grid trade-off, each grid in a fresh process (cold caches): bodies,
-trim tables, preparation time, the memory the batch holds and the N = 64 throughput.
+BODIES}``, issue 10's example ranges on the default 5 cm × 5 kg grid), measured in turn with
+``raw``'s one body; its grid is prepared once before the rows (``bodies_prepare_s``, not in them).
+``--body-grids`` measures the grid's trade-off, each grid in a fresh process (cold caches):
+bodies, trim tables, preparation time, the memory the batch holds and the N = 64 throughput.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import sys
 import time
+from pathlib import Path
 from typing import Any, Callable
+
+if __package__ in (None, ""):  # run as a script (python training/benchmark.py): the checkout's root on the path
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np
 
@@ -57,19 +74,22 @@ def random_actions(num_envs: int, count: int = 8, seed: int = 0) -> list[np.ndar
     return [rng.uniform(-ACTION_SCALE, ACTION_SCALE, (num_envs, 3)).astype(np.float32) for _ in range(count)]
 
 
+def stepper_raw(n: int, threads: int) -> Callable[[int], None]:
+    b = Batch(n, "ride", seed=0, num_threads=threads)
+    b.reset()
+    acts = random_actions(n)
+    return lambda k: b.step(acts[k % len(acts)])
+
+
 #: The randomized bodies of the ``raw-bodies`` rows (issue 10's example ranges, default grid).
 BODIES = {"height": [1.5, 1.9], "mass": [45, 95]}
 
 
-def bench_raw(n: int, threads: int, seconds: float, config: dict | None = None) -> dict[str, float]:
-    b = Batch(n, "ride", seed=0, num_threads=threads, config=config)
+def stepper_raw_bodies(n: int, threads: int) -> Callable[[int], None]:
+    b = Batch(n, "ride", seed=0, num_threads=threads, config={"bodies": BODIES})
     b.reset()
     acts = random_actions(n)
-    return measure(lambda k: b.step(acts[k % len(acts)]), n, seconds)
-
-
-def bench_raw_bodies(n: int, threads: int, seconds: float) -> dict[str, float]:
-    return bench_raw(n, threads, seconds, {"bodies": BODIES})
+    return lambda k: b.step(acts[k % len(acts)])
 
 
 GRID_PROBE = """
@@ -112,20 +132,32 @@ def bench_body_grid(height_step: float, mass_step: float, seconds: float) -> dic
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
-def bench_vector(n: int, threads: int, seconds: float) -> dict[str, float]:
+def stepper_vector(n: int, threads: int) -> Callable[[int], None]:
     env = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point", num_threads=threads)
     env.reset(seed=0)
     acts = random_actions(n)
-    return measure(lambda k: env.step(acts[k % len(acts)]), n, seconds)
+    return lambda k: env.step(acts[k % len(acts)])
 
 
-def bench_sb3(n: int, threads: int, seconds: float) -> dict[str, float]:
+def stepper_sb3(n: int, threads: int) -> Callable[[int], None]:
     from unirider.sb3 import make_vec_env
 
     venv = make_vec_env(n, seed=0, num_threads=threads)
     venv.reset()
     acts = random_actions(n)
-    return measure(lambda k: venv.step(acts[k % len(acts)]), n, seconds)
+    return lambda k: venv.step(acts[k % len(acts)])
+
+
+def bench_interleaved(apis: list[str], n: int, threads: int, seconds: float, repeats: int) -> dict[str, dict[str, Any]]:
+    """Each API's env-steps/s, measured ``repeats`` times in turn (raw, vector, sb3, raw, …) so
+    that a change of the machine's load meets them alike; the median of the repeats."""
+    makers = {"raw": stepper_raw, "raw-bodies": stepper_raw_bodies, "vector": stepper_vector, "sb3": stepper_sb3}
+    steps = {api: makers[api](n, threads) for api in apis}
+    samples: dict[str, list[float]] = {api: [] for api in apis}
+    for _ in range(repeats):
+        for api in apis:
+            samples[api].append(measure(steps[api], n, seconds)["env_steps_per_s"])
+    return {api: {"env_steps_per_s": float(np.median(v)), "samples": v} for api, v in samples.items()}
 
 
 def bench_single(seconds: float) -> dict[str, float]:
@@ -153,6 +185,87 @@ def bench_reference(env_id: str, n: int, seconds: float) -> dict[str, float] | N
     return measure(lambda k: env.step(acts[k % len(acts)]), n, seconds)
 
 
+SAMPLING_STEPS = 4000
+SAMPLING_RIDERS_PER_RUNNER = 8
+
+
+def bench_sb3_sampling(num_envs: int, repeats: int) -> dict[str, Any]:
+    """SB3 PPO's rollout collection (policy forward passes included) on training.train's VecEnv."""
+    import torch
+    from stable_baselines3 import PPO
+
+    from training.train import TrainConfig, make_vec_env, wrap
+
+    torch.set_num_threads(1)
+    cfg = TrainConfig(num_envs=num_envs, num_threads=2, n_steps=SAMPLING_STEPS // num_envs).resolved()
+    venv = wrap(make_vec_env(cfg), cfg)
+    model = PPO("MlpPolicy", venv, n_steps=cfg.n_steps, batch_size=cfg.n_steps * num_envs, seed=0, device="cpu",
+                policy_kwargs={"net_arch": list(cfg.net_arch)})  # fmt: skip
+    _, callback = model._setup_learn(10**9, None)
+    callback.on_training_start(locals(), globals())
+    rates = []
+    for k in range(repeats + 1):
+        t0 = time.perf_counter()
+        model.collect_rollouts(model.env, callback, model.rollout_buffer, n_rollout_steps=cfg.n_steps)
+        if k:  # the first batch warms up
+            rates.append(cfg.n_steps * num_envs / (time.perf_counter() - t0))
+    venv.close()
+    return {"api": f"SB3 PPO collect_rollouts, {num_envs} riders", "env_steps_per_s": float(np.median(rates)), "samples": rates}
+
+
+def bench_rllib_sampling(num_env_runners: int, repeats: int) -> dict[str, Any]:
+    """RLlib's env runners collecting PPO's train batch, as its training step does."""
+    import ray
+    from ray.rllib.execution.rollout_ops import synchronous_parallel_sample
+
+    from unirider import rllib
+
+    cfg = rllib.RLlibConfig(num_env_runners=num_env_runners, envs_per_runner=SAMPLING_RIDERS_PER_RUNNER,
+                            train_batch_size=SAMPLING_STEPS).resolved()  # fmt: skip
+    started = not ray.is_initialized()
+    if started:
+        ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    algo = rllib.ppo_config(cfg, rllib.register()).build_algo()
+    try:
+        rates = []
+        for k in range(repeats + 1):
+            t0 = time.perf_counter()
+            episodes = synchronous_parallel_sample(worker_set=algo.env_runner_group, max_env_steps=SAMPLING_STEPS,
+                                                   _uses_new_env_runners=True)  # fmt: skip
+            steps = sum(len(e) for e in episodes)
+            if k:
+                rates.append(steps / (time.perf_counter() - t0))
+    finally:
+        algo.stop()
+        if started:
+            ray.shutdown()
+    return {
+        "api": f"RLlib env runners: {num_env_runners} × {SAMPLING_RIDERS_PER_RUNNER} riders",
+        "env_steps_per_s": float(np.median(rates)),
+        "samples": rates,
+    }
+
+
+def bodies_raw_ratios(runs: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """A new body every episode over one body, env-steps/s, for every (N, threads) with both."""
+    raw = {(r["num_envs"], r["threads"]): r["env_steps_per_s"] for r in runs if r["api"] == "raw"}
+    return [
+        {"num_envs": r["num_envs"], "threads": r["threads"], "bodies_over_raw": r["env_steps_per_s"] / raw[(r["num_envs"], r["threads"])]}
+        for r in runs
+        if r["api"] == "raw-bodies" and (r["num_envs"], r["threads"]) in raw
+    ]
+
+
+def sb3_raw_ratios(runs: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """SB3 VecEnv env-steps/s over the raw batch's, for every (N, threads) measured with both."""
+    raw = {(r["num_envs"], r["threads"]): r["env_steps_per_s"] for r in runs if r["api"] == "raw"}
+    return [
+        {"num_envs": r["num_envs"], "threads": r["threads"], "sb3_over_raw": r["env_steps_per_s"] / raw[(r["num_envs"], r["threads"])]}
+        for r in runs
+        if r["api"] == "sb3" and (r["num_envs"], r["threads"]) in raw
+    ]
+
+
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--sizes", type=int, nargs="+", default=[1, 64, 1024, 16384], help="numbers of riders N")
@@ -161,9 +274,12 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                     choices=["raw", "raw-bodies", "vector", "sb3"])  # fmt: skip
     ap.add_argument("--body-grids", nargs="*", default=[], metavar="HSTEP,MSTEP",
                     help="body grids (height step m, mass step kg) whose trade-off to measure")  # fmt: skip
-    ap.add_argument("--seconds", type=float, default=1.0, help="measuring time per configuration")
+    ap.add_argument("--seconds", type=float, default=0.5, help="measuring time per configuration and repeat")
+    ap.add_argument("--repeats", type=int, default=5, help="interleaved measurements per configuration (their median is reported)")
     ap.add_argument("--action-scale", type=float, default=0.1, help="actions uniform in [-s, s]^3")
     ap.add_argument("--no-reference", action="store_true", help="skip CartPole / MuJoCo references")
+    ap.add_argument("--sampling", action="store_true", help="also RLlib env runners (1, 2) against SB3 rollout collection")
+    ap.add_argument("--sampling-repeats", type=int, default=5, help="batches measured per sampling configuration")
     ap.add_argument("--json", default="benchmark.json", help="where to write the results")
     args = ap.parse_args(argv)
     global ACTION_SCALE
@@ -171,7 +287,6 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
 
     substeps = Batch(1, "ride", seed=0).substeps
     runs: list[dict[str, Any]] = []
-    benches = {"raw": bench_raw, "raw-bodies": bench_raw_bodies, "vector": bench_vector, "sb3": bench_sb3}
     bodies_prepare_s = None
     if "raw-bodies" in args.apis:
         t0 = time.perf_counter()
@@ -192,19 +307,13 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
 
     for n in args.sizes:
         for threads in args.threads:
-            for api in args.apis:
-                record(api, n, threads, benches[api](n, threads, args.seconds))
+            for api, r in bench_interleaved(args.apis, n, threads, args.seconds, args.repeats).items():
+                record(api, n, threads, r)
     record("single Env", 1, 1, bench_single(args.seconds))
     grids = []
     for spec in args.body_grids:
         hstep, mstep = (float(v) for v in spec.split(","))
-        g = bench_body_grid(hstep, mstep, args.seconds)
-        grids.append(g)
-        print(
-            f"grid {hstep} m × {mstep} kg: {g['bodies']} bodies, {g['trim_tables']} trim tables, prepared in "
-            f"{g['prepare_s']:.1f} s, +{g['memory_mb']:.0f} MB, {g['env_steps_per_s']:,.0f} env-steps/s at N=64",
-            flush=True,
-        )
+        grids.append(bench_body_grid(hstep, mstep, args.seconds * args.repeats))
     references: dict[str, Any] = {}
     if not args.no_reference:
         for name, env_id in (("CartPole-v1 sync x64", "CartPole-v1"), ("InvertedDoublePendulum-v5 x64", "InvertedDoublePendulum-v5")):
@@ -220,21 +329,35 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             f"| {r['api']} | {r['num_envs']} | {r['threads']} | {r['env_steps_per_s']:,.0f} | "
             f"{r['physics_steps_per_s']:,.0f} | {r['us_per_rider_step_per_thread']:.1f} |"
         )
-    for r in runs:
-        if r["api"] == "raw-bodies":
-            fixed = [f for f in runs if f["api"] == "raw" and f["num_envs"] == r["num_envs"] and f["threads"] == r["threads"]]
-            for f in fixed:
-                print(f"raw-bodies / raw, N={r['num_envs']}, {r['threads']} threads: {r['env_steps_per_s'] / f['env_steps_per_s']:.2f}×")
+    sb3_64 = [r for r in runs if r["api"] == "sb3" and r["num_envs"] == 64]
+    for name, ref in references.items():
+        for r in sb3_64:
+            print(f"SB3 VecEnv N=64, {r['threads']} threads / {name}: {r['env_steps_per_s'] / ref['env_steps_per_s']:.2f}×")
+    ratios = sb3_raw_ratios(runs)
+    for q in ratios:
+        print(f"SB3 VecEnv / raw batch, N={q['num_envs']}, {q['threads']} threads: {q['sb3_over_raw']:.2f}×")
+    bodies_ratios = bodies_raw_ratios(runs)
+    for q in bodies_ratios:
+        print(f"a new body every episode / one body, N={q['num_envs']}, {q['threads']} threads: {q['bodies_over_raw']:.2f}×")
     if grids:
         print("\n| grid (m × kg) | bodies | trim tables | preparation (s, 1 thread) | memory held (MB) | env-steps/s, N = 64 |")
         print("|---|---:|---:|---:|---:|---:|")
         for g in grids:
             print(f"| {g['height_step']} × {g['mass_step']} | {g['bodies']} | {g['trim_tables']} | {g['prepare_s']:.1f} | "
                   f"{g['memory_mb']:.0f} | {g['env_steps_per_s']:,.0f} |")  # fmt: skip
-    sb3_64 = [r for r in runs if r["api"] == "sb3" and r["num_envs"] == 64]
-    for name, ref in references.items():
-        for r in sb3_64:
-            print(f"SB3 VecEnv N=64, {r['threads']} threads / {name}: {r['env_steps_per_s'] / ref['env_steps_per_s']:.2f}×")
+    sampling: list[dict[str, Any]] = []
+    if args.sampling:
+        print(f"\nSampling PPO rollouts ({SAMPLING_STEPS} env steps per batch, median of {args.sampling_repeats}):", flush=True)
+        for n in (SAMPLING_RIDERS_PER_RUNNER, 2 * SAMPLING_RIDERS_PER_RUNNER):
+            sampling.append(bench_sb3_sampling(n, args.sampling_repeats))
+            print(f"  {sampling[-1]['api']:>40}  {sampling[-1]['env_steps_per_s']:>9,.0f} env-steps/s", flush=True)
+        for k in (1, 2):
+            sampling.append(bench_rllib_sampling(k, args.sampling_repeats))
+            print(f"  {sampling[-1]['api']:>40}  {sampling[-1]['env_steps_per_s']:>9,.0f} env-steps/s", flush=True)
+        base = sampling[0]["env_steps_per_s"]
+        print("\n| sampler | env-steps/s | / SB3 with 8 riders |\n|---|---:|---:|")
+        for r in sampling:
+            print(f"| {r['api']} | {r['env_steps_per_s']:,.0f} | {r['env_steps_per_s'] / base:.2f}× |")
 
     result = {
         "unirider": unirider.__version__,
@@ -242,13 +365,17 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "substeps_per_control_step": substeps,
         "actions": f"uniform random in [-{ACTION_SCALE}, {ACTION_SCALE}]^3",
         "runs": runs,
+        "references": references,
+        "sb3_over_raw": ratios,
         "bodies": BODIES,
         "bodies_prepare_s": bodies_prepare_s,
+        "bodies_over_raw": bodies_ratios,
         "body_grids": grids,
-        "references": references,
+        "sampling": sampling,
     }
-    with open(args.json, "w") as f:
-        json.dump(result, f, indent=2)
+    from unirider.reports import write_json
+
+    write_json(args.json, result)  # atomically
     print(f"\nwrote {args.json}")
     return result
 

@@ -16,8 +16,8 @@ Writes under ``--out`` (default ``runs/<algo>-<task>[-residual-<ctrl>]-s<seed>``
 observation normalisation ``<name>.vecnormalize.pkl``; ``config.json`` (every setting, the
 environment's effective configuration, versions, wall time); ``evaluations.jsonl`` (the
 evaluation callback, on the *validation* stream of episodes, so ``best_model.zip`` is not chosen
-on the *test* episodes that ``training.evaluate`` reports; the training riders are a third
-stream, see ``training.rollouts``); ``tb/`` when tensorboard is
+on the *test* episodes that ``unirider.evaluation`` reports; the training riders are a third
+stream, see ``unirider.rollouts``); ``tb/`` when tensorboard is
 installed; ``manifest.json`` last (the sha256 of every other file: ``load_agent`` refuses an agent
 whose files do not match it, since its pickles run code when loaded).
 
@@ -48,10 +48,11 @@ import numpy as np
 
 import unirider
 
-from training.metrics import episode_metrics, summarize
-from training.policies import RESIDUALS, agent_policy, normalizer_path, scale_actions, write_manifest
-from training.reports import replace_folder, staging_folder, write_json
-from training.rollouts import TRAINING_SEED_LIMIT, VALIDATION_SEED, episode_batch, run_episodes
+from unirider.metrics import episode_metrics, summarize
+from unirider.policies import RESIDUALS, agent_policy, normalizer_path, scale_actions, write_manifest
+from unirider.reports import check_run_out as check_out
+from unirider.reports import replace_folder, staging_folder, write_json
+from unirider.rollouts import TRAINING_SEED_LIMIT, VALIDATION_SEED, episode_batch, run_episodes
 from training import zoo
 
 #: The policy networks' activation functions by name (torch.nn classes).
@@ -372,17 +373,6 @@ def versions() -> dict[str, str]:
         "python": platform.python_version(),
         "machine": platform.machine(),
     }
-
-
-def check_out(out: Path, overwrite: bool) -> None:
-    """Refuses an existing non-empty ``out`` unless ``overwrite`` (``FileExistsError``)."""
-    if out.exists() and not out.is_dir():
-        raise FileExistsError(f"--out {out} exists and is not a folder: choose another --out")
-    if not overwrite and out.is_dir() and any(out.iterdir()):
-        raise FileExistsError(
-            f"--out {out} exists and is not empty (an earlier run?): pass --overwrite to replace it "
-            "once the new run completes, or choose another --out"
-        )
 
 
 def train(cfg: TrainConfig) -> dict[str, Any]:

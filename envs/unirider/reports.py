@@ -17,7 +17,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from training.rollouts import TAU_NAMES
+from unirider.rollouts import TAU_NAMES
 
 
 def safe_name(name: str) -> str:
@@ -109,6 +109,17 @@ def staging_folder(out: Path) -> Path:
     """A new empty folder beside ``out`` (same file system, so it can be renamed onto it)."""
     out.parent.mkdir(parents=True, exist_ok=True)
     return Path(tempfile.mkdtemp(dir=out.parent, prefix=f"{out.name}.tmp-"))
+
+
+def check_run_out(out: Path, overwrite: bool) -> None:
+    """Refuses an existing non-empty run folder ``out`` unless ``overwrite`` (``FileExistsError``)."""
+    if out.exists() and not out.is_dir():
+        raise FileExistsError(f"--out {out} exists and is not a folder: choose another --out")
+    if not overwrite and out.is_dir() and any(out.iterdir()):
+        raise FileExistsError(
+            f"--out {out} exists and is not empty (an earlier run?): pass --overwrite to replace it "
+            "once the new run completes, or choose another --out"
+        )
 
 
 def replace_folder(new: Path, out: Path) -> None:
