@@ -34,6 +34,7 @@ bodies, trim tables, preparation time, the memory the batch holds and the N = 64
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import platform
 import sys
