@@ -211,6 +211,23 @@ def test_ctrl_c_stops_a_long_batch_construction():
         assert child.exits(sent + WITHIN + 5.0) == 0, child.transcript()
 
 
+def test_ctrl_c_stops_the_preparation_of_a_grid_of_bodies_on_two_threads():
+    # 418 bodies × 21 speeds of trims, built on the pool (whose workers see no hook): about a
+    # minute of one core, polled between bodies on the calling thread.
+    code = """
+        say("ready")
+        try:
+            core.Batch(2, seed=0, num_threads=2, config={"bodies": {"height": [1.2, 1.95], "mass": [25, 110],
+                                                                   "height_step": 0.04, "mass_step": 4.0}})
+            say("finished")
+        except KeyboardInterrupt:
+            say("interrupted")
+    """
+    with Child(code) as child:
+        sent = interrupt_after_ready(child)
+        assert child.exits(sent + WITHIN) == 0, child.transcript()
+
+
 def test_a_signal_handlers_exception_propagates_from_a_long_call():
     # What tests/test_properties.py relies on to bound each example: a SIGALRM handler's
     # exception comes out of the native call, not KeyboardInterrupt and not after it.

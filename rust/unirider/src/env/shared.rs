@@ -163,7 +163,8 @@ impl Shared {
                     let params = Params::from_body_with(b.height, b.mass, &given).map_err(at)?;
                     BodyCell::new(Some(*b), Model::new(params).map_err(at)?, &cfg, kind).map_err(at)
                 };
-                let chunk = pool.map_or(1, |p| 4 * p.current_num_threads());
+                // One body per thread between polls: a body's tables take ~0.15 s of one core.
+                let chunk = pool.map_or(1, |p| p.current_num_threads());
                 let mut cells = Vec::with_capacity(bodies.len());
                 for part in bodies.chunks(chunk) {
                     interrupt::poll()?;
