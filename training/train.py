@@ -26,8 +26,8 @@ completes, so an interrupted run leaves nothing half-written. An existing non-em
 refused unless ``--overwrite`` is given; the old run is then replaced at that last moment.
 
 ``--residual lqr``: the in-batch trim-scheduled LQR (spec §8.2) produces the command and the
-agent's action is added to it, scaled by ``--action-scale`` (default 0.1 for residual agents, so
-an action of ±1 is ±15 N·m; unscaled, an exploration noise of 0.08·τmax already makes the LQR
+agent's action is added to it, scaled by ``--action-scale`` (shipped default 0.3, so an action
+of ±1 is ±45 N·m; 0.1 where no shipped entry sets it; unscaled, an exploration noise of 0.08·τmax already makes the LQR
 fall).
 """
 

@@ -36,13 +36,15 @@ balance:
   ent_coef: 0.0
   policy_kwargs: "dict(log_std_init=-1.5, activation_fn=nn.Tanh, net_arch=dict(pi=[64, 64], vf=[64, 64]))"
 
-# The agent's action is added to the in-batch trim LQR's command, scaled by 0.1 (±15 N·m).
+# The agent's action is added to the in-batch trim LQR's command, scaled by 0.3 (±45 N·m): the
+# LQR's failures are start transients that need more authority than 0.1 (±15 N·m) gave (93.5 %
+# against 99 % of the test episodes, seed 0; README).
 ride-residual-lqr:
   n_envs: 16
   n_timesteps: !!float 2e6
   policy: 'MlpPolicy'
   normalize: true
-  action_scale: 0.1
+  action_scale: 0.3
   learning_rate: !!float 3e-4
   n_steps: 256
   batch_size: 512
