@@ -36,7 +36,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import platform
 import shutil
 import sys
 import time
@@ -51,7 +50,7 @@ import unirider
 from unirider.metrics import episode_metrics, summarize
 from unirider.policies import RESIDUALS, agent_policy, normalizer_path, scale_actions, write_manifest
 from unirider.reports import check_run_out as check_out
-from unirider.reports import replace_folder, staging_folder, write_json
+from unirider.reports import replace_folder, staging_folder, versions, write_json
 from unirider.rollouts import TRAINING_SEED_LIMIT, VALIDATION_SEED, episode_batch, run_episodes
 from training import zoo
 
@@ -359,20 +358,6 @@ def build_model(cfg: TrainConfig, venv, tensorboard_log: str | None):
     raise ValueError(f"unknown algo {cfg.algo!r} (use ppo or sac)")
 
 
-def versions() -> dict[str, str]:
-    import gymnasium
-    import stable_baselines3
-    import torch
-
-    return {
-        "unirider": unirider.__version__,
-        "stable_baselines3": stable_baselines3.__version__,
-        "gymnasium": gymnasium.__version__,
-        "torch": torch.__version__,
-        "numpy": np.__version__,
-        "python": platform.python_version(),
-        "machine": platform.machine(),
-    }
 
 
 def train(cfg: TrainConfig) -> dict[str, Any]:
@@ -416,7 +401,7 @@ def train_into(cfg: TrainConfig, work: Path) -> dict[str, Any]:
     raw = make_vec_env(cfg)
     venv = wrap(raw, cfg)
     try:
-        record: dict[str, Any] = {"name": cfg.name, **asdict(cfg), "validation_seed": VALIDATION_SEED, "versions": versions()}
+        record: dict[str, Any] = {"name": cfg.name, **asdict(cfg), "validation_seed": VALIDATION_SEED, "versions": versions("stable_baselines3")}
         record["env_effective_config"] = _effective_config(raw)
         write_json(work / "config.json", record)
         model = build_model(cfg, venv, tb)

@@ -5,10 +5,12 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import importlib
 import io
 import json
 import math
 import os
+import platform
 import re
 import shutil
 import tempfile
@@ -141,3 +143,22 @@ def replace_folder(new: Path, out: Path) -> None:
             aside.rmdir()  # only if empty: never the earlier run
         raise
     shutil.rmtree(aside, ignore_errors=True)
+
+
+def versions(framework: str) -> dict[str, str]:
+    """The versions a training run records: unirider, its RL ``framework`` (a module name, e.g.
+    ``"stable_baselines3"`` or ``"ray"``), gymnasium, torch, numpy, Python and the machine."""
+    import gymnasium
+    import torch
+
+    import unirider
+
+    return {
+        "unirider": unirider.__version__,
+        framework: importlib.import_module(framework).__version__,
+        "gymnasium": gymnasium.__version__,
+        "torch": torch.__version__,
+        "numpy": np.__version__,
+        "python": platform.python_version(),
+        "machine": platform.machine(),
+    }

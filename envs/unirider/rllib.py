@@ -39,7 +39,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import platform
 import shutil
 import sys
 import time
@@ -51,7 +50,7 @@ import numpy as np
 
 from unirider.cli import int_at_least
 from unirider.policies import RESIDUALS, Policy, scale_actions, verify_folder_files, write_manifest
-from unirider.reports import check_run_out, replace_folder, staging_folder, write_json
+from unirider.reports import check_run_out, replace_folder, staging_folder, versions, write_json
 
 __all__ = ["ENV_KEYS", "RLlibConfig", "is_rllib_run", "load_agent", "main", "make_env", "ppo_config", "register", "train"]
 
@@ -272,22 +271,6 @@ def ppo_config(cfg: RLlibConfig, env_name: str = DEFAULT_NAME) -> Any:
 # --------------------------------------------------------------------------------------------
 
 
-def versions() -> dict[str, str]:
-    import gymnasium
-    import ray
-    import torch
-
-    import unirider
-
-    return {
-        "unirider": unirider.__version__,
-        "ray": ray.__version__,
-        "gymnasium": gymnasium.__version__,
-        "torch": torch.__version__,
-        "numpy": np.__version__,
-        "python": platform.python_version(),
-        "machine": platform.machine(),
-    }
 
 
 def iteration_record(result: Mapping[str, Any]) -> dict[str, Any]:
@@ -379,7 +362,7 @@ def train_into(cfg: RLlibConfig, work: Path, effective: dict[str, Any], progress
             "env_effective_config": effective,
             "cluster": {"address": cfg.address or "local", "cpus": ray.cluster_resources().get("CPU"),
                         "nodes": len([n for n in ray.nodes() if n.get("Alive")])},  # fmt: skip
-            "versions": versions(),
+            "versions": versions("ray"),
         }
         write_json(work / "config.json", record)
         results: list[dict[str, Any]] = []
