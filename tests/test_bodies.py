@@ -187,9 +187,9 @@ def test_observe_body_appends_height_and_mass_as_an_observation_block():
 
 
 def test_evaluation_measures_each_episode_with_its_own_wheel():
-    from unirider.metrics import episode_metrics
-    from unirider.policies import baseline
-    from unirider.rollouts import run_episodes
+    from unirider.evaluation.metrics import episode_metrics
+    from unirider.evaluation.policies import baseline
+    from unirider.evaluation.rollouts import run_episodes
 
     eps = run_episodes(baseline("lqr"), "ride", 4, 0, config={**ONE_SPEED, "bodies": BODIES, "time_limit": 0.2})
     for ep in eps:
@@ -215,8 +215,8 @@ def test_a_batch_of_bodies_pickles_with_each_riders_body():
 
 
 def test_the_grid_evaluation_writes_survival_per_body_and_its_heat_map():
-    from unirider import bodies
-    from unirider.policies import baseline
+    from unirider.evaluation import bodies
+    from unirider.evaluation.policies import baseline
 
     config = {**ONE_SPEED, "time_limit": 0.3}
     policies = [baseline("lqr"), baseline("zero")]

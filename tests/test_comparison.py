@@ -12,12 +12,12 @@ import pytest
 
 pytest.importorskip("stable_baselines3")
 
-from unirider import compare, stats
-from unirider import evaluation as evaluate
+from unirider.evaluation import compare, stats
+from unirider.evaluation import cli as evaluate
 from training import train as train_module
-from unirider.compare import Evaluated
-from unirider.metrics import MEANS, summarize
-from unirider.rollouts import (
+from unirider.evaluation.compare import Evaluated
+from unirider.evaluation.metrics import MEANS, summarize
+from unirider.evaluation.rollouts import (
     STREAM_EPISODES,
     STREAMS,
     TEST_SEED,
@@ -281,7 +281,7 @@ def test_the_summary_has_an_interval_next_to_every_rate_and_mean(tmp_path):
 
 def test_summaries_are_reproducible():
     eps = run_episodes(evaluate.load_policy("lqr"), episodes=3, config=SHORT)
-    from unirider.metrics import episode_metrics
+    from unirider.evaluation.metrics import episode_metrics
     import unirider
 
     rows = [episode_metrics(unirider.Model(), e) for e in eps]

@@ -6,8 +6,8 @@ import pytest
 
 from unirider import control
 from unirider._core import Batch
-from unirider.policies import baseline
-from unirider.rollouts import run_episodes
+from unirider.evaluation.policies import baseline
+from unirider.evaluation.rollouts import run_episodes
 
 #: Episodes of the test stream whose start the trim LQR loses within half a second.
 LQR_LOSES = (37, 59)
@@ -55,7 +55,7 @@ def test_the_paper_sweep_reports_the_highest_speed_held(tmp_path):
 
 
 def test_the_settings_grid_runs_each_setting_on_the_hard_episodes():
-    from training import mpc_grid
+    from tools import mpc_grid
 
     (row,) = mpc_grid.grid([LQR_LOSES[0]], 1, settings=((8, 30),))
     assert row["episodes"] == 1 and row["rides"] in (0, 1) and row["wall_s"] > 0

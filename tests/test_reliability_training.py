@@ -17,13 +17,13 @@ import pytest
 
 pytest.importorskip("stable_baselines3")
 
-from unirider import evaluation as evaluate
-from unirider import figures
+from unirider.evaluation import cli as evaluate
+from unirider.evaluation import figures
 from training import main, paper
 from training import train as train_cli
-from unirider.policies import MANIFEST, Policy, UntrustedAgentError, baseline, load_agent
-from unirider.reports import replace_folder
-from unirider.rollouts import run_episodes
+from unirider.evaluation.policies import MANIFEST, Policy, UntrustedAgentError, baseline, load_agent
+from unirider.evaluation.outputs import replace_folder
+from unirider.evaluation.rollouts import run_episodes
 from training.train import TrainConfig, train
 
 SHORT = {"time_limit": 0.2}

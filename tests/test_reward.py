@@ -1,6 +1,6 @@
 """The v1 reward against scripted policies that try to farm it, the versions, and the muscle
 actuator. The adversaries play the same 50 test episodes as the README's table
-(``python -m training.adversaries``)."""
+(``python -m tools.adversaries``)."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ import pytest
 
 import unirider
 from unirider.env import VERSIONS, make_batch, version_config
-from training import adversaries
+from tools import adversaries
 
 
 @pytest.fixture(scope="module")

@@ -19,8 +19,8 @@ import pytest
 pytest.importorskip("ray.rllib")  # the test extra installs ray[rllib]
 
 from unirider import IwaseAstromEnv, IwaseAstromVectorEnv, rllib  # noqa: E402
-from unirider.evaluation import evaluate  # noqa: E402
-from unirider.policies import MANIFEST, UntrustedAgentError, load_policy  # noqa: E402
+from unirider.evaluation.cli import evaluate  # noqa: E402
+from unirider.evaluation.policies import MANIFEST, UntrustedAgentError, load_policy  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 SHORT = {"time_limit": 0.3}
@@ -39,7 +39,7 @@ def test_the_creator_passes_env_config_through():
     assert scaled.single_action_space == plain.single_action_space
     np.testing.assert_array_equal(scaled.reset(seed=3)[0], plain.reset(seed=3)[0])
     action = np.array([[1.0, -0.4, 3.0], [0.2, 0.0, -1.0]], np.float32)
-    # The agent's action is clipped to the box, then scaled: as unirider.policies.scale_actions.
+    # The agent's action is clipped to the box, then scaled: as unirider.evaluation.policies.scale_actions.
     np.testing.assert_array_equal(scaled.step(action)[0], plain.step(0.5 * np.clip(action, -1, 1))[0])
     quiet = rllib.make_env({"task": "balance", "num_envs": 2, "infos": False})
     assert quiet.reset(seed=0)[1] == {} and quiet.step(np.zeros((2, 3), np.float32))[4] == {}

@@ -1,4 +1,4 @@
-"""Smoke test of the soak script (``training/soak.py``): every phase runs, the report is sane,
+"""Smoke test of the soak script (``tools/soak.py``): every phase runs, the report is sane,
 the JSON is written atomically and not overwritten without ``--overwrite``."""
 
 import json
@@ -13,7 +13,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def soak(*args: str, timeout: float = 120.0) -> subprocess.CompletedProcess:
     return subprocess.run(
-        [sys.executable, "-m", "training.soak", *args],
+        [sys.executable, "-m", "tools.soak", *args],
         cwd=ROOT, capture_output=True, text=True, timeout=timeout,
     )
 

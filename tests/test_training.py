@@ -8,12 +8,12 @@ import pytest
 pytest.importorskip("stable_baselines3")
 
 import unirider
-from unirider import evaluation as evaluate
-from unirider import figures
+from unirider.evaluation import cli as evaluate
+from unirider.evaluation import figures
 from training import main, paper
-from unirider.metrics import episode_metrics
-from unirider.policies import baseline
-from unirider.rollouts import TEST_SEED, run_episodes
+from unirider.evaluation.metrics import episode_metrics
+from unirider.evaluation.policies import baseline
+from unirider.evaluation.rollouts import TEST_SEED, run_episodes
 from training.train import TrainConfig, train
 
 SHORT = {"time_limit": 0.3}

@@ -1,12 +1,12 @@
-"""``python -m training.bodies``: the same command as ``python -m unirider.bodies`` (the code lives in
-the installed package, ``unirider.bodies``)."""
+"""``python -m training.bodies``: the same command as ``python -m unirider.evaluation.bodies`` (the code lives in
+the installed package, ``unirider.evaluation.bodies``)."""
 
 from __future__ import annotations
 
 from typing import Sequence
 
-from unirider.bodies import *  # noqa: F403 - the package's names, for scripts that import them from here
-from unirider.bodies import main as _main
+from unirider.evaluation.bodies import *  # noqa: F403 - the package's names, for scripts that import them from here
+from unirider.evaluation.bodies import main as _main
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -25,8 +25,8 @@ from typing import Sequence
 
 import numpy as np
 
-from unirider.policies import Policy, baseline
-from unirider.rollouts import VALIDATION_SEED, run_episodes
+from unirider.evaluation.policies import Policy, baseline
+from unirider.evaluation.rollouts import VALIDATION_SEED, run_episodes
 
 
 @dataclass

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 from typing import Sequence
 
-from unirider.evaluation import *  # noqa: F403 - the package's names, for scripts that import them from here
-from unirider.evaluation import main as _main
+from unirider.evaluation.cli import *  # noqa: F403 - the package's names, for scripts that import them from here
+from unirider.evaluation.cli import main as _main
 
 
 def main(argv: Sequence[str] | None = None) -> int:

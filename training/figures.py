@@ -1,12 +1,12 @@
-"""``python -m training.figures``: the same command as ``python -m unirider.figures`` (the code lives in
-the installed package, ``unirider.figures``; this name is kept for the commands written before)."""
+"""``python -m training.figures``: the same command as ``python -m unirider.evaluation.figures`` (the code lives in
+the installed package, ``unirider.evaluation.figures``; this name is kept for the commands written before)."""
 
 from __future__ import annotations
 
 from typing import Sequence
 
-from unirider.figures import *  # noqa: F403 - the package's names, for scripts that import them from here
-from unirider.figures import main as _main
+from unirider.evaluation.figures import *  # noqa: F403 - the package's names, for scripts that import them from here
+from unirider.evaluation.figures import main as _main
 
 
 def main(argv: Sequence[str] | None = None) -> int:

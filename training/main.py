@@ -22,8 +22,8 @@ import time
 from pathlib import Path
 from typing import Sequence
 
-from unirider.cli import int_at_least
-from unirider.reports import write_json
+from unirider.evaluation.streams import int_at_least
+from unirider.evaluation.outputs import write_json
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -42,8 +42,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     import torch
 
     torch.set_num_threads(1)
-    from unirider.evaluation import evaluate
-    from unirider.figures import make_figures
+    from unirider.evaluation.cli import evaluate
+    from unirider.evaluation.figures import make_figures
     from training.paper import run_paper
     from training.train import TrainConfig, train
 

@@ -27,11 +27,11 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from unirider.figures import plot_episode
-from unirider.metrics import crossings as count_crossings
-from unirider.policies import Policy, load_policy
-from unirider.reports import write_json
-from unirider.rollouts import Episode, run_episodes
+from unirider.evaluation.figures import plot_episode
+from unirider.evaluation.metrics import crossings as count_crossings
+from unirider.evaluation.policies import Policy, load_policy
+from unirider.evaluation.outputs import write_json
+from unirider.evaluation.rollouts import Episode, run_episodes
 
 #: The paper's start: every angle 0, θ̇w = ω_ref = 10π rad/s (the paper task's speed), no noise.
 PAPER_START = {

@@ -17,7 +17,7 @@ observation normalisation ``<name>.vecnormalize.pkl``; ``config.json`` (every se
 environment's effective configuration, versions, wall time); ``evaluations.jsonl`` (the
 evaluation callback, on the *validation* stream of episodes, so ``best_model.zip`` is not chosen
 on the *test* episodes that ``unirider.evaluation`` reports; the training riders are a third
-stream, see ``unirider.rollouts``); ``tb/`` when tensorboard is
+stream, see ``unirider.evaluation.rollouts``); ``tb/`` when tensorboard is
 installed; ``manifest.json`` last (the sha256 of every other file: ``load_agent`` refuses an agent
 whose files do not match it, since its pickles run code when loaded).
 
@@ -47,11 +47,11 @@ import numpy as np
 
 import unirider
 
-from unirider.metrics import episode_metrics, summarize
-from unirider.policies import RESIDUALS, agent_policy, normalizer_path, scale_actions, write_manifest
-from unirider.reports import check_run_out as check_out
-from unirider.reports import replace_folder, staging_folder, versions, write_json
-from unirider.rollouts import TRAINING_SEED_LIMIT, VALIDATION_SEED, episode_batch, run_episodes
+from unirider.evaluation.metrics import episode_metrics, summarize
+from unirider.evaluation.policies import RESIDUALS, agent_policy, normalizer_path, scale_actions, write_manifest
+from unirider.evaluation.outputs import check_run_out as check_out
+from unirider.evaluation.outputs import replace_folder, staging_folder, versions, write_json
+from unirider.evaluation.rollouts import TRAINING_SEED_LIMIT, VALIDATION_SEED, episode_batch, run_episodes
 from training import zoo
 
 #: The policy networks' activation functions by name (torch.nn classes).

@@ -48,9 +48,9 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from unirider.cli import int_at_least
-from unirider.policies import RESIDUALS, Policy, scale_actions, verify_folder_files, write_manifest
-from unirider.reports import check_run_out, replace_folder, staging_folder, versions, write_json
+from unirider.evaluation.streams import int_at_least
+from unirider.evaluation.policies import RESIDUALS, Policy, scale_actions, verify_folder_files, write_manifest
+from unirider.evaluation.outputs import check_run_out, replace_folder, staging_folder, versions, write_json
 
 __all__ = ["ENV_KEYS", "RLlibConfig", "is_rllib_run", "load_agent", "main", "make_env", "ppo_config", "register", "train"]
 

@@ -2,7 +2,7 @@
 
 Every rate and mean of the summary comes with its 95 % interval (``<key>_ci95`` = [lo, hi],
 right after the key): the survival rate's is Wilson's, the means' (and the crossing rate's, a
-ratio of sums) a percentile bootstrap over the episodes with a fixed seed (``unirider.stats``).
+ratio of sums) a percentile bootstrap over the episodes with a fixed seed (``unirider.evaluation.stats``).
 Extremes (max, min, peak) and counts get none: a bootstrap never exceeds the sample's extreme,
 so it would say nothing about the tail.
 """
@@ -15,8 +15,8 @@ import numpy as np
 
 import unirider
 from unirider._core import OBSERVATION_FIELDS
-from unirider.rollouts import TAU_NAMES, Episode
-from unirider.stats import bootstrap_means, percentile_interval, wilson
+from unirider.evaluation.rollouts import TAU_NAMES, Episode
+from unirider.evaluation.stats import bootstrap_means, percentile_interval, wilson
 
 #: The speed error θ̇w − ω_ref in the observation (a base entry: the same in every layout).
 OBS_SPEED_ERROR = [f["name"] for f in OBSERVATION_FIELDS if f["block"] == "base"].index("speed_error")

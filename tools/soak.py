@@ -1,7 +1,7 @@
 """Soak test: memory and throughput over a long run (not a CI test; ``--quick`` is a smoke run).
 
-    python -m training.soak --steps 10000000 --out soak.json
-    python -m training.soak --quick
+    python -m tools.soak --steps 10000000 --out soak.json
+    python -m tools.soak --quick
 
 Three phases, each sampling the resident set size (``VmRSS`` of ``/proc/self/status``):
 
@@ -244,7 +244,7 @@ def write_json(path: Path, obj: Any, overwrite: bool) -> None:
 
 
 def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
-    p = argparse.ArgumentParser(prog="python -m training.soak", description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(prog="python -m tools.soak", description=__doc__.split("\n\n")[0])
     p.add_argument("--steps", type=int, help=f"env-steps of the steps phase (default {DEFAULTS['steps']:,})")
     p.add_argument("--num-envs", type=int, help=f"riders (default {DEFAULTS['num_envs']})")
     p.add_argument("--num-threads", type=int, default=1, help="native threads (default 1; 0 = every core)")

@@ -45,7 +45,7 @@ from unirider._core import Batch
 from unirider.env import make_batch
 
 if TYPE_CHECKING:
-    from unirider.policies import Policy
+    from unirider.evaluation.policies import Policy
 
 #: Training runs' seeds are below this (SB3 seeds riders ``seed + i``, numpy's seeds < 2**32).
 TRAINING_SEED_LIMIT = 2**32

@@ -1,10 +1,10 @@
 """Riders as data: the parameters of a body, and a policy's survival over a grid of bodies.
 
-    python -m unirider.bodies table          # the README's tables: from_body(1.70, 60) against
+    python -m unirider.evaluation.bodies table          # the README's tables: from_body(1.70, 60) against
                                              # the defaults, and a few bodies' parameters
-    python -m unirider.bodies grid --policy lqr --policy runs/ppo-ride-residual-lqr-bodies-s0/model.zip \\
+    python -m unirider.evaluation.bodies grid --policy lqr --policy runs/ppo-ride-residual-lqr-bodies-s0/model.zip \\
         --episodes 16 --out results/bodies   # survival heat maps over height × mass
-    python -m unirider.bodies summary results/bodies/grid.json   # survival by region, with intervals
+    python -m unirider.evaluation.bodies summary results/bodies/grid.json   # survival by region, with intervals
 
 ``grid`` runs every policy on the same episodes of every body of a height × mass grid: body
 (h, m) is the environment with ``config={"bodies": {"height": h, "mass": m}}`` (its trims, its
@@ -28,11 +28,11 @@ from typing import Any, Sequence
 import numpy as np
 
 import unirider
-from unirider.cli import add_stream_args, chosen_seed, int_at_least, limit_torch_threads
-from unirider.policies import Policy
-from unirider.reports import json_text, replace_folder, safe_name, staging_folder
-from unirider.rollouts import TERMINATIONS, check_episodes, run_episodes
-from unirider.stats import bootstrap_means, percentile_interval, wilson
+from unirider.evaluation.streams import add_stream_args, chosen_seed, int_at_least, limit_torch_threads
+from unirider.evaluation.policies import Policy
+from unirider.evaluation.outputs import json_text, replace_folder, safe_name, staging_folder
+from unirider.evaluation.rollouts import TERMINATIONS, check_episodes, run_episodes
+from unirider.evaluation.stats import bootstrap_means, percentile_interval, wilson
 
 #: The README's bodies: children, the spec's adult, tall and heavy adults.
 TABLE_BODIES = ((1.20, 25.0), (1.30, 30.0), (1.50, 45.0), (1.70, 60.0), (1.90, 100.0), (1.95, 110.0))
@@ -265,7 +265,7 @@ def write_folder(out: Path, files: dict[str, bytes], overwrite: bool) -> None:
         raise
 
 
-def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.bodies") -> int:
+def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.evaluation.bodies") -> int:
     ap = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n\n")[0])
     sub = ap.add_subparsers(dest="command", required=True)
     sub.add_parser("table", help="print the README's tables of bodies and their parameters")
@@ -296,7 +296,7 @@ def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.bodi
             print(f"{prog}: error: {args.grid}: {e}", file=sys.stderr)
             return 2
         return 0
-    from unirider.evaluation import load_all
+    from unirider.evaluation.cli import load_all
 
     try:
         out = Path(args.out)

@@ -1,6 +1,6 @@
 """Writes the tables of docs/environment.md that the core declares, from the schema the
 binding exports (``unirider._core.INFO_FIELDS``, ``EPISODE_FIELDS``), so the reference cannot
-drift from the code: ``python -m training.doc_tables`` rewrites them, ``--check`` only says
+drift from the code: ``python -m tools.doc_tables`` rewrites them, ``--check`` only says
 whether they are current (tests/test_docs.py runs the check).
 """
 
@@ -39,14 +39,14 @@ def render(text: str) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m training.doc_tables", description=__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m tools.doc_tables", description=__doc__.split("\n\n")[0])
     ap.add_argument("--check", action="store_true", help="exit 1 if a table is out of date, write nothing")
     args = ap.parse_args(argv)
     text = DOC.read_text(encoding="utf-8")
     new = render(text)
     if args.check:
         if new != text:
-            print(f"{DOC} is out of date: run python -m training.doc_tables", file=sys.stderr)
+            print(f"{DOC} is out of date: run python -m tools.doc_tables", file=sys.stderr)
             return 1
         return 0
     if new != text:

@@ -26,7 +26,7 @@ def int_at_least(bound: int) -> Callable[[str], int]:
 
 def add_stream_args(ap: argparse.ArgumentParser) -> None:
     """``--stream test|validation`` (default test) and ``--seed`` (any seed, overrides it)."""
-    from unirider.rollouts import STREAMS
+    from unirider.evaluation.rollouts import STREAMS
 
     ap.add_argument("--stream", choices=list(STREAMS), default="test",
                     help="the episodes: test (the reported ones, default) or validation (the training callback's)")  # fmt: skip
@@ -46,7 +46,7 @@ seed_type.__name__ = "seed"
 
 def chosen_seed(args: argparse.Namespace) -> int:
     """The base seed of ``add_stream_args``' flags: ``--seed`` if given, else the stream's."""
-    from unirider.rollouts import STREAMS
+    from unirider.evaluation.rollouts import STREAMS
 
     return args.seed if args.seed is not None else STREAMS[args.stream]
 

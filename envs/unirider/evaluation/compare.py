@@ -1,15 +1,15 @@
 """Paired comparison of policies evaluated on the same episodes, and the aggregate over the
 training seeds of one method.
 
-    python -m unirider.compare results/ --against lqr
-    python -m unirider.compare results/base results/ppo-s0 results/ppo-s1 results/ppo-s2 \\
+    python -m unirider.evaluation.compare results/ --against lqr
+    python -m unirider.evaluation.compare results/base results/ppo-s0 results/ppo-s1 results/ppo-s2 \\
         --against lqr --group "residual PPO=ppo-s0,ppo-s1,ppo-s2" --out results/
 
 Each input is an evaluation folder of ``unirider.evaluation`` (or its ``summary.json``): the
 episode rows come from its ``episodes_<policy>.csv``, identified by (seed, episode index). For
 every policy against the reference (``--against``): both survival rates with their Wilson
 interval, the survival difference with Newcombe's paired interval, the discordant pairs and
-the exact McNemar p-value (methods: ``unirider.stats``). For every ``--group NAME=MEMBER,…``
+the exact McNemar p-value (methods: ``unirider.evaluation.stats``). For every ``--group NAME=MEMBER,…``
 (a member is a policy name, an input folder or an agent's run folder; ``--group-seeds`` groups
 the agents whose names differ only in a trailing ``-s<seed>``): the interquartile mean over its
 runs of their survival rates and mean lengths, with a two-stage bootstrap interval over runs and
@@ -35,9 +35,9 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from unirider.reports import json_text, safe_name, write_text
-from unirider.rollouts import stream_name
-from unirider.stats import RESAMPLES, iqm_bootstrap, mcnemar_exact, newcombe_paired, paired_counts, wilson
+from unirider.evaluation.outputs import json_text, safe_name, write_text
+from unirider.evaluation.rollouts import stream_name
+from unirider.evaluation.stats import RESAMPLES, iqm_bootstrap, mcnemar_exact, newcombe_paired, paired_counts, wilson
 
 #: What ``compare`` writes (``evaluate --against`` too).
 COMPARISON_FILES = ("comparison.json", "comparison.md")
@@ -402,7 +402,7 @@ def write_comparison(out: Path, result: dict[str, Any], overwrite: bool = False)
         write_text(out / name, files[name])
 
 
-def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.compare") -> int:
+def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.evaluation.compare") -> int:
     ap = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n\n")[0])
     ap.add_argument("inputs", nargs="+", metavar="DIR_OR_SUMMARY", help="evaluation folders of unirider.evaluation (or their summary.json)")
     ap.add_argument("--against", default="lqr", help="the reference policy's name (default lqr)")

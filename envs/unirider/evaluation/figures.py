@@ -1,7 +1,7 @@
 """The paper's figures 11–16 for one episode of a policy, plus an animation.
 
-    python -m unirider.figures --policy lqr --task ride --episode 0 --out results/figures
-    python -m unirider.figures --policy runs/ppo/model.zip --seconds 3 --animation gif
+    python -m unirider.evaluation.figures --policy lqr --task ride --episode 0 --out results/figures
+    python -m unirider.evaluation.figures --policy runs/ppo/model.zip --seconds 3 --animation gif
 
 Writes ``fig11_angles.png`` (θs, θh, θb), ``fig12_wheel.png`` (θw), ``fig13_torques.png``
 (τb, τtL, τtR), ``fig14_saddle_force.png`` (f_saddle and the paper's F), ``fig15_mbp_parts.png``
@@ -21,9 +21,9 @@ import numpy as np
 
 from unirider._core import Batch
 
-from unirider.policies import Policy, load_policy
-from unirider.cli import add_stream_args, chosen_seed, int_at_least, limit_torch_threads
-from unirider.rollouts import TEST_SEED, Episode, run_episodes
+from unirider.evaluation.policies import Policy, load_policy
+from unirider.evaluation.streams import add_stream_args, chosen_seed, int_at_least, limit_torch_threads
+from unirider.evaluation.rollouts import TEST_SEED, Episode, run_episodes
 
 FIGURES = (
     "fig11_angles.png",
@@ -238,7 +238,7 @@ def make_figures(
     return written
 
 
-def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.figures") -> int:
+def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.evaluation.figures") -> int:
     ap = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n\n")[0])
     ap.add_argument("--policy", default="lqr", help="lqr, split-lqr, zero, PATH.zip (SB3) or an RLlib run folder")
     ap.add_argument("--task", default="ride", choices=["ride", "balance", "paper"])

@@ -6,10 +6,10 @@ default 0.1: episodes of ~40 steps; s = 1, an untrained policy's torques, ends e
 ~5 steps, so resets weigh more and next-step autoreset turns 1 step in 5 into a reset-only step). Reference ratios from the same run: Gymnasium's CartPole-v1 SyncVectorEnv × 64
 and, when MuJoCo is installed, InvertedDoublePendulum-v5 through ``gymnasium.make_vec``.
 
-    python training/benchmark.py                         # the full table (a few minutes at most)
-    python training/benchmark.py --sizes 1 64 --threads 2 --seconds 0.5 --json out.json
-    python training/benchmark.py --sizes 64 --threads 2 --sampling      # + RLlib against SB3 sampling
-    python training/benchmark.py --sizes 64 1024 --apis raw raw-bodies --body-grids 0.1,10 0.05,5 0.025,2.5
+    python tools/benchmark.py                         # the full table (a few minutes at most)
+    python tools/benchmark.py --sizes 1 64 --threads 2 --seconds 0.5 --json out.json
+    python tools/benchmark.py --sizes 64 --threads 2 --sampling      # + RLlib against SB3 sampling
+    python tools/benchmark.py --sizes 64 1024 --apis raw raw-bodies --body-grids 0.1,10 0.05,5 0.025,2.5
 
 The APIs of one size and thread count are measured in turn, ``--repeats`` times (default 5 of
 ``--seconds`` 0.5 s each), and each reports the median: a change of the machine's load meets
@@ -42,7 +42,7 @@ import time
 from pathlib import Path
 from typing import Any, Callable
 
-if __package__ in (None, ""):  # run as a script (python training/benchmark.py): the checkout's root on the path
+if __package__ in (None, ""):  # run as a script (python tools/benchmark.py): the checkout's root on the path
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np
@@ -374,7 +374,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "body_grids": grids,
         "sampling": sampling,
     }
-    from unirider.reports import write_json
+    from unirider.evaluation.outputs import write_json
 
     write_json(args.json, result)  # atomically
     print(f"\nwrote {args.json}")

@@ -3,7 +3,7 @@
 Runs the controllers in the loop of ``Model.simulate`` (RK4 1 ms, control 10 ms, 10 s) and
 prints Markdown tables: the split LQR at the paper's speed and at 4 rad/s; the trim LQR at
 0, 2, 4 and 6 rad/s from perturbations of θs, φ, θb and θ̇w; its sensitivity to the start
-crank angle; and its highest speed. Usage: ``python training/lqr_report.py``.
+crank angle; and its highest speed. Usage: ``python tools/lqr_report.py``.
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """The planner's cost against its quality: each setting of samples × horizon on the test
 episodes that the trim LQR loses (the hard ones), with the wall time it took.
 
-    python -m training.mpc_grid --episodes 200 --out results/mpc_grid.json
+    python -m tools.mpc_grid --episodes 200 --out results/mpc_grid.json
 """
 
 from __future__ import annotations
@@ -11,10 +11,10 @@ import time
 from pathlib import Path
 from typing import Any, Sequence
 
-from unirider.cli import int_at_least
-from unirider.policies import baseline
-from unirider.reports import write_json
-from unirider.rollouts import run_episodes
+from unirider.evaluation.streams import int_at_least
+from unirider.evaluation.policies import baseline
+from unirider.evaluation.outputs import write_json
+from unirider.evaluation.rollouts import run_episodes
 
 #: (samples, horizon) pairs tried; the default is 32 × 30.
 SETTINGS = ((8, 30), (16, 30), (32, 15), (32, 30), (64, 30))
@@ -41,7 +41,7 @@ def grid(hard: Sequence[int], num_threads: int, settings=SETTINGS) -> list[dict[
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m training.mpc_grid", description=__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m tools.mpc_grid", description=__doc__.split("\n\n")[0])
     ap.add_argument("--episodes", type=int_at_least(1), default=200, help="test episodes searched for hard ones")
     ap.add_argument("--num-threads", type=int_at_least(1), default=2)
     ap.add_argument("--out", default=None, help="JSON of the rows (optional)")

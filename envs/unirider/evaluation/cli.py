@@ -6,14 +6,14 @@
 
 The episodes are those of the *test* stream by default (``--stream test``; ``--stream
 validation`` gives the training callback's, ``--seed`` any other seed; see
-``unirider.rollouts``): episodes ``--first-episode`` K … K + N − 1 for ``--episodes`` N, episode i
+``unirider.evaluation.rollouts``): episodes ``--first-episode`` K … K + N − 1 for ``--episodes`` N, episode i
 being rider i, so a single hard episode can be re-run alone by every policy.
 
 Writes ``summary.json`` (policy name → metrics, each rate and mean with its 95 % interval
-``<key>_ci95``, see ``unirider.metrics``), ``episodes_<policy>.csv`` (one row per episode,
+``<key>_ci95``, see ``unirider.evaluation.metrics``), ``episodes_<policy>.csv`` (one row per episode,
 identified by seed and episode index), ``summary.md`` (the Markdown table, also printed),
 ``evaluation.json`` (the settings) and, with ``--against NAME``, ``comparison.json`` and
-``comparison.md``: every policy paired against NAME on these episodes (``unirider.compare``).
+``comparison.md``: every policy paired against NAME on these episodes (``unirider.evaluation.compare``).
 Every policy is evaluated first; the files are then written into a temporary folder and moved
 into ``--out`` together, so a failed run leaves an earlier evaluation untouched. A
 folder that already holds an evaluation is refused unless ``--overwrite`` is given, which
@@ -40,12 +40,12 @@ from typing import Any, Sequence
 
 import unirider
 
-from unirider.cli import add_stream_args, chosen_seed, int_at_least, limit_torch_threads, progress_bar
-from unirider.compare import COMPARISON_FILES, compare, comparison_files, episode_span, from_rows, markdown
-from unirider.metrics import episode_metrics, summarize
-from unirider.policies import Policy, load_policy
-from unirider.reports import csv_text, json_text, markdown_table, safe_name, staging_folder
-from unirider.rollouts import TEST_SEED, check_episodes, run_episodes, stream_name
+from unirider.evaluation.streams import add_stream_args, chosen_seed, int_at_least, limit_torch_threads, progress_bar
+from unirider.evaluation.compare import COMPARISON_FILES, compare, comparison_files, episode_span, from_rows, markdown
+from unirider.evaluation.metrics import episode_metrics, summarize
+from unirider.evaluation.policies import Policy, load_policy
+from unirider.evaluation.outputs import csv_text, json_text, markdown_table, safe_name, staging_folder
+from unirider.evaluation.rollouts import TEST_SEED, check_episodes, run_episodes, stream_name
 
 #: What ``evaluate`` writes into ``--out`` (and replaces there with ``overwrite``; a comparison
 #: of an earlier evaluation goes with it).

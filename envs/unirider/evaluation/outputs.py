@@ -19,7 +19,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from unirider.rollouts import TAU_NAMES
+from unirider.evaluation.rollouts import TAU_NAMES
 
 
 def safe_name(name: str) -> str:

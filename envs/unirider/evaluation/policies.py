@@ -19,7 +19,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from unirider.reports import write_json
+from unirider.evaluation.outputs import write_json
 
 #: The command lines' controller names → the in-batch controller that produces the command.
 CONTROLLERS: dict[str, str] = {"lqr": "trim_lqr", "split-lqr": "split_lqr", "mpc": "mpc"}

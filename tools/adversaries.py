@@ -11,8 +11,8 @@ Each adversary is the trim LQR (in the batch) plus a scripted action on all thre
 A reward that dither cannot farm pays each of them less *per step* than the plain LQR on the
 episodes that both ride to the end (so falling earlier is not what makes them lose). Run:
 
-    python -m training.adversaries              # the README's table (50 test episodes)
-    python -m training.adversaries --version 0  # the same under v0's reward
+    python -m tools.adversaries              # the README's table (50 test episodes)
+    python -m tools.adversaries --version 0  # the same under v0's reward
 """
 
 from __future__ import annotations
@@ -23,9 +23,9 @@ from typing import Callable
 
 import numpy as np
 
-from unirider.policies import Policy
-from unirider.rollouts import TEST_SEED, Episode, run_episodes
-from unirider.stats import bootstrap_means, percentile_interval
+from unirider.evaluation.policies import Policy
+from unirider.evaluation.rollouts import TEST_SEED, Episode, run_episodes
+from unirider.evaluation.stats import bootstrap_means, percentile_interval
 
 #: Amplitudes (units of τmax) of the square waves, the random-sign dither and the relay.
 SQUARE_AMPLITUDE = 0.06

@@ -1,0 +1,1 @@
+"""The evaluation toolkit of unirider, built on the environment front (``unirider``)."""
