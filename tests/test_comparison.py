@@ -17,15 +17,15 @@ from unirider.evaluation import cli as evaluate
 from training import train as train_module
 from unirider.evaluation.compare import Evaluated
 from unirider.evaluation.metrics import MEANS, summarize
-from unirider.evaluation.rollouts import (
+from unirider.evaluation.policies import baseline
+from unirider.evaluation.rollouts import episode_batch, run_episodes
+from unirider.evaluation.streams import (
     STREAM_EPISODES,
     STREAMS,
     TEST_SEED,
     TRAINING_SEED_LIMIT,
     VALIDATION_SEED,
-    episode_batch,
     episode_seeds,
-    run_episodes,
 )
 from training.train import TrainConfig
 
@@ -280,7 +280,7 @@ def test_the_summary_has_an_interval_next_to_every_rate_and_mean(tmp_path):
 
 
 def test_summaries_are_reproducible():
-    eps = run_episodes(evaluate.load_policy("lqr"), episodes=3, config=SHORT)
+    eps = run_episodes(baseline("lqr"), episodes=3, config=SHORT)
     from unirider.evaluation.metrics import episode_metrics
     import unirider
 

@@ -21,7 +21,9 @@ from unirider.evaluation import cli as evaluate
 from unirider.evaluation import figures
 from training import main, paper
 from training import train as train_cli
-from unirider.evaluation.policies import MANIFEST, Policy, UntrustedAgentError, baseline, load_agent
+from unirider.evaluation.agents import UntrustedAgentError, load_agent
+from unirider.evaluation.outputs import MANIFEST
+from unirider.evaluation.policies import Policy, baseline
 from unirider.evaluation.outputs import replace_folder
 from unirider.evaluation.rollouts import run_episodes
 from training.train import TrainConfig, train

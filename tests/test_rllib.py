@@ -19,8 +19,10 @@ import pytest
 pytest.importorskip("ray.rllib")  # the test extra installs ray[rllib]
 
 from unirider import IwaseAstromEnv, IwaseAstromVectorEnv, rllib  # noqa: E402
+from unirider.evaluation import train_rllib  # noqa: E402
+from unirider.evaluation.agents import UntrustedAgentError, load_policy  # noqa: E402
 from unirider.evaluation.cli import evaluate  # noqa: E402
-from unirider.evaluation.policies import MANIFEST, UntrustedAgentError, load_policy  # noqa: E402
+from unirider.evaluation.outputs import MANIFEST  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 SHORT = {"time_limit": 0.3}
@@ -39,7 +41,7 @@ def test_the_creator_passes_env_config_through():
     assert scaled.single_action_space == plain.single_action_space
     np.testing.assert_array_equal(scaled.reset(seed=3)[0], plain.reset(seed=3)[0])
     action = np.array([[1.0, -0.4, 3.0], [0.2, 0.0, -1.0]], np.float32)
-    # The agent's action is clipped to the box, then scaled: as unirider.evaluation.policies.scale_actions.
+    # The agent's action is clipped to the box, then scaled: as unirider.env.scale_actions.
     np.testing.assert_array_equal(scaled.step(action)[0], plain.step(0.5 * np.clip(action, -1, 1))[0])
     quiet = rllib.make_env({"task": "balance", "num_envs": 2, "infos": False})
     assert quiet.reset(seed=0)[1] == {} and quiet.step(np.zeros((2, 3), np.float32))[4] == {}
@@ -73,8 +75,8 @@ def test_rllibs_env_runner_builds_and_samples_the_registered_env(mode, form):
     point, a SyncVectorEnv of single Envs otherwise."""
     from ray.rllib.env.single_agent_env_runner import SingleAgentEnvRunner
 
-    cfg = rllib.RLlibConfig(num_env_runners=1, envs_per_runner=3, task="balance", env_config=SHORT).resolved()
-    config = rllib.ppo_config(cfg, rllib.register()).env_runners(num_env_runners=0, gym_env_vectorize_mode=mode)
+    cfg = train_rllib.RLlibConfig(num_env_runners=1, envs_per_runner=3, task="balance", env_config=SHORT).resolved()
+    config = train_rllib.ppo_config(cfg, rllib.register()).env_runners(num_env_runners=0, gym_env_vectorize_mode=mode)
     runner = SingleAgentEnvRunner(config=config)
     try:
         env = runner.env.unwrapped
@@ -89,12 +91,12 @@ def test_rllibs_env_runner_builds_and_samples_the_registered_env(mode, form):
 
 def test_settings_out_of_range_are_refused():
     with pytest.raises(ValueError, match="num_env_runners must be >= 1"):
-        rllib.RLlibConfig(num_env_runners=0).resolved()
+        train_rllib.RLlibConfig(num_env_runners=0).resolved()
     with pytest.raises(ValueError, match="minibatch_size must be <= train_batch_size"):
-        rllib.RLlibConfig(train_batch_size=100, minibatch_size=200).resolved()
+        train_rllib.RLlibConfig(train_batch_size=100, minibatch_size=200).resolved()
     with pytest.raises(ValueError, match="residual"):
-        rllib.RLlibConfig(residual="pid").resolved()
-    assert rllib.RLlibConfig(residual="lqr").resolved().action_scale == 0.1
+        train_rllib.RLlibConfig(residual="pid").resolved()
+    assert train_rllib.RLlibConfig(residual="lqr").resolved().action_scale == 0.1
 
 
 def readme_command() -> list[str]:
@@ -165,7 +167,7 @@ def test_the_trained_policy_is_evaluated_like_every_other(trained, tmp_path):
 def test_an_earlier_run_is_kept_and_a_changed_one_refused(trained, tmp_path, capsys):
     before = (trained / "results.json").read_text()
     argv = ["--iterations", "1", "--num-env-runners", "2", "--out", str(trained)]
-    assert rllib.main(argv) == 2  # refused before any cluster is touched
+    assert train_rllib.main(argv) == 2  # refused before any cluster is touched
     assert "--overwrite" in capsys.readouterr().err and (trained / "results.json").read_text() == before
     copy = tmp_path / "copy"
     shutil.copytree(trained, copy)

@@ -57,11 +57,11 @@ def test_every_form_pickles_after_rendering_and_renders_again(form):
 
 
 def test_the_cli_vocabularies_come_from_one_table():
-    from unirider.evaluation.policies import BASELINES, CONTROLLERS, RESIDUALS
+    from unirider.evaluation.policies import BASELINES, CONTROLLER_NAMES, RESIDUALS
 
     assert list(BASELINES) == ["lqr", "split-lqr", "mpc", "zero"] and list(RESIDUALS) == ["none", "lqr", "split-lqr"]
-    assert {k: v for k, v in BASELINES.items() if v} == CONTROLLERS
-    assert {k: v for k, v in RESIDUALS.items() if v} == {k: v for k, v in CONTROLLERS.items() if k != "mpc"}
+    assert {k: v for k, v in BASELINES.items() if v} == CONTROLLER_NAMES
+    assert {k: v for k, v in RESIDUALS.items() if v} == {k: v for k, v in CONTROLLER_NAMES.items() if k != "mpc"}
 
 
 def test_run_episodes_counts_the_batch_max_steps_on_the_progress_bar():
@@ -84,6 +84,6 @@ def test_run_episodes_counts_the_batch_max_steps_on_the_progress_bar():
 
 
 def test_scale_actions_clips_then_scales():
-    from unirider.evaluation.policies import scale_actions
+    from unirider.env import scale_actions
 
     np.testing.assert_array_equal(scale_actions(np.array([[-3.0, 0.5, 2.0]]), 0.1), np.array([[-0.1, 0.05, 0.1]]))

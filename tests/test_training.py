@@ -13,7 +13,8 @@ from unirider.evaluation import figures
 from training import main, paper
 from unirider.evaluation.metrics import episode_metrics
 from unirider.evaluation.policies import baseline
-from unirider.evaluation.rollouts import TEST_SEED, run_episodes
+from unirider.evaluation.rollouts import run_episodes
+from unirider.evaluation.streams import TEST_SEED
 from training.train import TrainConfig, train
 
 SHORT = {"time_limit": 0.3}

@@ -24,7 +24,8 @@ from typing import Callable
 import numpy as np
 
 from unirider.evaluation.policies import Policy
-from unirider.evaluation.rollouts import TEST_SEED, Episode, run_episodes
+from unirider.evaluation.rollouts import Episode, run_episodes
+from unirider.evaluation.streams import TEST_SEED
 from unirider.evaluation.stats import bootstrap_means, percentile_interval
 
 #: Amplitudes (units of τmax) of the square waves, the random-sign dither and the relay.

@@ -18,7 +18,7 @@ of their env-steps/s (the SB3 VecEnv's per-rider info dicts are filled only when
 ratio is the cost of the VecEnv protocol itself).
 
 ``--sampling``: env-steps/s of collecting PPO rollouts with a policy network in the loop (64 × 64,
-one torch thread): Ray RLlib's env runners (``unirider.rllib``'s PPO configuration, 1 and 2
+one torch thread): Ray RLlib's env runners (``unirider-rllib``'s PPO configuration, 1 and 2
 runners of 8 riders each on a local Ray of 2 CPUs, ``synchronous_parallel_sample`` of a
 4000-step train batch, as PPO's training step does) against SB3's
 ``collect_rollouts`` on ``training.train``'s VecEnv (8 and 16 riders, VecMonitor + VecNormalize).
@@ -220,13 +220,14 @@ def bench_rllib_sampling(num_env_runners: int, repeats: int) -> dict[str, Any]:
     from ray.rllib.execution.rollout_ops import synchronous_parallel_sample
 
     from unirider import rllib
+    from unirider.evaluation import train_rllib
 
-    cfg = rllib.RLlibConfig(num_env_runners=num_env_runners, envs_per_runner=SAMPLING_RIDERS_PER_RUNNER,
+    cfg = train_rllib.RLlibConfig(num_env_runners=num_env_runners, envs_per_runner=SAMPLING_RIDERS_PER_RUNNER,
                             train_batch_size=SAMPLING_STEPS).resolved()  # fmt: skip
     started = not ray.is_initialized()
     if started:
         ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
-    algo = rllib.ppo_config(cfg, rllib.register()).build_algo()
+    algo = train_rllib.ppo_config(cfg, rllib.register()).build_algo()
     try:
         rates = []
         for k in range(repeats + 1):

@@ -26,7 +26,8 @@ from typing import Sequence
 import numpy as np
 
 from unirider.evaluation.policies import Policy, baseline
-from unirider.evaluation.rollouts import VALIDATION_SEED, run_episodes
+from unirider.evaluation.rollouts import run_episodes
+from unirider.evaluation.streams import VALIDATION_SEED
 
 
 @dataclass

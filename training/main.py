@@ -85,7 +85,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     figures = {}
     for spec in policies[:1] + policies[2:]:
         name = "agent" if spec.endswith(".zip") else spec
-        figures[name] = make_figures(spec, "ride", 0, out / "figures" / name, args.seconds, args.animation, config=config)
+        figures[name] = make_figures(spec, "ride", 0, out / "figures" / name, args.seconds, args.animation, config=config,
+                                     overwrite=True)  # the main job replaces its own previous figures
         print(f"  {out / 'figures' / name}/")
     print("[4/4] the paper's scenario (θ̇w(0) = 10π rad/s)")
     paper = run_paper(out / "paper", time_limit=args.time_limit or 10.0, quiet=False)

@@ -29,7 +29,8 @@ import numpy as np
 
 from unirider.evaluation.figures import plot_episode
 from unirider.evaluation.metrics import crossings as count_crossings
-from unirider.evaluation.policies import Policy, load_policy
+from unirider.evaluation.agents import load_policy
+from unirider.evaluation.policies import Policy
 from unirider.evaluation.outputs import write_json
 from unirider.evaluation.rollouts import Episode, run_episodes
 

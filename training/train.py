@@ -17,7 +17,7 @@ observation normalisation ``<name>.vecnormalize.pkl``; ``config.json`` (every se
 environment's effective configuration, versions, wall time); ``evaluations.jsonl`` (the
 evaluation callback, on the *validation* stream of episodes, so ``best_model.zip`` is not chosen
 on the *test* episodes that ``unirider.evaluation`` reports; the training riders are a third
-stream, see ``unirider.evaluation.rollouts``); ``tb/`` when tensorboard is
+stream, see ``unirider.evaluation.streams``); ``tb/`` when tensorboard is
 installed; ``manifest.json`` last (the sha256 of every other file: ``load_agent`` refuses an agent
 whose files do not match it, since its pickles run code when loaded).
 
@@ -36,7 +36,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import shutil
 import sys
 import time
 from dataclasses import asdict, dataclass, field
@@ -47,11 +46,13 @@ import numpy as np
 
 import unirider
 
+from unirider.env import scale_actions
+from unirider.evaluation.agents import CONFIG, normalizer_path, versions
 from unirider.evaluation.metrics import episode_metrics, summarize
-from unirider.evaluation.policies import RESIDUALS, agent_policy, normalizer_path, scale_actions, write_manifest
-from unirider.evaluation.outputs import check_run_out as check_out
-from unirider.evaluation.outputs import replace_folder, staging_folder, versions, write_json
-from unirider.evaluation.rollouts import TRAINING_SEED_LIMIT, VALIDATION_SEED, episode_batch, run_episodes
+from unirider.evaluation.outputs import staged_run, write_json
+from unirider.evaluation.policies import RESIDUALS, agent_policy, default_action_scale
+from unirider.evaluation.rollouts import episode_batch, run_episodes
+from unirider.evaluation.streams import TRAINING_SEED_LIMIT, VALIDATION_SEED
 from training import zoo
 
 #: The policy networks' activation functions by name (torch.nn classes).
@@ -156,7 +157,7 @@ class TrainConfig:
             raise ValueError("; ".join(f"{name} {message}" for name, message in problems))
         c = TrainConfig(**asdict(self))
         if c.action_scale is None:
-            c.action_scale = 1.0 if c.residual == "none" else 0.1
+            c.action_scale = default_action_scale(c.residual)
         if c.log_std_init is None:
             c.log_std_init = -0.5 if c.residual == "none" else -1.0
         if c.out is None:
@@ -368,23 +369,8 @@ def train(cfg: TrainConfig) -> dict[str, Any]:
     folder is removed and an earlier run at ``cfg.out`` is left as it was.
     """
     cfg = cfg.resolved()
-    out = Path(cfg.out)
-    check_out(out, cfg.overwrite)
-    work = staging_folder(out)
-    keep = False
-    try:
-        record = train_into(cfg, work)
-        write_manifest(work)
-        try:
-            check_out(out, cfg.overwrite)
-        except FileExistsError as e:
-            keep = True
-            raise FileExistsError(f"{e} (another run appeared there meanwhile; this run is in {work})") from None
-        replace_folder(work, out)
-    finally:
-        if not keep and work.exists():
-            shutil.rmtree(work, ignore_errors=True)
-    return record
+    with staged_run(Path(cfg.out), cfg.overwrite) as work:
+        return train_into(cfg, work)
 
 
 def train_into(cfg: TrainConfig, work: Path) -> dict[str, Any]:
@@ -403,7 +389,7 @@ def train_into(cfg: TrainConfig, work: Path) -> dict[str, Any]:
     try:
         record: dict[str, Any] = {"name": cfg.name, **asdict(cfg), "validation_seed": VALIDATION_SEED, "versions": versions("stable_baselines3")}
         record["env_effective_config"] = _effective_config(raw)
-        write_json(work / "config.json", record)
+        write_json(work / CONFIG, record)
         model = build_model(cfg, venv, tb)
         evaluator, checkpoint = make_callbacks(cfg, work)
         t_start = time.perf_counter()
@@ -413,7 +399,7 @@ def train_into(cfg: TrainConfig, work: Path) -> dict[str, Any]:
         final = evaluator.evaluate_now() if cfg.eval_episodes > 0 else {}
         record.update(wall_s=wall, timesteps_done=int(model.num_timesteps), final_eval=final)
         record["fps"] = model.num_timesteps / wall if wall > 0 else None
-        write_json(work / "config.json", record)
+        write_json(work / CONFIG, record)
     finally:
         venv.close()
     return record

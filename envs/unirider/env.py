@@ -20,6 +20,7 @@ __all__ = [
     "TERMINATION_NAMES",
     "VERSIONS",
     "make_batch",
+    "scale_actions",
     "version_config",
 ]
 
@@ -130,6 +131,13 @@ class EnvOptions:
         """The native batch of these options (``batch``: seed, first_rider, num_threads, autoreset)."""
         options = {f.name: getattr(self, f.name) for f in fields(self)}
         return make_batch(num_envs, **options, **batch)
+
+
+def scale_actions(actions: np.ndarray, scale: float) -> np.ndarray:
+    """The environment's action for an agent's: clipped to [-1, 1], times ``scale`` (a residual
+    agent acts on a fraction of the torque limits). Every trainer and the evaluation scale
+    through this one function."""
+    return np.clip(actions, -1.0, 1.0) * scale
 
 
 def single_spaces(batch: Batch) -> tuple[spaces.Box, spaces.Box]:

@@ -12,9 +12,9 @@ trim-LQR gains and its observation scaling are its own), episodes ``0 … episod
 test stream (the same seeds, so the same draws of speed, crank angle and noise, for every body
 and policy). It writes ``grid.json`` (per policy and body: episodes survived, Wilson 95 %
 interval, mean length, termination reasons) and ``survival_<policy>.png`` (the heat map; the
-training range of an agent trained on randomized bodies is outlined), into ``--out`` as a whole:
-a folder that exists is refused unless ``--overwrite``, and replaced only once the new one is
-complete. ``python -m training.bodies`` is the same command.
+training range of an agent trained on randomized bodies is outlined), into ``--out`` together
+(``unirider.evaluation.outputs``' rule: an earlier grid there is refused unless ``--overwrite``,
+and replaced only once the new one is complete).
 """
 
 from __future__ import annotations
@@ -28,11 +28,12 @@ from typing import Any, Sequence
 import numpy as np
 
 import unirider
-from unirider.evaluation.streams import add_stream_args, chosen_seed, int_at_least, limit_torch_threads
+from unirider.evaluation.agents import limit_torch_threads, load_all
+from unirider.evaluation.outputs import check_out, json_text, safe_name, write_files
 from unirider.evaluation.policies import Policy
-from unirider.evaluation.outputs import json_text, replace_folder, safe_name, staging_folder
-from unirider.evaluation.rollouts import TERMINATIONS, check_episodes, run_episodes
+from unirider.evaluation.rollouts import TERMINATIONS, run_episodes
 from unirider.evaluation.stats import bootstrap_means, percentile_interval, wilson
+from unirider.evaluation.streams import add_stream_args, check_episodes, chosen_seed, int_at_least
 
 #: The README's bodies: children, the spec's adult, tall and heavy adults.
 TABLE_BODIES = ((1.20, 25.0), (1.30, 30.0), (1.50, 45.0), (1.70, 60.0), (1.90, 100.0), (1.95, 110.0))
@@ -249,20 +250,8 @@ def _span(value: Any) -> tuple[float, float]:
     return float(value[0]), float(value[1])
 
 
-def write_folder(out: Path, files: dict[str, bytes], overwrite: bool) -> None:
-    """Writes ``files`` into a new folder and puts it at ``out`` in one rename."""
-    if out.exists() and not overwrite:
-        raise FileExistsError(f"--out {out} exists: pass --overwrite to replace it, or choose another --out")
-    stage = staging_folder(out)
-    try:
-        for name, data in files.items():
-            (stage / name).write_bytes(data)
-        replace_folder(stage, out)
-    except BaseException:
-        import shutil
-
-        shutil.rmtree(stage, ignore_errors=True)
-        raise
+#: What ``grid`` writes into ``--out`` (and replaces there with ``--overwrite``).
+GRID_FILES = ("grid.json", "survival_*.png")
 
 
 def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.evaluation.bodies") -> int:
@@ -296,12 +285,9 @@ def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.eval
             print(f"{prog}: error: {args.grid}: {e}", file=sys.stderr)
             return 2
         return 0
-    from unirider.evaluation.cli import load_all
-
     try:
         out = Path(args.out)
-        if out.exists() and not args.overwrite:
-            raise FileExistsError(f"--out {out} exists: pass --overwrite to replace it, or choose another --out")
+        check_out(out, args.overwrite, GRID_FILES)
         limit_torch_threads()
         policies = [p for _, p in load_all(args.policy or ["lqr"], args.trust)]
         heights, masses = axis(*args.heights), axis(*args.masses)
@@ -309,11 +295,11 @@ def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.eval
         result = evaluate_grid(policies, heights, masses, args.task, args.episodes, chosen_seed(args),
                                args.num_threads, progress=not args.no_progress)  # fmt: skip
         result["wall_s"] = time.perf_counter() - t0
-        files = {"grid.json": json_text(result).encode()}
+        files: dict[str, str | bytes] = {"grid.json": json_text(result)}
         for p in policies:
             files[f"survival_{safe_name(p.name)}.png"] = heat_map(result, p.name, training_range(p))
-        write_folder(out, files, args.overwrite)
-    except (ValueError, OSError) as e:
+        write_files(out, files, args.overwrite, GRID_FILES)
+    except (ValueError, OSError, ImportError) as e:
         print(f"{prog}: error: {e}", file=sys.stderr)
         return 2
     for name in result["policies"]:

@@ -6,7 +6,7 @@
 
 The episodes are those of the *test* stream by default (``--stream test``; ``--stream
 validation`` gives the training callback's, ``--seed`` any other seed; see
-``unirider.evaluation.rollouts``): episodes ``--first-episode`` K … K + N − 1 for ``--episodes`` N, episode i
+``unirider.evaluation.streams``): episodes ``--first-episode`` K … K + N − 1 for ``--episodes`` N, episode i
 being rider i, so a single hard episode can be re-run alone by every policy.
 
 Writes ``summary.json`` (policy name → metrics, each rate and mean with its 95 % interval
@@ -22,35 +22,34 @@ main job's ``agent/``, ``figures/`` …) are left alone.
 
 Policies: ``lqr`` (trim-scheduled LQR with push-only allocation, spec §8.2), ``split-lqr``
 (the paper's split LQR, §8.1), ``zero`` (no torque), or the ``.zip`` of an agent saved by
-``training.train`` (its residual controller and observation normalisation are read from the
-files next to it). An agent folder is code (its files hold pickles): it is loaded only if its
-files match the ``manifest.json`` that ``training.train`` wrote, or with ``--trust``.
+a training run (its residual controller and observation normalisation are read from the
+files next to it), or an RLlib run folder. An agent folder is code (its files hold pickles): it
+is loaded only if its files match the ``manifest.json`` its training wrote, or with ``--trust``
+(``unirider.evaluation.agents``).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import os
-import shutil
 import sys
 import time
 from pathlib import Path
 from typing import Any, Sequence
 
 import unirider
-
-from unirider.evaluation.streams import add_stream_args, chosen_seed, int_at_least, limit_torch_threads, progress_bar
-from unirider.evaluation.compare import COMPARISON_FILES, compare, comparison_files, episode_span, from_rows, markdown
+from unirider.evaluation.agents import limit_torch_threads, load_all
+from unirider.evaluation.compare import COMPARISON_FILES, compare, comparison_files, from_rows, markdown
 from unirider.evaluation.metrics import episode_metrics, summarize
-from unirider.evaluation.policies import Policy, load_policy
-from unirider.evaluation.outputs import csv_text, json_text, markdown_table, safe_name, staging_folder
-from unirider.evaluation.rollouts import TEST_SEED, check_episodes, run_episodes, stream_name
+from unirider.evaluation.outputs import check_out, json_text, safe_name, write_files
+from unirider.evaluation.policies import Policy
+from unirider.evaluation.rollouts import progress_bar, run_episodes
+from unirider.evaluation.streams import TEST_SEED, add_stream_args, check_episodes, chosen_seed, episode_span, int_at_least, stream_name
+from unirider.evaluation.tables import csv_text, markdown_table
 
 #: What ``evaluate`` writes into ``--out`` (and replaces there with ``overwrite``; a comparison
 #: of an earlier evaluation goes with it).
-RESULT_FILES = ("summary.json", "evaluation.json", "summary.md", *COMPARISON_FILES)
-RESULT_PATTERN = "episodes_*.csv"
+RESULT_FILES = ("summary.json", "evaluation.json", "summary.md", *COMPARISON_FILES, "episodes_*.csv")
 
 
 def evaluate_policy(
@@ -70,64 +69,6 @@ def evaluate_policy(
         eps = run_episodes(policy, task, episodes, seed, first, num_threads, config, params, bar)
     rows = [episode_metrics(model, ep) for ep in eps]
     return summarize(rows), rows
-
-
-def previous_results(out: Path) -> list[Path]:
-    """The files of an earlier evaluation in ``out`` (none if ``out`` is missing)."""
-    if not out.is_dir():
-        return []
-    return sorted(p for p in [*(out / n for n in RESULT_FILES), *out.glob(RESULT_PATTERN)] if p.is_file())
-
-
-def check_out(out: Path, overwrite: bool) -> None:
-    """Refuses an ``out`` that is a file, or holds an earlier evaluation unless ``overwrite``."""
-    if out.exists() and not out.is_dir():
-        raise FileExistsError(f"--out {out} exists and is not a folder: choose another --out")
-    found = previous_results(out)
-    if found and not overwrite:
-        raise FileExistsError(
-            f"--out {out} already holds an evaluation ({', '.join(p.name for p in found[:3])}"
-            f"{', …' if len(found) > 3 else ''}): pass --overwrite to replace it, or choose another --out"
-        )
-
-
-def write_results(out: Path, files: dict[str, str], overwrite: bool) -> None:
-    """Writes ``files`` (name → text) into ``out`` as one step: all of them are written into a
-    temporary folder first, then moved in at once (see ``swap_in``). Nothing in ``out`` changes
-    if writing fails."""
-    check_out(out, overwrite)
-    stage = staging_folder(out)
-    try:
-        for name, text in files.items():
-            (stage / name).write_text(text, newline="" if name.endswith(".csv") else None)
-        if out.exists():
-            swap_in(stage, out, list(files))
-        else:
-            os.replace(stage, out)
-    finally:
-        shutil.rmtree(stage, ignore_errors=True)
-
-
-def swap_in(stage: Path, out: Path, names: Sequence[str]) -> None:
-    """Moves an earlier evaluation's files from ``out`` aside (into ``stage``), moves the new
-    ``names`` from ``stage`` into ``out``; puts the earlier files back if that fails."""
-    aside = stage / ".previous"
-    aside.mkdir()
-    old = previous_results(out)
-    moved_in: list[str] = []
-    try:
-        for path in old:
-            os.replace(path, aside / path.name)
-        for name in names:
-            os.replace(stage / name, out / name)
-            moved_in.append(name)
-    except BaseException:
-        for name in moved_in:
-            os.replace(out / name, stage / name)
-        for path in old:
-            if (aside / path.name).exists():
-                os.replace(aside / path.name, path)
-        raise
 
 
 def episodes_text(meta: dict[str, Any]) -> str:
@@ -153,19 +94,6 @@ def result_files(
     if comparison is not None:
         files.update(comparison_files(comparison))
     return files
-
-
-def load_all(policies: Sequence[str | Policy], trust: bool = False) -> list[tuple[str, Policy]]:
-    """(source, policy) of every spec, loaded before any is evaluated; a repeated name gets a '."""
-    loaded: list[tuple[str, Policy]] = []
-    names: set[str] = set()
-    for spec in policies:
-        policy = load_policy(spec, trust) if isinstance(spec, str) else spec
-        while policy.name in names:
-            policy.name += "'"
-        names.add(policy.name)
-        loaded.append((spec if isinstance(spec, str) else policy.name, policy))
-    return loaded
 
 
 def check_against(against: str, names: Sequence[str]) -> None:
@@ -201,7 +129,7 @@ def evaluate(
         raise ValueError(f"episodes must be >= 1 (got {episodes})")
     check_episodes(seed, first, episodes)
     if out is not None:
-        check_out(Path(out), overwrite)
+        check_out(Path(out), overwrite, RESULT_FILES)
     loaded = load_all(policies, trust)
     if against is not None:
         check_against(against, [p.name for _, p in loaded])
@@ -229,7 +157,7 @@ def evaluate(
     if against is not None:
         comparison = compare([from_rows(name, summary[name], r, meta) for name, r in rows.items()], against)
     if out is not None:
-        write_results(Path(out), result_files(summary, rows, meta, table, comparison), overwrite)
+        write_files(Path(out), result_files(summary, rows, meta, table, comparison), overwrite, RESULT_FILES)
     if not quiet:
         print(f"\nTask {task}, {episodes_text(meta)}\n")
         print(table)
@@ -290,7 +218,7 @@ def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.eval
             first=args.first_episode,
             against=args.against,
         )
-    except (ValueError, OSError) as e:  # bad paths, parameters, configurations; untrusted agents
+    except (ValueError, OSError, ImportError) as e:  # bad paths, parameters, configurations; untrusted agents
         print(f"{prog}: error: {e}", file=sys.stderr)
         return 2
     return 0

@@ -19,7 +19,8 @@ Policies are paired only on the same episodes under the same settings (task, con
 parameters): anything else is refused with a message saying what differs.
 
 Writes ``comparison.json`` and ``comparison.md`` (also printed) into ``--out`` (default: the
-first input's folder), each atomically; existing ones are refused unless ``--overwrite``.
+first input's folder), together; existing ones are refused unless ``--overwrite``
+(``unirider.evaluation.outputs``' rule).
 """
 
 from __future__ import annotations
@@ -35,8 +36,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from unirider.evaluation.outputs import json_text, safe_name, write_text
-from unirider.evaluation.rollouts import stream_name
+from unirider.evaluation.outputs import check_out, json_text, safe_name, write_files
+from unirider.evaluation.streams import episode_span
 from unirider.evaluation.stats import RESAMPLES, iqm_bootstrap, mcnemar_exact, newcombe_paired, paired_counts, wilson
 
 #: What ``compare`` writes (``evaluate --against`` too).
@@ -83,13 +84,6 @@ class Evaluated:
     def episodes(self) -> str:
         """The episodes in words: ``100 episodes 0–99 of the test stream (seed …)``."""
         return describe_episodes(self.ids)
-
-
-def episode_span(seed: int, first: int, n: int) -> str:
-    """``100 episodes (0–99) of the test stream (seed …)``."""
-    stream = stream_name(seed)
-    where = f"the {stream} stream (seed {seed})" if stream else f"seed {seed}"
-    return f"{n} episode{'s' if n != 1 else ''} ({first}–{first + n - 1}) of {where}"
 
 
 def describe_episodes(ids: Sequence[tuple[int, int]]) -> str:
@@ -386,20 +380,10 @@ def comparison_files(result: dict[str, Any]) -> dict[str, str]:
     return {"comparison.json": json_text(result), "comparison.md": markdown(result)}
 
 
-def check_out(out: Path, overwrite: bool) -> None:
-    """Refuses an ``out`` that already holds a comparison, unless ``overwrite``."""
-    found = [n for n in COMPARISON_FILES if (out / n).exists()]
-    if found and not overwrite:
-        raise FileExistsError(f"{out} already holds {', '.join(found)}: pass --overwrite to replace it, or choose another --out")
-
-
 def write_comparison(out: Path, result: dict[str, Any], overwrite: bool = False) -> None:
-    """Writes ``comparison.json`` and ``comparison.md`` into ``out``, each atomically; refuses
-    existing ones unless ``overwrite``."""
-    check_out(out, overwrite)
-    files = comparison_files(result)
-    for name in ("comparison.md", "comparison.json"):  # the JSON, which tools read, last
-        write_text(out / name, files[name])
+    """Writes ``comparison.json`` and ``comparison.md`` into ``out`` together (``outputs``'
+    rule: an earlier comparison there is refused unless ``overwrite``)."""
+    write_files(out, comparison_files(result), overwrite, COMPARISON_FILES)
 
 
 def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.evaluation.compare") -> int:
@@ -416,7 +400,7 @@ def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.eval
     first = Path(args.inputs[0])
     out = Path(args.out) if args.out else (first.parent if first.name == "summary.json" else first)
     try:
-        check_out(out, args.overwrite)
+        check_out(out, args.overwrite, COMPARISON_FILES)
         policies = [p for path in args.inputs for p in load_evaluation(path)]
         result = compare(policies, args.against, args.group, args.group_seeds)
         write_comparison(out, result, args.overwrite)

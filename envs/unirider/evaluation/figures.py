@@ -14,6 +14,7 @@ the same start as that row of ``unirider.evaluation``.
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -21,9 +22,11 @@ import numpy as np
 
 from unirider._core import Batch
 
-from unirider.evaluation.policies import Policy, load_policy
-from unirider.evaluation.streams import add_stream_args, chosen_seed, int_at_least, limit_torch_threads
-from unirider.evaluation.rollouts import TEST_SEED, Episode, run_episodes
+from unirider.evaluation.agents import limit_torch_threads, load_policy
+from unirider.evaluation.outputs import staged_files
+from unirider.evaluation.policies import Policy
+from unirider.evaluation.rollouts import Episode, run_episodes
+from unirider.evaluation.streams import TEST_SEED, add_stream_args, chosen_seed, int_at_least
 
 FIGURES = (
     "fig11_angles.png",
@@ -33,6 +36,8 @@ FIGURES = (
     "fig15_mbp_parts.png",
     "fig16_mbp_cp.png",
 )
+#: What ``make_figures`` writes into its folder (and replaces there with ``overwrite``).
+FIGURE_FILES = (*FIGURES, "episode.npz", "animation.*")
 
 
 def record(
@@ -224,16 +229,22 @@ def make_figures(
     seed: int = TEST_SEED,
     config: dict | None = None,
     params: dict | None = None,
+    overwrite: bool = False,
 ) -> dict[str, Any]:
-    """Records the episode, draws the figures and the animation; returns what it wrote."""
+    """Records the episode, draws the figures and the animation into ``out`` together
+    (``unirider.evaluation.outputs``' rule: earlier figures there are refused unless
+    ``overwrite``); returns what it wrote."""
     policy = load_policy(policy) if isinstance(policy, str) else policy
-    ep = record(policy, task, episode, seed, config, params)
     out = Path(out)
-    paths = plot_episode(ep, out, seconds)
-    save_arrays(ep, out / "episode.npz")
-    written: dict[str, Any] = {"figures": [str(p) for p in paths], "arrays": str(out / "episode.npz")}
+    with staged_files(out, overwrite, FIGURE_FILES) as stage:
+        ep = record(policy, task, episode, seed, config, params)
+        plot_episode(ep, stage, seconds)
+        save_arrays(ep, stage / "episode.npz")
+        if animation and animation != "none":
+            animate(ep, stage / f"animation.{animation}", fps, seconds, params)
+    written: dict[str, Any] = {"figures": [str(out / name) for name in FIGURES], "arrays": str(out / "episode.npz")}
     if animation and animation != "none":
-        written["animation"] = str(animate(ep, out / f"animation.{animation}", fps, seconds, params))
+        written["animation"] = str(out / f"animation.{animation}")
     written["episode"] = {"length_s": ep.length_s, "termination": ep.termination, "policy": ep.policy}
     return written
 
@@ -249,9 +260,15 @@ def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.eval
     ap.add_argument("--animation", default="gif", choices=["gif", "mp4", "none"])
     ap.add_argument("--fps", type=int, default=25)
     ap.add_argument("--trust", action="store_true", help="load an agent folder that does not match its manifest.json (its pickles run code)")
+    ap.add_argument("--overwrite", action="store_true", help="replace earlier figures in --out")
     args = ap.parse_args(argv)
     limit_torch_threads()
-    written = make_figures(load_policy(args.policy, args.trust), args.task, args.episode, args.out, args.seconds, args.animation, args.fps, chosen_seed(args))
+    try:
+        written = make_figures(load_policy(args.policy, args.trust), args.task, args.episode, args.out, args.seconds,
+                               args.animation, args.fps, chosen_seed(args), overwrite=args.overwrite)  # fmt: skip
+    except (ValueError, OSError, ImportError) as e:
+        print(f"{prog}: error: {e}", file=sys.stderr)
+        return 2
     for p in written["figures"] + [written.get("animation", "")]:
         if p:
             print(p)

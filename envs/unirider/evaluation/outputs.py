@@ -1,74 +1,39 @@
-"""Writing results: the Markdown comparison table, CSV and strict JSON text, and files and
-folders written atomically (a reader never sees half a file, nor half a run folder)."""
+"""Every file the commands write: strict JSON text, files written atomically, output folders
+filled as a whole, and the manifest of a run folder.
+
+One rule for every command's ``--out`` (``check_out``): an ``--out`` that already holds what the
+command writes (its ``owned`` names, glob patterns; ``WHOLE``: everything, for a run folder) is
+refused unless ``overwrite``; the new files are written into a folder beside it first and moved
+in only once complete (``write_files``, ``staged_run``), so a failed or interrupted command leaves
+the earlier output as it was; with ``overwrite`` what the earlier output wrote is replaced, and
+anything else in ``--out`` is left alone.
+"""
 
 from __future__ import annotations
 
 import contextlib
-import csv
-import importlib
-import io
+import hashlib
 import json
 import math
 import os
-import platform
 import re
 import shutil
 import tempfile
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Iterator, Mapping, Sequence
 
 import numpy as np
 
-from unirider.evaluation.rollouts import TAU_NAMES
+#: ``owned`` of an output that is the whole folder (a training run).
+WHOLE = ("*",)
+
+#: The file a run folder is closed with: the sha256 of every other file in it.
+MANIFEST = "manifest.json"
 
 
 def safe_name(name: str) -> str:
     """A policy name as part of a file name (``episodes_<name>.csv``)."""
     return re.sub(r"[^A-Za-z0-9_.-]+", "_", name)
-
-
-def _num(x: float | None, digits: int) -> str:
-    return "–" if x is None or not math.isfinite(x) else f"{x:.{digits}f}"
-
-
-def interval_text(value: float, ci: Sequence[float] | None, digits: int, scale: float = 1.0, unit: str = "") -> str:
-    """``93 % [86, 97]``: a value with its 95 % interval (just the value when it has none)."""
-    text = f"{scale * value:.{digits}f}{unit}"
-    if ci is None or not all(isinstance(c, (int, float)) and math.isfinite(c) for c in ci):
-        return text
-    return f"{text} [{scale * ci[0]:.{digits}f}, {scale * ci[1]:.{digits}f}]"
-
-
-def markdown_table(summary: dict[str, dict[str, Any]]) -> str:
-    """The comparison table (one row per policy), survival and mean length with their 95 %
-    intervals (Wilson; bootstrap over episodes)."""
-    head = (
-        "| policy | survival [95 % CI] | mean length (s) [95 % CI] | mean / max abs θs (rad) | MBP/CP crossings per s "
-        "| mean abs τ b / tL / tR (N·m) | peak abs τ b / tL / tR (N·m) | torque step RMS b / tL / tR (N·m) "
-        "| pedal violations | speed RMSE (m/s) | work (J/m) |"
-    )
-    sep = "|" + "---|" * (head.count("|") - 1)
-    lines = [head, sep]
-    for name, s in summary.items():
-        tri = lambda key: " / ".join(f"{s[f'{key}_{n}']:.1f}" for n in TAU_NAMES)  # noqa: E731
-        survival = interval_text(s["survival_rate"], s.get("survival_ci95"), 0, 100, " %")
-        length = interval_text(s["mean_length_s"], s.get("mean_length_s_ci95"), 2)
-        lines.append(
-            f"| {name} | {survival} | {length} "
-            f"| {s['mean_abs_theta_s']:.3f} / {s['max_abs_theta_s']:.3f} | {s['crossings_per_s']:.2f} "
-            f"| {tri('mean_abs')} | {tri('peak_abs')} | {tri('rate_rms')} "
-            f"| {s['pedal_violations']} | {s['speed_rmse']:.3f} | {_num(s['work_per_m'], 1)} |"
-        )
-    return "\n".join(lines)
-
-
-def csv_text(rows: Sequence[dict[str, Any]]) -> str:
-    """The rows as CSV text, one column per key of the first row."""
-    f = io.StringIO(newline="")
-    w = csv.DictWriter(f, fieldnames=list(rows[0]))
-    w.writeheader()
-    w.writerows(rows)
-    return f.getvalue()
 
 
 def jsonable(x: Any) -> Any:
@@ -86,6 +51,11 @@ def jsonable(x: Any) -> Any:
     return x
 
 
+def json_text(obj: Any) -> str:
+    """Strict, indented JSON (NaN → null) with a final newline."""
+    return json.dumps(jsonable(obj), indent=2, allow_nan=False) + "\n"
+
+
 def write_text(path: Path, text: str) -> None:
     """Writes ``text`` to ``path`` through a temporary file and ``os.replace`` (never half a file)."""
     path = Path(path)
@@ -98,13 +68,13 @@ def write_text(path: Path, text: str) -> None:
         tmp.unlink(missing_ok=True)
 
 
-def json_text(obj: Any) -> str:
-    """Strict, indented JSON (NaN → null) with a final newline."""
-    return json.dumps(jsonable(obj), indent=2, allow_nan=False) + "\n"
-
-
 def write_json(path: Path, obj: Any) -> None:
     write_text(path, json_text(obj))
+
+
+# --------------------------------------------------------------------------------------------
+# Output folders
+# --------------------------------------------------------------------------------------------
 
 
 def staging_folder(out: Path) -> Path:
@@ -113,52 +83,215 @@ def staging_folder(out: Path) -> Path:
     return Path(tempfile.mkdtemp(dir=out.parent, prefix=f"{out.name}.tmp-"))
 
 
-def check_run_out(out: Path, overwrite: bool) -> None:
-    """Refuses an existing non-empty run folder ``out`` unless ``overwrite`` (``FileExistsError``)."""
+def previous_output(out: Path, owned: Sequence[str]) -> list[Path]:
+    """What an earlier command wrote into ``out``: its entries matching ``owned`` (none if
+    ``out`` is missing)."""
+    if not out.is_dir():
+        return []
+    return sorted({p for pattern in owned for p in out.glob(pattern)})
+
+
+def check_out(out: Path, overwrite: bool, owned: Sequence[str]) -> None:
+    """The rule of every ``--out`` (module doc): refuses a file, or a folder holding an earlier
+    output (``owned``) unless ``overwrite`` (``FileExistsError``). Puts back an earlier run
+    that an interrupted replacement left aside (``recover``)."""
+    out = Path(out)
+    recover(out)
     if out.exists() and not out.is_dir():
         raise FileExistsError(f"--out {out} exists and is not a folder: choose another --out")
-    if not overwrite and out.is_dir() and any(out.iterdir()):
-        raise FileExistsError(
-            f"--out {out} exists and is not empty (an earlier run?): pass --overwrite to replace it "
-            "once the new run completes, or choose another --out"
-        )
+    found = previous_output(out, owned)
+    if found and not overwrite:
+        if tuple(owned) == WHOLE:
+            what = "exists and is not empty (an earlier run?): pass --overwrite to replace it once the new run completes"
+        else:
+            names = ", ".join(p.name for p in found[:3]) + (", …" if len(found) > 3 else "")
+            what = f"already holds an earlier output ({names}): pass --overwrite to replace it"
+        raise FileExistsError(f"--out {out} {what}, or choose another --out")
+
+
+@contextlib.contextmanager
+def staged_files(out: Path, overwrite: bool, owned: Sequence[str]) -> Iterator[Path]:
+    """Yields an empty folder beside ``out`` to write a command's files into; when the block
+    completes, they are moved into ``out`` together (``move_in``). Nothing in ``out`` changes
+    if the block fails; an earlier output (``owned``) is refused unless ``overwrite``."""
+    out = Path(out)
+    check_out(out, overwrite, owned)
+    stage = staging_folder(out)
+    try:
+        yield stage
+        move_in(stage, out, owned)
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+
+
+def write_files(out: Path, files: Mapping[str, str | bytes], overwrite: bool, owned: Sequence[str]) -> None:
+    """Writes ``files`` (name → text or bytes) into ``out`` as one step (``staged_files``)."""
+    with staged_files(out, overwrite, owned) as stage:
+        for name, data in files.items():
+            if isinstance(data, bytes):
+                (stage / name).write_bytes(data)
+            else:
+                (stage / name).write_text(data, newline="" if name.endswith(".csv") else None)
+
+
+def move_in(stage: Path, out: Path, owned: Sequence[str]) -> None:
+    """Moves every entry of ``stage`` into ``out`` (``stage`` itself where ``out`` is missing),
+    the earlier output (``owned``) moved aside first and put back if that fails."""
+    if not out.exists():
+        os.replace(stage, out)
+        return
+    aside = stage / ".previous"
+    aside.mkdir()
+    old = previous_output(out, owned)
+    names = sorted(p.name for p in stage.iterdir() if p != aside)
+    moved_in: list[str] = []
+    try:
+        for path in old:
+            os.replace(path, aside / path.name)
+        for name in names:
+            os.replace(stage / name, out / name)
+            moved_in.append(name)
+    except BaseException:
+        for name in moved_in:
+            os.replace(out / name, stage / name)
+        for path in old:
+            if (aside / path.name).exists():
+                os.replace(aside / path.name, path)
+        raise
+
+
+def _aside_folders(out: Path) -> list[Path]:
+    return sorted(out.parent.glob(f"{glob_escape(out.name)}.old-*")) if out.parent.is_dir() else []
+
+
+def glob_escape(name: str) -> str:
+    return re.sub(r"([*?\[])", r"[\1]", name)
+
+
+def recover(out: Path) -> bool:
+    """Puts back the earlier folder that an interrupted ``replace_folder`` left aside in
+    ``out.old-*/`` while ``out`` is missing; True if it did. (A later start of any command on
+    ``out`` calls it, through ``check_out``.)"""
+    out = Path(out)
+    for aside in reversed(_aside_folders(out)):
+        kept = aside / out.name
+        if not out.exists() and kept.exists():
+            os.replace(kept, out)
+            with contextlib.suppress(OSError):
+                aside.rmdir()
+            return True
+    return False
 
 
 def replace_folder(new: Path, out: Path) -> None:
     """Puts the folder ``new`` at ``out``; an existing ``out`` is removed only once ``new`` is
-    there (and put back if the move fails)."""
+    there. Whatever interrupts the swap (an error, ``KeyboardInterrupt`` between the two
+    renames), ``out`` is the earlier folder or the new one, never missing: the earlier one is
+    put back here, or on the next ``check_out`` of ``out`` if the process died."""
     if not out.exists():
         os.replace(new, out)
         return
     aside = Path(tempfile.mkdtemp(dir=out.parent, prefix=f"{out.name}.old-"))
+    kept = aside / out.name
     try:
-        os.replace(out, aside / out.name)
+        os.replace(out, kept)
+        os.replace(new, out)
+    finally:
+        # Decided by what is on disk, not by which rename returned: an interrupt may land
+        # between a rename and the next statement.
+        if not out.exists() and kept.exists():
+            os.replace(kept, out)
+        if out.exists():
+            shutil.rmtree(aside, ignore_errors=True)
+
+
+@contextlib.contextmanager
+def staged_run(out: Path, overwrite: bool) -> Iterator[Path]:
+    """A run folder written as a whole: yields an empty folder beside ``out`` to write the run
+    into; when the block completes, closes it with ``manifest.json`` and puts it at ``out``
+    (``replace_folder``). On any failure or interrupt the new folder is removed and an earlier
+    run at ``out`` is left as it was. ``out`` holding a run is refused unless ``overwrite``,
+    before the block and again at the end (another run may have appeared meanwhile)."""
+    out = Path(out)
+    check_out(out, overwrite, WHOLE)
+    work = staging_folder(out)
+    keep = False
+    try:
+        yield work
+        write_manifest(work)
         try:
-            os.replace(new, out)
-        except BaseException:
-            os.replace(aside / out.name, out)
-            raise
-    except BaseException:
-        with contextlib.suppress(OSError):
-            aside.rmdir()  # only if empty: never the earlier run
-        raise
-    shutil.rmtree(aside, ignore_errors=True)
+            check_out(out, overwrite, WHOLE)
+        except FileExistsError as e:
+            keep = True
+            raise FileExistsError(f"{e} (another run appeared there meanwhile; this run is in {work})") from None
+        replace_folder(work, out)
+    finally:
+        if not keep and work.exists():
+            shutil.rmtree(work, ignore_errors=True)
 
 
-def versions(framework: str) -> dict[str, str]:
-    """The versions a training run records: unirider, its RL ``framework`` (a module name, e.g.
-    ``"stable_baselines3"`` or ``"ray"``), gymnasium, torch, numpy, Python and the machine."""
-    import gymnasium
-    import torch
+# --------------------------------------------------------------------------------------------
+# Manifests
+# --------------------------------------------------------------------------------------------
 
-    import unirider
 
-    return {
-        "unirider": unirider.__version__,
-        framework: importlib.import_module(framework).__version__,
-        "gymnasium": gymnasium.__version__,
-        "torch": torch.__version__,
-        "numpy": np.__version__,
-        "python": platform.python_version(),
-        "machine": platform.machine(),
+class ManifestError(ValueError):
+    """Files that do not agree with their folder's ``manifest.json`` (or no readable manifest)."""
+
+
+def sha256_file(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def write_manifest(folder: Path) -> Path:
+    """Writes ``folder/manifest.json``: the sha256 of every file under ``folder`` (written last)."""
+    files = {
+        p.relative_to(folder).as_posix(): sha256_file(p)
+        for p in sorted(folder.rglob("*"))
+        if p.is_file() and p.relative_to(folder).as_posix() != MANIFEST
     }
+    path = folder / MANIFEST
+    write_json(path, {"format": 1, "hash": "sha256", "files": files})
+    return path
+
+
+def read_manifest(folder: Path) -> dict[str, str]:
+    """The listed files (path → sha256) of ``folder/manifest.json``; ``ManifestError`` if it
+    is missing or unreadable."""
+    path = folder / MANIFEST
+    if not path.is_file():
+        raise ManifestError(f"no {MANIFEST} in {folder}")
+    try:
+        files = json.loads(path.read_text())["files"]
+    except (ValueError, KeyError, TypeError) as e:
+        raise ManifestError(f"unreadable {path} ({e})") from None
+    if not isinstance(files, dict):
+        raise ManifestError(f"unreadable {path}")
+    return files
+
+
+def verify_files(folder: Path, paths: Sequence[Path]) -> None:
+    """``ManifestError`` unless each of ``paths`` (present or not) agrees with the manifest of
+    ``folder``: listed and present with the listed sha256, or neither listed nor present."""
+    files = read_manifest(folder)
+    for path in paths:
+        try:
+            key = path.resolve().relative_to(folder.resolve()).as_posix()
+        except ValueError:
+            key = None
+        listed = files.get(key) if key is not None else None
+        if not path.is_file() and listed is None:
+            continue
+        if listed is None:
+            problem = f"{path} is not in {folder / MANIFEST}"
+        elif not path.is_file():
+            problem = f"{path} is listed in {folder / MANIFEST} but missing"
+        elif sha256_file(path) != listed:
+            problem = f"{path} does not match its sha256 in {folder / MANIFEST}"
+        else:
+            continue
+        raise ManifestError(problem)

@@ -1,64 +1,20 @@
 """Roll-outs on fixed seeds: a policy's episodes, recorded step by step.
 
-Episodes are identified by (seed, index): episode i is rider i of a batch reset with the
-seed ``seed + i`` (rider i draws its random numbers from (seed + i, i) only, whatever the batch
-size or thread count), so every policy sees the same starts.
-
-Three disjoint streams of episodes
-----------------------------------
-
-- *training*: the riders of ``training.train``'s SB3 VecEnv. SB3 seeds them once, rider i with
-  ``t + i`` for the run's seed ``t`` (``TrainConfig.seed < TRAINING_SEED_LIMIT = 2**32``, as
-  SB3's own random seeds), and autoresets never reseed: each rider's later episodes continue
-  its generator. Its (seed, index) pairs so have seed < 2**32 + num_envs.
-- *validation* (``VALIDATION_SEED = 2**63``): the training's evaluation callback, which picks
-  ``best_model.zip``.
-- *test* (``TEST_SEED = 2**63 + 2**62``): the default of ``unirider.evaluation``, ``figures`` and
-  every README table.
-
-Why they never meet. The core seeds rider i of seed s from (s, i) alone. (1) As pairs, the
-streams are disjoint: training seeds lie below 2**32 + num_envs, validation's in
-[2**63, 2**63 + 2**62) and test's in [2**63 + 2**62, 2**64) for their first
-``STREAM_EPISODES = 2**62`` episodes (``run_episodes`` refuses more), and unseeded Gymnasium
-resets draw seeds below 2**63. (2) The core seeds xoshiro256++ from the key
-``splitmix64(s ^ splitmix64(i))``, injectively (splitmix64's output function is a bijection),
-so two riders start alike only if their ``s ^ splitmix64(i)`` are equal: never for equal indices
-(then the seeds differ), and for different indices only by a 64-bit coincidence, which ``tests/test_comparison.py`` rules out
-exhaustively for the first 10 000 episodes of each stream against each other and against every
-training rider (any seed < 2**32, up to 1024 riders). (3) A training rider's later episodes
-are further along the xoshiro256++ stream started at its key (period 2**256 − 1): they start
-where a validation or test episode does only if that stream passes through another key's
-256-bit starting state, a chance of about 2**-200 for a billion training steps.
-
-The README's tables before issue 12 used seed 20240501 (``--seed 20240501`` reproduces them),
-the seed the evaluation callback then also used.
+Episode i of seed s is rider i of a batch reset with the seed s + i (``unirider.evaluation.streams``),
+so every policy sees the same starts.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from unirider._core import Batch
 from unirider.env import make_batch
-
-if TYPE_CHECKING:
-    from unirider.evaluation.policies import Policy
-
-#: Training runs' seeds are below this (SB3 seeds riders ``seed + i``, numpy's seeds < 2**32).
-TRAINING_SEED_LIMIT = 2**32
-#: The evaluation callback's episodes (``best_model.zip`` is chosen on them).
-VALIDATION_SEED = 2**63
-#: The reported episodes: ``unirider.evaluation``'s default, the figures' and the README's.
-TEST_SEED = 2**63 + 2**62
-#: The named streams of ``--stream``.
-STREAMS = {"test": TEST_SEED, "validation": VALIDATION_SEED}
-#: Episodes per named stream: episode 2**62 of validation would be test's episode 0's seed.
-STREAM_EPISODES = 2**62
-#: Reset seeds are unsigned 64-bit integers.
-SEED_LIMIT = 2**64
+from unirider.evaluation.policies import Policy
+from unirider.evaluation.streams import TEST_SEED, check_episodes, episode_seeds
 
 INFO = {name: i for i, name in enumerate(Batch.info_names)}
 TERMINATIONS = list(Batch.termination_names)
@@ -115,28 +71,11 @@ class Episode:
         return self.info[1:, [INFO[n] for n in TAU_NAMES]]
 
 
-def episode_seeds(seed: int, first: int, n: int) -> list[int]:
-    """The reset seed of episodes first … first + n − 1 (episode i: seed + i, rider index i)."""
-    return [seed + first + i for i in range(n)]
+def progress_bar(desc: str, enabled: bool = True) -> Any:
+    """A bar of control steps; ``run_episodes`` sets its total (the batch's ``max_steps``)."""
+    from tqdm.auto import tqdm
 
-
-def stream_name(seed: int) -> str | None:
-    """The name of the stream whose base seed is ``seed`` (None for any other seed)."""
-    return next((name for name, base in STREAMS.items() if base == seed), None)
-
-
-def check_episodes(seed: int, first: int, n: int) -> None:
-    """Refuses episodes ``first … first + n − 1`` of ``seed`` that do not exist (a negative
-    index, a reset seed past 2**64) or that run past their stream into the next one."""
-    if first < 0 or n < 1:
-        raise ValueError(f"episodes need first >= 0 and a count >= 1 (got first {first}, count {n})")
-    name = stream_name(seed)
-    if name is not None and first + n > STREAM_EPISODES:
-        raise ValueError(
-            f"the {name} stream has {STREAM_EPISODES} episodes (2**62): episodes {first}…{first + n - 1} run past it"
-        )
-    if not 0 <= seed or seed + first + n - 1 >= SEED_LIMIT:
-        raise ValueError(f"seed {seed} + episode {first + n - 1} is not a 64-bit seed (0 … 2**64 - 1)")
+    return tqdm(total=None, desc=desc, unit="step", disable=not enabled, leave=False)
 
 
 def episode_batch(

@@ -1,0 +1,258 @@
+"""Trained agents: the run folder's schema (one place for what a training run writes and the
+evaluation reads back), and loading an agent from its SB3 or RLlib run folder.
+
+A run folder (written by a training recipe through ``outputs.staged_run``):
+
+- ``config.json`` (``CONFIG``): every setting of the run. The keys read back here: ``algo``
+  (``ppo`` or ``sac``; SB3), ``framework`` (``"rllib"`` for RLlib runs, absent for SB3),
+  ``residual`` (a ``policies.RESIDUALS`` name), ``action_scale``, ``name``, ``env_config``
+  (the environment overrides, e.g. its ``bodies``) and ``versions`` (``versions()``);
+- SB3: ``model.zip`` (final), ``best_model.zip``, ``ckpt_<steps>.zip``, each with its
+  observation normalisation ``<name>.vecnormalize.pkl`` (``normalizer_path``);
+- RLlib: ``checkpoint/`` (final) and ``checkpoints/iteration_NNNN/``;
+- ``manifest.json`` last (``outputs.MANIFEST``): the sha256 of every other file.
+
+A run folder is code (its pickles run when loaded): an agent is loaded only if every file
+read matches the manifest, unless trusted (``--trust``).
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.util
+import json
+import pickle
+import platform
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from unirider.env import scale_actions
+from unirider.evaluation.outputs import MANIFEST, ManifestError, read_manifest, verify_files
+from unirider.evaluation.policies import BASELINES, RESIDUALS, Policy, agent_policy, baseline
+from unirider.rllib import require_ray
+
+#: Every run's settings, in its folder (or one folder up from an SB3 model in a subfolder).
+CONFIG = "config.json"
+#: The SB3 model a run ends with, and the best one of its evaluations.
+MODEL = "model.zip"
+BEST_MODEL = "best_model.zip"
+#: ``config.json``'s ``framework`` of an RLlib run (SB3 runs have none).
+RLLIB = "rllib"
+#: An RLlib run's final checkpoint, and the file that marks a checkpoint folder.
+RLLIB_CHECKPOINT = "checkpoint"
+RLLIB_CHECKPOINT_FILE = "rllib_checkpoint.json"
+
+TRUST_HINT = (
+    "an agent folder is code: its .zip and .vecnormalize.pkl files hold pickles that run when "
+    "loaded. Every training run writes manifest.json (the sha256 of every file of the run) into "
+    "its run folder; pass --trust (trust=True) only for files you trust"
+)
+
+
+class UntrustedAgentError(ValueError):
+    """An agent whose files are not those listed in its folder's ``manifest.json``."""
+
+
+def normalizer_path(model_path: Path) -> Path:
+    """Where a run stores the observation normalisation of a saved SB3 model."""
+    return model_path.with_name(model_path.stem + ".vecnormalize.pkl")
+
+
+def run_config_path(model_path: Path) -> Path | None:
+    """The run's ``config.json`` next to the model (or one folder up)."""
+    for folder in (model_path.parent, model_path.parent.parent):
+        if (folder / CONFIG).is_file():
+            return folder / CONFIG
+    return None
+
+
+def versions(framework: str) -> dict[str, str]:
+    """The versions a training run records: unirider, its RL ``framework`` (a module name, e.g.
+    ``"stable_baselines3"`` or ``"ray"``), gymnasium, torch, numpy, Python and the machine."""
+    import gymnasium
+    import torch
+
+    import unirider
+
+    return {
+        "unirider": unirider.__version__,
+        framework: importlib.import_module(framework).__version__,
+        "gymnasium": gymnasium.__version__,
+        "torch": torch.__version__,
+        "numpy": np.__version__,
+        "python": platform.python_version(),
+        "machine": platform.machine(),
+    }
+
+
+def limit_torch_threads() -> None:
+    """One torch thread for the agents' forward passes (the batch has its own threads), when
+    torch is installed at all: the LQR baselines need none of it."""
+    if importlib.util.find_spec("torch") is not None:
+        import torch
+
+        torch.set_num_threads(1)
+
+
+# --------------------------------------------------------------------------------------------
+# Verifying
+# --------------------------------------------------------------------------------------------
+
+
+def verify_agent_files(model_path: Path, paths: Sequence[Path]) -> None:
+    """Raises ``UntrustedAgentError`` unless each of ``paths`` (present or not) agrees with the
+    manifest next to the model (or one folder up, as ``config.json``)."""
+    for folder in (model_path.parent, model_path.parent.parent):
+        if (folder / MANIFEST).is_file():
+            return verify_folder_files(folder, paths, model_path)
+    raise UntrustedAgentError(f"refusing to load {model_path}: no {MANIFEST} in {model_path.parent}; {TRUST_HINT}")
+
+
+def verify_folder_files(folder: Path, paths: Sequence[Path], subject: Path) -> None:
+    """``verify_agent_files`` against the manifest of the run folder ``folder`` (for agents
+    whose files lie deeper in it, as an RLlib checkpoint's); ``subject`` names the agent."""
+    try:
+        read_manifest(folder)
+        verify_files(folder, paths)
+    except ManifestError as e:
+        raise UntrustedAgentError(f"refusing to load {subject}: {e}; {TRUST_HINT}") from None
+
+
+# --------------------------------------------------------------------------------------------
+# SB3
+# --------------------------------------------------------------------------------------------
+
+
+def load_agent(path: str | Path, trust: bool = False) -> Policy:
+    """An SB3 agent of a run folder: PATH.zip, its ``config.json`` and normaliser.
+
+    Unless ``trust``, every file read (the model, its normaliser, ``config.json``) must match the
+    run's ``manifest.json``: the model and the normaliser are pickles, loading them runs code.
+    The manifest catches files changed or added after training; it is no signature, so a folder
+    from someone else is only as trustworthy as its sender.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no model at {path}")
+    cfg_path = run_config_path(path)
+    if not trust:
+        verify_agent_files(path, [path, normalizer_path(path)] + ([cfg_path] if cfg_path else []))
+    meta = json.loads(cfg_path.read_text()) if cfg_path else {}
+    algo = meta.get("algo", "ppo")
+    try:
+        from stable_baselines3 import PPO, SAC
+    except ImportError as e:
+        raise ModuleNotFoundError(f"loading the SB3 agent {path} needs stable-baselines3: pip install 'unirider[train]'", name=e.name) from e
+
+    classes = {"ppo": PPO, "sac": SAC}
+    if algo not in classes:
+        raise ValueError(f"unknown algo {algo!r} in {cfg_path} (use ppo or sac)")
+    model = classes[algo].load(path, device="cpu")
+    normalizer = None
+    if normalizer_path(path).is_file():
+        with open(normalizer_path(path), "rb") as f:
+            normalizer = pickle.load(f)
+        normalizer.training = False
+    controller = RESIDUALS.get(meta.get("residual", "none"))
+    name = meta.get("name") or path.parent.name
+    scale = float(meta.get("action_scale") or 1.0)
+    return agent_policy(model, normalizer, controller, name, scale, meta)
+
+
+# --------------------------------------------------------------------------------------------
+# RLlib
+# --------------------------------------------------------------------------------------------
+
+
+def rllib_run_folder(path: Path) -> Path | None:
+    """The RLlib run folder of ``path`` (the folder itself, its ``checkpoint/`` or a periodic
+    checkpoint): the nearest folder with a ``config.json`` of that framework."""
+    for folder in (path, *path.parents[:3]):
+        cfg = folder / CONFIG
+        if cfg.is_file():
+            try:
+                if json.loads(cfg.read_text()).get("framework") == RLLIB:
+                    return folder
+            except (ValueError, AttributeError):
+                return None
+    return None
+
+
+def is_rllib_run(path: str | Path) -> bool:
+    """Whether ``path`` is an RLlib run folder or one of its checkpoints."""
+    path = Path(path)
+    return path.is_dir() and rllib_run_folder(path) is not None
+
+
+def load_rllib_agent(path: str | Path, trust: bool = False) -> Policy:
+    """The trained policy of an RLlib run folder (its final ``checkpoint/``) or of one of its
+    checkpoints, as the evaluation steps it: the mean action of RLlib's module on the raw
+    observation, clipped and scaled by the run's ``action_scale``, on the run's residual
+    controller.
+
+    Unless ``trust``, every file of the checkpoint and ``config.json`` must match the run's
+    ``manifest.json`` (a checkpoint holds pickles: loading it runs code)."""
+    path = Path(path)
+    folder = rllib_run_folder(path) if path.is_dir() else None
+    if folder is None:
+        raise FileNotFoundError(f"no RLlib run at {path} (a folder written by unirider-rllib, or its checkpoint)")
+    checkpoint = folder / RLLIB_CHECKPOINT if path.resolve() == folder.resolve() else path
+    if not (checkpoint / RLLIB_CHECKPOINT_FILE).is_file():
+        raise FileNotFoundError(f"no RLlib checkpoint at {checkpoint} ({RLLIB_CHECKPOINT_FILE} is missing)")
+    if not trust:
+        verify_folder_files(folder, [folder / CONFIG, *sorted(p for p in checkpoint.rglob("*") if p.is_file())], path)
+    meta = json.loads((folder / CONFIG).read_text())
+    require_ray(f"loading the RLlib agent {path}")
+    import torch
+    from ray.rllib.core import COMPONENT_LEARNER, COMPONENT_LEARNER_GROUP, COMPONENT_RL_MODULE, DEFAULT_MODULE_ID
+    from ray.rllib.core.columns import Columns
+    from ray.rllib.core.rl_module.rl_module import RLModule
+
+    module_path = checkpoint / COMPONENT_LEARNER_GROUP / COMPONENT_LEARNER / COMPONENT_RL_MODULE / DEFAULT_MODULE_ID
+    module = RLModule.from_checkpoint(str(module_path.resolve()))
+    module.eval()
+    dist_cls = module.get_inference_action_dist_cls()
+    scale = float(meta.get("action_scale") or 1.0)
+
+    def act(obs: np.ndarray) -> np.ndarray:
+        with torch.no_grad():
+            out = module.forward_inference({Columns.OBS: torch.as_tensor(np.asarray(obs, np.float32))})
+            actions = dist_cls.from_logits(out[Columns.ACTION_DIST_INPUTS]).to_deterministic().sample()
+        return scale_actions(actions.numpy().astype(np.float64).reshape(obs.shape[0], 3), scale)
+
+    name = meta.get("name") or folder.name
+    return Policy(name, RESIDUALS.get(meta.get("residual", "none")), act, meta)
+
+
+# --------------------------------------------------------------------------------------------
+# Any policy by name
+# --------------------------------------------------------------------------------------------
+
+
+def load_policy(spec: str, trust: bool = False) -> Policy:
+    """``lqr``, ``split-lqr``, ``mpc``, ``zero``, the path of a trained SB3 model (``.zip``; see
+    ``load_agent``) or an RLlib run folder or checkpoint (``load_rllib_agent``)."""
+    if spec in BASELINES:
+        return baseline(spec)
+    if spec.endswith(".zip") or Path(spec).is_file():
+        return load_agent(spec, trust)
+    if Path(spec).is_dir():
+        if is_rllib_run(spec):
+            return load_rllib_agent(spec, trust)
+        raise ValueError(f"{spec} is a folder but no RLlib run (unirider-rllib writes one): use {', '.join(BASELINES)}, PATH.zip or an RLlib run")
+    raise ValueError(f"unknown policy {spec!r}: use {', '.join(BASELINES)}, PATH.zip or an RLlib run folder")
+
+
+def load_all(policies: Sequence[str | Policy], trust: bool = False) -> list[tuple[str, Policy]]:
+    """(source, policy) of every spec, loaded before any is evaluated; a repeated name gets a '."""
+    loaded: list[tuple[str, Policy]] = []
+    names: set[str] = set()
+    for spec in policies:
+        policy = load_policy(spec, trust) if isinstance(spec, str) else spec
+        while policy.name in names:
+            policy.name += "'"
+        names.add(policy.name)
+        loaded.append((spec if isinstance(spec, str) else policy.name, policy))
+    return loaded
