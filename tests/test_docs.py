@@ -22,6 +22,7 @@ from __future__ import annotations
 import re
 import shutil
 import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -29,8 +30,12 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
-DOC_FILES = [ROOT / "README.md", *sorted(DOCS.glob("*.md"))]
-EXPECTED_DOCS = ("model.md", "controllers.md", "environment.md")
+DOC_FILES = [ROOT / "README.md", ROOT / "CONTRIBUTING.md", *sorted(DOCS.glob("*.md"))]
+EXPECTED_DOCS = ("model.md", "controllers.md", "environment.md", "results.md", "bodies.md", "performance.md", "rllib.md")
+
+#: The command lines the docs quote: ``python -m MODULE`` of this project, and its console scripts.
+MODULE_COMMAND = re.compile(r"(?:\bpython3?|/bin/python)\s+-m\s+(?P<module>(?:unirider|training|tools)(?:\.\w+)*)")
+SCRIPT_COMMAND = re.compile(r"(?<![\w/.-])(?P<script>unirider-(?!py\b)[a-z]+)\b")  # (unirider-py: the binding crate)
 
 FENCE = re.compile(r"^ {0,3}(```|~~~).*?^ {0,3}\1[^\n]*$", re.M | re.S)
 CODE_SPAN = re.compile(r"(`+)(.+?)\1", re.S)
@@ -89,6 +94,14 @@ def _git_ignored(path: Path) -> bool:
     return r.returncode == 0
 
 
+def _config_reference_pending(path: Path) -> bool:
+    """docs/config.md is generated from the core's declaration of the configuration
+    (``unirider._core.CONFIG_FIELDS``): a link to it may wait for that declaration, no longer."""
+    import unirider._core as core
+
+    return path == DOCS / "config.md" and not path.exists() and not hasattr(core, "CONFIG_FIELDS")
+
+
 def _problem(source: Path, target: str) -> str | None:
     """Why `target`, linked from `source`, is not a link into the repository (None if it is)."""
     if not target:
@@ -109,7 +122,7 @@ def _problem(source: Path, target: str) -> str | None:
     except ValueError:
         return "it leaves the repository"
     if not resolved.exists():
-        return "no such file in the repository"
+        return None if _config_reference_pending(resolved) else "no such file in the repository"
     if _git_ignored(resolved):
         return "the file is ignored by git (missing from a fresh clone)"
     if anchor and resolved.suffix == ".md" and anchor not in _anchors(resolved):
@@ -156,6 +169,87 @@ def test_the_link_checker_catches_what_it_should() -> None:
     ]
     assert _slug("Pedal forces and the pedal rules") == "pedal-forces-and-the-pedal-rules"
     assert _slug("The environment: `unirider/IwaseAstrom-v0`") == "the-environment-unirideriwaseastrom-v0"
+
+
+def test_the_readme_is_a_front_page() -> None:
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    assert len(text.splitlines()) < 200, "README.md is a front page: the manual belongs in docs/"
+    assert (ROOT / "CONTRIBUTING.md").resolve() in {(ROOT / t.partition("#")[0]).resolve() for t in _links(text)}
+
+
+def _quoted_commands() -> tuple[set[str], set[str]]:
+    """(modules, console scripts) of every command quoted in the README, CONTRIBUTING.md and docs/."""
+    modules: set[str] = set()
+    scripts: set[str] = set()
+    for path in DOC_FILES:
+        text = path.read_text(encoding="utf-8")
+        modules |= {m.group("module") for m in MODULE_COMMAND.finditer(text)}
+        scripts |= {m.group("script") for m in SCRIPT_COMMAND.finditer(text)}
+    return modules, scripts
+
+
+def _console_scripts() -> dict[str, str]:
+    import tomllib
+
+    return tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["scripts"]
+
+
+HELP_RUNNER = """
+import contextlib, importlib, io, runpy, sys, warnings
+warnings.simplefilter("ignore")
+failed = []
+for kind, name, target in [tuple(a.split("=", 2)) for a in sys.argv[1:]]:
+    out = io.StringIO()
+    sys.argv = [name, "--help"]
+    try:
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(out):
+            if kind == "module":
+                runpy.run_module(name, run_name="__main__", alter_sys=True)
+            else:
+                module, _, func = target.partition(":")
+                sys.exit(getattr(importlib.import_module(module), func)())
+        code = "returned without exiting"
+    except SystemExit as e:
+        code = e.code
+    except BaseException as e:
+        code = f"{type(e).__name__}: {e}"
+    if code not in (0, None) or "usage:" not in out.getvalue():
+        failed.append(f"{name} --help: {code}; {out.getvalue()[-300:]!r}")
+print("\\n".join(failed))
+"""
+
+
+def test_every_quoted_command_runs() -> None:
+    """Every ``python -m MODULE`` of this project and every ``unirider-*`` script quoted in the
+    docs answers ``--help`` (the scripts through their entry points in pyproject.toml)."""
+    modules, scripts = _quoted_commands()
+    entry_points = _console_scripts()
+    unknown = sorted(scripts - set(entry_points))
+    assert not unknown, f"the docs quote console scripts that pyproject.toml does not declare: {unknown}"
+    assert {"unirider.evaluation", "training.main", "training.train", "tools.benchmark"} <= modules
+    args = [f"module={m}=" for m in sorted(modules)] + [f"script={s}={entry_points[s]}" for s in sorted(scripts)]
+    r = subprocess.run([sys.executable, "-c", HELP_RUNNER, *args], cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert not r.stdout.strip(), "commands quoted in the docs that do not run:\n" + r.stdout
+
+
+def test_the_command_finder_sees_what_it_should() -> None:
+    text = "`python -m unirider.evaluation --policy lqr` and .venv/bin/python -m training.main; python -m pytest; unirider-rllib --x, runs/unirider-x"
+    assert {m.group("module") for m in MODULE_COMMAND.finditer(text)} == {"unirider.evaluation", "training.main"}
+    assert {m.group("script") for m in SCRIPT_COMMAND.finditer(text)} == {"unirider-rllib"}
+
+
+def test_the_readme_example_runs() -> None:
+    """The README's first Python block (the four-line example), with a short evaluation."""
+    pytest.importorskip("stable_baselines3")
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    code = re.search(r"```python\n(.*?)```", text, re.S).group(1)
+    assert "gym.make(" in code and "gym.make_vec(" in code and "make_vec_env(" in code and "evaluate(" in code
+    code = code.replace('evaluate(["lqr", "mpc"], task="ride", episodes=20, out=None)',
+                        'evaluate(["lqr", "mpc"], task="ride", episodes=2, out=None, config={"time_limit": 0.2}, progress=False)')
+    namespace: dict = {}
+    exec(compile(code, "README.md", "exec"), namespace)
+    assert set(namespace["summary"]) == {"lqr", "mpc"}
 
 
 def test_the_readme_points_to_every_doc() -> None:

@@ -165,12 +165,13 @@ def test_the_toolkit_imports_only_the_layers_below():
 
 
 def test_the_package_never_names_training():
-    """The wheel ships no ``training/``: no module, path or command of it is named in the package."""
-    pattern = re.compile(r"\btraining[./][A-Za-z_]")
+    """The wheel ships no ``training/`` nor ``tools/``: no module, path or command of them is
+    named in the package (messages and docstrings included)."""
+    pattern = re.compile(r"\b(training|tools)[./][A-Za-z_]")
     hits = [
         f"{p.relative_to(PACKAGE.parent)}:{k}: {line.strip()}"
         for p in sorted([*PACKAGE.rglob("*.py"), *PACKAGE.rglob("*.pyi")])
         for k, line in enumerate(p.read_text().splitlines(), 1)
         if pattern.search(line)
     ]
-    assert not hits, "the package names training/:\n" + "\n".join(hits)
+    assert not hits, "the package names training/ or tools/:\n" + "\n".join(hits)

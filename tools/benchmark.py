@@ -6,10 +6,10 @@ default 0.1: episodes of ~40 steps; s = 1, an untrained policy's torques, ends e
 ~5 steps, so resets weigh more and next-step autoreset turns 1 step in 5 into a reset-only step). Reference ratios from the same run: Gymnasium's CartPole-v1 SyncVectorEnv × 64
 and, when MuJoCo is installed, InvertedDoublePendulum-v5 through ``gymnasium.make_vec``.
 
-    python tools/benchmark.py                         # the full table (a few minutes at most)
-    python tools/benchmark.py --sizes 1 64 --threads 2 --seconds 0.5 --json out.json
-    python tools/benchmark.py --sizes 64 --threads 2 --sampling      # + RLlib against SB3 sampling
-    python tools/benchmark.py --sizes 64 1024 --apis raw raw-bodies --body-grids 0.1,10 0.05,5 0.025,2.5
+    python -m tools.benchmark                         # the full table (a few minutes at most)
+    python -m tools.benchmark --sizes 1 64 --threads 2 --seconds 0.5 --json out.json
+    python -m tools.benchmark --sizes 64 --threads 2 --sampling      # + RLlib against SB3 sampling
+    python -m tools.benchmark --sizes 64 1024 --apis raw raw-bodies --body-grids 0.1,10 0.05,5 0.025,2.5
 
 The APIs of one size and thread count are measured in turn, ``--repeats`` times (default 5 of
 ``--seconds`` 0.5 s each), and each reports the median: a change of the machine's load meets

@@ -3,12 +3,14 @@
 Runs the controllers in the loop of ``Model.simulate`` (RK4 1 ms, control 10 ms, 10 s) and
 prints Markdown tables: the split LQR at the paper's speed and at 4 rad/s; the trim LQR at
 0, 2, 4 and 6 rad/s from perturbations of θs, φ, θb and θ̇w; its sensitivity to the start
-crank angle; and its highest speed. Usage: ``python tools/lqr_report.py``.
+crank angle; and its highest speed. Usage: ``python -m tools.lqr_report``.
 """
 
 from __future__ import annotations
 
+import argparse
 import math
+from typing import Sequence
 
 import numpy as np
 
@@ -79,7 +81,8 @@ HEAD = (
 )
 
 
-def main() -> None:
+def main(argv: Sequence[str] | None = None) -> None:
+    argparse.ArgumentParser(prog="python -m tools.lqr_report", description=__doc__.split("\n\n")[0]).parse_args(argv)
     model = unirider.Model()
     half = model.params["saddle_half_length"]
 

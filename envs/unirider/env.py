@@ -40,7 +40,7 @@ RESET_OPTIONS = frozenset({"reset_mask"})
 #: the core's preset itself. v1 changed the reward: crossings are paid once per window of
 #: ``crossing_window`` seconds instead of each up to ``crossing_cap`` per second, the action
 #: rate has a first-order term (``w_action_rate_abs``), and ``w_crossing`` is 2 — so that no
-#: dither pays (``tools.adversaries``).
+#: dither pays (docs/results.md, "A reward that dither cannot farm").
 VERSIONS: dict[int, dict[str, Any]] = {
     0: {"crossing_pay": "bucket", "w_crossing": 1.0, "w_action_rate_abs": 0.0, "w_pull": 0.0, "actuator": "direct"},
     1: {},
@@ -315,7 +315,7 @@ class IwaseAstromEnv(gym.Env[np.ndarray, np.ndarray]):
     | violation | ``−w_violation · pedal_violation / W − w_pull · mean_k abs(τ_k − τ_k,applied)/τ_k,max`` (what the pedal rule removed) | 1.0, 2.0 |
 
     An upright rider at the reference speed earns about 1.5 per step (150 per second). No
-    scripted dither earns more per step than the plain trim LQR (``tools.adversaries``).
+    scripted dither earns more per step than the plain trim LQR (docs/results.md).
     ``version=0`` (``unirider/IwaseAstrom-v0``) restores v0's reward: each crossing paid, at
     most ``crossing_cap`` = 6 per second, no absolute rate or pull terms.
 
