@@ -362,23 +362,23 @@ def test_an_added_pickle_is_refused(trained, tmp_path):
     assert not (tmp_path / "pwned").exists()
 
 
-def test_figures_has_trust_too(trained, tmp_path, monkeypatch):
+def test_figures_has_trust_too(trained, tmp_path, monkeypatch, capsys):
     run = copy_run(trained, tmp_path)
     (run / MANIFEST).unlink()
     drawn = []
     monkeypatch.setattr(figures, "make_figures", lambda policy, *a, **k: drawn.append(policy) or {"figures": []})
-    with pytest.raises(UntrustedAgentError):
-        figures.main(["--policy", str(run / "model.zip"), "--animation", "none"])
+    code, err = cli(figures.main, ["--policy", str(run / "model.zip"), "--animation", "none"], capsys)
+    assert code == 2 and f"no {MANIFEST}" in err and "--trust" in err and not drawn
     assert figures.main(["--policy", str(run / "model.zip"), "--animation", "none", "--trust"]) == 0
     assert [p.name for p in drawn] == ["run"]
 
 
-def test_paper_has_trust_too(trained, tmp_path):
+def test_paper_has_trust_too(trained, tmp_path, capsys):
     run = copy_run(trained, tmp_path)
     (run / MANIFEST).unlink()
     args = ["--out", str(tmp_path / "paper"), "--time-limit", "0.05", "--no-figures", "--policy", str(run / "model.zip")]
-    with pytest.raises(UntrustedAgentError):
-        paper.main(args)
+    code, err = cli(paper.main, args, capsys)
+    assert code == 2 and f"no {MANIFEST}" in err and not (tmp_path / "paper").exists()
     assert paper.main([*args, "--trust"]) == 0
 
 

@@ -100,14 +100,13 @@ def test_settings_out_of_range_are_refused():
 
 
 def readme_command() -> list[str]:
-    """The README's ``python -m unirider.rllib --address auto …`` line (section "More than one machine")."""
-    text = (ROOT / "README.md").read_text(encoding="utf-8")
-    section = text.split("## More than one machine", 1)[1].split("\n## ", 1)[0]
-    lines = [line.split("#", 1)[0].strip() for line in section.splitlines()]
-    found = [line for line in lines if line.startswith("python -m unirider.rllib") and "--address auto" in line]
-    assert len(found) == 1, f"README: want one 'python -m unirider.rllib --address auto …' line, got {found}"
+    """docs/rllib.md's ``unirider-rllib --address auto …`` line, as the module it runs."""
+    text = (ROOT / "docs" / "rllib.md").read_text(encoding="utf-8")
+    lines = [line.split("#", 1)[0].strip() for line in text.splitlines()]
+    found = [line for line in lines if line.startswith("unirider-rllib") and "--address auto" in line]
+    assert len(found) == 1, f"docs/rllib.md: want one 'unirider-rllib --address auto …' line, got {found}"
     assert any(re.match(r"ray start --head\b", line) for line in lines) and any(re.match(r"ray start --address\b", line) for line in lines)
-    return shlex.split(found[0])
+    return ["python", "-m", "unirider.evaluation.train_rllib", *shlex.split(found[0])[1:]]
 
 
 @pytest.fixture(scope="module")
@@ -124,9 +123,9 @@ def cluster():
 
 @pytest.fixture(scope="module")
 def trained(cluster, tmp_path_factory) -> Path:
-    """The README's cluster command, run as its own driver against the local cluster's address."""
+    """docs/rllib.md's cluster command, run as its own driver against the local cluster's address."""
     argv = readme_command()
-    assert argv[:3] == ["python", "-m", "unirider.rllib"]
+    assert argv[:3] == ["python", "-m", "unirider.evaluation.train_rllib"]
     assert argv[argv.index("--num-env-runners") + 1] == "2" and argv[argv.index("--iterations") + 1] == "2"
     argv[argv.index("--address") + 1] = cluster
     out = tmp_path_factory.mktemp("rllib") / "run"

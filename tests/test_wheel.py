@@ -61,9 +61,10 @@ def test_the_wheel_is_the_one_abi3_wheel_for_every_cpython_from_3_11(wheel):
     native = [n for n in names if n.startswith("unirider/_core") and n.endswith(".so")]
     assert len(native) == 1 and native[0].endswith(".abi3.so"), native
     assert "Requires-Python: >=3.11" in metadata
-    for module in ("evaluation", "compare", "figures", "metrics", "rollouts", "policies", "stats", "reports", "rllib"):
-        assert f"unirider/{module}.py" in names, f"unirider.{module} is missing from the wheel"
-    assert not [n for n in names if n.startswith(("training/", "tests/"))]
+    package = sorted(str(p.relative_to(ROOT / "envs").as_posix()) for p in (ROOT / "envs" / "unirider").rglob("*.py"))
+    missing = [m for m in package if m not in names]
+    assert "unirider/evaluation/__main__.py" in package and not missing, f"missing from the wheel: {missing}"
+    assert not [n for n in names if n.startswith(("training/", "tools/", "tests/"))]
 
 
 def test_the_native_module_does_not_link_libpython(wheel, tmp_path):

@@ -89,7 +89,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                                      overwrite=True)  # the main job replaces its own previous figures
         print(f"  {out / 'figures' / name}/")
     print("[4/4] the paper's scenario (θ̇w(0) = 10π rad/s)")
-    paper = run_paper(out / "paper", time_limit=args.time_limit or 10.0, quiet=False)
+    paper = run_paper(out / "paper", time_limit=args.time_limit or 10.0, quiet=False, overwrite=True)  # its own previous one
     wall = time.perf_counter() - t0
     write_json(
         out / "main.json",

@@ -21,6 +21,7 @@ Writes ``paper.json``, ``paper.md`` and, per run, the six figures in a sub-folde
 from __future__ import annotations
 
 import argparse
+import sys
 import math
 from pathlib import Path
 from typing import Any, Sequence
@@ -31,7 +32,7 @@ from unirider.evaluation.figures import plot_episode
 from unirider.evaluation.metrics import crossings as count_crossings
 from unirider.evaluation.agents import load_policy
 from unirider.evaluation.policies import Policy
-from unirider.evaluation.outputs import write_json
+from unirider.evaluation.outputs import staged_files, write_json
 from unirider.evaluation.rollouts import Episode, run_episodes
 
 #: The paper's start: every angle 0, θ̇w = ω_ref = 10π rad/s (the paper task's speed), no noise.
@@ -144,10 +145,25 @@ def run_paper(
     quiet: bool = False,
     with_sweep: bool = False,
     trust: bool = False,
+    overwrite: bool = False,
 ) -> dict[str, dict[str, Any]]:
+    """Every run of the scenario; writes ``paper.json``, ``paper.md`` and a folder of figures
+    per run into ``out`` together (``unirider.evaluation.outputs``' rule: an earlier scenario
+    there is refused unless ``overwrite``)."""
     out = Path(out)
+    scenario = runs(extra)
+    with staged_files(out, overwrite, ("paper.json", "paper.md", *(label for label, *_ in scenario))) as stage:
+        results, table = run_into(stage, scenario, time_limit, figures, with_sweep, trust)
+    if not quiet:
+        print(table)
+    return results
+
+
+def run_into(
+    stage: Path, scenario: list, time_limit: float, figures: bool, with_sweep: bool, trust: bool
+) -> tuple[dict[str, dict[str, Any]], str]:
     results: dict[str, dict[str, Any]] = {}
-    for label, spec, config, params in runs(extra):
+    for label, spec, config, params in scenario:
         policy = load_policy(spec, trust=trust) if isinstance(spec, str) else spec
         config = {**config, "time_limit": time_limit}
         ep = run_episodes(policy, "paper", 1, 0, 0, 1, config, params)[0]
@@ -157,17 +173,15 @@ def run_paper(
             f.update(fine_phase(spec, ep.length_s))
         results[label] = f
         if figures:
-            plot_episode(ep, out / label, title=f"paper scenario, {label}")
+            plot_episode(ep, stage / label, title=f"paper scenario, {label}")
     table = markdown(results)
     if with_sweep:
         speeds = sweep(time_limit)
         results["mpc_sweep"] = speeds
         table += "\n\n" + sweep_markdown(speeds, time_limit)
-    write_json(out / "paper.json", results)
-    (out / "paper.md").write_text(table + "\n")
-    if not quiet:
-        print(table)
-    return results
+    write_json(stage / "paper.json", results)
+    (stage / "paper.md").write_text(table + "\n")
+    return results, table
 
 
 def sweep_markdown(speeds: dict[str, Any], time_limit: float) -> str:
@@ -214,11 +228,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--no-figures", action="store_true")
     ap.add_argument("--sweep", action="store_true", help="also the highest wheel speed the planner holds, per pedal rule")
     ap.add_argument("--trust", action="store_true", help="load --policy agents whose folder has no matching manifest.json (pickles run code)")
+    ap.add_argument("--overwrite", action="store_true", help="replace an earlier scenario in --out")
     args = ap.parse_args(argv)
     import torch
 
     torch.set_num_threads(1)
-    run_paper(args.out, args.time_limit, args.policy, not args.no_figures, with_sweep=args.sweep, trust=args.trust)
+    try:
+        run_paper(args.out, args.time_limit, args.policy, not args.no_figures, with_sweep=args.sweep, trust=args.trust,
+                  overwrite=args.overwrite)  # fmt: skip
+    except (ValueError, OSError, ImportError) as e:
+        print(f"python -m training.paper: error: {e}", file=sys.stderr)
+        return 2
     return 0
 
 

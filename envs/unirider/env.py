@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
+import inspect
 from dataclasses import dataclass, fields
-from typing import Any, Iterable, Mapping, SupportsFloat
+from typing import Any, Callable, Iterable, Mapping, SupportsFloat
 
 import gymnasium as gym
 import numpy as np
@@ -14,6 +15,7 @@ from unirider._core import INFO_FIELDS, Batch
 __all__ = [
     "EnvOptions",
     "IwaseAstromEnv",
+    "OPTION_NAMES",
     "INFO_NAMES",
     "LATEST_VERSION",
     "RESET_OPTIONS",
@@ -57,65 +59,16 @@ def version_config(version: int | None) -> dict[str, Any]:
     return dict(VERSIONS[int(version)])
 
 
-def make_batch(
-    num_envs: int,
-    task: str = "ride",
-    *,
-    seed: int | None = None,
-    first_rider: int = 0,
-    num_threads: int | None = None,
-    autoreset: str = "next_step",
-    pedal_mode: str | None = None,
-    controller: str | None = None,
-    control_period: float | None = None,
-    physics_dt: float | None = None,
-    time_limit: float | None = None,
-    params: Mapping[str, float | str] | None = None,
-    config: Mapping[str, Any] | None = None,
-    version: int | None = None,
-) -> Batch:
-    """A native :class:`unirider._core.Batch` from the environments' keyword arguments.
-
-    The named arguments are shortcuts: ``pedal_mode``, ``controller``, ``control_period``,
-    ``physics_dt`` and ``time_limit`` are fields of the task preset (``config``; ``pedal_mode``
-    is an environment rule, no model parameter: ``params={"pedal_mode": ...}`` is refused).
-    ``num_threads=None`` (or 0) uses every core. ``version``: the environment version whose
-    preset to start from (``VERSIONS``; None, the latest).
-    """
-    params = dict(params or {})
-    config = {**version_config(version), **dict(config or {})}
-    for name, value in (
-        ("pedal_mode", pedal_mode),
-        ("controller", controller),
-        ("control_period", control_period),
-        ("physics_dt", physics_dt),
-        ("time_limit", time_limit),
-    ):
-        if value is not None:
-            config[name] = value
-    if config.get("controller") is None:
-        config.pop("controller", None)
-    if num_threads is None:
-        num_threads = 0
-    if isinstance(num_threads, bool) or not isinstance(num_threads, (int, np.integer)) or num_threads < 0:
-        raise ValueError(f"num_threads must be an int >= 0 (0 = every core), got {num_threads!r}")
-    if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
-        raise ValueError(f"num_envs must be an int >= 1, got {num_envs!r}")
-    return Batch(
-        int(num_envs),
-        task,
-        seed=seed,
-        first_rider=first_rider,
-        num_threads=int(num_threads),
-        autoreset=autoreset,
-        params=params,
-        config=config,
-    )
-
-
 @dataclass(frozen=True)
 class EnvOptions:
-    """The options every form of the environment takes (``IwaseAstromEnv``'s Arguments)."""
+    """The options every form of the environment takes, declared once here: ``IwaseAstromEnv``,
+    ``IwaseAstromVectorEnv``, the SB3 ``IwaseAstromVecEnv``, :func:`make_batch` and RLlib's
+    ``env_config`` take exactly these keywords (``takes_env_options`` shows them in their
+    signatures). ``pedal_mode``, ``controller``, ``control_period``, ``physics_dt`` and
+    ``time_limit`` are shortcuts for fields of the task preset (``config``; ``pedal_mode`` is
+    an environment rule, no model parameter: ``params={"pedal_mode": ...}`` is refused);
+    ``params`` overrides model parameters; ``version`` is the environment version whose preset
+    to start from (``VERSIONS``; None, the latest)."""
 
     task: str = "ride"
     pedal_mode: str | None = None
@@ -127,10 +80,85 @@ class EnvOptions:
     config: Mapping[str, Any] | None = None
     version: int | None = None
 
-    def make_batch(self, num_envs: int, **batch: Any) -> Batch:
-        """The native batch of these options (``batch``: seed, first_rider, num_threads, autoreset)."""
-        options = {f.name: getattr(self, f.name) for f in fields(self)}
-        return make_batch(num_envs, **options, **batch)
+    @classmethod
+    def of(cls, task: str = "ride", **options: Any) -> "EnvOptions":
+        """The options of a constructor's keywords; ``TypeError`` naming any unknown one."""
+        unknown = sorted(set(options) - set(OPTION_NAMES))
+        if unknown:
+            raise TypeError(f"unknown environment option(s) {unknown} (known: {', '.join(OPTION_NAMES)})")
+        return cls(task=task, **options)
+
+    def make_batch(
+        self,
+        num_envs: int,
+        *,
+        seed: int | None = None,
+        first_rider: int = 0,
+        num_threads: int | None = None,
+        autoreset: str = "next_step",
+    ) -> Batch:
+        """The native :class:`unirider._core.Batch` of these options. ``num_threads=None`` (or
+        0) uses every core."""
+        config = {**version_config(self.version), **dict(self.config or {})}
+        for name in ("pedal_mode", "controller", "control_period", "physics_dt", "time_limit"):
+            value = getattr(self, name)
+            if value is not None:
+                config[name] = value
+        if config.get("controller") is None:
+            config.pop("controller", None)
+        if num_threads is None:
+            num_threads = 0
+        if isinstance(num_threads, bool) or not isinstance(num_threads, (int, np.integer)) or num_threads < 0:
+            raise ValueError(f"num_threads must be an int >= 0 (0 = every core), got {num_threads!r}")
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+            raise ValueError(f"num_envs must be an int >= 1, got {num_envs!r}")
+        return Batch(
+            int(num_envs),
+            self.task,
+            seed=seed,
+            first_rider=first_rider,
+            num_threads=int(num_threads),
+            autoreset=autoreset,
+            params=dict(self.params or {}),
+            config=config,
+        )
+
+
+#: The keywords of every environment constructor (``EnvOptions``' fields).
+OPTION_NAMES: tuple[str, ...] = tuple(f.name for f in fields(EnvOptions))
+
+
+def takes_env_options(func: Callable[..., Any]) -> Callable[..., Any]:
+    """Shows the ``EnvOptions`` behind a constructor's ``**options`` in its signature (for
+    ``help`` and ``inspect.signature``), so that they are declared once, in ``EnvOptions``."""
+    sig = inspect.signature(func)
+    own = [p for p in sig.parameters.values() if p.kind is not inspect.Parameter.VAR_KEYWORD]
+    names = {p.name for p in own}
+    extra = [
+        inspect.Parameter(f.name, inspect.Parameter.KEYWORD_ONLY, default=f.default, annotation=f.type)
+        for f in fields(EnvOptions)
+        if f.name not in names
+    ]
+    func.__signature__ = sig.replace(parameters=own + extra)  # type: ignore[attr-defined]
+    return func
+
+
+@takes_env_options
+def make_batch(
+    num_envs: int,
+    task: str = "ride",
+    *,
+    seed: int | None = None,
+    first_rider: int = 0,
+    num_threads: int | None = None,
+    autoreset: str = "next_step",
+    **options: Any,
+) -> Batch:
+    """A native :class:`unirider._core.Batch` from the environments' keyword arguments
+    (``options``: the fields of :class:`EnvOptions`)."""
+    return EnvOptions.of(task, **options).make_batch(
+        num_envs, seed=seed, first_rider=first_rider, num_threads=num_threads, autoreset=autoreset
+    )
 
 
 def scale_actions(actions: np.ndarray, scale: float) -> np.ndarray:
@@ -358,25 +386,10 @@ class IwaseAstromEnv(gym.Env[np.ndarray, np.ndarray]):
 
     metadata = {"render_modes": list(RENDER_MODES), "render_fps": 100}
 
-    def __init__(
-        self,
-        task: str = "ride",
-        render_mode: str | None = None,
-        *,
-        pedal_mode: str | None = None,
-        controller: str | None = None,
-        control_period: float | None = None,
-        physics_dt: float | None = None,
-        time_limit: float | None = None,
-        params: Mapping[str, float | str] | None = None,
-        config: Mapping[str, Any] | None = None,
-        version: int | None = None,
-    ) -> None:
+    @takes_env_options
+    def __init__(self, task: str = "ride", render_mode: str | None = None, **options: Any) -> None:
         check_render_mode(render_mode)
-        options = EnvOptions(task=task, pedal_mode=pedal_mode, controller=controller, control_period=control_period,
-                             physics_dt=physics_dt, time_limit=time_limit, params=params, config=config,
-                             version=version)
-        self._batch = options.make_batch(1, num_threads=1, autoreset="disabled", seed=0)
+        self._batch = EnvOptions.of(task, **options).make_batch(1, num_threads=1, autoreset="disabled", seed=0)
         self.task = task
         self.render_mode = render_mode
         self.observation_space, self.action_space = single_spaces(self._batch)

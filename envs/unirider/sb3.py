@@ -11,7 +11,7 @@ reads only ``episode``, ``is_success``, ``terminal_observation`` and ``TimeLimit
 
 from __future__ import annotations
 
-from typing import Any, Iterator, Mapping, Sequence
+from typing import Any, Iterator, Sequence
 
 import gymnasium as gym
 import numpy as np
@@ -32,6 +32,7 @@ from unirider.env import (
     info_dict,
     render_fps,
     single_spaces,
+    takes_env_options,
 )
 
 __all__ = ["IwaseAstromVecEnv", "StepInfo", "make_vec_env"]
@@ -218,6 +219,7 @@ class IwaseAstromVecEnv(VecEnv):
     each rider's frame.
     """
 
+    @takes_env_options
     def __init__(
         self,
         num_envs: int,
@@ -227,20 +229,10 @@ class IwaseAstromVecEnv(VecEnv):
         num_threads: int | None = None,
         render_mode: str | None = None,
         full_info: bool = True,
-        pedal_mode: str | None = None,
-        controller: str | None = None,
-        control_period: float | None = None,
-        physics_dt: float | None = None,
-        time_limit: float | None = None,
-        params: Mapping[str, float | str] | None = None,
-        config: Mapping[str, Any] | None = None,
-        version: int | None = None,
+        **options: Any,
     ) -> None:
         check_render_mode(render_mode)
-        options = EnvOptions(task=task, pedal_mode=pedal_mode, controller=controller, control_period=control_period,
-                             physics_dt=physics_dt, time_limit=time_limit, params=params, config=config,
-                             version=version)
-        self._batch = options.make_batch(num_envs, num_threads=num_threads, autoreset="same_step", seed=seed)
+        self._batch = EnvOptions.of(task, **options).make_batch(num_envs, num_threads=num_threads, autoreset="same_step", seed=seed)
         self.task = task
         self.render_mode = render_mode
         self.full_info = bool(full_info)

@@ -7,7 +7,8 @@ episode ends returns its new start observation with reward 0, not done, ignoring
 
 from __future__ import annotations
 
-from typing import Any, Mapping
+from dataclasses import replace
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -27,6 +28,7 @@ from unirider.env import (
     info_arrays,
     render_fps,
     single_spaces,
+    takes_env_options,
 )
 
 __all__ = ["IwaseAstromVectorEnv"]
@@ -49,6 +51,7 @@ class IwaseAstromVectorEnv(VectorEnv):
         "autoreset_mode": AutoresetMode.NEXT_STEP,
     }
 
+    @takes_env_options
     def __init__(
         self,
         num_envs: int = 1,
@@ -57,28 +60,19 @@ class IwaseAstromVectorEnv(VectorEnv):
         *,
         num_threads: int | None = None,
         max_episode_steps: int | None = None,
-        pedal_mode: str | None = None,
-        controller: str | None = None,
-        control_period: float | None = None,
-        physics_dt: float | None = None,
-        time_limit: float | None = None,
-        params: Mapping[str, float | str] | None = None,
-        config: Mapping[str, Any] | None = None,
-        version: int | None = None,
+        **options: Any,
     ) -> None:
         # First: Gymnasium's VectorEnv.__del__ (1.2) closes even an env whose construction failed.
         self._frames = Frames()
         check_render_mode(render_mode)
-        config = dict(config or {})
+        env_options = EnvOptions.of(task, **options)
         if max_episode_steps is not None:
-            if time_limit is not None or "time_limit" in config:
+            config = dict(env_options.config or {})
+            if env_options.time_limit is not None or "time_limit" in config:
                 raise ValueError("give max_episode_steps or time_limit, not both")
-            period = control_period or config.get("control_period") or 0.01
-            time_limit = max_episode_steps * period
-        options = EnvOptions(task=task, pedal_mode=pedal_mode, controller=controller, control_period=control_period,
-                             physics_dt=physics_dt, time_limit=time_limit, params=params, config=config,
-                             version=version)
-        self._batch = options.make_batch(num_envs, num_threads=num_threads, autoreset="next_step", seed=0)
+            period = env_options.control_period or config.get("control_period") or 0.01
+            env_options = replace(env_options, time_limit=max_episode_steps * period)
+        self._batch = env_options.make_batch(num_envs, num_threads=num_threads, autoreset="next_step", seed=0)
         self.num_envs = self._batch.num_envs
         self.task = task
         self.render_mode = render_mode

@@ -80,72 +80,73 @@ def _save(fig: Any, path: Path) -> None:
     plt.close(fig)
 
 
-def plot_episode(ep: Episode, out: str | Path, seconds: float | None = None, title: str | None = None) -> list[Path]:
-    """The six figures of the paper's §V for this episode; returns their paths."""
-    import matplotlib
-
-    matplotlib.use("Agg")
+def _axes(figsize: tuple[float, float] = (7, 3.6)) -> tuple[Any, Any]:
     import matplotlib.pyplot as plt
 
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    w = _window(ep, seconds)
-    t = ep.t[w]
-    q = ep.states[w, :4]
-    title = title or f"{ep.policy}, task {ep.task}, episode {ep.index}"
-    ended = f" (ended: {ep.termination})" if ep.terminated else ""
-    paths = [out / name for name in FIGURES]
+    return plt.subplots(figsize=figsize)
 
-    fig, ax = plt.subplots(figsize=(7, 3.6))
-    for k, label in [(1, r"$\theta_s$ saddle"), (2, r"$\theta_h$ hip"), (3, r"$\theta_b$ body")]:
-        ax.plot(t, q[:, k], label=label)
-    ax.set(xlabel="t [s]", ylabel="angle [rad]", title=f"Fig. 11 — angles: {title}{ended}")
+
+def _finish(fig: Any, ax: Any, path: Path, **labels: str) -> None:
+    ax.set(**labels)
     ax.legend()
     ax.grid(alpha=0.3)
-    _save(fig, paths[0])
+    _save(fig, path)
 
-    fig, ax = plt.subplots(figsize=(7, 3.6))
+
+def fig11_angles(ep: Episode, w: slice, path: Path, title: str) -> None:
+    fig, ax = _axes()
+    t, q = ep.t[w], ep.states[w, :4]
+    for k, label in [(1, r"$\theta_s$ saddle"), (2, r"$\theta_h$ hip"), (3, r"$\theta_b$ body")]:
+        ax.plot(t, q[:, k], label=label)
+    ended = f" (ended: {ep.termination})" if ep.terminated else ""
+    _finish(fig, ax, path, xlabel="t [s]", ylabel="angle [rad]", title=f"Fig. 11 — angles: {title}{ended}")
+
+
+def fig12_wheel(ep: Episode, w: slice, path: Path) -> None:
+    fig, ax = _axes()
+    t, q = ep.t[w], ep.states[w, :4]
     ax.plot(t, q[:, 0], label=r"$\theta_w$")
     omega = ep.col("omega_ref")[0]
     ax.plot(t, q[0, 0] + omega * t, "--", color="gray", label=r"$\theta_{w0} + \omega_{ref} t$")
-    ax.set(xlabel="t [s]", ylabel="wheel angle [rad]", title="Fig. 12 — wheel angle")
-    ax.legend()
-    ax.grid(alpha=0.3)
-    _save(fig, paths[1])
+    _finish(fig, ax, path, xlabel="t [s]", ylabel="wheel angle [rad]", title="Fig. 12 — wheel angle")
 
-    fig, ax = plt.subplots(figsize=(7, 3.6))
+
+def fig13_torques(ep: Episode, w: slice, path: Path, windowed: bool) -> None:
+    fig, ax = _axes()
     tau = ep.tau
-    tt = ep.t[1:][w][: len(tau)] if seconds is not None else ep.t[1:]
+    tt = ep.t[1:][w][: len(tau)] if windowed else ep.t[1:]
     tau = tau[: len(tt)]
     for u, label in enumerate([r"$\tau_b$ body", r"$\tau_{tL}$ left thigh", r"$\tau_{tR}$ right thigh"]):
         ax.step(tt - ep.control_period, tau[:, u], where="post", label=label)
     ax.axhline(0, color="k", lw=0.5)
-    ax.set(xlabel="t [s]", ylabel="torque [N·m]", title="Fig. 13 — applied torques")
-    ax.legend()
-    ax.grid(alpha=0.3)
-    _save(fig, paths[2])
+    _finish(fig, ax, path, xlabel="t [s]", ylabel="torque [N·m]", title="Fig. 13 — applied torques")
 
-    fig, ax = plt.subplots(figsize=(7, 3.6))
+
+def fig14_saddle_force(ep: Episode, w: slice, path: Path) -> None:
+    fig, ax = _axes()
+    t = ep.t[w]
     ax.plot(t, ep.col("f_saddle")[w], label=r"$f_{saddle}$ (saddle contact force)")
     ax.plot(t, ep.col("f_paper")[w], label=r"$F$ of eq. 32 (hip load)")
     ax.axhline(0, color="k", lw=0.5)
-    ax.set(xlabel="t [s]", ylabel="force [N]", title="Fig. 14 — saddle force")
-    ax.legend()
-    ax.grid(alpha=0.3)
-    _save(fig, paths[3])
+    _finish(fig, ax, path, xlabel="t [s]", ylabel="force [N]", title="Fig. 14 — saddle force")
 
-    fig, ax = plt.subplots(figsize=(7, 3.6))
+
+def fig15_mbp_parts(ep: Episode, w: slice, path: Path) -> None:
+    fig, ax = _axes()
+    t = ep.t[w]
     parts = [1000 * ep.col(name)[w] for name in ("mbp_w", "mbp_h", "mbp_b")]
     for values, label in zip(parts, [r"MBP$_w$", r"MBP$_h$", r"MBP$_b$"]):
         ax.plot(t, values, label=label)
     _clip_axis(ax, _robust_limit(*parts), *parts)
     ax.axhline(0, color="k", lw=0.5)
-    ax.set(xlabel="t [s]", ylabel="[mm]", title="Fig. 15 — MBP components (wheel, hip, body)")
-    ax.legend()
-    ax.grid(alpha=0.3)
-    _save(fig, paths[4])
+    _finish(fig, ax, path, xlabel="t [s]", ylabel="[mm]", title="Fig. 15 — MBP components (wheel, hip, body)")
+
+
+def fig16_mbp_cp(ep: Episode, w: slice, path: Path) -> None:
+    import matplotlib.pyplot as plt
 
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 3.8), gridspec_kw={"width_ratios": [2, 1]})
+    t = ep.t[w]
     mbp, cp = 1000 * ep.col("mbp")[w], 1000 * ep.col("cp")[w]
     a1.plot(t, mbp, label="MBP")
     a1.plot(t, cp, label="CP")
@@ -160,10 +161,24 @@ def plot_episode(ep: Episode, out: str | Path, seconds: float | None = None, tit
     a2.plot(cp, mbp, lw=0.7)
     a2.plot([-lim, lim], [-lim, lim], "k--", lw=0.5, label="MBP = CP")
     a2.set_ylim(-lim, lim)
-    a2.set(xlabel="CP [mm]", ylabel="MBP [mm]", title="MBP against CP")
-    a2.legend()
-    a2.grid(alpha=0.3)
-    _save(fig, paths[5])
+    _finish(fig, a2, path, xlabel="CP [mm]", ylabel="MBP [mm]", title="MBP against CP")
+
+
+def plot_episode(ep: Episode, out: str | Path, seconds: float | None = None, title: str | None = None) -> list[Path]:
+    """The six figures of the paper's §V for this episode; returns their paths."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    w = _window(ep, seconds)
+    paths = [out / name for name in FIGURES]
+    fig11_angles(ep, w, paths[0], title or f"{ep.policy}, task {ep.task}, episode {ep.index}")
+    fig12_wheel(ep, w, paths[1])
+    fig13_torques(ep, w, paths[2], seconds is not None)
+    fig14_saddle_force(ep, w, paths[3])
+    fig15_mbp_parts(ep, w, paths[4])
+    fig16_mbp_cp(ep, w, paths[5])
     return paths
 
 
