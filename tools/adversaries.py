@@ -11,7 +11,7 @@ Each adversary is the trim LQR (in the batch) plus a scripted action on all thre
 A reward that dither cannot farm pays each of them less *per step* than the plain LQR on the
 episodes that both ride to the end (so falling earlier is not what makes them lose). Run:
 
-    python -m tools.adversaries              # the README's table (50 test episodes)
+    python -m tools.adversaries              # the table of docs/results.md (50 test episodes)
     python -m tools.adversaries --version 0  # the same under v0's reward
 """
 

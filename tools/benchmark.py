@@ -268,8 +268,8 @@ def sb3_raw_ratios(runs: list[dict[str, Any]]) -> list[dict[str, Any]]:
     ]
 
 
-def main(argv: list[str] | None = None) -> dict[str, Any]:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
+    ap = argparse.ArgumentParser(prog="python -m tools.benchmark", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--sizes", type=int, nargs="+", default=[1, 64, 1024, 16384], help="numbers of riders N")
     ap.add_argument("--threads", type=int, nargs="+", default=[1, 2], help="thread counts")
     ap.add_argument("--apis", nargs="+", default=["raw", "raw-bodies", "vector", "sb3"],
@@ -283,47 +283,33 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap.add_argument("--sampling", action="store_true", help="also RLlib env runners (1, 2) against SB3 rollout collection")
     ap.add_argument("--sampling-repeats", type=int, default=5, help="batches measured per sampling configuration")
     ap.add_argument("--json", default="benchmark.json", help="where to write the results")
-    args = ap.parse_args(argv)
-    global ACTION_SCALE
-    ACTION_SCALE = args.action_scale
+    return ap.parse_args(argv)
 
-    substeps = Batch(1, "ride", seed=0).substeps
-    runs: list[dict[str, Any]] = []
-    bodies_prepare_s = None
-    if "raw-bodies" in args.apis:
-        t0 = time.perf_counter()
-        Batch(1, "ride", seed=0, num_threads=max(args.threads), config={"bodies": BODIES})
-        bodies_prepare_s = time.perf_counter() - t0
-        print(f"bodies grid prepared in {bodies_prepare_s:.1f} s ({max(args.threads)} threads)", flush=True)
 
-    def record(api: str, n: int, threads: int, r: dict[str, float]) -> None:
-        row = {"api": api, "num_envs": n, "threads": threads, **r}
-        row["physics_steps_per_s"] = row["env_steps_per_s"] * substeps
-        row["us_per_rider_step_per_thread"] = 1e6 * threads / row["env_steps_per_s"]
-        runs.append(row)
-        print(
-            f"{api:>14} N={n:>6} threads={threads}  {row['env_steps_per_s']:>11,.0f} env-steps/s  "
-            f"{row['physics_steps_per_s']:>12,.0f} physics/s  {row['us_per_rider_step_per_thread']:6.1f} µs·thread/rider-step",
-            flush=True,
-        )
+def rate_row(api: str, n: int, threads: int, r: dict[str, float], substeps: int) -> dict[str, Any]:
+    """One measured configuration, with its physics rate and cost per rider-step, printed."""
+    row = {"api": api, "num_envs": n, "threads": threads, **r}
+    row["physics_steps_per_s"] = row["env_steps_per_s"] * substeps
+    row["us_per_rider_step_per_thread"] = 1e6 * threads / row["env_steps_per_s"]
+    print(
+        f"{api:>14} N={n:>6} threads={threads}  {row['env_steps_per_s']:>11,.0f} env-steps/s  "
+        f"{row['physics_steps_per_s']:>12,.0f} physics/s  {row['us_per_rider_step_per_thread']:6.1f} µs·thread/rider-step",
+        flush=True,
+    )
+    return row
 
-    for n in args.sizes:
-        for threads in args.threads:
-            for api, r in bench_interleaved(args.apis, n, threads, args.seconds, args.repeats).items():
-                record(api, n, threads, r)
-    record("single Env", 1, 1, bench_single(args.seconds))
-    grids = []
-    for spec in args.body_grids:
-        hstep, mstep = (float(v) for v in spec.split(","))
-        grids.append(bench_body_grid(hstep, mstep, args.seconds * args.repeats))
+
+def bench_references(seconds: float) -> dict[str, Any]:
     references: dict[str, Any] = {}
-    if not args.no_reference:
-        for name, env_id in (("CartPole-v1 sync x64", "CartPole-v1"), ("InvertedDoublePendulum-v5 x64", "InvertedDoublePendulum-v5")):
-            r = bench_reference(env_id, 64, args.seconds)
-            if r is not None:
-                references[name] = r
-                print(f"{name:>30}  {r['env_steps_per_s']:>11,.0f} env-steps/s", flush=True)
+    for name, env_id in (("CartPole-v1 sync x64", "CartPole-v1"), ("InvertedDoublePendulum-v5 x64", "InvertedDoublePendulum-v5")):
+        r = bench_reference(env_id, 64, seconds)
+        if r is not None:
+            references[name] = r
+            print(f"{name:>30}  {r['env_steps_per_s']:>11,.0f} env-steps/s", flush=True)
+    return references
 
+
+def print_tables(runs: list[dict[str, Any]], references: dict[str, Any], grids: list[dict[str, Any]]) -> None:
     print("\n| API | N | threads | env-steps/s | physics steps/s | µs·thread per rider-step |")
     print("|---|---:|---:|---:|---:|---:|")
     for r in runs:
@@ -335,11 +321,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     for name, ref in references.items():
         for r in sb3_64:
             print(f"SB3 VecEnv N=64, {r['threads']} threads / {name}: {r['env_steps_per_s'] / ref['env_steps_per_s']:.2f}×")
-    ratios = sb3_raw_ratios(runs)
-    for q in ratios:
+    for q in sb3_raw_ratios(runs):
         print(f"SB3 VecEnv / raw batch, N={q['num_envs']}, {q['threads']} threads: {q['sb3_over_raw']:.2f}×")
-    bodies_ratios = bodies_raw_ratios(runs)
-    for q in bodies_ratios:
+    for q in bodies_raw_ratios(runs):
         print(f"a new body every episode / one body, N={q['num_envs']}, {q['threads']} threads: {q['bodies_over_raw']:.2f}×")
     if grids:
         print("\n| grid (m × kg) | bodies | trim tables | preparation (s, 1 thread) | memory held (MB) | env-steps/s, N = 64 |")
@@ -347,20 +331,48 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         for g in grids:
             print(f"| {g['height_step']} × {g['mass_step']} | {g['bodies']} | {g['trim_tables']} | {g['prepare_s']:.1f} | "
                   f"{g['memory_mb']:.0f} | {g['env_steps_per_s']:,.0f} |")  # fmt: skip
-    sampling: list[dict[str, Any]] = []
-    if args.sampling:
-        print(f"\nSampling PPO rollouts ({SAMPLING_STEPS} env steps per batch, median of {args.sampling_repeats}):", flush=True)
-        for n in (SAMPLING_RIDERS_PER_RUNNER, 2 * SAMPLING_RIDERS_PER_RUNNER):
-            sampling.append(bench_sb3_sampling(n, args.sampling_repeats))
-            print(f"  {sampling[-1]['api']:>40}  {sampling[-1]['env_steps_per_s']:>9,.0f} env-steps/s", flush=True)
-        for k in (1, 2):
-            sampling.append(bench_rllib_sampling(k, args.sampling_repeats))
-            print(f"  {sampling[-1]['api']:>40}  {sampling[-1]['env_steps_per_s']:>9,.0f} env-steps/s", flush=True)
-        base = sampling[0]["env_steps_per_s"]
-        print("\n| sampler | env-steps/s | / SB3 with 8 riders |\n|---|---:|---:|")
-        for r in sampling:
-            print(f"| {r['api']} | {r['env_steps_per_s']:,.0f} | {r['env_steps_per_s'] / base:.2f}× |")
 
+
+def bench_sampling(repeats: int) -> list[dict[str, Any]]:
+    """SB3's rollout collection (8 and 16 riders) against RLlib's env runners (1 and 2)."""
+    print(f"\nSampling PPO rollouts ({SAMPLING_STEPS} env steps per batch, median of {repeats}):", flush=True)
+    sampling: list[dict[str, Any]] = []
+    for n in (SAMPLING_RIDERS_PER_RUNNER, 2 * SAMPLING_RIDERS_PER_RUNNER):
+        sampling.append(bench_sb3_sampling(n, repeats))
+        print(f"  {sampling[-1]['api']:>40}  {sampling[-1]['env_steps_per_s']:>9,.0f} env-steps/s", flush=True)
+    for k in (1, 2):
+        sampling.append(bench_rllib_sampling(k, repeats))
+        print(f"  {sampling[-1]['api']:>40}  {sampling[-1]['env_steps_per_s']:>9,.0f} env-steps/s", flush=True)
+    base = sampling[0]["env_steps_per_s"]
+    print("\n| sampler | env-steps/s | / SB3 with 8 riders |\n|---|---:|---:|")
+    for r in sampling:
+        print(f"| {r['api']} | {r['env_steps_per_s']:,.0f} | {r['env_steps_per_s'] / base:.2f}× |")
+    return sampling
+
+
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    args = parse_args(argv)
+    global ACTION_SCALE
+    ACTION_SCALE = args.action_scale
+
+    substeps = Batch(1, "ride", seed=0).substeps
+    bodies_prepare_s = None
+    if "raw-bodies" in args.apis:
+        t0 = time.perf_counter()
+        Batch(1, "ride", seed=0, num_threads=max(args.threads), config={"bodies": BODIES})
+        bodies_prepare_s = time.perf_counter() - t0
+        print(f"bodies grid prepared in {bodies_prepare_s:.1f} s ({max(args.threads)} threads)", flush=True)
+    runs = [
+        rate_row(api, n, threads, r, substeps)
+        for n in args.sizes
+        for threads in args.threads
+        for api, r in bench_interleaved(args.apis, n, threads, args.seconds, args.repeats).items()
+    ]
+    runs.append(rate_row("single Env", 1, 1, bench_single(args.seconds), substeps))
+    grids = [bench_body_grid(*(float(v) for v in spec.split(",")), args.seconds * args.repeats) for spec in args.body_grids]
+    references = {} if args.no_reference else bench_references(args.seconds)
+    print_tables(runs, references, grids)
+    sampling = bench_sampling(args.sampling_repeats) if args.sampling else []
     result = {
         "unirider": unirider.__version__,
         "machine": {"platform": platform.platform(), "python": platform.python_version(), "cpus": os.cpu_count()},
@@ -368,10 +380,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "actions": f"uniform random in [-{ACTION_SCALE}, {ACTION_SCALE}]^3",
         "runs": runs,
         "references": references,
-        "sb3_over_raw": ratios,
+        "sb3_over_raw": sb3_raw_ratios(runs),
         "bodies": BODIES,
         "bodies_prepare_s": bodies_prepare_s,
-        "bodies_over_raw": bodies_ratios,
+        "bodies_over_raw": bodies_raw_ratios(runs),
         "body_grids": grids,
         "sampling": sampling,
     }

@@ -8,8 +8,8 @@
 3. draws the paper's figures 11–16 and an animation for one episode of the LQR and of the agent;
 4. runs the paper's scenario (θ̇w(0) = 10π rad/s) with both baselines.
 
-The full comparison of the README uses ``training.train`` and ``unirider.evaluation`` with the
-budgets stated there.
+The full comparison (docs/results.md) uses ``training.train`` and ``unirider.evaluation`` with
+the budgets stated there.
 
 Each run replaces the previous one's results under ``--out``: the agent (``agent/``, replaced
 once the new one is trained) and the evaluation files, so the job can be run again as is.
@@ -20,13 +20,13 @@ from __future__ import annotations
 import argparse
 import time
 from pathlib import Path
-from typing import Sequence
+from typing import Any, Sequence
 
-from unirider.evaluation.streams import int_at_least
 from unirider.evaluation.outputs import write_json
+from unirider.evaluation.streams import int_at_least
 
 
-def main(argv: Sequence[str] | None = None) -> int:
+def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(prog="python -m training.main", description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", default="results")
     ap.add_argument("--episodes", type=int_at_least(1), default=50, help="evaluation episodes per policy")
@@ -37,50 +37,35 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--time-limit", type=float, default=None, help="episode length override (s), for quick checks")
     ap.add_argument("--animation", default="gif", choices=["gif", "mp4", "none"])
     ap.add_argument("--no-progress", action="store_true")
-    args = ap.parse_args(argv)
+    return ap.parse_args(argv)
 
-    import torch
 
-    torch.set_num_threads(1)
-    from unirider.evaluation.cli import evaluate
-    from unirider.evaluation.figures import make_figures
-    from training.paper import run_paper
+def train_agent(args: argparse.Namespace, out: Path, config: dict | None) -> dict[str, Any]:
+    """Step 1: residual PPO on the trim LQR into ``out/agent`` (replacing the job's previous one)."""
     from training.train import TrainConfig, train
 
-    out = Path(args.out)
-    config = {"time_limit": args.time_limit} if args.time_limit else None
-    t0 = time.perf_counter()
-    policies: list[str] = ["lqr", "split-lqr"]
-    record = None
-    if args.timesteps > 0:
-        print(f"[1/4] residual PPO on the trim LQR, {args.timesteps} timesteps, {args.num_envs} envs")
-        cfg = TrainConfig(
-            algo="ppo",
-            residual="lqr",
-            timesteps=args.timesteps,
-            num_envs=args.num_envs,
-            num_threads=args.num_threads,
-            out=str(out / "agent"),
-            eval_freq=max(args.timesteps // 3, 1),
-            eval_episodes=min(args.episodes, 16),
-            checkpoint_freq=0,
-            env_config=dict(config or {}),
-            progress_bar=not args.no_progress,
-            overwrite=True,  # the main job replaces its own previous agent
-        )
-        record = train(cfg)
-        policies.append(str(out / "agent" / "model.zip"))
-    print(f"[2/4] evaluation, {args.episodes} episodes per policy")
-    summary = evaluate(
-        policies,
-        "ride",
-        args.episodes,
-        out=out,
+    print(f"[1/4] residual PPO on the trim LQR, {args.timesteps} timesteps, {args.num_envs} envs")
+    cfg = TrainConfig(
+        algo="ppo",
+        residual="lqr",
+        timesteps=args.timesteps,
+        num_envs=args.num_envs,
         num_threads=args.num_threads,
-        config=config,
-        progress=not args.no_progress,
-        overwrite=True,  # the main job replaces its own previous evaluation
+        out=str(out / "agent"),
+        eval_freq=max(args.timesteps // 3, 1),
+        eval_episodes=min(args.episodes, 16),
+        checkpoint_freq=0,
+        env_config=dict(config or {}),
+        progress_bar=not args.no_progress,
+        overwrite=True,  # the main job replaces its own previous agent
     )
+    return train(cfg)
+
+
+def draw_figures(args: argparse.Namespace, out: Path, policies: list[str], config: dict | None) -> dict[str, Any]:
+    """Step 3: the paper's figures and an animation for one episode of the LQR and of the agent."""
+    from unirider.evaluation.figures import make_figures
+
     print("\n[3/4] figures and animations")
     figures = {}
     for spec in policies[:1] + policies[2:]:
@@ -88,21 +73,35 @@ def main(argv: Sequence[str] | None = None) -> int:
         figures[name] = make_figures(spec, "ride", 0, out / "figures" / name, args.seconds, args.animation, config=config,
                                      overwrite=True)  # the main job replaces its own previous figures
         print(f"  {out / 'figures' / name}/")
+    return figures
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = parse_args(argv)
+    import torch
+
+    torch.set_num_threads(1)
+    from training.paper import run_paper
+    from unirider.evaluation.cli import evaluate
+
+    out = Path(args.out)
+    config = {"time_limit": args.time_limit} if args.time_limit else None
+    t0 = time.perf_counter()
+    policies: list[str] = ["lqr", "split-lqr"]
+    record = None
+    if args.timesteps > 0:
+        record = train_agent(args, out, config)
+        policies.append(str(out / "agent" / "model.zip"))
+    print(f"[2/4] evaluation, {args.episodes} episodes per policy")
+    summary = evaluate(policies, "ride", args.episodes, out=out, num_threads=args.num_threads, config=config,
+                       progress=not args.no_progress, overwrite=True)  # the job replaces its own previous evaluation  # fmt: skip
+    figures = draw_figures(args, out, policies, config)
     print("[4/4] the paper's scenario (θ̇w(0) = 10π rad/s)")
     paper = run_paper(out / "paper", time_limit=args.time_limit or 10.0, quiet=False, overwrite=True)  # its own previous one
     wall = time.perf_counter() - t0
-    write_json(
-        out / "main.json",
-        {
-            "wall_s": wall,
-            "episodes": args.episodes,
-            "timesteps": args.timesteps,
-            "train": record and {k: record.get(k) for k in ("wall_s", "timesteps_done", "final_eval", "out")},
-            "summary": summary,
-            "figures": figures,
-            "paper": paper,
-        },
-    )
+    train_record = record and {k: record.get(k) for k in ("wall_s", "timesteps_done", "final_eval", "out")}
+    write_json(out / "main.json", {"wall_s": wall, "episodes": args.episodes, "timesteps": args.timesteps,
+                                   "train": train_record, "summary": summary, "figures": figures, "paper": paper})  # fmt: skip
     print(f"\nDone in {wall:.0f} s: {out}/summary.md, {out}/figures/, {out}/paper/paper.md")
     return 0
 

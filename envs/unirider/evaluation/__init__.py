@@ -1,1 +1,20 @@
-"""The evaluation toolkit of unirider, built on the environment front (``unirider``)."""
+"""The evaluation toolkit, built on the environment front (``unirider``) and never imported by it.
+
+Its modules, bottom first; each imports only the front and the modules above it in this list
+(``tests/test_imports.py`` keeps it so):
+
+- ``outputs``: strict JSON, atomic files, output folders under one rule, run-folder manifests;
+- ``streams``: seeds, the three disjoint streams of episodes, and their command-line arguments;
+- ``stats``: Wilson, Newcombe, McNemar, bootstrap and IQM intervals (numpy only);
+- ``policies``: what rides (baselines, agents as policies) and the command lines' controller names;
+- ``rollouts``: a policy's episodes on fixed seeds, recorded step by step;
+- ``metrics``: an episode's measures and their summary with intervals;
+- ``tables``: the Markdown and CSV tables;
+- ``compare``: paired comparisons and the aggregate over training seeds (``unirider-compare``);
+- ``agents``: the run folder's schema, loading SB3 and RLlib agents safely;
+- ``train_rllib``: PPO with Ray RLlib (``unirider-rllib``);
+- ``bodies``: survival over a grid of bodies (``unirider-bodies``);
+- ``figures``: the paper's figures for one episode (``unirider-figures``);
+- ``cli``: the evaluation itself, ``evaluate`` and ``python -m unirider.evaluation``
+  (``unirider-evaluate``).
+"""

@@ -1,7 +1,7 @@
 """Riders as data: the parameters of a body, and a policy's survival over a grid of bodies.
 
-    python -m unirider.evaluation.bodies table          # the README's tables: from_body(1.70, 60) against
-                                             # the defaults, and a few bodies' parameters
+    python -m unirider.evaluation.bodies table   # the tables of docs/bodies.md: from_body(1.70, 60)
+                                                 # against the defaults, and a few bodies' parameters
     python -m unirider.evaluation.bodies grid --policy lqr --policy runs/ppo-ride-residual-lqr-bodies-s0/model.zip \\
         --episodes 16 --out results/bodies   # survival heat maps over height × mass
     python -m unirider.evaluation.bodies summary results/bodies/grid.json   # survival by region, with intervals
@@ -35,7 +35,7 @@ from unirider.evaluation.rollouts import TERMINATIONS, run_episodes
 from unirider.evaluation.stats import bootstrap_means, percentile_interval, wilson
 from unirider.evaluation.streams import add_stream_args, check_episodes, chosen_seed, int_at_least
 
-#: The README's bodies: children, the spec's adult, tall and heavy adults.
+#: The bodies of docs/bodies.md: children, the spec's adult, tall and heavy adults.
 TABLE_BODIES = ((1.20, 25.0), (1.30, 30.0), (1.50, 45.0), (1.70, 60.0), (1.90, 100.0), (1.95, 110.0))
 #: The symbols of the bodies table.
 TABLE_SYMBOLS = ("l_t", "l_c", "l_s", "r_w", "r_p", "m_h", "m_b", "m_t", "J_b", "J_t", "tau_b_max")
@@ -53,7 +53,7 @@ def differences() -> list[tuple[str, float, float, float]]:
 
 
 def table_text() -> str:
-    """The two Markdown tables of the README."""
+    """The two Markdown tables of docs/bodies.md."""
     lines = [
         "| symbol | from_body(1.70, 60) | default (spec §7) | relative difference |",
         "|---|---|---|---|",
@@ -257,7 +257,7 @@ GRID_FILES = ("grid.json", "survival_*.png")
 def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.evaluation.bodies") -> int:
     ap = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n\n")[0])
     sub = ap.add_subparsers(dest="command", required=True)
-    sub.add_parser("table", help="print the README's tables of bodies and their parameters")
+    sub.add_parser("table", help="print the tables of bodies and their parameters (docs/bodies.md)")
     sm = sub.add_parser("summary", help="survival by region of a grid.json, with intervals")
     sm.add_argument("grid", help="the grid.json of `grid`")
     g = sub.add_parser("grid", help="survival of policies over a height × mass grid (heat maps)")

@@ -118,7 +118,7 @@ def with_intervals(summary: dict[str, Any], cis: dict[str, list[float]]) -> dict
 
 
 def summarize(rows: Sequence[dict[str, Any]], with_ci: bool = True) -> dict[str, Any]:
-    """Aggregates the episode rows of one policy (keys documented in the README); with their
+    """Aggregates the episode rows of one policy (the keys of ``summary.json``); with their
     95 % intervals unless ``with_ci`` is false."""
 
     def mean(key: str) -> float:
