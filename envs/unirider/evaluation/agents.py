@@ -24,7 +24,7 @@ import json
 import pickle
 import platform
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Sequence
 
 import numpy as np
 
