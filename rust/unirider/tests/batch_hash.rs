@@ -60,9 +60,24 @@ const CONFIGS: &[(Task, &str, Autoreset, usize)] = &[
     (Task::Ride, "{}", Autoreset::NextStep, 400),
     (Task::Balance, "{}", Autoreset::SameStep, 400),
     (Task::Paper, r#"{"start": "upright"}"#, Autoreset::SameStep, 400),
-    (Task::Ride, r#"{"controller": "trim_lqr", "time_limit": 2.0}"#, Autoreset::SameStep, 400),
-    (Task::Balance, r#"{"controller": "split_lqr", "pedal_mode": "clip"}"#, Autoreset::NextStep, 400),
-    (Task::Ride, r#"{"actuator": "muscle", "pedal_mode": "free", "crossing_pay": "bucket"}"#, Autoreset::SameStep, 400),
+    (
+        Task::Ride,
+        r#"{"controller": "trim_lqr", "time_limit": 2.0}"#,
+        Autoreset::SameStep,
+        400,
+    ),
+    (
+        Task::Balance,
+        r#"{"controller": "split_lqr", "pedal_mode": "clip"}"#,
+        Autoreset::NextStep,
+        400,
+    ),
+    (
+        Task::Ride,
+        r#"{"actuator": "muscle", "pedal_mode": "free", "crossing_pay": "bucket"}"#,
+        Autoreset::SameStep,
+        400,
+    ),
     (
         Task::Ride,
         r#"{"bodies": {"height": [1.5, 1.8], "mass": [50, 80]}, "observe_body": true, "time_limit": 1.5}"#,

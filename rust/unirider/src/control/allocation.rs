@@ -176,8 +176,68 @@ fn least_shortfall(rows: &Rows, tmax: &V3) -> (f64, V3) {
     best
 }
 
-/// Solves the QP on `rows` by active-set enumeration (module doc). None when no subset gives a
-/// feasible point (only possible through round-off in a degenerate feasible set).
+/// det of a 3×3 matrix, by cofactors along the first row.
+fn det3(m: &[[f64; 3]; 3]) -> f64 {
+    m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1]) - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+        + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
+}
+
+/// The next k-subset of 0..n after `idx` (ascending indices) in lexicographic order; false
+/// after the last.
+fn next_subset(idx: &mut [usize], n: usize) -> bool {
+    let k = idx.len();
+    let Some(i) = (0..k).rev().find(|&i| idx[i] < n - k + i) else {
+        return false;
+    };
+    idx[i] += 1;
+    for j in i + 1..k {
+        idx[j] = idx[j - 1] + 1;
+    }
+    true
+}
+
+/// The multipliers μ of an active set `set` of rows (1 to 3): the solution of the Gram
+/// system `Σ_s gram(r, s) μ_s = res_r` (r, s in the set), None where it is near singular.
+/// Cramer's rule: the system is at most 3×3 and well conditioned once its determinant passes.
+fn multipliers(set: &[usize], gram: impl Fn(usize, usize) -> f64, res: &[f64; ROWS]) -> Option<V3> {
+    match *set {
+        [r] => {
+            let g = gram(r, r);
+            (g > 1e-300).then(|| [res[r] / g, 0.0, 0.0])
+        }
+        [r, s] => {
+            let (grr, grs, gss) = (gram(r, r), gram(r, s), gram(s, s));
+            let det = grr * gss - grs * grs;
+            (det > 1e-10 * grr * gss && det.is_finite()).then(|| {
+                [
+                    (gss * res[r] - grs * res[s]) / det,
+                    (grr * res[s] - grs * res[r]) / det,
+                    0.0,
+                ]
+            })
+        }
+        [_, _, _] => {
+            let m: [[f64; 3]; 3] = std::array::from_fn(|i| std::array::from_fn(|j| gram(set[i], set[j])));
+            let det = det3(&m);
+            if !(det > 1e-10 * m[0][0] * m[1][1] * m[2][2]) || !det.is_finite() {
+                return None;
+            }
+            Some(std::array::from_fn(|c| {
+                let mut mc = m;
+                for (i, row) in mc.iter_mut().enumerate() {
+                    row[c] = res[set[i]];
+                }
+                det3(&mc) / det
+            }))
+        }
+        _ => None,
+    }
+}
+
+/// Solves the QP on `rows` by active-set enumeration (module doc): the active sets of 1, 2,
+/// then 3 used rows (no two bounds of one torque), each in lexicographic order; the first KKT
+/// point wins. None when no subset gives a feasible point (only possible through round-off in a
+/// degenerate feasible set).
 fn enumerate(h: &[[f64; 3]; 3], hinv: &[[f64; 3]; 3], target: &V3, rows: &Rows, tol: &[f64; ROWS]) -> Option<V3> {
     if rows.feasible(target, tol) {
         return Some(*target);
@@ -187,99 +247,44 @@ fn enumerate(h: &[[f64; 3]; 3], hinv: &[[f64; 3]; 3], target: &V3, rows: &Rows, 
     let gram = |r: usize, s: usize| dot(&rows.a[r], &w[s]);
     // Residual of row r at the target: positive where the target violates it.
     let res: [f64; ROWS] = std::array::from_fn(|r| rows.b[r] - dot(&rows.a[r], target));
-    let step = |set: &[usize], mu: &[f64]| -> V3 {
-        let mut tau = *target;
-        for (&r, &m) in set.iter().zip(mu) {
-            for i in 0..3 {
-                tau[i] += m * w[r][i];
-            }
-        }
-        tau
-    };
     let cost = |tau: &V3| {
         let d: V3 = std::array::from_fn(|i| tau[i] - target[i]);
         (0..3).map(|i| d[i] * dot(&h[i], &d)).sum::<f64>()
     };
-    let mut fallback: Option<(f64, V3)> = None;
-    let keep = |tau: V3, fallback: &mut Option<(f64, V3)>| {
-        let c = cost(&tau);
-        if fallback.is_none_or(|(best, _)| c < best) {
-            *fallback = Some((c, tau));
-        }
-    };
-    let used: Vec<usize> = (0..ROWS).filter(|&r| rows.used[r]).collect();
+    let mut used = [0usize; ROWS];
+    let mut n = 0;
+    for r in (0..ROWS).filter(|&r| rows.used[r]) {
+        used[n] = r;
+        n += 1;
+    }
     let mu_tol = 1e-12;
-
-    for &r in &used {
-        let g = gram(r, r);
-        if !(g > 1e-300) {
-            continue;
-        }
-        let mu = res[r] / g;
-        let tau = step(&[r], &[mu]);
-        if rows.feasible(&tau, tol) {
-            if mu >= -mu_tol * mu.abs().max(1.0) {
-                return Some(tau);
-            }
-            keep(tau, &mut fallback);
-        }
-    }
-    for (x, &r) in used.iter().enumerate() {
-        for &s in &used[x + 1..] {
-            if !Rows::compatible(r, s) {
-                continue;
-            }
-            let (grr, grs, gss) = (gram(r, r), gram(r, s), gram(s, s));
-            let det = grr * gss - grs * grs;
-            if !(det > 1e-10 * grr * gss) || !det.is_finite() {
-                continue;
-            }
-            let mu = [(gss * res[r] - grs * res[s]) / det, (grr * res[s] - grs * res[r]) / det];
-            let tau = step(&[r, s], &mu);
-            if rows.feasible(&tau, tol) {
-                if mu.iter().all(|&m| m >= -mu_tol * m.abs().max(1.0)) {
-                    return Some(tau);
-                }
-                keep(tau, &mut fallback);
-            }
-        }
-    }
-    for (x, &r) in used.iter().enumerate() {
-        for (y, &s) in used.iter().enumerate().skip(x + 1) {
-            if !Rows::compatible(r, s) {
-                continue;
-            }
-            for &u in &used[y + 1..] {
-                if !Rows::compatible(r, u) || !Rows::compatible(s, u) {
-                    continue;
-                }
-                let set = [r, s, u];
-                let m: [[f64; 3]; 3] = std::array::from_fn(|i| std::array::from_fn(|j| gram(set[i], set[j])));
-                let det = m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
-                    - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
-                    + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0]);
-                if !(det > 1e-10 * m[0][0] * m[1][1] * m[2][2]) || !det.is_finite() {
-                    continue;
-                }
-                let rhs = [res[r], res[s], res[u]];
-                // Cramer's rule: the system is 3×3 and well conditioned once det passes.
-                let mu: [f64; 3] = std::array::from_fn(|c| {
-                    let mut mc = m;
+    let mut fallback: Option<(f64, V3)> = None;
+    for k in 1..=n.min(3) {
+        let mut idx = [0, 1, 2];
+        loop {
+            let set: [usize; 3] = std::array::from_fn(|i| used[idx[i.min(k - 1)]]);
+            let set = &set[..k];
+            let compatible = (0..k).all(|i| (i + 1..k).all(|j| Rows::compatible(set[i], set[j])));
+            let mu = if compatible { multipliers(set, gram, &res) } else { None };
+            if let Some(mu) = mu {
+                let mut tau = *target;
+                for (&r, &m) in set.iter().zip(&mu) {
                     for i in 0..3 {
-                        mc[i][c] = rhs[i];
+                        tau[i] += m * w[r][i];
                     }
-                    (mc[0][0] * (mc[1][1] * mc[2][2] - mc[1][2] * mc[2][1])
-                        - mc[0][1] * (mc[1][0] * mc[2][2] - mc[1][2] * mc[2][0])
-                        + mc[0][2] * (mc[1][0] * mc[2][1] - mc[1][1] * mc[2][0]))
-                        / det
-                });
-                let tau = step(&set, &mu);
+                }
                 if rows.feasible(&tau, tol) {
-                    if mu.iter().all(|&m| m >= -mu_tol * m.abs().max(1.0)) {
+                    if mu[..k].iter().all(|&m| m >= -mu_tol * m.abs().max(1.0)) {
                         return Some(tau);
                     }
-                    keep(tau, &mut fallback);
+                    let c = cost(&tau);
+                    if fallback.is_none_or(|(best, _)| c < best) {
+                        fallback = Some((c, tau));
+                    }
                 }
+            }
+            if !next_subset(&mut idx[..k], n) {
+                break;
             }
         }
     }

@@ -105,73 +105,93 @@ struct Rows<'a> {
     actions: &'a [f64],
     /// Entries of one observation.
     width: usize,
+    /// The batch index of the chunk's first rider.
+    first: usize,
 }
 
 impl Rows<'_> {
-    /// Runs `f` on every rider of the chunk (rider `first + k` is row k), on the pool when
-    /// there is one.
-    fn run<F>(self, sh: &Shared, pool: Option<&rayon::ThreadPool>, num_threads: usize, first: usize, f: &F)
+    /// Runs `f` on every rider of the chunk: in order on this thread without a pool, else on
+    /// the pool in pieces of at least `min_len` riders. Each rider reads and writes only its
+    /// own rows, so the split changes nothing in the results.
+    fn run<F>(self, sh: &Shared, pool: Option<&rayon::ThreadPool>, min_len: usize, f: &F)
     where
         F: Fn(&Shared, usize, &mut Rider, &[f64], Slot<'_>, &mut [f32]) + Sync,
     {
-        let row = |k: usize,
-                   (rider, obs, info, reward, terminated, truncated, term_obs, action): (
-            &mut Rider,
-            &mut [f32],
-            &mut [f64],
-            &mut f64,
-            &mut bool,
-            &mut bool,
-            &mut [f32],
-            &[f64],
-        )| {
-            let slot = Slot {
-                obs,
-                info,
-                reward,
-                terminated,
-                truncated,
-            };
-            f(sh, first + k, rider, action, slot, term_obs)
-        };
         match pool {
-            None => {
-                let rows = self
-                    .riders
-                    .iter_mut()
-                    .zip(self.obs.chunks_mut(self.width))
-                    .zip(self.info.chunks_mut(INFO_SIZE))
-                    .zip(self.reward.iter_mut())
-                    .zip(self.terminated.iter_mut())
-                    .zip(self.truncated.iter_mut())
-                    .zip(self.terminal_obs.chunks_mut(self.width))
-                    .zip(self.actions.chunks(3));
-                for (k, (((((((rider, obs), info), reward), terminated), truncated), term_obs), action)) in
-                    rows.enumerate()
-                {
-                    row(k, (rider, obs, info, reward, terminated, truncated, term_obs, action));
-                }
-            }
+            None => self.each(sh, f),
             Some(pool) => {
-                let min_len = (self.riders.len() / (4 * num_threads)).max(1);
-                pool.install(|| {
-                    (
-                        self.riders.par_iter_mut(),
-                        self.obs.par_chunks_mut(self.width),
-                        self.info.par_chunks_mut(INFO_SIZE),
-                        self.reward.par_iter_mut(),
-                        self.terminated.par_iter_mut(),
-                        self.truncated.par_iter_mut(),
-                        self.terminal_obs.par_chunks_mut(self.width),
-                        self.actions.par_chunks(3),
-                    )
-                        .into_par_iter()
-                        .with_min_len(min_len)
-                        .enumerate()
-                        .for_each(|(k, r)| row(k, r));
-                });
+                pool.install(|| rayon::iter::split(self, |rows| rows.halve(min_len)).for_each(|rows| rows.each(sh, f)))
             }
         }
+    }
+
+    /// Runs `f` on every rider of the chunk in order, on this thread.
+    fn each<F>(self, sh: &Shared, f: &F)
+    where
+        F: Fn(&Shared, usize, &mut Rider, &[f64], Slot<'_>, &mut [f32]),
+    {
+        let w = self.width;
+        for (k, rider) in self.riders.iter_mut().enumerate() {
+            let slot = Slot {
+                obs: &mut self.obs[k * w..(k + 1) * w],
+                info: &mut self.info[k * INFO_SIZE..(k + 1) * INFO_SIZE],
+                reward: &mut self.reward[k],
+                terminated: &mut self.terminated[k],
+                truncated: &mut self.truncated[k],
+            };
+            let action = &self.actions[3 * k..3 * k + 3];
+            f(
+                sh,
+                self.first + k,
+                rider,
+                action,
+                slot,
+                &mut self.terminal_obs[k * w..(k + 1) * w],
+            );
+        }
+    }
+
+    /// The chunk in two halves, or whole (None) when a half would be under `min_len` riders.
+    fn halve(self, min_len: usize) -> (Self, Option<Self>) {
+        let n = self.riders.len();
+        if n < 2 * min_len.max(1) {
+            return (self, None);
+        }
+        let (k, w) = (n / 2, self.width);
+        let (riders, riders_b) = self.riders.split_at_mut(k);
+        let (obs, obs_b) = self.obs.split_at_mut(k * w);
+        let (info, info_b) = self.info.split_at_mut(k * INFO_SIZE);
+        let (reward, reward_b) = self.reward.split_at_mut(k);
+        let (terminated, terminated_b) = self.terminated.split_at_mut(k);
+        let (truncated, truncated_b) = self.truncated.split_at_mut(k);
+        let (terminal_obs, terminal_obs_b) = self.terminal_obs.split_at_mut(k * w);
+        let (actions, actions_b) = self.actions.split_at(3 * k);
+        let first = self.first;
+        let a = Rows {
+            riders,
+            obs,
+            info,
+            reward,
+            terminated,
+            truncated,
+            terminal_obs,
+            actions,
+            width: w,
+            first,
+        };
+        let b = Rows {
+            riders: riders_b,
+            obs: obs_b,
+            info: info_b,
+            reward: reward_b,
+            terminated: terminated_b,
+            truncated: truncated_b,
+            terminal_obs: terminal_obs_b,
+            actions: actions_b,
+            width: w,
+            first: first + k,
+        };
+        (a, Some(b))
     }
 }
 
@@ -349,8 +369,10 @@ impl Batch {
                 terminal_obs: &mut out.terminal_obs[start * w..end * w],
                 actions: &actions[3 * start..3 * end],
                 width: w,
+                first: start,
             };
-            rows.run(&self.shared, self.pool.as_ref(), self.num_threads, start, &f);
+            let min_len = ((end - start) / (4 * self.num_threads.max(1))).max(1);
+            rows.run(&self.shared, self.pool.as_ref(), min_len, &f);
             start = end;
         }
         Ok(())

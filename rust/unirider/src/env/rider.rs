@@ -1,7 +1,7 @@
 //! One rider: reset from a trim posture, then control steps in named phases — the command
-//! (action, controller, limits), the sub-steps (RK4 with the pedal rule at each), the readout
-//! and termination at the step's end, the reward, and the outputs (observation, info row,
-//! episode statistics). Allocation-free per step.
+//! (action, controller, limits), the sub-steps (RK4 with the pedal rule at each), the step's
+//! end (readout, termination, crossing), the reward, and the outputs (observation, done flags,
+//! info row, episode statistics). Allocation-free per step.
 
 use std::f64::consts::TAU;
 
@@ -87,6 +87,18 @@ struct Command {
     tau: [f64; NU],
     /// The limits changed controller + action · τmax.
     altered: bool,
+}
+
+/// The step's end (phase 3): what the readout, termination and crossing rule found.
+#[derive(Clone, Copy, Debug)]
+struct StepEnd {
+    readout: Readout,
+    reason: Termination,
+    /// mbp − cp crossed the ±ε band, and the crossing earned the bonus.
+    crossed: bool,
+    paid: bool,
+    /// A sub-step failed: no readout (the state is the last valid one).
+    failed: bool,
 }
 
 /// What the sub-steps of one control step did.
@@ -445,69 +457,10 @@ impl Rider {
         let command = self.command(sh, action);
         let sub = self.integrate(sh, &command.tau);
         self.steps += 1;
-
-        // Readout and termination at the step's end (none after a failed sub-step).
-        let end = if sub.failed {
-            None
-        } else {
-            self.cell(sh).model.dynamics(self.state.q, self.state.qd).ok()
-        };
-        let (readout, reason) = match &end {
-            Some(dy) => {
-                if let Some((tau, before)) = sub.last {
-                    self.episode.work(&tau, &before, &actuator_angles(dy));
-                }
-                let (r, _) = self.read(sh, dy, &self.body_torque(sh, &command.tau));
-                (r, self.termination(sh, &self.state, &r))
-            }
-            None => (Readout::default(), Termination::ModelFailure),
-        };
-        let (crossed, paid) = match end {
-            Some(_) => self
-                .crossings
-                .update(&sh.cfg, readout.saddle.mbp - readout.saddle.cp, self.steps),
-            None => (false, false),
-        };
-
-        let terms = self.reward(sh, &command, &sub, paid);
+        let end = self.step_end(sh, &command, &sub);
+        let terms = self.reward(sh, &command, &sub, end.paid);
         self.prev_action = command.action;
-        // After a failed sub-step the state is the last valid one (a failed sub-step leaves it
-        // unchanged) and the saddle entries stay those of the last valid observation.
-        let last_saddle_part = [
-            self.obs[ob::MBP_MINUS_CP],
-            self.obs[ob::PEDAL_L],
-            self.obs[ob::PEDAL_R],
-            self.obs[ob::F_SADDLE],
-        ];
-        self.write_observation(sh, &readout);
-        if end.is_none() {
-            self.obs[ob::MBP_MINUS_CP..=ob::F_SADDLE].copy_from_slice(&last_saddle_part);
-        }
-        out.obs.copy_from_slice(self.observation(sh));
-
-        let terminated = reason != Termination::None;
-        let truncated = !terminated && self.steps >= sh.cfg.max_steps();
-        *out.terminated = terminated;
-        *out.truncated = truncated;
-        *out.reward = terms.total();
-        self.needs_reset = terminated || truncated;
-        self.episode.step(*out.reward, crossed, paid);
-
-        let mut row = self.state_info(sh, &readout);
-        row.crossing = crossed;
-        row.action_clipped = command.clipped;
-        row.action_altered = command.altered || sub.altered;
-        row.pedal_violation = sub.violation;
-        row.violation_steps = sub.violation_steps;
-        [row.tau_b, row.tau_tL, row.tau_tR] = sub.tau_mean;
-        row.termination = reason;
-        row.r_upright = terms.upright;
-        row.r_speed = terms.speed;
-        row.r_crossing = terms.crossing;
-        row.r_effort = terms.effort;
-        row.r_action_rate = terms.action_rate;
-        row.r_violation = terms.violation;
-        row.write(out.info);
+        self.write_outputs(sh, &command, &sub, &end, &terms, out);
     }
 
     /// Phase 1, the command: the action clipped into [−1, 1]³, added (times τmax) to the
@@ -606,6 +559,40 @@ impl Rider {
         sub
     }
 
+    /// Phase 3, the step's end: the readout under the body's torque, termination and the
+    /// crossing; none after a failed sub-step (the state is then the last valid one).
+    fn step_end(&mut self, sh: &Shared, command: &Command, sub: &SubSteps) -> StepEnd {
+        let end = if sub.failed {
+            None
+        } else {
+            self.cell(sh).model.dynamics(self.state.q, self.state.qd).ok()
+        };
+        let Some(dy) = end else {
+            return StepEnd {
+                readout: Readout::default(),
+                reason: Termination::ModelFailure,
+                crossed: false,
+                paid: false,
+                failed: true,
+            };
+        };
+        if let Some((tau, before)) = sub.last {
+            self.episode.work(&tau, &before, &actuator_angles(&dy));
+        }
+        let (readout, _) = self.read(sh, &dy, &self.body_torque(sh, &command.tau));
+        let reason = self.termination(sh, &self.state, &readout);
+        let (crossed, paid) = self
+            .crossings
+            .update(&sh.cfg, readout.saddle.mbp - readout.saddle.cp, self.steps);
+        StepEnd {
+            readout,
+            reason,
+            crossed,
+            paid,
+            failed: false,
+        }
+    }
+
     /// Phase 4, the reward of the step (the state is already the step's end).
     fn reward(&mut self, sh: &Shared, command: &Command, sub: &SubSteps, paid_crossing: bool) -> RewardTerms {
         let cell = &sh.cells[self.body];
@@ -630,6 +617,65 @@ impl Rider {
                 r_w: cell.model.params.r_w,
             },
         )
+    }
+
+    /// Phase 5, the outputs: the observation, the done flags, the reward, the episode
+    /// statistics and the info row.
+    fn write_outputs(
+        &mut self,
+        sh: &Shared,
+        command: &Command,
+        sub: &SubSteps,
+        end: &StepEnd,
+        terms: &RewardTerms,
+        out: &mut Slot<'_>,
+    ) {
+        // After a failed sub-step the saddle entries stay those of the last valid observation.
+        let mut last_saddle = [0.0f32; 4];
+        last_saddle.copy_from_slice(&self.obs[ob::MBP_MINUS_CP..=ob::F_SADDLE]);
+        self.write_observation(sh, &end.readout);
+        if end.failed {
+            self.obs[ob::MBP_MINUS_CP..=ob::F_SADDLE].copy_from_slice(&last_saddle);
+        }
+        out.obs.copy_from_slice(self.observation(sh));
+
+        let terminated = end.reason != Termination::None;
+        let truncated = !terminated && self.steps >= sh.cfg.max_steps();
+        *out.terminated = terminated;
+        *out.truncated = truncated;
+        *out.reward = terms.total();
+        self.needs_reset = terminated || truncated;
+        self.episode.step(*out.reward, end.crossed, end.paid);
+        self.step_info(sh, command, sub, end, terms).write(out.info);
+    }
+
+    /// The info row of a step: the state's entries and the step's events.
+    fn step_info(
+        &self,
+        sh: &Shared,
+        command: &Command,
+        sub: &SubSteps,
+        end: &StepEnd,
+        terms: &RewardTerms,
+    ) -> StepInfo {
+        StepInfo {
+            crossing: end.crossed,
+            action_clipped: command.clipped,
+            action_altered: command.altered || sub.altered,
+            pedal_violation: sub.violation,
+            violation_steps: sub.violation_steps,
+            tau_b: sub.tau_mean[0],
+            tau_tL: sub.tau_mean[1],
+            tau_tR: sub.tau_mean[2],
+            termination: end.reason,
+            r_upright: terms.upright,
+            r_speed: terms.speed,
+            r_crossing: terms.crossing,
+            r_effort: terms.effort,
+            r_action_rate: terms.action_rate,
+            r_violation: terms.violation,
+            ..self.state_info(sh, &end.readout)
+        }
     }
 
     /// The info entries that describe the current state (the step's events left at zero).
