@@ -238,7 +238,8 @@ def test_config_table_names_exactly_the_configuration_fields(batch) -> None:
 
 
 def test_the_tables_the_core_declares_are_generated_from_its_schema() -> None:
-    """docs/environment.md's info and episode tables are the schema's (python -m training.doc_tables)."""
+    """docs/environment.md's info and episode tables, docs/config.md and the stub's ``_Config``
+    are the core's declarations (python -m training.doc_tables)."""
     from training import doc_tables
 
     assert doc_tables.main(["--check"]) == 0, "run python -m training.doc_tables"

@@ -708,30 +708,112 @@ BAD_FLOATS = st.one_of(st.sampled_from([math.nan, math.inf, -math.inf, -1.0, -1e
 #: would be a whole number of sub-steps there: test_bounds_config has those).
 BAD_PERIODS = st.one_of(st.sampled_from([math.nan, math.inf, -math.inf, -0.01, 0.0, 0.011, 0.0123, 0.02 / 3]), GARBAGE)
 
-WEIGHT = st.one_of(st.sampled_from([0.0, 0.5, 1.0, 10.0, 1e3, 1e6]), st.floats(0, 1e6))
-NOISE = st.one_of(st.sampled_from([0.0, 0.01, 0.1, 0.5, 2.0]), st.floats(0, 1))
-CONFIG_FIELDS: dict[str, Arg] = {
-    "control_period": Arg(st.sampled_from([0.01, 0.02, 0.004, 0.05]), BAD_PERIODS),
-    "physics_dt": Arg(st.sampled_from([0.002, 0.001, 0.0005, 0.01, 1e-4]), st.one_of(BAD_PERIODS, st.sampled_from([0.02, 1e300]))),
-    "time_limit": Arg(st.one_of(st.sampled_from([10.0, 0.02, 0.05, 1.0, 1e5, 1e6]), st.floats(1e-3, 100)), st.one_of(BAD_FLOATS, st.just(0.0))),
-    "speed_min": Arg(st.sampled_from([0.0, 0.5, 1.0, -0.5, 1.5]), BAD_FLOATS.filter(lambda v: v not in (-1.0, -1e-12))),
-    "speed_max": Arg(st.sampled_from([0.0, 0.5, 1.0, 1.5, 2.0]), BAD_FLOATS),
-    "speed_step": Arg(st.sampled_from([0.25, 0.5, 1.0]), st.one_of(BAD_FLOATS, st.sampled_from([1e-6, 1e-300]))),
-    "start": Arg(st.sampled_from(["trim", "upright"]), st.sampled_from(["bogus", "", 3, None, ["trim"]])),
-    "trim_points": Arg(st.sampled_from([4, 5, 8, 16, 72]), st.sampled_from([3, 0, -1, 10_001, 2**64, 2**70, 1.5, "8", None])),
-    **{f"noise_{x}": Arg(NOISE, BAD_FLOATS) for x in ("theta_s", "phi", "theta_b", "theta_w_dot", "theta_s_dot", "phi_dot", "theta_b_dot")},
-    "theta_s_limit": Arg(st.sampled_from([0.5, 0.05, 1.0, 3.0]), BAD_FLOATS),
-    "theta_b_limit": Arg(st.sampled_from([0.8, 0.1, 2.0]), BAD_FLOATS),
-    "reach_limit": Arg(st.sampled_from([0.99, 0.9, 0.5, 0.999]), st.one_of(BAD_FLOATS, st.just(1.0))),
-    "crossing_epsilon": Arg(st.sampled_from([0.002, 1e-6, 0.05]), BAD_FLOATS),
-    "crossing_cap": Arg(st.sampled_from([6.0, 0.0, 100.0, 1e6]), BAD_FLOATS),
-    **{w: Arg(WEIGHT, BAD_FLOATS) for w in ("w_upright", "w_speed", "w_crossing", "w_effort", "w_action_rate", "w_violation")},
-    "upright_theta_s_scale": Arg(st.sampled_from([0.05, 1e-3, 10.0]), BAD_FLOATS),
-    "upright_theta_b_scale": Arg(st.sampled_from([0.1, 1e-3, 10.0]), BAD_FLOATS),
-    "speed_scale": Arg(st.sampled_from([0.25, 1e-3, 10.0]), BAD_FLOATS),
-    "pedal_mode": Arg(st.sampled_from(["project", "clip", "free"]), st.sampled_from(["glue", "PROJECT", "", None, 3])),
-    "controller": Arg(st.sampled_from(["none", None, "trim_lqr", "split_lqr"]), st.sampled_from(["bogus", 1, "TrimLqr"])),
+#: The configuration's one declaration (name, type, names, bound, default per task).
+DECLARED = {f["name"]: f for f in _core.CONFIG_FIELDS}
+
+
+def ends(f: dict) -> tuple[tuple[float, bool], tuple[float, bool]]:
+    """A number field's bound (an int without one: [0, 2**64 - 1])."""
+    return f["low"] or (0.0, False), f["high"] or (2.0**64 - 1, False)
+
+
+def in_bound(f: dict, v: float) -> bool:
+    (lo, lo_open), (hi, hi_open) = ends(f)
+    return math.isfinite(v) and (v > lo if lo_open else v >= lo) and (v < hi if hi_open else v <= hi)
+
+
+def declared_valid(f: dict) -> st.SearchStrategy:
+    """Values the declaration allows: the default, the closed ends, values inside the bound,
+    the names, both booleans (numbers given as ints too)."""
+    default = f["default"]["ride"]
+    if f["type"] == "bool":
+        return st.booleans()
+    if f["names"]:
+        return st.sampled_from(list(f["names"]) + ([None, "none"] if f["type"].endswith("null") else []))
+    if f["type"] == "mapping or null":
+        return st.none()
+    (lo, lo_open), (hi, hi_open) = ends(f)
+    closed = [v for v, is_open in ((lo, lo_open), (hi, hi_open)) if not is_open and math.isfinite(v)]
+    if f["type"] == "int":
+        return st.one_of(st.just(default), st.sampled_from(closed), st.integers(int(lo), min(int(hi), 2**64 - 1)))
+    inside = st.floats(max(lo, -1e6), min(hi, 1e6), exclude_min=lo_open or lo < -1e6, exclude_max=hi_open or hi > 1e6)
+    return st.one_of(st.just(default), st.sampled_from(closed or [default]), inside, inside.map(lambda v: int(v)).filter(lambda v: in_bound(f, v)))
+
+
+def declared_bad(f: dict) -> st.SearchStrategy:
+    """Values the declaration refuses: booleans (Python and numpy) for every non-bool field,
+    numbers for a bool, NaN and infinities, just outside either end, floats for an int, names
+    that are not, garbage."""
+    common = [True, False, np.True_, np.False_, "x", [1.0], {"a": 1}, Opaque(), 1j]
+    if f["type"] == "bool":
+        return st.sampled_from([0, 1, 1.0, "true", None, [True], Opaque()])
+    if f["names"]:
+        return st.sampled_from([n.upper() + "x" for n in f["names"]] + [3, 1.5, True, np.True_, [f["names"][0]]] + ([] if f["type"].endswith("null") else [None]))
+    if f["type"] == "mapping or null":
+        return st.sampled_from([True, np.True_, 1.0, "x", [1.7, 60], {"height": True, "mass": 60}, {"height": [1.7, 1.8]},
+                                {"height": math.nan, "mass": 60}, {"height": 1.7, "mass": 60, "bogus": 1}, {"height": [2.0, 1.0], "mass": 60}])
+    (lo, lo_open), (hi, hi_open) = ends(f)
+    outside = []
+    if math.isfinite(lo):
+        outside += [lo, np.nextafter(lo, -math.inf), lo - 1.0] if lo_open else [np.nextafter(lo, -math.inf), lo - 1.0]
+    if math.isfinite(hi):
+        outside += [hi, np.nextafter(hi, math.inf), hi * 2 + 1] if hi_open else [np.nextafter(hi, math.inf), hi * 2 + 1]
+    outside = [float(v) for v in outside if not in_bound(f, float(v))]
+    if f["type"] == "int":
+        outside = [int(v) for v in outside if v == int(v)] + [1.5, 8.0, np.float64(8.0), -1, 2**64, 2**70]
+    return st.sampled_from(common + outside + [math.nan, math.inf, -math.inf, None, np.float32(math.nan)])
+
+
+#: Valid values that keep an example cheap, where the declared range is costly (trim tables of
+#: 10000 crank angles, episodes of 1e6 s, planners of 4096 samples) or ties fields together
+#: (control_period a whole multiple of physics_dt): these replace the declared ones.
+CHEAP_VALID: dict[str, st.SearchStrategy] = {
+    "control_period": st.sampled_from([0.01, 0.02, 0.004, 0.05]),
+    "physics_dt": st.sampled_from([0.002, 0.001, 0.0005, 0.01, 1e-4]),
+    "time_limit": st.one_of(st.sampled_from([10.0, 0.02, 0.05, 1.0, 1e5, 1e6]), st.floats(1e-3, 100)),
+    "speed_min": st.sampled_from([0.0, 0.5, 1.0, -0.5, 1.5]),
+    "speed_max": st.sampled_from([0.0, 0.5, 1.0, 1.5, 2.0]),
+    "speed_step": st.sampled_from([0.25, 0.5, 1.0]),
+    "trim_points": st.sampled_from([4, 5, 8, 16, 72]),
+    "crossing_window": st.one_of(st.sampled_from([0.01, 0.05, 0.5, 1e6]), st.floats(0.01, 10)),
+    "mpc_horizon": st.sampled_from([4, 5, 10, 30]),
+    "mpc_samples": st.sampled_from([2, 3, 8]),
+    "bodies": st.sampled_from([None, {"height": 1.7, "mass": 60}, {"height": [1.6, 1.7], "mass": [55, 60], "height_step": 0.1, "mass_step": 5}]),
 }
+
+CONFIG_FIELDS: dict[str, Arg] = {
+    name: Arg(CHEAP_VALID.get(name, declared_valid(f)), declared_bad(f)) for name, f in DECLARED.items()
+}
+
+
+def test_every_declared_field_is_thrown_at():
+    """The strategies cover the declaration: a new field is thrown at without a new line here."""
+    assert set(CONFIG_FIELDS) == {f["name"] for f in _core.CONFIG_FIELDS}
+    assert set(CHEAP_VALID) <= set(CONFIG_FIELDS), "CHEAP_VALID names a field the core no longer has"
+
+
+def _bad_examples(f: dict) -> list[Any]:
+    out = [True, np.True_]
+    if f["type"] == "bool":
+        out = [1, 1.0, np.float64(0.0)]
+    if f["type"] in ("float", "int"):
+        out += [math.nan, math.inf, -math.inf]
+        (lo, lo_open), (hi, hi_open) = ends(f)
+        if math.isfinite(lo):
+            out.append(lo - 1 if f["type"] == "int" else (lo if lo_open else float(np.nextafter(lo, -math.inf))))
+        if math.isfinite(hi) and f["name"] != "mpc_seed":
+            out.append(hi + 1 if f["type"] == "int" else (hi if hi_open else float(np.nextafter(hi, math.inf))))
+    return out
+
+
+@pytest.mark.parametrize("field", sorted(DECLARED))
+def test_every_field_refuses_booleans_nan_and_out_of_range_alike(field):
+    """Each field's refusal names the field and the value (Python and numpy booleans included)."""
+    f = DECLARED[field]
+    for value in _bad_examples(f):
+        with time_limit():
+            message = refused(lambda: Batch(1, seed=0, config={field: value}))
+        assert f"{field} = " in message and "must be" in message, f"{field} = {value!r}: {message}"
 
 
 @st.composite
@@ -1182,3 +1264,84 @@ def signal_name(rc: int) -> str:
         with contextlib.suppress(ValueError):
             return signal.Signals(-rc).name
     return "exit"
+
+
+# --------------------------------------------------------------------------------------------
+# Model.from_body and the planner (MPC)
+# --------------------------------------------------------------------------------------------
+
+#: Heights and masses the body model supports are [1.15, 2.10] m and [20, 150] kg.
+FROM_BODY_ARGS = {
+    "height": Arg(st.one_of(ABSENT, st.floats(1.15, 2.10), st.sampled_from([1.15, 2.10, 2, np.float64(1.7)])),
+                  st.one_of(SPECIAL, st.sampled_from([1.1, 2.2, -1.7, True, np.True_, "1.7", [1.7], Opaque()]))),
+    "mass": Arg(st.one_of(ABSENT, st.floats(20, 150), st.sampled_from([20, 150, np.int64(60)])),
+                st.one_of(SPECIAL, st.sampled_from([19.0, 151.0, -60.0, False, np.False_, "60", [60.0], None]))),
+    "r_w": Arg(ABSENT, st.one_of(SPECIAL, st.sampled_from([True, np.True_, "big", None, -0.3, 1e6]))),
+    "m_b": Arg(st.one_of(ABSENT, st.floats(30, 50)), st.one_of(SPECIAL, st.sampled_from([True, np.False_, "x", -1.0]))),
+    "mbp_force": Arg(st.one_of(ABSENT, st.sampled_from(["saddle", "paper"])), st.sampled_from(["glue", 1.0, True, None])),
+}
+
+
+@budget(80)
+@given(args=arguments(FROM_BODY_ARGS))
+def test_model_from_body(args):
+    with time_limit():
+        m = call("Model.from_body", Model.from_body, **args)
+        if ok(m):
+            call("Model.from_body().params", lambda: m.params)
+            call("Model.from_body().energy", m.energy, REST_Q, REST_QD)
+
+
+MPC_ARGS = {
+    "omega": Arg(st.sampled_from([0.0, 1.0, 4.0, 2.5]), st.one_of(SPECIAL, st.sampled_from(["4", None, True, [4.0]]))),
+    "horizon": Arg(st.one_of(ABSENT, st.sampled_from([4, 5, 10])), st.sampled_from([0, -1, 1001, 2**64, 2**70, 1.5, "8", None, True])),
+    "samples": Arg(st.one_of(ABSENT, st.sampled_from([2, 3, 8])), st.sampled_from([0, 1, 4097, -1, 2**64, 2.5, None, True])),
+    "sigma": Arg(st.one_of(ABSENT, st.floats(0, 2)), st.one_of(SPECIAL, st.sampled_from([-0.1, 2.5, "x", None]))),
+    "knots": Arg(st.one_of(ABSENT, st.sampled_from([1, 2, 4])), st.sampled_from([0, 11, -1, 1.5, None])),
+    "relax": Arg(st.one_of(ABSENT, st.floats(0, 1)), st.one_of(SPECIAL, st.sampled_from([-0.5, 1.5, "x"]))),
+    "screen": Arg(st.one_of(ABSENT, st.booleans()), st.sampled_from(["yes", None, 2])),
+    "seed": Arg(st.one_of(ABSENT, st.integers(0, 2**64 - 1)), st.sampled_from([-1, 2**64, 1.5, "0", None])),
+    "pedal_mode": Arg(st.one_of(ABSENT, st.sampled_from(["project", "clip", "free"])), st.sampled_from(["glue", None, 3])),
+    "model": MODEL_ARG,
+}
+
+
+@budget(60, shrink=False)
+@given(data=st.data())
+def test_mpc(data):
+    args = data.draw(arguments(MPC_ARGS), "args")
+    with time_limit():
+        mpc = call("MPC()", _core.MPC, **args)
+        if not ok(mpc):
+            return
+        q, qd, _ = STATES[data.draw(st.sampled_from(sorted(STATES)), "state")]
+        if ok(call("MPC.reset", mpc.reset, data.draw(q.valid, "q0"))):
+            for k in range(data.draw(st.integers(1, 3), "steps")):
+                bad = data.draw(st.integers(0, 4), "bad") == 0
+                call("MPC.act", mpc.act, data.draw(q.bad if bad else q.valid, "q"), data.draw(qd.valid, "qd"),
+                     data.draw(st.one_of(st.just(0.01 * k), SPECIAL) if bad else st.just(0.01 * k), "t"))
+
+
+# --------------------------------------------------------------------------------------------
+# Booleans are not numbers (Python's True == 1 notwithstanding)
+# --------------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("true", [True, np.True_], ids=["True", "np.True_"])
+@pytest.mark.parametrize(
+    "case",
+    ["Model({m_b})", "Model.from_body(r_w)", "Model.from_body(height)", "Model.from_body(mass)",
+     "Batch(params)", "Batch(config w_effort)", "Batch(config trim_points)"],
+)
+def test_booleans_are_refused_where_numbers_are_read(case, true):
+    calls = {
+        "Model({m_b})": lambda: Model({"m_b": true}),
+        "Model.from_body(r_w)": lambda: Model.from_body(1.7, 60, r_w=true),
+        "Model.from_body(height)": lambda: Model.from_body(true, 60),
+        "Model.from_body(mass)": lambda: Model.from_body(1.7, true),
+        "Batch(params)": lambda: Batch(1, seed=0, params={"tau_b_max": true}),
+        "Batch(config w_effort)": lambda: Batch(1, seed=0, config={"w_effort": true}),
+        "Batch(config trim_points)": lambda: Batch(1, seed=0, config={"trim_points": true}),
+    }
+    with time_limit():
+        message = refused(calls[case])
+    assert "boolean" in message or "= true must be" in message, message

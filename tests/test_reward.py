@@ -128,3 +128,31 @@ def test_muscle_batches_pickle_with_their_activations() -> None:
 def test_bad_reward_and_actuator_options_are_refused_by_name(field: str, value) -> None:
     with pytest.raises(ValueError, match=field if field not in ("actuator", "crossing_pay") else value):
         make_batch(1, config={field: value})
+
+
+def test_a_crossing_window_below_one_control_period_is_refused() -> None:
+    """A window shorter than the control period would pay every crossing, as one period does,
+    and its index left the counter's range (16 of 452 crossings paid at 1e-20, snapshots
+    refused after 300 steps)."""
+    from unirider._core import Batch
+
+    for window in (1e-20, 5e-324, 0.0099):
+        with pytest.raises(ValueError, match=r"crossing_window = .* must be at least control_period = 0\.01"):
+            Batch(1, seed=0, config={"controller": "trim_lqr", "crossing_window": window})
+
+
+def test_a_crossing_window_of_one_control_period_pays_every_crossing_and_snapshots() -> None:
+    from unirider._core import Batch
+
+    b = Batch(4, seed=0, autoreset="disabled", config={"controller": "trim_lqr", "crossing_window": 0.01})
+    b.reset(seed=0)
+    col = {name: i for i, name in enumerate(b.info_names)}
+    crossings = paid = 0
+    for _ in range(300):
+        b.step(np.zeros((4, 3)))
+        crossings += int(b.info[:, col["crossing"]].sum())
+        paid += int((b.info[:, col["r_crossing"]] > 0).sum())
+    assert crossings > 0 and paid == crossings
+    copy = pickle.loads(pickle.dumps(b))
+    b.restore(b.snapshot())
+    np.testing.assert_array_equal(copy.states(), b.states())

@@ -2,8 +2,9 @@
 //! make bad input a clear `ValueError` instead of a panic or a silent NaN.
 
 use numpy::{AllowTypeChange, PyArrayLikeDyn, PyUntypedArrayMethods};
-use pyo3::exceptions::PyValueError;
+use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
+use pyo3::types::PyBool;
 
 /// Every core error reaches Python as `ValueError` with the core's message.
 pub fn value_error(e: unirider::Error) -> PyErr {
@@ -75,4 +76,28 @@ pub fn scalar(value: f64, name: &str) -> PyResult<f64> {
     } else {
         Err(PyValueError::new_err(format!("{name} must be finite, got {value}")))
     }
+}
+
+/// The value of a Python or numpy boolean (`True`, `np.True_`), None for anything else: a
+/// boolean is never read as a number.
+pub fn boolean(obj: &Bound<'_, PyAny>) -> PyResult<Option<bool>> {
+    if let Ok(b) = obj.cast::<PyBool>() {
+        return Ok(Some(b.is_true()));
+    }
+    let numpy_bool = obj.py().import("numpy")?.getattr("bool_")?;
+    if obj.is_instance(&numpy_bool)? {
+        return Ok(Some(obj.is_truthy()?));
+    }
+    Ok(None)
+}
+
+/// A real number argument (a Python or numpy int or float), never a boolean.
+pub fn number(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<f64> {
+    if boolean(obj)?.is_some() {
+        return Err(PyValueError::new_err(format!(
+            "{name} must be a number, not a boolean ({obj})"
+        )));
+    }
+    obj.extract::<f64>()
+        .map_err(|_| PyTypeError::new_err(format!("{name} must be a number, got {} {obj}", describe(obj))))
 }

@@ -7,11 +7,12 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyList, PyString, PyTuple};
 use unirider::env::rider::RiderSnapshot;
+use unirider::env::task::CONFIG_FIELDS;
 use unirider::env::{Autoreset, Batch, EnvConfig, Outputs, Seeds, Task, EPISODE_FIELDS, INFO_FIELDS, INFO_SIZE};
 use unirider::schema::Dtype;
 use unirider::Model;
 
-use crate::convert::value_error;
+use crate::convert::{boolean, value_error};
 use crate::guard::native;
 use crate::params::{params_from_dict, params_to_dict, PyModel};
 use crate::schema::names;
@@ -22,12 +23,15 @@ fn to_json(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<serde_json::Value> {
     if obj.is_none() {
         return Ok(Value::Null);
     }
-    if let Ok(b) = obj.cast::<PyBool>() {
-        return Ok(Value::Bool(b.is_true()));
+    if let Some(b) = boolean(obj)? {
+        return Ok(Value::Bool(b));
     }
     if obj.is_instance_of::<PyInt>() {
         if let Ok(i) = obj.extract::<i64>() {
             return Ok(Value::from(i));
+        }
+        if let Ok(u) = obj.extract::<u64>() {
+            return Ok(Value::from(u));
         }
     }
     if let Ok(s) = obj.cast::<PyString>() {
@@ -60,6 +64,25 @@ fn to_json(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<serde_json::Value> {
     Err(PyValueError::new_err(format!(
         "{name}: unsupported value {obj} (use numbers, strings, booleans)"
     )))
+}
+
+/// The `config` mapping as JSON, each field's value checked against its declaration where
+/// JSON cannot carry it (NaN, inf), so that every field refuses those the same way.
+fn config_json(config: &Bound<'_, PyDict>) -> PyResult<serde_json::Value> {
+    for (key, value) in config.iter() {
+        let Ok(key) = key.extract::<String>() else { continue };
+        let Some(setting) = CONFIG_FIELDS.iter().find(|f| f.name == key) else {
+            continue;
+        };
+        if boolean(&value)?.is_none() && !value.is_instance_of::<PyInt>() {
+            if let Ok(x) = value.extract::<f64>() {
+                if !x.is_finite() {
+                    return Err(value_error(setting.refusal(&x.to_string())));
+                }
+            }
+        }
+    }
+    to_json(config.as_any(), "config")
 }
 
 fn autoreset_from(name: &str) -> PyResult<Autoreset> {
@@ -186,7 +209,7 @@ impl PyBatch {
         };
         let params = params_from_dict(params)?;
         let overrides = match config {
-            Some(c) => to_json(c.as_any(), "config")?,
+            Some(c) => config_json(c)?,
             None => serde_json::Value::Null,
         };
         let cfg = EnvConfig::with_overrides(task, &params, &overrides).map_err(value_error)?;

@@ -10,7 +10,7 @@ use unirider::simulate::{simulate, Torques};
 use unirider::{Model, Params, PedalMode};
 
 use crate::control::controller_from;
-use crate::convert::{rows, scalar, value_error, vector};
+use crate::convert::{number, rows, scalar, value_error, vector};
 use crate::guard::{guarded, native};
 use crate::params::{overrides_json, params_from_dict, params_to_dict, PyModel};
 
@@ -41,10 +41,17 @@ impl PyModel {
     /// The rider of a height [m] and a mass [kg]: segments from Winter's anthropometric
     /// fractions, the unicycle sized for the rider (spec §7's rule), the saddle and friction
     /// of the paper's Table I; any parameter given by name in `opts` replaces the derived one
-    /// (and the symbols derived from it follow it).
+    /// (and the symbols derived from it follow it). Height 1.70 m and mass 60 kg when not
+    /// given; booleans are refused.
     #[staticmethod]
-    #[pyo3(signature = (height=1.70, mass=60.0, **opts))]
-    fn from_body(height: f64, mass: f64, opts: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
+    #[pyo3(signature = (height=None, mass=None, **opts))]
+    fn from_body(
+        height: Option<&Bound<'_, PyAny>>,
+        mass: Option<&Bound<'_, PyAny>>,
+        opts: Option<&Bound<'_, PyDict>>,
+    ) -> PyResult<Self> {
+        let height = height.map_or(Ok(1.70), |h| number(h, "height"))?;
+        let mass = mass.map_or(Ok(60.0), |m| number(m, "mass"))?;
         let given = overrides_json(opts)?;
         let params = Params::from_body_with(height, mass, &given).map_err(value_error)?;
         Ok(PyModel {

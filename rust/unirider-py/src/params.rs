@@ -8,7 +8,7 @@ use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyString};
 use unirider::{Model, Params};
 
-use crate::convert::value_error;
+use crate::convert::{boolean, value_error};
 
 /// The Iwase-Åström rider model (spec MODEL.md). `Model(overrides=None)` takes a dict of
 /// parameter overrides; `Model.from_file(path)` reads TOML or JSON.
@@ -33,6 +33,10 @@ pub fn overrides_json(overrides: Option<&Bound<'_, PyDict>>) -> PyResult<serde_j
                 .map_err(|_| PyValueError::new_err(format!("parameter names must be strings, got {key}")))?;
             let json = if let Ok(s) = value.cast::<PyString>() {
                 serde_json::Value::String(s.to_str()?.to_owned())
+            } else if boolean(&value)?.is_some() {
+                return Err(PyValueError::new_err(format!(
+                    "parameter {key} must be a number, not a boolean ({value})"
+                )));
             } else {
                 let x: f64 = value.extract().map_err(|_| {
                     PyValueError::new_err(format!("parameter {key} must be a number or a string, got {value}"))

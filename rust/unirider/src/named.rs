@@ -2,18 +2,11 @@
 //! `"muscle"`, …): [`named_enum!`] declares the enum with its one parser, which serde goes
 //! through too, so an unknown name gets the same message from every door.
 
-/// "a", "b" or "c": the names of a list, for error messages.
-pub fn quoted_list(names: &[&str]) -> String {
-    let quoted: Vec<String> = names.iter().map(|n| format!("{n:?}")).collect();
-    match quoted.split_last() {
-        Some((last, [])) => last.clone(),
-        Some((last, rest)) => format!("{} or {last}", rest.join(", ")),
-        None => String::new(),
-    }
-}
+pub use crate::schema::quoted_list;
 
 /// Declares `pub enum $name { Variant = "name", … }` with `ALL`, `name()`, `from_name()` (the
-/// error names `$what` and lists the names) and serde as the name.
+/// error names `$what` and lists the names), serde as the name, and its kind as a
+/// configuration field ([`crate::schema::SettingValue`]).
 #[macro_export]
 macro_rules! named_enum {
     (
@@ -44,10 +37,17 @@ macro_rules! named_enum {
                     $crate::error::Error::Input(format!(
                         "unknown {} {name:?} (use {})",
                         $what,
-                        $crate::named::quoted_list(&[$($name),+])
+                        $crate::schema::quoted_list(&[$($name),+])
                     ))
                 })
             }
+        }
+
+        impl $crate::schema::SettingValue for $ty {
+            const KIND: $crate::schema::Kind = $crate::schema::Kind::Name {
+                names: &[$($name),+],
+                nullable: false,
+            };
         }
 
         impl TryFrom<String> for $ty {

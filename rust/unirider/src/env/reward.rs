@@ -55,7 +55,8 @@ impl Crossings {
         // Steps end at t = steps · period; the step ending at t belongs to the window holding
         // its start, so that a window of n whole steps holds exactly those n steps.
         let start = (steps.saturating_sub(1)) as f64 * cfg.control_period;
-        (start / cfg.crossing_window + 1e-9).floor() as u64
+        // Below u64::MAX, so that 1 + the index (what `paid_window` holds) cannot wrap.
+        ((start / cfg.crossing_window + 1e-9).floor() as u64).min(u64::MAX - 1)
     }
 
     /// Whether a deserialized counter could have come from [`Crossings::update`] under `cfg`
@@ -242,5 +243,24 @@ mod tests {
             let expect = -(cfg.w_action_rate * a * a + cfg.w_action_rate_abs * a);
             assert!((rate - expect).abs() < 1e-15, "{a}: {rate} against {expect}");
         }
+    }
+    #[test]
+    fn a_window_of_one_period_pays_every_crossing_and_no_window_index_wraps() {
+        let mut cfg = EnvConfig::preset(Task::Ride, &Params::default());
+        cfg.crossing_window = cfg.control_period;
+        let mut c = Crossings::new(&cfg, 0.01);
+        for steps in 1..=300u64 {
+            let d = if steps % 2 == 0 { 0.01 } else { -0.01 };
+            assert_eq!(c.update(&cfg, d, steps), (true, true), "step {steps}");
+            assert!(c.is_valid(&cfg, steps));
+        }
+        // A window far below the control period (refused by the configuration, here built
+        // directly): the index saturates instead of wrapping, and the counter stays valid.
+        cfg.crossing_window = 1e-20;
+        let mut c = Crossings::new(&cfg, 0.01);
+        assert_eq!(c.update(&cfg, -0.01, 300), (true, true));
+        assert!(c.is_valid(&cfg, 300), "{c:?}");
+        assert_eq!(c.update(&cfg, 0.01, 301), (true, false));
+        assert!(c.is_valid(&cfg, 301));
     }
 }

@@ -11,6 +11,7 @@ use crate::env::bodies::{optional_ranges, BodyRanges};
 use crate::episode_end::Limits;
 use crate::error::{Error, Result};
 use crate::params::Params;
+use crate::schema::{Bound, Kind, Setting, SettingValue};
 
 /// The three tasks of the environment.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -57,14 +58,14 @@ fn optional_controller<'de, D: Deserializer<'de>>(d: D) -> std::result::Result<O
     }
 }
 
-/// Where an episode starts.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Start {
-    /// The trim posture of the episode's speed at a random crank angle, plus noise.
-    Trim,
-    /// The paper's literal start: every angle 0, θ̇w = ω_ref, plus noise.
-    Upright,
+crate::named_enum! {
+    /// Where an episode starts. Serialised as its name.
+    pub enum Start ("start") {
+        /// The trim posture of the episode's speed at a random crank angle, plus noise.
+        Trim = "trim",
+        /// The paper's literal start: every angle 0, θ̇w = ω_ref, plus noise.
+        Upright = "upright",
+    }
 }
 
 crate::named_enum! {
@@ -77,6 +78,20 @@ crate::named_enum! {
     }
 }
 
+impl SettingValue for Option<ControllerKind> {
+    const KIND: Kind = Kind::Name {
+        names: &ControllerKind::NAMES,
+        nullable: true,
+    };
+}
+
+impl SettingValue for Option<BodyRanges> {
+    const KIND: Kind = Kind::Mapping;
+    fn check(&self) -> Result<()> {
+        self.as_ref().map_or(Ok(()), BodyRanges::validate)
+    }
+}
+
 /// Most RK4 sub-steps in one control step: about 20 ms of one core per rider and step, so that
 /// no single step outlasts a Ctrl-C by long (`physics_dt = 1e-300` would otherwise loop for ever).
 pub const MAX_SUBSTEPS: f64 = 10_000.0;
@@ -84,104 +99,186 @@ pub const MAX_SUBSTEPS: f64 = 10_000.0;
 pub const MAX_TIME_LIMIT: f64 = 1e6;
 /// Largest reward weight: with every term O(1), the reward stays finite and meaningful.
 pub const MAX_WEIGHT: f64 = 1e6;
+/// Coarsest RK4 step (s) that integrates this model.
+pub const MAX_PHYSICS_DT: f64 = 0.01;
 
-/// Everything that defines an episode, besides the model parameters. A task is a preset of
-/// these fields; any field can be overridden by name.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct EnvConfig {
-    pub task: Task,
-    /// Seconds between actions (the torque command is held in between).
-    pub control_period: f64,
-    /// RK4 step (s); the control period must be a whole number of them.
-    pub physics_dt: f64,
-    /// Episodes are truncated at this time (s).
-    pub time_limit: f64,
+const WEIGHT: Option<Bound> = Some(Bound::closed(0.0, MAX_WEIGHT));
+const NON_NEGATIVE: Option<Bound> = Some(Bound::NON_NEGATIVE);
+const POSITIVE: Option<Bound> = Some(Bound::POSITIVE);
+/// Below a microsecond the muscles are direct actuation; above 10 s no muscle.
+const MUSCLE_TIME: Option<Bound> = Some(Bound::closed(1e-6, 10.0));
 
-    /// Reference ground speed r_w ω_ref (m/s), uniform in [speed_min, speed_max] on a grid of
-    /// step speed_step (the trims and controllers are cached per grid speed).
-    pub speed_min: f64,
-    pub speed_max: f64,
-    pub speed_step: f64,
+/// Declares [`EnvConfig`] once: each field with its type, unit, bound, ride default and doc.
+/// From it follow the struct (serde, unknown names refused), [`CONFIG_FIELDS`] (the binding's
+/// `CONFIG_FIELDS`, the docs table, the stubs), the ride preset and the per-field checks.
+macro_rules! env_config {
+    (
+        $(#[doc = $sdoc:literal])*
+        pub struct EnvConfig {
+            $(
+                $(#[doc = $doc:literal])*
+                $(#[serde($($serde:tt)*)])*
+                $field:ident : $ty:ty [$unit:literal, $bound:expr] = $default:expr
+            ),* $(,)?
+        }
+    ) => {
+        $(#[doc = $sdoc])*
+        #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+        #[serde(deny_unknown_fields)]
+        pub struct EnvConfig {
+            pub task: Task,
+            $( $(#[doc = $doc])* $(#[serde($($serde)*)])* pub $field: $ty, )*
+        }
 
-    pub start: Start,
-    /// Crank angles per trim table (periodic interpolation in between).
-    pub trim_points: usize,
-    /// Half-widths of the uniform perturbations added to the start posture and rates.
-    pub noise_theta_s: f64,
-    pub noise_phi: f64,
-    pub noise_theta_b: f64,
-    pub noise_theta_w_dot: f64,
-    pub noise_theta_s_dot: f64,
-    pub noise_phi_dot: f64,
-    pub noise_theta_b_dot: f64,
+        /// Every field of [`EnvConfig`] but `task` (given on its own), in declaration order.
+        pub const CONFIG_FIELDS: &[Setting] = &[
+            $( Setting {
+                name: stringify!($field),
+                kind: <$ty as SettingValue>::KIND,
+                bound: $bound,
+                unit: $unit,
+                doc: concat!($($doc),*),
+            }, )*
+        ];
 
-    /// Termination: |θs| (rad), |θb| (rad), leg span |J − x_p| / (l_c + l_t).
-    pub theta_s_limit: f64,
-    pub theta_b_limit: f64,
-    pub reach_limit: f64,
+        impl EnvConfig {
+            /// The ride task's preset: every field's declared default.
+            fn ride() -> EnvConfig {
+                EnvConfig { task: Task::Ride, $( $field: $default, )* }
+            }
 
-    /// MBP/CP crossing hysteresis (m, spec §5).
-    pub crossing_epsilon: f64,
-    /// Which crossings earn the bonus (`reward.rs`): one per `crossing_window` seconds of the
-    /// episode clock ("window", from v1), or at most `crossing_cap` per second ("bucket", v0).
-    pub crossing_pay: CrossingPay,
-    pub crossing_window: f64,
-    /// At most this many crossings per second earn the bonus under "bucket" (a token bucket of
-    /// one second).
-    pub crossing_cap: f64,
+            /// Every field against its declaration (bound, and a mapping's own checks).
+            fn check_fields(&self) -> Result<()> {
+                let mut fields = CONFIG_FIELDS.iter();
+                $( fields.next().expect("one setting per field").check(&self.$field)?; )*
+                Ok(())
+            }
+        }
+    };
+}
 
-    /// Reward weights (see `reward.rs` and the README).
-    pub w_upright: f64,
-    pub upright_theta_s_scale: f64,
-    pub upright_theta_b_scale: f64,
-    pub w_speed: f64,
-    pub speed_scale: f64,
-    pub w_crossing: f64,
-    pub w_effort: f64,
-    pub w_action_rate: f64,
-    /// Weight of the action rate's absolute value (first order in a dither's amplitude, so
-    /// that no small dither is free).
-    pub w_action_rate_abs: f64,
-    pub w_violation: f64,
-    /// Weight of the torque the pedal rule removes (sub-step mean, units of τmax): asking a foot
-    /// to pull is effort for nothing, and a dither whose pulling half is cut off would
-    /// otherwise act as a free bias.
-    pub w_pull: f64,
+env_config! {
+    /// Everything that defines an episode, besides the model parameters. A task is a preset of
+    /// these fields; any field can be overridden by name.
+    pub struct EnvConfig {
+        /// Seconds between actions (the torque command is held in between).
+        control_period: f64 ["s", Some(Bound::above(0.0, MAX_SUBSTEPS * MAX_PHYSICS_DT))] = 0.01,
+        /// RK4 step; the control period must be a whole number (at most 10000) of them.
+        physics_dt: f64 ["s", Some(Bound::above(0.0, MAX_PHYSICS_DT))] = 0.002,
+        /// Episodes are truncated at this time.
+        time_limit: f64 ["s", Some(Bound::above(0.0, MAX_TIME_LIMIT))] = 10.0,
 
-    /// How the command becomes the body's torque (`actuator.rs`): "direct" or "muscle"
-    /// (first-order activation dynamics with these time constants, s).
-    pub actuator: Actuator,
-    pub muscle_activation_time: f64,
-    pub muscle_deactivation_time: f64,
+        /// Slowest reference ground speed r_w ω_ref, drawn per episode uniformly on the grid
+        /// [speed_min, speed_max] of step speed_step (trims and controllers are cached per grid speed).
+        speed_min: f64 ["m/s", Some(Bound::FINITE)] = 0.5,
+        /// Fastest reference ground speed (>= speed_min).
+        speed_max: f64 ["m/s", Some(Bound::FINITE)] = 1.5,
+        /// Step of the speed grid (> 0 when speed_min < speed_max; at most 1000 steps).
+        speed_step: f64 ["m/s", NON_NEGATIVE] = 0.05,
 
-    /// How a commanded torque becomes the applied one at every physics sub-step, "feet only
-    /// push" (spec §6): "project" (default), "clip" (the paper's τt ≥ 0) or "free". An
-    /// environment rule, so here and not in the model parameters.
-    pub pedal_mode: PedalMode,
-    /// A feedback controller run inside the batch, the action then a residual on its command
-    /// (serialised as its name; None, the default, is null, and `"none"` is read as None).
-    #[serde(deserialize_with = "optional_controller")]
-    pub controller: Option<ControllerKind>,
-    /// The planner's settings for `controller = "mpc"` (control/mpc.rs): control steps planned
-    /// ahead, candidate plans per step, noise (units of τmax) and its seed.
-    pub mpc_horizon: usize,
-    pub mpc_samples: usize,
-    pub mpc_sigma: f64,
-    pub mpc_seed: u64,
-    /// Sample only when the warm start is predicted to fall within the horizon.
-    pub mpc_screen: bool,
-    /// Riders of different bodies (`bodies.rs`): null (the default) makes every rider the
-    /// batch's parameter set; `{"height": [lo, hi], "mass": [lo, hi]}` (m, kg; optional
-    /// `height_step`, `mass_step`) draws each episode's body uniformly on that grid, its
-    /// parameters from `Params::from_body` with the batch's own overrides kept.
-    #[serde(default, deserialize_with = "optional_ranges")]
-    pub bodies: Option<BodyRanges>,
-    /// Put each rider's height and mass in the observation (a block after the base entries and
-    /// any activations; needs `bodies`). Off by default: a policy that must infer the body is
-    /// the harder benchmark.
-    #[serde(default)]
-    pub observe_body: bool,
+        /// Where an episode starts: "trim" (the trim posture at a random crank angle) or
+        /// "upright" (the paper's: every angle 0, θ̇w = ω_ref), plus noise.
+        start: Start ["–", None] = Start::Trim,
+        /// Crank angles per trim table (periodic interpolation in between).
+        trim_points: usize ["–", Some(Bound::closed(4.0, 10_000.0))] = 72,
+        /// Half-width of the uniform start perturbation of θs.
+        noise_theta_s: f64 ["rad", NON_NEGATIVE] = 0.02,
+        /// Half-width of the uniform start perturbation of φ = θh − θs.
+        noise_phi: f64 ["rad", NON_NEGATIVE] = 0.1,
+        /// Half-width of the uniform start perturbation of θb.
+        noise_theta_b: f64 ["rad", NON_NEGATIVE] = 0.05,
+        /// Half-width of the uniform start perturbation of θ̇w.
+        noise_theta_w_dot: f64 ["rad/s", NON_NEGATIVE] = 0.5,
+        /// Half-width of the uniform start perturbation of θ̇s.
+        noise_theta_s_dot: f64 ["rad/s", NON_NEGATIVE] = 0.1,
+        /// Half-width of the uniform start perturbation of φ̇.
+        noise_phi_dot: f64 ["rad/s", NON_NEGATIVE] = 0.2,
+        /// Half-width of the uniform start perturbation of θ̇b.
+        noise_theta_b_dot: f64 ["rad/s", NON_NEGATIVE] = 0.2,
+
+        /// Termination at |θs| beyond this.
+        theta_s_limit: f64 ["rad", POSITIVE] = 0.5,
+        /// Termination at |θb| beyond this.
+        theta_b_limit: f64 ["rad", POSITIVE] = 0.8,
+        /// Termination at a leg span |J − x_p| / (l_c + l_t) beyond this (the legs are singular
+        /// at full reach).
+        reach_limit: f64 ["–", Some(Bound::open(0.0, 1.0))] = 0.99,
+
+        /// MBP/CP crossing hysteresis (spec §5).
+        crossing_epsilon: f64 ["m", POSITIVE] = 0.002,
+        /// Which crossings earn the bonus (`reward.rs`): the first of each `crossing_window`
+        /// of the episode clock ("window", from v1), or at most `crossing_cap` per second ("bucket", v0).
+        crossing_pay: CrossingPay ["–", None] = CrossingPay::Window,
+        /// The window of "window" crossings (at least one control period: a step pays at most once).
+        crossing_window: f64 ["s", Some(Bound::above(0.0, MAX_TIME_LIMIT))] = 0.5,
+        /// At most this many crossings per second earn the bonus under "bucket" (a token bucket
+        /// of one second).
+        crossing_cap: f64 ["1/s", NON_NEGATIVE] = 6.0,
+
+        /// Weight of the upright term (`reward.rs`).
+        w_upright: f64 ["–", WEIGHT] = 1.0,
+        /// Scale of θs − θs* in the upright term.
+        upright_theta_s_scale: f64 ["rad", POSITIVE] = 0.05,
+        /// Scale of θb − θb* in the upright term.
+        upright_theta_b_scale: f64 ["rad", POSITIVE] = 0.1,
+        /// Weight of the speed term.
+        w_speed: f64 ["–", WEIGHT] = 0.5,
+        /// Scale of the ground-speed error in the speed term.
+        speed_scale: f64 ["m/s", POSITIVE] = 0.25,
+        /// Bonus of a paid MBP/CP crossing.
+        w_crossing: f64 ["–", WEIGHT] = 2.0,
+        /// Weight of the effort penalty (applied torque, units of τmax, squared).
+        w_effort: f64 ["–", WEIGHT] = 0.2,
+        /// Weight of the squared action rate.
+        w_action_rate: f64 ["–", WEIGHT] = 0.2,
+        /// Weight of the action rate's absolute value (first order in a dither's amplitude, so
+        /// that no small dither is free).
+        w_action_rate_abs: f64 ["–", WEIGHT] = 3.0,
+        /// Weight of the pedal violation (N, per unit of the rider's weight).
+        w_violation: f64 ["–", WEIGHT] = 1.0,
+        /// Weight of the torque the pedal rule removes (sub-step mean, units of τmax): asking a
+        /// foot to pull is effort for nothing, and a dither whose pulling half is cut off would
+        /// otherwise act as a free bias.
+        w_pull: f64 ["–", WEIGHT] = 2.0,
+
+        /// How the command becomes the body's torque (`actuator.rs`): "direct" or "muscle"
+        /// (first-order activation dynamics).
+        actuator: Actuator ["–", None] = Actuator::Direct,
+        /// The muscles' activation time constant.
+        muscle_activation_time: f64 ["s", MUSCLE_TIME] = 0.015,
+        /// The muscles' deactivation time constant.
+        muscle_deactivation_time: f64 ["s", MUSCLE_TIME] = 0.050,
+
+        /// How a commanded torque becomes the applied one at every physics sub-step, "feet only
+        /// push" (spec §6): "project", "clip" (the paper's τt ≥ 0) or "free". An environment
+        /// rule, so here and not in the model parameters.
+        pedal_mode: PedalMode ["–", None] = PedalMode::Project,
+        /// A feedback controller run inside the batch, the action then a residual on its
+        /// command: null (none; "none" is read as null) or a controller's name.
+        #[serde(deserialize_with = "optional_controller")]
+        controller: Option<ControllerKind> ["–", None] = None,
+        /// The planner's (`controller = "mpc"`, control/mpc.rs) control steps planned ahead.
+        mpc_horizon: usize ["steps", Some(Bound::closed(1.0, 1000.0))] = MpcSettings::DEFAULT.horizon,
+        /// The planner's candidate plans per step.
+        mpc_samples: usize ["–", Some(Bound::closed(2.0, 4096.0))] = MpcSettings::DEFAULT.samples,
+        /// The planner's noise at its knots (units of τmax).
+        mpc_sigma: f64 ["–", Some(Bound::closed(0.0, 2.0))] = MpcSettings::DEFAULT.sigma,
+        /// The planner's noise seed.
+        mpc_seed: u64 ["–", None] = MpcSettings::DEFAULT.seed,
+        /// The planner samples only when the warm start is predicted to fall within the horizon.
+        mpc_screen: bool ["–", None] = MpcSettings::DEFAULT.screen,
+        /// Riders of different bodies (`bodies.rs`): null makes every rider the batch's
+        /// parameter set; {"height": [lo, hi], "mass": [lo, hi]} (m, kg; optional height_step,
+        /// mass_step) draws each episode's body uniformly on that grid, its parameters from
+        /// Params::from_body with the batch's own overrides kept.
+        #[serde(default, deserialize_with = "optional_ranges")]
+        bodies: Option<BodyRanges> ["–", None] = None,
+        /// Put each rider's height and mass in the observation (a block after the base entries
+        /// and any activations; needs bodies). Off by default: a policy that must infer the
+        /// body is the harder benchmark.
+        #[serde(default)]
+        observe_body: bool ["–", None] = false,
+    }
 }
 
 impl EnvConfig {
@@ -189,51 +286,7 @@ impl EnvConfig {
     pub fn preset(task: Task, params: &Params) -> EnvConfig {
         let ride = EnvConfig {
             task,
-            control_period: 0.01,
-            physics_dt: 0.002,
-            time_limit: 10.0,
-            speed_min: 0.5,
-            speed_max: 1.5,
-            speed_step: 0.05,
-            start: Start::Trim,
-            trim_points: 72,
-            noise_theta_s: 0.02,
-            noise_phi: 0.1,
-            noise_theta_b: 0.05,
-            noise_theta_w_dot: 0.5,
-            noise_theta_s_dot: 0.1,
-            noise_phi_dot: 0.2,
-            noise_theta_b_dot: 0.2,
-            theta_s_limit: 0.5,
-            theta_b_limit: 0.8,
-            reach_limit: 0.99,
-            crossing_epsilon: 0.002,
-            crossing_pay: CrossingPay::Window,
-            crossing_window: 0.5,
-            crossing_cap: 6.0,
-            w_upright: 1.0,
-            upright_theta_s_scale: 0.05,
-            upright_theta_b_scale: 0.1,
-            w_speed: 0.5,
-            speed_scale: 0.25,
-            w_crossing: 2.0,
-            w_effort: 0.2,
-            w_action_rate: 0.2,
-            w_action_rate_abs: 3.0,
-            w_violation: 1.0,
-            w_pull: 2.0,
-            actuator: Actuator::Direct,
-            muscle_activation_time: 0.015,
-            muscle_deactivation_time: 0.050,
-            pedal_mode: PedalMode::Project,
-            controller: None,
-            mpc_horizon: MpcSettings::DEFAULT.horizon,
-            mpc_samples: MpcSettings::DEFAULT.samples,
-            mpc_sigma: MpcSettings::DEFAULT.sigma,
-            mpc_seed: MpcSettings::DEFAULT.seed,
-            mpc_screen: MpcSettings::DEFAULT.screen,
-            bodies: None,
-            observe_body: false,
+            ..EnvConfig::ride()
         };
         match task {
             Task::Ride => ride,
@@ -265,14 +318,15 @@ impl EnvConfig {
                         "give the task as its own argument, not as an override".into(),
                     ));
                 }
-                if !fields.contains_key(key) {
-                    let mut known: Vec<&str> = fields.keys().map(|k| k.as_str()).collect();
+                let Some(setting) = CONFIG_FIELDS.iter().find(|f| f.name == key) else {
+                    let mut known: Vec<&str> = CONFIG_FIELDS.iter().map(|f| f.name).collect();
                     known.sort_unstable();
                     return Err(Error::Input(format!(
                         "unknown environment option {key:?} (known: {})",
                         known.join(", ")
                     )));
-                }
+                };
+                setting.check_json(v)?;
                 fields.insert(key.clone(), v.clone());
             }
         } else if !overrides.is_null() {
@@ -338,80 +392,10 @@ impl EnvConfig {
         (0..=n).map(|i| self.speed_min + i as f64 * self.speed_step).collect()
     }
 
+    /// Every field against its declaration, then the rules that tie fields together.
     pub fn validate(&self) -> Result<()> {
+        self.check_fields()?;
         let bad = |msg: String| Err(Error::Input(msg));
-        let positive = [
-            ("control_period", self.control_period),
-            ("physics_dt", self.physics_dt),
-            ("time_limit", self.time_limit),
-            ("theta_s_limit", self.theta_s_limit),
-            ("theta_b_limit", self.theta_b_limit),
-            ("reach_limit", self.reach_limit),
-            ("crossing_epsilon", self.crossing_epsilon),
-            ("upright_theta_s_scale", self.upright_theta_s_scale),
-            ("upright_theta_b_scale", self.upright_theta_b_scale),
-            ("speed_scale", self.speed_scale),
-            ("crossing_window", self.crossing_window),
-            ("muscle_activation_time", self.muscle_activation_time),
-            ("muscle_deactivation_time", self.muscle_deactivation_time),
-        ];
-        for (name, v) in positive {
-            if !(v.is_finite() && v > 0.0) {
-                return bad(format!("{name} = {v} must be a positive finite number"));
-            }
-        }
-        let weights = [
-            ("w_upright", self.w_upright),
-            ("w_speed", self.w_speed),
-            ("w_crossing", self.w_crossing),
-            ("w_effort", self.w_effort),
-            ("w_action_rate", self.w_action_rate),
-            ("w_action_rate_abs", self.w_action_rate_abs),
-            ("w_violation", self.w_violation),
-            ("w_pull", self.w_pull),
-        ];
-        let non_negative = [
-            ("noise_theta_s", self.noise_theta_s),
-            ("noise_phi", self.noise_phi),
-            ("noise_theta_b", self.noise_theta_b),
-            ("noise_theta_w_dot", self.noise_theta_w_dot),
-            ("noise_theta_s_dot", self.noise_theta_s_dot),
-            ("noise_phi_dot", self.noise_phi_dot),
-            ("noise_theta_b_dot", self.noise_theta_b_dot),
-            ("crossing_cap", self.crossing_cap),
-            ("speed_step", self.speed_step),
-        ];
-        for (name, v) in non_negative.into_iter().chain(weights) {
-            if !(v.is_finite() && v >= 0.0) {
-                return bad(format!("{name} = {v} must be finite and >= 0"));
-            }
-        }
-        for (name, v) in weights {
-            if v > MAX_WEIGHT {
-                return bad(format!("{name} = {v} must be <= {MAX_WEIGHT:e}"));
-            }
-        }
-        for (name, v) in [
-            ("muscle_activation_time", self.muscle_activation_time),
-            ("muscle_deactivation_time", self.muscle_deactivation_time),
-        ] {
-            // Below a microsecond the dynamics are direct actuation; above 10 s no muscle.
-            if !(1e-6..=10.0).contains(&v) {
-                return bad(format!("{name} = {v} s must be in [1e-6, 10] s"));
-            }
-        }
-        if self.crossing_window > MAX_TIME_LIMIT {
-            return bad(format!(
-                "crossing_window = {} s must be <= {MAX_TIME_LIMIT:e} s",
-                self.crossing_window
-            ));
-        }
-        if self.time_limit > MAX_TIME_LIMIT {
-            return bad(format!(
-                "time_limit = {} s must be <= {MAX_TIME_LIMIT:e} s",
-                self.time_limit
-            ));
-        }
         let ratio = self.control_period / self.physics_dt;
         if ratio > MAX_SUBSTEPS {
             return bad(format!(
@@ -422,9 +406,24 @@ impl EnvConfig {
                 self.control_period / MAX_SUBSTEPS
             ));
         }
-        if !(self.speed_min.is_finite() && self.speed_max.is_finite() && self.speed_min <= self.speed_max) {
+        if ratio < 1.0 - 1e-9 || (ratio - ratio.round()).abs() > 1e-6 {
             return bad(format!(
-                "speed_min = {} must be <= speed_max = {} (both finite)",
+                "control_period = {} must be a whole multiple of physics_dt = {}",
+                self.control_period, self.physics_dt
+            ));
+        }
+        // The reward is paid once per control step: a shorter window would pay every crossing,
+        // as one control period does, and its index would leave the counter's range.
+        if self.crossing_window < self.control_period {
+            return bad(format!(
+                "crossing_window = {:?} s must be at least control_period = {:?} s (a step pays at most one \
+                 crossing: crossing_window = control_period pays every one)",
+                self.crossing_window, self.control_period
+            ));
+        }
+        if self.speed_min > self.speed_max {
+            return bad(format!(
+                "speed_min = {} must be <= speed_max = {}",
                 self.speed_min, self.speed_max
             ));
         }
@@ -444,8 +443,7 @@ impl EnvConfig {
             }
         }
         // The trim LQR's gains are a discrete design for its own hold period: at another control
-        // period they would be wrong, not just detuned.
-        // The MPC plans around the trim LQR: the same holds for it.
+        // period they would be wrong, not just detuned. The MPC plans around the trim LQR.
         if let Some(kind @ (ControllerKind::TrimLqr | ControllerKind::Mpc)) = self.controller {
             if (self.control_period - crate::control::trim_lqr::CONTROL_PERIOD).abs() > 1e-12 {
                 return bad(format!(
@@ -456,37 +454,14 @@ impl EnvConfig {
                 ));
             }
         }
+        // The planner's knots must fit its horizon.
         self.mpc_settings().validate()?;
-        if let Some(bodies) = &self.bodies {
-            bodies.validate()?;
-        }
         if self.observe_body && self.bodies.is_none() {
             return bad(
                 "observe_body needs bodies (the riders' heights and masses): give config bodies, e.g. \
                  {\"height\": 1.7, \"mass\": 60}"
                     .into(),
             );
-        }
-        if ratio < 1.0 - 1e-9 || (ratio - ratio.round()).abs() > 1e-6 {
-            return bad(format!(
-                "control_period = {} must be a whole multiple of physics_dt = {}",
-                self.control_period, self.physics_dt
-            ));
-        }
-        if self.physics_dt > 0.01 {
-            return bad(format!(
-                "physics_dt = {} s is too coarse for RK4 on this model (use <= 0.01 s)",
-                self.physics_dt
-            ));
-        }
-        if self.reach_limit >= 1.0 {
-            return bad(format!(
-                "reach_limit = {} must be < 1 (the legs are singular at full reach)",
-                self.reach_limit
-            ));
-        }
-        if !(4..=10_000).contains(&self.trim_points) {
-            return bad(format!("trim_points = {} must be in 4..=10000", self.trim_points));
         }
         Ok(())
     }
@@ -574,7 +549,7 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(
-            e.contains("\"TrimLqr\"") && e.contains("\"trim_lqr\" or \"split_lqr\"") && e.contains("\"none\""),
+            e.contains("\"TrimLqr\"") && e.contains("\"trim_lqr\", \"split_lqr\" or \"mpc\"") && e.contains("\"none\""),
             "{e}"
         );
     }
@@ -597,5 +572,59 @@ mod tests {
         let cfg =
             EnvConfig::with_overrides(Task::Ride, &p, &json(r#"{"control_period": 0.1, "physics_dt": 1e-5}"#)).unwrap();
         assert_eq!(cfg.substeps(), 10_000);
+    }
+    #[test]
+    fn the_declaration_names_every_field_and_each_refuses_a_wrong_type_or_bound_alike() {
+        let p = Params::default();
+        let mut keys: Vec<String> = EnvConfig::preset(Task::Ride, &p)
+            .to_json()
+            .as_object()
+            .unwrap()
+            .keys()
+            .cloned()
+            .collect();
+        keys.retain(|k| k != "task");
+        let mut names: Vec<String> = CONFIG_FIELDS.iter().map(|f| f.name.to_string()).collect();
+        keys.sort();
+        names.sort();
+        assert_eq!(keys, names);
+        let refused = |field: &str, v: serde_json::Value| {
+            let o = serde_json::json!({ field: v.clone() });
+            let e = EnvConfig::with_overrides(Task::Ride, &p, &o)
+                .expect_err(&format!("{field} = {v}"))
+                .to_string();
+            assert!(e.contains(&format!("{field} = {v}")) && e.contains("must be"), "{e}");
+        };
+        for f in CONFIG_FIELDS {
+            match f.kind {
+                Kind::Bool => refused(f.name, serde_json::json!(1)),
+                _ => refused(f.name, serde_json::json!(true)),
+            }
+            if let Some(b) = f.bound {
+                if b.lo.is_finite() {
+                    refused(f.name, serde_json::json!(b.lo - 1.0));
+                }
+                if b.hi.is_finite() {
+                    refused(f.name, serde_json::json!(b.hi * 2.0 + 1.0));
+                }
+            }
+            if f.kind == Kind::Int {
+                refused(f.name, serde_json::json!(8.5));
+            }
+        }
+    }
+
+    #[test]
+    fn the_crossing_window_is_at_least_one_control_period() {
+        let p = Params::default();
+        let e = EnvConfig::with_overrides(Task::Ride, &p, &serde_json::json!({"crossing_window": 1e-20}))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("crossing_window = 1e-20 s must be at least control_period = 0.01 s"),
+            "{e}"
+        );
+        let cfg = EnvConfig::with_overrides(Task::Ride, &p, &serde_json::json!({"crossing_window": 0.01})).unwrap();
+        assert_eq!(cfg.crossing_window, cfg.control_period);
     }
 }
