@@ -19,6 +19,18 @@ pub enum Error {
     Interrupted,
 }
 
+impl Error {
+    /// The error as an input error with `context` before its message ("body 1.5 m, 60 kg:
+    /// invalid parameters: …"); an interruption stays an interruption through every layer that
+    /// adds context, so that Ctrl-C is never reported as bad input.
+    pub fn within(self, context: impl std::fmt::Display) -> Error {
+        match self {
+            Error::Interrupted => Error::Interrupted,
+            e => Error::Input(format!("{context}: {e}")),
+        }
+    }
+}
+
 pub type Result<T> = std::result::Result<T, Error>;
 
 /// Fails with a message naming `what` and the index of the first non-finite entry.

@@ -117,7 +117,7 @@ pub fn simulate(
             Torques::Controller { controller, period } => {
                 // Sample on the control grid; the small slack absorbs round-off in i·dt.
                 if t + 1e-9 * dt >= next_control {
-                    held = controller.act(model, s.q, s.qd, t);
+                    held = controller.act(model, s.q, s.qd, t)?;
                     next_control += *period;
                 }
                 held

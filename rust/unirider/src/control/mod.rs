@@ -20,6 +20,7 @@ pub mod trim_lqr;
 pub use kind::ControllerKind;
 pub use policy::{actions_from_torques, torques_at_own_reference, torques_from_observations};
 
+use crate::error::Result;
 use crate::kinematics::NQ;
 use crate::model::Model;
 
@@ -28,7 +29,9 @@ pub trait Controller: Send + Sync {
     /// Starts an episode at q0 (θw0 sets the wheel-angle reference).
     fn reset(&mut self, q0: [f64; NQ]);
     /// Torques (τb, τtL, τtR) in N·m at time t since reset (already push-only for TrimLqr).
-    fn act(&mut self, model: &Model, q: [f64; NQ], qd: [f64; NQ], t: f64) -> [f64; 3];
+    /// Fails only when interrupted (a planner polls between its rollout steps), and then
+    /// leaves the controller as it was.
+    fn act(&mut self, model: &Model, q: [f64; NQ], qd: [f64; NQ], t: f64) -> Result<[f64; 3]>;
     /// A copy in its current state: the batch keeps one controller per body and speed, never
     /// reset, and starts each episode with a copy of it (no rebuild, no cache lookup).
     fn boxed_clone(&self) -> Box<dyn Controller>;

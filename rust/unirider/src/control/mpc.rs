@@ -26,6 +26,7 @@ use crate::dynamics::{Dynamics, NU};
 use crate::episode_end::{leg_reach, termination, Limits, Termination};
 use crate::error::{Error, Result};
 use crate::integrate::{rk4_step_from, State};
+use crate::interrupt;
 use crate::kinematics::{idx, NQ};
 use crate::model::Model;
 use crate::observation::Decoded;
@@ -166,7 +167,7 @@ impl Mpc {
 
     /// The next command from an observation of consecutive steps (`unirider.control.MPC.predict`):
     /// the wheel-angle reference is taken from the observation's wheel error, the plan is kept.
-    pub fn act_observed(&mut self, model: &Model, d: &Decoded) -> [f64; NU] {
+    pub fn act_observed(&mut self, model: &Model, d: &Decoded) -> Result<[f64; NU]> {
         let mut q0 = d.q;
         q0[idx::TH_W] -= d.wheel_error;
         self.lqr.reset(q0);
@@ -196,7 +197,8 @@ impl Mpc {
 
     /// The cost of a plan from state `start` at time `t0`: squared deviations from the trim
     /// posture and speed (the reward's scales), a small price on the residual, and a fall.
-    fn rollout(&self, model: &Model, start: &State, t0: f64, plan: &[[f64; NU]]) -> f64 {
+    /// Polls for an interruption every planned step (a rollout can be seconds long).
+    fn rollout(&self, model: &Model, start: &State, t0: f64, plan: &[[f64; NU]]) -> Result<f64> {
         let set = &self.settings;
         let table = &self.lqr.gains().table;
         let mut s = *start;
@@ -205,24 +207,25 @@ impl Mpc {
         // The dynamics at the current state: evaluated once per sub-step, the end of one
         // sub-step's being the start of the next (and the step's end, where the rule is judged).
         let Ok(mut dy) = model.dynamics(s.q, s.qd) else {
-            return FALL_COST * h as f64;
+            return Ok(FALL_COST * h as f64);
         };
         for (k, residual) in plan.iter().enumerate() {
+            interrupt::poll()?;
             let t = t0 + k as f64 * set.control_period;
             let cmd = self.command(model, &s, t, residual);
             for _ in 0..set.substeps() {
                 let applied = self.rule.apply(&dy, &model.params, &cmd);
                 match rk4_step_from(model, &s, applied.qdd, &applied.tau, set.physics_dt) {
                     Ok(next) if next.is_finite() => s = next,
-                    _ => return cost + FALL_COST * (h - k) as f64,
+                    _ => return Ok(cost + FALL_COST * (h - k) as f64),
                 }
                 dy = match model.dynamics(s.q, s.qd) {
                     Ok(next) => next,
-                    Err(_) => return cost + FALL_COST * (h - k) as f64,
+                    Err(_) => return Ok(cost + FALL_COST * (h - k) as f64),
                 };
             }
             if self.ends(model, &dy, &s, &cmd) {
-                return cost + FALL_COST * (h - k) as f64;
+                return Ok(cost + FALL_COST * (h - k) as f64);
             }
             let trim = table.at(s.q[idx::TH_W]);
             let zs = (s.q[idx::TH_S] - trim.q[idx::TH_S]) / 0.05;
@@ -231,11 +234,12 @@ impl Mpc {
             let effort: f64 = residual.iter().map(|r| r * r).sum();
             cost += zs * zs + zb * zb + 0.5 * zv * zv + 0.1 * effort;
         }
-        cost
+        Ok(cost)
     }
 
-    /// The candidates of this step: the warm start, the plain LQR, the warm start plus noise.
-    fn candidates(&mut self) -> Vec<Plan> {
+    /// The candidates of this step: the warm start, the plain LQR, the warm start plus noise
+    /// (drawn from `rng`).
+    fn candidates(&self, rng: &mut Xoshiro256PlusPlus) -> Vec<Plan> {
         let set = self.settings;
         let h = set.horizon;
         let mut out = Vec::with_capacity(set.samples);
@@ -244,7 +248,7 @@ impl Mpc {
         while out.len() < set.samples {
             // Noise at the knots (spread over the horizon), linear in between.
             let knots: Vec<[f64; NU]> = (0..set.knots)
-                .map(|_| std::array::from_fn(|_| set.sigma * normal(&mut self.rng)))
+                .map(|_| std::array::from_fn(|_| set.sigma * normal(rng)))
                 .collect();
             let plan = (0..h)
                 .map(|k| {
@@ -286,28 +290,35 @@ impl Controller for Mpc {
         self.rng = Xoshiro256PlusPlus::seed_from_u64(start);
     }
 
-    fn act(&mut self, model: &Model, q: [f64; NQ], qd: [f64; NQ], t: f64) -> [f64; NU] {
+    fn act(&mut self, model: &Model, q: [f64; NQ], qd: [f64; NQ], t: f64) -> Result<[f64; NU]> {
         let start = State::new(q, qd);
         if self.settings.screen {
             // The plain LQR while it is predicted to ride twice the horizon: the planner
             // intervenes only to rescue, so the riders the LQR keeps are never put at risk by a
             // plan that is cheaper over the horizon and fails beyond it.
             let check = vec![[0.0; NU]; 2 * self.settings.horizon];
-            if self.rollout(model, &start, t, &check) < FALL_COST {
+            if self.rollout(model, &start, t, &check)? < FALL_COST {
                 self.plan.iter_mut().for_each(|r| *r = [0.0; NU]);
-                return self.command(model, &start, t, &[0.0; NU]);
+                return Ok(self.command(model, &start, t, &[0.0; NU]));
             }
         }
-        let candidates = self.candidates();
-        let costs: Vec<f64> = candidates
-            .par_iter()
-            .map(|plan| self.rollout(model, &start, t, plan))
-            .collect();
+        // The noise comes from a copy of the generator, kept once the step is planned: an
+        // interrupted step leaves the planner as it was.
+        let mut rng = self.rng.clone();
+        let candidates = self.candidates(&mut rng);
+        let this = &*self;
+        let costs: Vec<f64> = interrupt::install(None, |c| {
+            candidates
+                .par_iter()
+                .map(|plan| c.run(|| this.rollout(model, &start, t, plan)))
+                .collect::<Result<Vec<f64>>>()
+        })?;
+        self.rng = rng;
         // The cheapest; ties (and NaN, which never wins) go to the lower index.
         let best = (0..costs.len())
             .min_by(|&a, &b| costs[a].total_cmp(&costs[b]).then(a.cmp(&b)))
             .expect("at least two candidates");
-        self.advance(model, &start, t, &candidates[best])
+        Ok(self.advance(model, &start, t, &candidates[best]))
     }
 
     fn boxed_clone(&self) -> Box<dyn Controller> {
@@ -354,7 +365,7 @@ mod tests {
                 let mut mpc = Mpc::new(&model, omega, settings).unwrap();
                 mpc.reset(s.q);
                 (0..5)
-                    .map(|k| mpc.act(&model, s.q, s.qd, k as f64 * 0.01))
+                    .map(|k| mpc.act(&model, s.q, s.qd, k as f64 * 0.01).unwrap())
                     .collect::<Vec<_>>()
             })
         };
@@ -362,13 +373,39 @@ mod tests {
     }
 
     #[test]
+    fn an_interrupted_plan_leaves_the_planner_as_it_was() {
+        let (model, omega, s) = rider();
+        let settings = MpcSettings {
+            samples: 64,
+            horizon: 400,
+            screen: false,
+            ..MpcSettings::default()
+        };
+        let mut mpc = Mpc::new(&model, omega, settings).unwrap();
+        mpc.reset(s.q);
+        let mut untouched = mpc.clone();
+        // ≈ 10⁵ sub-steps of rollouts: the hook, due from the start, stops them part-way.
+        let stopped = interrupt::with_hook(Box::new(|| true), || {
+            std::thread::sleep(interrupt::INTERVAL);
+            mpc.act(&model, s.q, s.qd, 0.0)
+        });
+        assert_eq!(stopped, Err(Error::Interrupted));
+        // Neither its generator nor its plan moved: the next plan is the one it would have made.
+        assert_eq!(
+            mpc.act(&model, s.q, s.qd, 0.0).unwrap(),
+            untouched.act(&model, s.q, s.qd, 0.0).unwrap()
+        );
+        assert_eq!(mpc.plan, untouched.plan);
+    }
+
+    #[test]
     fn a_falling_plan_costs_more_than_any_surviving_one() {
         let (model, omega, s) = rider();
         let mut mpc = Mpc::new(&model, omega, MpcSettings::default()).unwrap();
         mpc.reset(s.q);
-        let lqr = mpc.rollout(&model, &s, 0.0, &vec![[0.0; NU]; 30]);
+        let lqr = mpc.rollout(&model, &s, 0.0, &vec![[0.0; NU]; 30]).unwrap();
         // Full backward torque on the body for 0.3 s throws the rider off.
-        let throw = mpc.rollout(&model, &s, 0.0, &vec![[-1.0, 1.0, 1.0]; 30]);
+        let throw = mpc.rollout(&model, &s, 0.0, &vec![[-1.0, 1.0, 1.0]; 30]).unwrap();
         assert!(lqr < FALL_COST, "the plain LQR from its trim falls: {lqr}");
         assert!(throw >= FALL_COST, "{throw}");
     }

@@ -79,7 +79,7 @@ pub fn torques_at_own_reference(
     omega: f64,
     obs: &[f32],
     width: usize,
-    mut act: impl FnMut(&Decoded) -> [f64; 3],
+    mut act: impl FnMut(&Decoded) -> Result<[f64; 3]>,
 ) -> Result<Vec<[f64; 3]>> {
     check_observations(obs, width)?;
     let own = omega as f32 as f64;
@@ -95,7 +95,7 @@ pub fn torques_at_own_reference(
                     d.omega_ref
                 )));
             }
-            Ok(act(&d))
+            act(&d)
         })
         .collect()
 }
@@ -131,7 +131,7 @@ mod tests {
         let omega = 10.0 * std::f64::consts::PI;
         let c = TrimLqr::new(&model, omega).unwrap();
         let obs: Vec<f32> = [row(omega as f32, 0.01), row(omega as f32, -0.02)].concat();
-        let own = torques_at_own_reference(omega, &obs, BASE_SIZE, |d| c.act_observed(&model, d)).unwrap();
+        let own = torques_at_own_reference(omega, &obs, BASE_SIZE, |d| Ok(c.act_observed(&model, d))).unwrap();
         for (k, chunk) in obs.chunks_exact(BASE_SIZE).enumerate() {
             assert_eq!(own[k], c.act_observed(&model, &decode(chunk)));
         }
@@ -139,19 +139,21 @@ mod tests {
         let rounded = TrimLqr::new(&model, omega as f32 as f64).unwrap();
         assert_eq!(per_row[0], rounded.act_observed(&model, &decode(&obs[..BASE_SIZE])));
         let other = [row(omega as f32, 0.0), row(2.0, 0.0)].concat();
-        let e = torques_at_own_reference(omega, &other, BASE_SIZE, |d| c.act_observed(&model, d))
+        let e = torques_at_own_reference(omega, &other, BASE_SIZE, |d| Ok(c.act_observed(&model, d)))
             .unwrap_err()
             .to_string();
         assert!(e.contains("row 1") && e.contains("ω_ref = 2 rad/s"), "{e}");
-        let bad = torques_at_own_reference(omega, &obs[..BASE_SIZE - 1], BASE_SIZE, |d| c.act_observed(&model, d));
+        let bad = torques_at_own_reference(omega, &obs[..BASE_SIZE - 1], BASE_SIZE, |d| {
+            Ok(c.act_observed(&model, d))
+        });
         assert!(bad.unwrap_err().to_string().contains("rows of 20"));
         // Rows wider than the base (an observation with blocks) read the same base entries.
         let wide: Vec<f32> = obs
             .chunks_exact(BASE_SIZE)
             .flat_map(|r| [r, &[0.5; 6]].concat())
             .collect();
-        let same = torques_at_own_reference(omega, &wide, BASE_SIZE + 6, |d| c.act_observed(&model, d)).unwrap();
+        let same = torques_at_own_reference(omega, &wide, BASE_SIZE + 6, |d| Ok(c.act_observed(&model, d))).unwrap();
         assert_eq!(same, own);
-        assert!(torques_at_own_reference(omega, &wide, BASE_SIZE - 1, |d| c.act_observed(&model, d)).is_err());
+        assert!(torques_at_own_reference(omega, &wide, BASE_SIZE - 1, |d| Ok(c.act_observed(&model, d))).is_err());
     }
 }

@@ -5,6 +5,8 @@
 //! batches: rider i draws from its own generator seeded by (seed, first_rider + i), and no
 //! rider reads another's state.
 
+use std::sync::atomic::{AtomicUsize, Ordering};
+
 use rayon::prelude::*;
 
 use crate::env::rider::{Rider, RiderSnapshot, Slot};
@@ -109,10 +111,19 @@ struct Rows<'a> {
 
 impl Rows<'_> {
     /// Runs `f` on every rider of the chunk (rider `first + k` is row k), on the pool when
-    /// there is one.
-    fn run<F>(self, sh: &Shared, pool: Option<&rayon::ThreadPool>, num_threads: usize, first: usize, f: &F)
+    /// there is one, each after an interrupt poll (seen on the pool's threads too). Returns on
+    /// how many riders `f` ran, and the first error: `f` fails only when interrupted, before
+    /// changing its rider.
+    fn run<F>(
+        self,
+        sh: &Shared,
+        pool: Option<&rayon::ThreadPool>,
+        num_threads: usize,
+        first: usize,
+        f: &F,
+    ) -> (usize, Result<()>)
     where
-        F: Fn(&Shared, usize, &mut Rider, &[f64], Slot<'_>, &mut [f32]) + Sync,
+        F: Fn(&Shared, usize, &mut Rider, &[f64], Slot<'_>, &mut [f32]) -> Result<()> + Sync,
     {
         let row = |k: usize,
                    (rider, obs, info, reward, terminated, truncated, term_obs, action): (
@@ -132,6 +143,7 @@ impl Rows<'_> {
                 terminated,
                 truncated,
             };
+            interrupt::poll()?;
             f(sh, first + k, rider, action, slot, term_obs)
         };
         match pool {
@@ -146,15 +158,21 @@ impl Rows<'_> {
                     .zip(self.truncated.iter_mut())
                     .zip(self.terminal_obs.chunks_mut(self.width))
                     .zip(self.actions.chunks(3));
+                let mut ran = 0;
                 for (k, (((((((rider, obs), info), reward), terminated), truncated), term_obs), action)) in
                     rows.enumerate()
                 {
-                    row(k, (rider, obs, info, reward, terminated, truncated, term_obs, action));
+                    if let Err(e) = row(k, (rider, obs, info, reward, terminated, truncated, term_obs, action)) {
+                        return (ran, Err(e));
+                    }
+                    ran += 1;
                 }
+                (ran, Ok(()))
             }
             Some(pool) => {
                 let min_len = (self.riders.len() / (4 * num_threads)).max(1);
-                pool.install(|| {
+                let ran = AtomicUsize::new(0);
+                let result = interrupt::install(Some(pool), |c| {
                     (
                         self.riders.par_iter_mut(),
                         self.obs.par_chunks_mut(self.width),
@@ -168,8 +186,13 @@ impl Rows<'_> {
                         .into_par_iter()
                         .with_min_len(min_len)
                         .enumerate()
-                        .for_each(|(k, r)| row(k, r));
+                        .try_for_each(|(k, r)| {
+                            c.run(|| row(k, r))?;
+                            ran.fetch_add(1, Ordering::Relaxed);
+                            Ok(())
+                        })
                 });
+                (ran.into_inner(), result)
             }
         }
     }
@@ -324,11 +347,12 @@ impl Batch {
     }
 
     /// Runs `f` on every rider with its rows of the buffers and of `actions` (3 per rider),
-    /// chunk by chunk with an interrupt poll before each. Interrupted after the first chunk,
-    /// the riders are at different times: the batch then refuses to step until a full reset.
+    /// chunk by chunk with an interrupt poll before each (and before each rider). Interrupted
+    /// after `f` ran on any rider, the riders are at different times: the batch then refuses to
+    /// step until a full reset.
     fn for_each<F>(&mut self, actions: &[f64], out: &mut Outputs, f: F) -> Result<()>
     where
-        F: Fn(&Shared, usize, &mut Rider, &[f64], Slot<'_>, &mut [f32]) + Sync,
+        F: Fn(&Shared, usize, &mut Rider, &[f64], Slot<'_>, &mut [f32]) -> Result<()> + Sync,
     {
         let (n, w) = (self.riders.len(), self.obs_size());
         let chunk = self.chunk_len();
@@ -350,7 +374,11 @@ impl Batch {
                 actions: &actions[3 * start..3 * end],
                 width: w,
             };
-            rows.run(&self.shared, self.pool.as_ref(), self.num_threads, start, &f);
+            let (ran, result) = rows.run(&self.shared, self.pool.as_ref(), self.num_threads, start, &f);
+            if let Err(e) = result {
+                self.interrupted |= start > 0 || ran > 0;
+                return Err(e);
+            }
             start = end;
         }
         Ok(())
@@ -384,7 +412,7 @@ impl Batch {
         }
         self.for_each(&zeros, out, |sh, i, rider, _, slot, _| {
             if mask.is_some_and(|m| !m[i]) {
-                return;
+                return Ok(());
             }
             match seeds {
                 Seeds::Keep => {}
@@ -395,6 +423,7 @@ impl Batch {
             *slot.reward = 0.0;
             *slot.terminated = false;
             *slot.truncated = false;
+            Ok(())
         })
     }
 
@@ -440,22 +469,29 @@ impl Batch {
                 *slot.reward = 0.0;
                 *slot.terminated = false;
                 *slot.truncated = false;
-                return;
+                return Ok(());
             }
             let mut slot = slot;
-            rider.step(sh, action, &mut slot);
+            rider.step(sh, action, &mut slot)?;
             if mode == Autoreset::SameStep && rider.needs_reset {
                 term_obs.copy_from_slice(slot.obs);
                 rider.reset(sh, slot.obs, None);
             }
+            Ok(())
         })
     }
 
-    /// Every rider's evolving state.
+    /// Every rider's evolving state, and the batch's guard: a snapshot of a batch whose step or
+    /// reset was interrupted part-way is one of an interrupted batch (each rider says so), so
+    /// that restored, or unpickled, it refuses to step until a full reset as the batch did.
     pub fn snapshot(&self) -> Vec<RiderSnapshot> {
-        self.riders.iter().map(|r| r.snapshot(&self.shared)).collect()
+        let mut riders: Vec<RiderSnapshot> = self.riders.iter().map(|r| r.snapshot(&self.shared)).collect();
+        riders.iter_mut().for_each(|r| r.interrupted = self.interrupted);
+        riders
     }
 
+    /// Restores [`Batch::snapshot`] output, guard included: a snapshot taken before an
+    /// interruption gives a batch that steps, one taken after it a batch that asks for a reset.
     pub fn restore(&mut self, snapshots: &[RiderSnapshot]) -> Result<()> {
         if snapshots.len() != self.riders.len() {
             return Err(Error::Input(format!(
@@ -471,7 +507,7 @@ impl Batch {
         for (r, s) in self.riders.iter_mut().zip(snapshots) {
             r.restore(&self.shared, s)?;
         }
-        self.interrupted = false;
+        self.interrupted = snapshots.iter().any(|s| s.interrupted);
         Ok(())
     }
 }
@@ -693,14 +729,19 @@ mod tests {
         assert!(crossings > 0.0);
     }
 
-    #[test]
-    fn a_step_interrupted_part_way_asks_for_a_full_reset() {
-        use crate::interrupt;
+    /// 16 riders of 10⁴ sub-steps a control step (≈ 20 ms each on one core).
+    fn slow_batch() -> Batch {
         let p = Params::default();
         let json = serde_json::json!({"control_period": 0.1, "physics_dt": 1e-5});
         let cfg = EnvConfig::with_overrides(Task::Ride, &p, &json).unwrap();
-        let n = 16;
-        let mut b = Batch::new(Model::new(p).unwrap(), cfg, n, 1, 0, 1, Autoreset::NextStep).unwrap();
+        Batch::new(Model::new(p).unwrap(), cfg, 16, 1, 0, 1, Autoreset::NextStep).unwrap()
+    }
+
+    #[test]
+    fn a_step_interrupted_part_way_asks_for_a_full_reset() {
+        use crate::interrupt;
+        let mut b = slow_batch();
+        let n = b.num_envs();
         let mut buf = Buffers::new(n, ob::BASE_SIZE);
         b.reset(Seeds::Keep, None, &mut buf.outputs()).unwrap();
         // Two riders a chunk (10⁴ sub-steps each, ≈ 300 ms in all): the hook, first asked once
@@ -718,5 +759,97 @@ mod tests {
         assert!(b.step(&zeros, &mut buf.outputs()).is_err());
         b.reset(Seeds::Keep, None, &mut buf.outputs()).unwrap();
         b.step(&zeros, &mut buf.outputs()).unwrap();
+    }
+
+    #[test]
+    fn a_snapshot_keeps_the_interrupted_guard() {
+        use crate::interrupt;
+        let mut b = slow_batch();
+        let n = b.num_envs();
+        let mut buf = Buffers::new(n, ob::BASE_SIZE);
+        b.reset(Seeds::Keep, None, &mut buf.outputs()).unwrap();
+        let before = b.snapshot();
+        assert!(!serde_json::to_string(&before).unwrap().contains("interrupted"));
+        let zeros = [0.0; 48];
+        let stopped = interrupt::with_hook(Box::new(|| true), || b.step(&zeros, &mut buf.outputs()));
+        assert_eq!(stopped, Err(Error::Interrupted));
+        // Restored elsewhere (as unpickling does), the interrupted batch still asks for a reset.
+        let after = b.snapshot();
+        assert!(after.iter().all(|s| s.interrupted));
+        let mut copy = slow_batch();
+        copy.restore(&serde_json::from_str::<Vec<RiderSnapshot>>(&serde_json::to_string(&after).unwrap()).unwrap())
+            .unwrap();
+        let err = copy.step(&zeros, &mut buf.outputs()).unwrap_err().to_string();
+        assert!(err.contains("call reset()"), "{err}");
+        // A snapshot from before the interruption gives back a batch that steps.
+        b.restore(&before).unwrap();
+        b.step(&zeros, &mut buf.outputs()).unwrap();
+        assert!(b.riders().iter().all(|r| r.steps == 1));
+    }
+
+    #[test]
+    fn a_planner_step_stops_inside_a_rider() {
+        use crate::interrupt;
+        use std::time::{Duration, Instant};
+        let p = Params::default();
+        // One plan ≈ 1.5·10⁵ sub-steps of rollouts (≈ 0.3 s of one core) a rider.
+        let json = serde_json::json!({"controller": "mpc", "mpc_screen": false, "mpc_horizon": 500, "mpc_samples": 60,
+                                      "speed_min": 1.0, "speed_max": 1.0});
+        let cfg = EnvConfig::with_overrides(Task::Ride, &p, &json).unwrap();
+        for threads in [1, 2] {
+            let make = || {
+                Batch::new(
+                    Model::new(p.clone()).unwrap(),
+                    cfg.clone(),
+                    2,
+                    3,
+                    0,
+                    threads,
+                    Autoreset::Disabled,
+                )
+            };
+            let (mut b, mut fresh) = (make().unwrap(), make().unwrap());
+            let mut buf = Buffers::new(2, ob::BASE_SIZE);
+            b.reset(Seeds::Keep, None, &mut buf.outputs()).unwrap();
+            fresh.reset(Seeds::Keep, None, &mut buf.outputs()).unwrap();
+            // Stop once the planning is under way: polled by riders, the step would not notice.
+            let start = Instant::now();
+            let hook: interrupt::Hook = Box::new(move || start.elapsed() > Duration::from_millis(60));
+            let stopped = interrupt::with_hook(hook, || b.step(&[0.0; 6], &mut buf.outputs()));
+            assert_eq!(stopped, Err(Error::Interrupted), "{threads} threads");
+            let stepped = b.riders().iter().filter(|r| r.steps == 1).count();
+            // The riders stopped inside their plans are as they were; the result of the next
+            // step is that of a batch never interrupted.
+            if stepped == 0 {
+                let mut mine = Buffers::new(2, ob::BASE_SIZE);
+                b.step(&[0.0; 6], &mut mine.outputs()).unwrap();
+                fresh.step(&[0.0; 6], &mut buf.outputs()).unwrap();
+                assert_eq!(mine.obs, buf.obs, "{threads} threads");
+            } else {
+                assert!(b.step(&[0.0; 6], &mut buf.outputs()).is_err());
+            }
+        }
+    }
+
+    #[test]
+    fn an_interrupted_grid_of_bodies_is_an_interruption_not_bad_input() {
+        use crate::interrupt;
+        use std::cell::Cell;
+        let p = Params::default();
+        let json = serde_json::json!({"bodies": {"height": [1.15, 2.1], "mass": [20, 146], "mass_step": 6}});
+        let cfg = EnvConfig::with_overrides(Task::Ride, &p, &json).unwrap();
+        for threads in [1, 2] {
+            // Stop at the second ask, 100 ms in: inside a body's trim solves (≈ 0.15 s a body).
+            let asked = Cell::new(0);
+            let hook: interrupt::Hook = Box::new(move || {
+                asked.set(asked.get() + 1);
+                asked.get() >= 2
+            });
+            let model = Model::new(p.clone()).unwrap();
+            let built = interrupt::with_hook(hook, || {
+                Batch::new(model, cfg.clone(), 2, 0, 0, threads, Autoreset::NextStep).map(|_| ())
+            });
+            assert_eq!(built, Err(Error::Interrupted), "{threads} threads");
+        }
     }
 }

@@ -135,6 +135,11 @@ pub struct RiderSnapshot {
     /// The muscles' activations (`actuator = "muscle"`; zero otherwise).
     #[serde(default)]
     pub muscles: Muscles,
+    /// The batch's guard, on every rider of its snapshot: a step or reset of the batch was
+    /// interrupted part-way, so its riders are at different times (`Batch::snapshot`). Written
+    /// only when set.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub interrupted: bool,
 }
 
 pub struct Rider {
@@ -332,6 +337,7 @@ impl Rider {
             obs: self.obs[..sh.obs_box.layout.size].to_vec(),
             episode: self.episode,
             muscles: self.muscles,
+            interrupted: false,
         }
     }
 
@@ -440,9 +446,10 @@ impl Rider {
         termination(&self.cell(sh).model, &sh.cfg.limits(), s, &r.saddle, r.reach)
     }
 
-    /// One control step with action a ∈ ℝ³ (finite; clipped into [−1, 1]³ here).
-    pub fn step(&mut self, sh: &Shared, action: &[f64], out: &mut Slot<'_>) {
-        let command = self.command(sh, action);
+    /// One control step with action a ∈ ℝ³ (finite; clipped into [−1, 1]³ here). Fails only
+    /// when the in-batch controller is interrupted, before anything of the rider has changed.
+    pub fn step(&mut self, sh: &Shared, action: &[f64], out: &mut Slot<'_>) -> Result<()> {
+        let command = self.command(sh, action)?;
         let sub = self.integrate(sh, &command.tau);
         self.steps += 1;
 
@@ -508,11 +515,12 @@ impl Rider {
         row.r_action_rate = terms.action_rate;
         row.r_violation = terms.violation;
         row.write(out.info);
+        Ok(())
     }
 
     /// Phase 1, the command: the action clipped into [−1, 1]³, added (times τmax) to the
     /// in-batch controller's torque, within the actuator limits.
-    fn command(&mut self, sh: &Shared, action: &[f64]) -> Command {
+    fn command(&mut self, sh: &Shared, action: &[f64]) -> Result<Command> {
         let cell = &sh.cells[self.body];
         let tau_max = &cell.actuation.tau_max;
         let raw: [f64; NU] = std::array::from_fn(|u| action[u]);
@@ -523,7 +531,7 @@ impl Rider {
                 self.state.q,
                 self.state.qd,
                 self.steps as f64 * sh.cfg.control_period,
-            ),
+            )?,
             None => [0.0; NU],
         };
         let tau: [f64; NU] = std::array::from_fn(|u| {
@@ -535,12 +543,12 @@ impl Rider {
             }
         });
         let altered = (0..NU).any(|u| tau[u] != base[u] + a[u] * tau_max[u]);
-        Command {
+        Ok(Command {
             action: a,
             clipped: a != raw,
             tau,
             altered,
-        }
+        })
     }
 
     /// Phase 2, the sub-steps: RK4 over the control period with the command held, through the

@@ -78,7 +78,7 @@ impl BodyCell {
                 .map(|&w| {
                     interrupt::poll()?;
                     kind.controller(&model, w, &mpc)
-                        .map_err(|e| Error::Input(format!("controller {:?} at ω = {w:.3} rad/s: {e}", kind.name())))
+                        .map_err(|e| e.within(format_args!("controller {:?} at ω = {w:.3} rad/s", kind.name())))
                 })
                 .collect::<Result<Vec<_>>>()?,
         };
@@ -131,8 +131,8 @@ pub struct Shared {
 }
 
 impl Shared {
-    /// Builds every body's cell, on `pool` when given (bodies in chunks, with an interrupt poll
-    /// between chunks on the calling thread, whose hook the workers do not see).
+    /// Builds every body's cell, on `pool` when given (a body per thread at a time, the calling
+    /// thread's interrupt hook seen by the workers through `interrupt::install`).
     pub fn new(
         model: Model,
         cfg: EnvConfig,
@@ -159,17 +159,20 @@ impl Shared {
                 }
                 let given = given_parameters(&model.params);
                 let build = |b: &Body| -> Result<BodyCell> {
-                    let at = |e: Error| Error::Input(format!("body {} m, {} kg: {e}", b.height, b.mass));
+                    let at = |e: Error| e.within(format_args!("body {} m, {} kg", b.height, b.mass));
                     let params = Params::from_body_with(b.height, b.mass, &given).map_err(at)?;
                     BodyCell::new(Some(*b), Model::new(params).map_err(at)?, &cfg, kind).map_err(at)
                 };
-                // One body per thread between polls: a body's tables take ~0.15 s of one core.
+                // One body per thread at a time (a body's tables take ~0.15 s of one core); the
+                // trim solves poll, on the pool's threads too (`interrupt::install`).
                 let chunk = pool.map_or(1, |p| p.current_num_threads());
                 let mut cells = Vec::with_capacity(bodies.len());
                 for part in bodies.chunks(chunk) {
                     interrupt::poll()?;
                     let built: Vec<Result<BodyCell>> = match pool {
-                        Some(pool) => pool.install(|| part.par_iter().map(build).collect()),
+                        Some(pool) => {
+                            interrupt::install(Some(pool), |c| part.par_iter().map(|b| c.run(|| build(b))).collect())
+                        }
                         None => part.iter().map(build).collect(),
                     };
                     for cell in built {
