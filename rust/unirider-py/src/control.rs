@@ -14,7 +14,7 @@ use unirider::control::trim_lqr::TrimLqr;
 use unirider::control::{riccati, torques_at_own_reference, torques_from_observations, Controller, ControllerKind};
 use unirider::Model;
 
-use crate::convert::{float_array, scalar, value_error, vector};
+use crate::convert::{arg, float_array, scalar, value_error, vector};
 use crate::guard::{guarded, native};
 use crate::params::{model_of, PyModel};
 use crate::predict::predict_with;
@@ -85,7 +85,7 @@ fn trim<'py>(
 fn trim_table<'py>(
     py: Python<'py>,
     omega: f64,
-    n: i64,
+    #[pyo3(from_py_with = arg::n)] n: usize,
     model: Option<&Bound<'py, PyModel>>,
 ) -> PyResult<Bound<'py, PyList>> {
     let omega = scalar(omega, "omega")?;
@@ -95,7 +95,7 @@ fn trim_table<'py>(
         )));
     }
     let model = model_of(model)?;
-    let table = native(py, || TrimTable::shared(&model, omega, n as usize))?;
+    let table = native(py, || TrimTable::shared(&model, omega, n))?;
     let list = PyList::empty(py);
     for t in &table.trims {
         list.append(trim_dict(py, omega, t)?)?;
@@ -149,7 +149,7 @@ impl PyTrimLqr {
         t: f64,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let (q, qd, t) = (vector::<4>(q, "q")?, vector::<4>(qd, "qd")?, scalar(t, "t")?);
-        let tau = guarded(|| Ok(self.inner.act(&self.model, q, qd, t)))?;
+        let tau = guarded(|| self.inner.act(&self.model, q, qd, t))?;
         Ok(PyArray1::from_slice(py, &tau))
     }
 
@@ -201,7 +201,7 @@ impl PyTrimLqr {
         let _ = (state, episode_start, deterministic);
         let (c, model) = (&self.inner, &self.model);
         let torques =
-            |rows: &[f32], width| torques_at_own_reference(c.omega(), rows, width, |d| c.act_observed(model, d));
+            |rows: &[f32], width| torques_at_own_reference(c.omega(), rows, width, |d| Ok(c.act_observed(model, d)));
         Ok((predict_with(py, model, obs, torques)?, None))
     }
 
@@ -248,7 +248,7 @@ impl PySplitLqr {
         t: f64,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let (q, qd, t) = (vector::<4>(q, "q")?, vector::<4>(qd, "qd")?, scalar(t, "t")?);
-        let tau = guarded(|| Ok(self.inner.act(&self.model, q, qd, t)))?;
+        let tau = guarded(|| self.inner.act(&self.model, q, qd, t))?;
         Ok(PyArray1::from_slice(py, &tau))
     }
 
@@ -278,7 +278,7 @@ impl PySplitLqr {
         let _ = (state, episode_start, deterministic);
         let (c, model) = (&self.inner, &self.model);
         let torques =
-            |rows: &[f32], width| torques_at_own_reference(c.omega(), rows, width, |d| c.act_observed(model, d));
+            |rows: &[f32], width| torques_at_own_reference(c.omega(), rows, width, |d| Ok(c.act_observed(model, d)));
         Ok((predict_with(py, model, obs, torques)?, None))
     }
 

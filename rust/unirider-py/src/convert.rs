@@ -4,6 +4,7 @@
 use numpy::{AllowTypeChange, PyArrayLikeDyn, PyUntypedArrayMethods};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
+use pyo3::types::PyBool;
 
 /// Every core error reaches Python as `ValueError` with the core's message.
 pub fn value_error(e: unirider::Error) -> PyErr {
@@ -75,4 +76,61 @@ pub fn scalar(value: f64, name: &str) -> PyResult<f64> {
     } else {
         Err(PyValueError::new_err(format!("{name} must be finite, got {value}")))
     }
+}
+
+/// A Rust integer type an argument converts to, with its range as the messages state it.
+pub trait Integer: TryFrom<i128> {
+    const RANGE: &'static str;
+}
+
+impl Integer for u64 {
+    const RANGE: &'static str = "[0, 2**64)";
+}
+
+impl Integer for usize {
+    const RANGE: &'static str = if usize::BITS == 64 { "[0, 2**64)" } else { "[0, 2**32)" };
+}
+
+/// An integer argument: a Python or numpy int (anything with `__index__`), never a float (which
+/// would be truncated) or a bool, and within the range of `T`; every refusal is a `ValueError`
+/// that names the argument ("horizon = -1 must be an int in [0, 2**64)").
+pub fn integer<T: Integer>(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<T> {
+    let not_int = || PyValueError::new_err(format!("{name} must be an int, got {} {obj}", describe(obj)));
+    if obj.is_instance_of::<PyBool>() {
+        return Err(not_int());
+    }
+    let index = obj.call_method0("__index__").map_err(|_| not_int())?;
+    let out_of_range = || PyValueError::new_err(format!("{name} = {index} must be an int in {}", T::RANGE));
+    let wide: i128 = index.extract().map_err(|_| out_of_range())?;
+    T::try_from(wide).map_err(|_| out_of_range())
+}
+
+/// `#[pyo3(from_py_with = arg::NAME)]` extractors of the binding's integer arguments, one per
+/// argument name (PyO3 tells an extractor nothing of the argument it extracts): each is
+/// [`integer`] with its name, so that the literal default stays in the signature and the
+/// refusal names the argument.
+pub mod arg {
+    use pyo3::prelude::*;
+
+    macro_rules! integer_arguments {
+        ($($name:ident: $t:ty),* $(,)?) => {
+            $(
+                pub fn $name(obj: &Bound<'_, PyAny>) -> PyResult<$t> {
+                    super::integer(obj, stringify!($name))
+                }
+            )*
+        };
+    }
+
+    integer_arguments!(
+        num_envs: usize,
+        first_rider: u64,
+        num_threads: usize,
+        i: usize,
+        n: usize,
+        horizon: usize,
+        samples: usize,
+        knots: usize,
+        seed: u64,
+    );
 }

@@ -11,7 +11,7 @@ use unirider::env::{Autoreset, Batch, EnvConfig, Outputs, Seeds, Task, EPISODE_F
 use unirider::schema::Dtype;
 use unirider::Model;
 
-use crate::convert::value_error;
+use crate::convert::{arg, integer, value_error};
 use crate::guard::native;
 use crate::params::{params_from_dict, params_to_dict, PyModel};
 use crate::schema::names;
@@ -28,6 +28,10 @@ fn to_json(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<serde_json::Value> {
     if obj.is_instance_of::<PyInt>() {
         if let Ok(i) = obj.extract::<i64>() {
             return Ok(Value::from(i));
+        }
+        // 2**63 to 2**64 - 1: integers of the u64 fields (`mpc_seed`, as `MPC(seed=…)` takes).
+        if let Ok(u) = obj.extract::<u64>() {
+            return Ok(Value::from(u));
         }
     }
     if let Ok(s) = obj.cast::<PyString>() {
@@ -93,27 +97,9 @@ fn fresh_seed() -> u64 {
     h.finish()
 }
 
-/// An integer seed in [0, 2**64): a Python or numpy int (anything with `__index__`), never a
-/// float (which would be truncated) or a bool.
+/// An integer seed in [0, 2**64), the range of `MPC(seed=…)` and of `mpc_seed` too.
 fn seed_from(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<u64> {
-    let not_int = || PyValueError::new_err(format!("{name} must be an int, got {} {obj}", type_name(obj)));
-    if obj.is_instance_of::<PyBool>() {
-        return Err(not_int());
-    }
-    let index = obj.call_method0("__index__").map_err(|_| not_int())?;
-    let s: i128 = index
-        .extract()
-        .map_err(|_| PyValueError::new_err(format!("{name} = {obj} must be in [0, 2**64)")))?;
-    if !(0..=u64::MAX as i128).contains(&s) {
-        return Err(PyValueError::new_err(format!("{name} = {s} must be in [0, 2**64)")));
-    }
-    Ok(s as u64)
-}
-
-fn type_name(obj: &Bound<'_, PyAny>) -> String {
-    obj.get_type()
-        .name()
-        .map_or_else(|_| "object".into(), |n| n.to_string())
+    integer(obj, name)
 }
 
 /// N riders of the Iwase-Åström environment, stepped in parallel in Rust.
@@ -169,11 +155,11 @@ impl PyBatch {
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
-        num_envs: usize,
+        #[pyo3(from_py_with = arg::num_envs)] num_envs: usize,
         task: &str,
         seed: Option<&Bound<'_, PyAny>>,
-        first_rider: u64,
-        num_threads: usize,
+        #[pyo3(from_py_with = arg::first_rider)] first_rider: u64,
+        #[pyo3(from_py_with = arg::num_threads)] num_threads: usize,
         autoreset: &str,
         params: Option<&Bound<'_, PyDict>>,
         config: Option<&Bound<'_, PyDict>>,
@@ -388,7 +374,11 @@ impl PyBatch {
         PyArray1::from_vec(py, self.batch.riders().iter().map(|r| r.cell(sh).weight).collect())
     }
     /// Rider i's parameters in its current episode (with `bodies`, its body's; else `params`).
-    fn rider_params<'py>(&self, py: Python<'py>, i: usize) -> PyResult<Bound<'py, PyDict>> {
+    fn rider_params<'py>(
+        &self,
+        py: Python<'py>,
+        #[pyo3(from_py_with = arg::i)] i: usize,
+    ) -> PyResult<Bound<'py, PyDict>> {
         let riders = self.batch.riders();
         let rider = riders
             .get(i)

@@ -29,12 +29,15 @@ pub fn native<T: Send>(py: Python<'_>, f: impl FnOnce() -> unirider::Result<T> +
         });
         interrupt::with_hook(hook, || catch_unwind(AssertUnwindSafe(f)))
     });
-    let pending = raised.lock().unwrap_or_else(|p| p.into_inner()).take();
+    // The handler's exception wins over whatever the call returned: once raised it is the
+    // caller's (as Python raises it after any C call), never dropped for a result or an error
+    // that some layer of the core made of the interruption.
+    if let Some(exception) = raised.lock().unwrap_or_else(|p| p.into_inner()).take() {
+        return Err(exception);
+    }
     match result {
         Ok(Ok(value)) => Ok(value),
-        Ok(Err(unirider::Error::Interrupted)) => {
-            Err(pending.unwrap_or_else(|| PyKeyboardInterrupt::new_err("interrupted")))
-        }
+        Ok(Err(unirider::Error::Interrupted)) => Err(PyKeyboardInterrupt::new_err("interrupted")),
         Ok(Err(e)) => Err(value_error(e)),
         Err(panic) => Err(internal_error(panic)),
     }

@@ -8,7 +8,7 @@ use unirider::control::pedal_rule::PedalMode;
 use unirider::control::{torques_at_own_reference, Controller};
 use unirider::Model;
 
-use crate::convert::{scalar, value_error, vector};
+use crate::convert::{arg, scalar, value_error, vector};
 use crate::guard::native;
 use crate::params::{model_of, PyModel};
 use crate::predict::predict_with;
@@ -33,13 +33,13 @@ impl PyMpc {
     fn new(
         py: Python<'_>,
         omega: f64,
-        horizon: usize,
-        samples: usize,
+        #[pyo3(from_py_with = arg::horizon)] horizon: usize,
+        #[pyo3(from_py_with = arg::samples)] samples: usize,
         sigma: f64,
-        knots: usize,
+        #[pyo3(from_py_with = arg::knots)] knots: usize,
         relax: f64,
         screen: bool,
-        seed: u64,
+        #[pyo3(from_py_with = arg::seed)] seed: u64,
         pedal_mode: &str,
         model: Option<&Bound<'_, PyModel>>,
     ) -> PyResult<Self> {
@@ -80,7 +80,7 @@ impl PyMpc {
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let (q, qd, t) = (vector::<4>(q, "q")?, vector::<4>(qd, "qd")?, scalar(t, "t")?);
         let (inner, model) = (&mut self.inner, &self.model);
-        let tau = native(py, || Ok(inner.act(model, q, qd, t)))?;
+        let tau = native(py, || inner.act(model, q, qd, t))?;
         Ok(PyArray1::from_slice(py, &tau))
     }
 
