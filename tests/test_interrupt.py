@@ -254,3 +254,148 @@ def test_a_signal_handlers_exception_propagates_from_a_long_call():
         at, _ = child.expect("ready", time.monotonic() + HARD_TIMEOUT)
         _, line = child.expect("alarm", at + 0.3 + WITHIN)
         assert child.exits(at + 0.3 + WITHIN + 2.0) == 0, child.transcript()
+
+
+# --- Stop times inside body grids and planner steps (issue 18) --------------------------------
+
+#: The target: Ctrl-C stops every native call within half a second. Asserted on the median of
+#: TRIES signals, each sent SETTLE after the call began: one slow try on a loaded 2-core machine
+#: (a descheduled process, a page fault storm) does not fail the test, a call that polls too
+#: rarely does, since it misses the target on every try. Each try must also stop within WITHIN.
+TARGET = 0.5
+TRIES = 3
+
+STOPWATCH = """
+import os, statistics, threading
+
+def stop_times(start_call, tries, settle):
+    # start_call() prepares and returns the long call; SIGINT (process-directed, as Ctrl-C is)
+    # comes `settle` s after it began. Says "stopped" and the seconds from signal to the
+    # KeyboardInterrupt of each try, or "finished"/"error ..." when the call did not stop so.
+    times = []
+    for _ in range(tries):
+        call = start_call()
+        sent = []
+        timer = threading.Timer(settle, lambda: (sent.append(time.monotonic()), os.kill(os.getpid(), signal.SIGINT)))
+        timer.start()
+        try:
+            call()
+            timer.cancel()
+            say("finished")
+            return
+        except KeyboardInterrupt:
+            times.append(time.monotonic() - sent[0])
+        except Exception as e:
+            timer.cancel()
+            say("error", type(e).__name__, str(e).replace(chr(10), " "))
+            return
+    say("stopped", *(f"{t:.3f}" for t in times))
+"""
+
+
+def stop_times(code: str, threads: int, budget: float) -> list[float]:
+    """Runs `code` (which calls `stop_times`) in a child whose rayon pool has `threads` threads;
+    returns the stop times it reports, after checking each and their median."""
+    with Child(STOPWATCH + textwrap.dedent(code)) as child:
+        _, line = child.expect("stopped", time.monotonic() + budget)
+        times = [float(t) for t in line.split()[1:]]
+        assert len(times) == TRIES, line
+        assert child.exits(time.monotonic() + WITHIN) == 0, child.transcript()
+    print(f"stop times on {threads} thread(s): {times}")
+    assert max(times) <= WITHIN, times
+    assert sorted(times)[len(times) // 2] <= TARGET, f"median stop time over {TARGET} s: {times}"
+    return times
+
+
+@pytest.fixture
+def rayon_threads(monkeypatch, request):
+    monkeypatch.setenv("RAYON_NUM_THREADS", str(request.param))
+    return request.param
+
+
+@pytest.mark.parametrize("rayon_threads", [1, 2], indirect=True)
+def test_ctrl_c_stops_a_planner_step_within_the_target(rayon_threads):
+    # 400 riders planning 32 rollouts of 30 steps each: ~8 s per step on one core; polled by
+    # riders only (thousands of sub-steps apart), it stopped 7.4 s after Ctrl-C.
+    code = f"""
+        n = 400
+        b = core.Batch(n, seed=0, num_threads={rayon_threads}, autoreset="disabled",
+                       config={{"controller": "mpc", "mpc_screen": False, "speed_min": 1.0, "speed_max": 1.0}})
+        def start():
+            b.reset(seed=0)
+            return lambda: b.step(np.zeros((n, 3)))
+        stop_times(start, {TRIES}, {SETTLE})
+    """
+    stop_times(code, rayon_threads, budget=60.0)
+
+
+@pytest.mark.parametrize("rayon_threads", [1, 2], indirect=True)
+def test_ctrl_c_stops_a_long_plan_within_the_target(rayon_threads):
+    # One act of 4096 rollouts of 1000 steps (2·10^7 sub-steps, tens of seconds); its rollouts
+    # run on rayon's global pool, whose threads see no hook: it stopped 2.4 s after Ctrl-C.
+    code = f"""
+        trim = core.trim(4.0, 0.4)
+        mpc = core.MPC(4.0, horizon=1000, samples=4096, knots=50, screen=False)
+        def start():
+            mpc.reset(trim["q"])
+            return lambda: mpc.act(trim["q"], trim["qd"], 0.0)
+        stop_times(start, {TRIES}, {SETTLE})
+    """
+    stop_times(code, rayon_threads, budget=60.0)
+
+
+#: 20 heights × 22 masses = 440 bodies of the ride task's speeds: about a minute of one core.
+BODY_GRID = {"bodies": {"height": [1.15, 2.1], "mass": [20, 146], "mass_step": 6}}
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_ctrl_c_stops_a_grid_of_bodies_within_the_target(threads):
+    # On one thread the trim solves' interruption came out as ValueError ("invalid input: body
+    # 1.15 m, 92 kg: interrupted"). Each try builds the bodies the earlier ones did not (the
+    # trims of those are cached).
+    code = f"""
+        def start():
+            # As many riders as threads: a batch never starts more threads than riders.
+            return lambda: core.Batch({threads}, seed=0, num_threads={threads}, config={BODY_GRID!r})
+        stop_times(start, {TRIES}, {SETTLE})
+    """
+    stop_times(code, threads, budget=60.0)
+
+
+def test_ctrl_c_in_a_grid_of_bodies_through_gym_make():
+    code = f"""
+        import gymnasium as gym
+        import unirider
+        def start():
+            return lambda: gym.make(unirider.ENV_ID, config={BODY_GRID!r})
+        stop_times(start, 1, {SETTLE})
+    """
+    with Child(STOPWATCH + textwrap.dedent(code)) as child:
+        _, line = child.expect("stopped", time.monotonic() + 60.0)
+        assert float(line.split()[1]) <= WITHIN, line
+        assert child.exits(time.monotonic() + WITHIN) == 0, child.transcript()
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_a_custom_sigint_handlers_exception_comes_out_of_a_grid_of_bodies(threads):
+    # The handler's exception was dropped on one thread: the call raised ValueError instead.
+    code = f"""
+        class Stop(Exception):
+            pass
+
+        def on_sigint(signum, frame):
+            raise Stop("stop")
+
+        signal.signal(signal.SIGINT, on_sigint)
+        say("ready")
+        try:
+            core.Batch({threads}, seed=0, num_threads={threads}, config={BODY_GRID!r})
+            say("finished")
+        except Stop:
+            say("interrupted")
+        except Exception as e:
+            say("error", type(e).__name__, str(e).replace(chr(10), " "))
+    """
+    with Child(code) as child:
+        sent = interrupt_after_ready(child)
+        assert child.exits(sent + WITHIN) == 0, child.transcript()

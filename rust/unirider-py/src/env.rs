@@ -25,12 +25,20 @@ fn to_json(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<serde_json::Value> {
     if let Ok(b) = obj.cast::<PyBool>() {
         return Ok(Value::Bool(b.is_true()));
     }
-    if obj.is_instance_of::<PyInt>() {
-        if let Ok(i) = obj.extract::<i64>() {
+    // Python and numpy ints (numpy's are no `int`, but have `__index__`), up to 2**64 - 1: the
+    // range of the u64 fields (`mpc_seed` takes what `MPC(seed=…)` takes).
+    let index = if obj.is_instance_of::<PyInt>() {
+        Some(obj.clone())
+    } else if obj.is_instance_of::<PyFloat>() {
+        None
+    } else {
+        obj.call_method0("__index__").ok()
+    };
+    if let Some(index) = index {
+        if let Ok(i) = index.extract::<i64>() {
             return Ok(Value::from(i));
         }
-        // 2**63 to 2**64 - 1: integers of the u64 fields (`mpc_seed`, as `MPC(seed=…)` takes).
-        if let Ok(u) = obj.extract::<u64>() {
+        if let Ok(u) = index.extract::<u64>() {
             return Ok(Value::from(u));
         }
     }
