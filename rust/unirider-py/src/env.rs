@@ -5,14 +5,14 @@
 use numpy::{AllowTypeChange, PyArray1, PyArray2, PyArrayLikeDyn, PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
-use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyList, PyString, PyTuple};
+use pyo3::types::{PyDict, PyFloat, PyInt, PyList, PyString, PyTuple};
 use unirider::env::rider::RiderSnapshot;
 use unirider::env::task::CONFIG_FIELDS;
 use unirider::env::{Autoreset, Batch, EnvConfig, Outputs, Seeds, Task, EPISODE_FIELDS, INFO_FIELDS, INFO_SIZE};
 use unirider::schema::Dtype;
 use unirider::Model;
 
-use crate::convert::{boolean, value_error};
+use crate::convert::{arg, boolean, integer, value_error};
 use crate::guard::native;
 use crate::params::{params_from_dict, params_to_dict, PyModel};
 use crate::schema::names;
@@ -26,11 +26,20 @@ fn to_json(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<serde_json::Value> {
     if let Some(b) = boolean(obj)? {
         return Ok(Value::Bool(b));
     }
-    if obj.is_instance_of::<PyInt>() {
-        if let Ok(i) = obj.extract::<i64>() {
+    // Python and numpy ints (numpy's are no `int`, but have `__index__`), up to 2**64 - 1: the
+    // range of the u64 fields (`mpc_seed` takes what `MPC(seed=…)` takes).
+    let index = if obj.is_instance_of::<PyInt>() {
+        Some(obj.clone())
+    } else if obj.is_instance_of::<PyFloat>() {
+        None
+    } else {
+        obj.call_method0("__index__").ok()
+    };
+    if let Some(index) = index {
+        if let Ok(i) = index.extract::<i64>() {
             return Ok(Value::from(i));
         }
-        if let Ok(u) = obj.extract::<u64>() {
+        if let Ok(u) = index.extract::<u64>() {
             return Ok(Value::from(u));
         }
     }
@@ -116,27 +125,9 @@ fn fresh_seed() -> u64 {
     h.finish()
 }
 
-/// An integer seed in [0, 2**64): a Python or numpy int (anything with `__index__`), never a
-/// float (which would be truncated) or a bool.
+/// An integer seed in [0, 2**64), the range of `MPC(seed=…)` and of `mpc_seed` too.
 fn seed_from(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<u64> {
-    let not_int = || PyValueError::new_err(format!("{name} must be an int, got {} {obj}", type_name(obj)));
-    if obj.is_instance_of::<PyBool>() {
-        return Err(not_int());
-    }
-    let index = obj.call_method0("__index__").map_err(|_| not_int())?;
-    let s: i128 = index
-        .extract()
-        .map_err(|_| PyValueError::new_err(format!("{name} = {obj} must be in [0, 2**64)")))?;
-    if !(0..=u64::MAX as i128).contains(&s) {
-        return Err(PyValueError::new_err(format!("{name} = {s} must be in [0, 2**64)")));
-    }
-    Ok(s as u64)
-}
-
-fn type_name(obj: &Bound<'_, PyAny>) -> String {
-    obj.get_type()
-        .name()
-        .map_or_else(|_| "object".into(), |n| n.to_string())
+    integer(obj, name)
 }
 
 /// N riders of the Iwase-Åström environment, stepped in parallel in Rust.
@@ -192,11 +183,11 @@ impl PyBatch {
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
-        num_envs: usize,
+        #[pyo3(from_py_with = arg::num_envs)] num_envs: usize,
         task: &str,
         seed: Option<&Bound<'_, PyAny>>,
-        first_rider: u64,
-        num_threads: usize,
+        #[pyo3(from_py_with = arg::first_rider)] first_rider: u64,
+        #[pyo3(from_py_with = arg::num_threads)] num_threads: usize,
         autoreset: &str,
         params: Option<&Bound<'_, PyDict>>,
         config: Option<&Bound<'_, PyDict>>,
@@ -411,7 +402,11 @@ impl PyBatch {
         PyArray1::from_vec(py, self.batch.riders().iter().map(|r| r.cell(sh).weight).collect())
     }
     /// Rider i's parameters in its current episode (with `bodies`, its body's; else `params`).
-    fn rider_params<'py>(&self, py: Python<'py>, i: usize) -> PyResult<Bound<'py, PyDict>> {
+    fn rider_params<'py>(
+        &self,
+        py: Python<'py>,
+        #[pyo3(from_py_with = arg::i)] i: usize,
+    ) -> PyResult<Bound<'py, PyDict>> {
         let riders = self.batch.riders();
         let rider = riders
             .get(i)
