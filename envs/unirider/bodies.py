@@ -29,9 +29,9 @@ import numpy as np
 
 import unirider
 from unirider.cli import add_stream_args, chosen_seed, int_at_least, limit_torch_threads
-from unirider.policies import Policy
+from unirider.policies import BASELINES, Policy
 from unirider.reports import json_text, replace_folder, safe_name, staging_folder
-from unirider.rollouts import TERMINATIONS, check_episodes, run_episodes
+from unirider.rollouts import TERMINATIONS, check_episodes, episode_chunks
 from unirider.stats import bootstrap_means, percentile_interval, wilson
 
 #: The README's bodies: children, the spec's adult, tall and heavy adults.
@@ -115,10 +115,18 @@ def evaluate_grid(
             # Body by body, every policy: the body's trims and gains are then built once.
             for p in policies:
                 t0 = time.perf_counter()
-                eps = run_episodes(p, task, episodes, seed, 0, num_threads, cfg)
-                ok = survived(eps)
+                # Chunk by chunk, keeping each episode's outcome, length and end only.
+                outcomes: list[np.ndarray] = []
+                lengths: list[float] = []
+                ends: list[str] = []
+                for eps in episode_chunks(p, task, episodes, seed, 0, num_threads, cfg):
+                    alive = survived(eps)
+                    outcomes.append(alive)
+                    lengths += [ep.length_s for ep in eps]
+                    ends += [ep.termination for ep, up in zip(eps, alive) if not up]
+                    del eps
+                ok = np.concatenate(outcomes)
                 lo, hi = wilson(int(ok.sum()), len(ok))
-                ends = [ep.termination for ep, alive in zip(eps, ok) if not alive]
                 cell = {
                     "height": h,
                     "mass": m,
@@ -126,7 +134,7 @@ def evaluate_grid(
                     "episodes": len(ok),
                     "survival": float(ok.mean()),
                     "survival_ci95": [lo, hi],
-                    "mean_length_s": float(np.mean([ep.length_s for ep in eps])),
+                    "mean_length_s": float(np.mean(lengths)),
                     "terminations": {name: ends.count(name) for name in TERMINATIONS if ends.count(name)},
                     # Episode by episode (episode k is the same start in every cell), for the
                     # intervals of `summary`, which resample episodes, not cells.
@@ -302,8 +310,10 @@ def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.bodi
         out = Path(args.out)
         if out.exists() and not args.overwrite:
             raise FileExistsError(f"--out {out} exists: pass --overwrite to replace it, or choose another --out")
-        limit_torch_threads()
-        policies = [p for _, p in load_all(args.policy or ["lqr"], args.trust)]
+        specs = args.policy or ["lqr"]
+        if any(spec not in BASELINES for spec in specs):  # the baselines need no torch
+            limit_torch_threads()
+        policies = [p for _, p in load_all(specs, args.trust)]
         heights, masses = axis(*args.heights), axis(*args.masses)
         t0 = time.perf_counter()
         result = evaluate_grid(policies, heights, masses, args.task, args.episodes, chosen_seed(args),

@@ -35,6 +35,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from unirider.metrics import column
 from unirider.reports import json_text, safe_name, write_text
 from unirider.rollouts import stream_name
 from unirider.stats import RESAMPLES, iqm_bootstrap, mcnemar_exact, newcombe_paired, paired_counts, wilson
@@ -112,16 +113,16 @@ def settings_of(meta: dict[str, Any]) -> dict[str, Any]:
 
 def from_rows(name: str, summary: dict[str, Any], rows: Sequence[dict[str, Any]], meta: dict[str, Any], folder: Path | None = None) -> Evaluated:
     """A policy's outcomes from its episode rows (dicts as ``episode_metrics`` makes, or as
-    read from its CSV)."""
+    read from its CSV; or ``EpisodeRows``)."""
     trained = summary.get("trained") or {}
     return Evaluated(
         name=name,
         source=str(summary.get("source", name)),
         folder=folder,
         settings=settings_of(meta),
-        ids=[(int(r["seed"]), int(r["episode"])) for r in rows],
-        survived=np.array([r["survived"] in (True, "True") for r in rows], bool),
-        length_s=np.array([float(r["length_s"]) for r in rows], np.float64),
+        ids=[(int(s), int(i)) for s, i in zip(column(rows, "seed"), column(rows, "episode"), strict=True)],
+        survived=np.array([s in (True, "True") for s in column(rows, "survived")], bool),
+        length_s=np.array([float(t) for t in column(rows, "length_s")], np.float64),
         training_seed=trained.get("seed"),
     )
 

@@ -14,8 +14,12 @@ Writes ``summary.json`` (policy name → metrics, each rate and mean with its 95
 identified by seed and episode index), ``summary.md`` (the Markdown table, also printed),
 ``evaluation.json`` (the settings) and, with ``--against NAME``, ``comparison.json`` and
 ``comparison.md``: every policy paired against NAME on these episodes (``unirider.compare``).
-Every policy is evaluated first; the files are then written into a temporary folder and moved
-into ``--out`` together, so a failed run leaves an earlier evaluation untouched. A
+The episodes run in chunks of riders (``rollouts.episode_chunks``): each chunk's rows go to
+its CSV as the chunk ends, the summary is made from the rows' per-episode numbers, and memory
+does not grow with the number of episodes. Every file is written into a temporary folder
+beside ``--out`` (the CSVs as the episodes end, the rest once every policy is evaluated) and
+moved into ``--out`` together at the end, so a failed or interrupted run leaves an earlier
+evaluation untouched. A
 folder that already holds an evaluation is refused unless ``--overwrite`` is given, which
 replaces those files (and removes that evaluation's other CSVs); other files in ``--out`` (the
 main job's ``agent/``, ``figures/`` …) are left alone.
@@ -30,6 +34,8 @@ files match the ``manifest.json`` that ``training.train`` wrote, or with ``--tru
 from __future__ import annotations
 
 import argparse
+import contextlib
+import csv
 import json
 import os
 import shutil
@@ -42,10 +48,10 @@ import unirider
 
 from unirider.cli import add_stream_args, chosen_seed, int_at_least, limit_torch_threads, progress_bar
 from unirider.compare import COMPARISON_FILES, compare, comparison_files, episode_span, from_rows, markdown
-from unirider.metrics import episode_metrics, summarize
-from unirider.policies import Policy, load_policy
-from unirider.reports import csv_text, json_text, markdown_table, safe_name, staging_folder
-from unirider.rollouts import TEST_SEED, check_episodes, run_episodes, stream_name
+from unirider.metrics import EpisodeRows, episode_metrics, summarize
+from unirider.policies import BASELINES, Policy, load_policy
+from unirider.reports import json_text, markdown_table, safe_name, staging_folder
+from unirider.rollouts import TEST_SEED, check_episodes, episode_chunks, stream_name
 
 #: What ``evaluate`` writes into ``--out`` (and replaces there with ``overwrite``; a comparison
 #: of an earlier evaluation goes with it).
@@ -63,12 +69,28 @@ def evaluate_policy(
     params: dict | None = None,
     progress: bool = True,
     first: int = 0,
-) -> tuple[dict[str, Any], list[dict[str, Any]]]:
-    """(summary, per-episode rows) of one policy on episodes first … first + episodes − 1 of ``seed``."""
+    csv_path: Path | None = None,
+) -> tuple[dict[str, Any], EpisodeRows]:
+    """(summary, per-episode rows) of one policy on episodes first … first + episodes − 1 of
+    ``seed``, run in chunks of riders (``rollouts.episode_chunks``). Each chunk's rows are
+    written to ``csv_path`` (if given; the text ``reports.csv_text`` makes of all the rows)
+    as the chunk ends; its trajectories are dropped before the next chunk runs."""
     model = unirider.Model(params)
-    with progress_bar(f"{policy.name} ({episodes} episodes)", progress) as bar:
-        eps = run_episodes(policy, task, episodes, seed, first, num_threads, config, params, bar)
-    rows = [episode_metrics(model, ep) for ep in eps]
+    rows = EpisodeRows()
+    with contextlib.ExitStack() as files:
+        f = files.enter_context(open(csv_path, "w", newline="")) if csv_path is not None else None
+        writer: csv.DictWriter | None = None
+        bar = files.enter_context(progress_bar(f"{policy.name} ({episodes} episodes)", progress))
+        for eps in episode_chunks(policy, task, episodes, seed, first, num_threads, config, params, bar):
+            chunk = [episode_metrics(model, ep) for ep in eps]
+            del eps  # before the next chunk's trajectories are recorded
+            if f is not None:
+                if writer is None:
+                    writer = csv.DictWriter(f, fieldnames=list(chunk[0]))
+                    writer.writeheader()
+                writer.writerows(chunk)
+                f.flush()  # on disk as the chunk ends (the file is in the staging folder until the end)
+            rows.extend(chunk)
     return summarize(rows), rows
 
 
@@ -91,17 +113,19 @@ def check_out(out: Path, overwrite: bool) -> None:
         )
 
 
-def write_results(out: Path, files: dict[str, str], overwrite: bool) -> None:
-    """Writes ``files`` (name → text) into ``out`` as one step: all of them are written into a
-    temporary folder first, then moved in at once (see ``swap_in``). Nothing in ``out`` changes
-    if writing fails."""
+def write_results(out: Path, files: dict[str, str], overwrite: bool, stage: Path | None = None) -> None:
+    """Writes ``files`` (name → text) into ``out`` as one step, with the files already written
+    into the staging folder ``stage`` (the streamed CSVs; a new staging folder if None): all of
+    them are in the staging folder first, then moved in at once (see ``swap_in``). Nothing in
+    ``out`` changes if writing fails; the staging folder is gone either way."""
     check_out(out, overwrite)
-    stage = staging_folder(out)
+    stage = staging_folder(out) if stage is None else stage
     try:
         for name, text in files.items():
             (stage / name).write_text(text, newline="" if name.endswith(".csv") else None)
+        streamed = sorted(p.name for p in stage.iterdir() if p.name not in files)
         if out.exists():
-            swap_in(stage, out, list(files))
+            swap_in(stage, out, [*streamed, *files])
         else:
             os.replace(stage, out)
     finally:
@@ -135,16 +159,19 @@ def episodes_text(meta: dict[str, Any]) -> str:
     return episode_span(meta["seed"], meta.get("first_episode", 0), meta["episodes"])
 
 
+def csv_name(policy: str) -> str:
+    """The file of a policy's episode rows."""
+    return f"episodes_{safe_name(policy)}.csv"
+
+
 def result_files(
     summary: dict[str, dict[str, Any]],
-    rows: dict[str, list[dict[str, Any]]],
     meta: dict[str, Any],
     table: str,
     comparison: dict[str, Any] | None = None,
 ) -> dict[str, str]:
-    """The evaluation's files: name → text."""
-    files = {f"episodes_{safe_name(name)}.csv": csv_text(r) for name, r in rows.items()}
-    files["summary.json"] = json_text(summary)
+    """The evaluation's files but the episode CSVs (``evaluate_policy`` streams those): name → text."""
+    files = {"summary.json": json_text(summary)}
     files["evaluation.json"] = json_text(meta)
     files["summary.md"] = (
         f"Task `{meta['task']}`, {episodes_text(meta)}: episode i is rider i reset with seed + i. "
@@ -206,30 +233,37 @@ def evaluate(
     if against is not None:
         check_against(against, [p.name for _, p in loaded])
     summary: dict[str, dict[str, Any]] = {}
-    rows: dict[str, list[dict[str, Any]]] = {}
-    for source, policy in loaded:
-        t0 = time.perf_counter()
-        s, rows[policy.name] = evaluate_policy(policy, task, episodes, seed, num_threads, config, params, progress, first)
-        s["wall_s"] = time.perf_counter() - t0
-        s["source"] = source
-        if policy.meta:
-            s["trained"] = {k: policy.meta.get(k) for k in ("algo", "residual", "timesteps", "seed", "wall_s")}
-        summary[policy.name] = s
-    table = markdown_table(summary)
-    meta = {
-        "task": task,
-        "episodes": episodes,
-        "first_episode": first,
-        "seed": seed,
-        "stream": stream_name(seed),
-        "config": config or {},
-        "params": params or {},
-    }
-    comparison = None
-    if against is not None:
-        comparison = compare([from_rows(name, summary[name], r, meta) for name, r in rows.items()], against)
-    if out is not None:
-        write_results(Path(out), result_files(summary, rows, meta, table, comparison), overwrite)
+    rows: dict[str, EpisodeRows] = {}
+    # The CSVs are written here as the episodes end; it goes in finally, unless moved to ``out``.
+    stage = staging_folder(Path(out)) if out is not None else None
+    try:
+        for source, policy in loaded:
+            t0 = time.perf_counter()
+            csv_path = None if stage is None else stage / csv_name(policy.name)
+            s, rows[policy.name] = evaluate_policy(policy, task, episodes, seed, num_threads, config, params, progress, first, csv_path)
+            s["wall_s"] = time.perf_counter() - t0
+            s["source"] = source
+            if policy.meta:
+                s["trained"] = {k: policy.meta.get(k) for k in ("algo", "residual", "timesteps", "seed", "wall_s")}
+            summary[policy.name] = s
+        table = markdown_table(summary)
+        meta = {
+            "task": task,
+            "episodes": episodes,
+            "first_episode": first,
+            "seed": seed,
+            "stream": stream_name(seed),
+            "config": config or {},
+            "params": params or {},
+        }
+        comparison = None
+        if against is not None:
+            comparison = compare([from_rows(name, summary[name], r, meta) for name, r in rows.items()], against)
+        if out is not None:
+            write_results(Path(out), result_files(summary, meta, table, comparison), overwrite, stage)
+    finally:
+        if stage is not None:
+            shutil.rmtree(stage, ignore_errors=True)
     if not quiet:
         print(f"\nTask {task}, {episodes_text(meta)}\n")
         print(table)
@@ -273,10 +307,12 @@ def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.eval
     ap.add_argument("--params", type=parse_json, help="model parameter overrides (JSON object or file)")
     ap.add_argument("--no-progress", action="store_true")
     args = ap.parse_args(argv)
-    limit_torch_threads()
+    specs = args.policy or ["lqr", "split-lqr"]
+    if any(spec not in BASELINES for spec in specs):  # the baselines need no torch (importing it takes ~0.7 GB)
+        limit_torch_threads()
     try:
         evaluate(
-            args.policy or ["lqr", "split-lqr"],
+            specs,
             args.task,
             args.episodes,
             chosen_seed(args),

@@ -9,7 +9,8 @@ so it would say nothing about the tail.
 
 from __future__ import annotations
 
-from typing import Any, Sequence
+from array import array
+from typing import Any, Iterable, Iterator, Sequence
 
 import numpy as np
 
@@ -79,6 +80,55 @@ def episode_metrics(model: unirider.Model, ep: Episode) -> dict[str, Any]:
     return m
 
 
+class EpisodeRows(Sequence[dict[str, Any]]):
+    """Episode rows (``episode_metrics``' dicts, all with the same keys) stored by column: a
+    float column as 8 bytes an episode, any other as a list (of shared objects, mostly: the
+    policy, the seed, the termination). What an evaluation keeps of its episodes once their
+    trajectories are gone; ``summarize`` and ``compare.from_rows`` read it column by column."""
+
+    def __init__(self, rows: Iterable[dict[str, Any]] = ()) -> None:
+        self._columns: dict[str, array | list[Any]] = {}
+        self._len = 0
+        self.extend(rows)
+
+    def append(self, row: dict[str, Any]) -> None:
+        if not self._columns:
+            self._columns = {k: array("d") if type(v) is float else [] for k, v in row.items()}
+        if row.keys() != self._columns.keys():
+            raise ValueError(f"an episode row with the keys {list(row)} among rows with {list(self._columns)}")
+        for key, value in row.items():
+            col = self._columns[key]
+            if isinstance(col, array) and type(value) is not float:
+                col = self._columns[key] = list(col)  # a float column with another value: keep it as it is
+            col.append(value)
+        self._len += 1
+
+    def extend(self, rows: Iterable[dict[str, Any]]) -> None:
+        for row in rows:
+            self.append(row)
+
+    def column(self, key: str) -> list[Any]:
+        """One entry of every row, in order (the values appended: floats as floats)."""
+        col = self._columns[key]
+        return col.tolist() if isinstance(col, array) else list(col)
+
+    def __len__(self) -> int:
+        return self._len
+
+    def __getitem__(self, i: int) -> dict[str, Any]:  # type: ignore[override]
+        if not -self._len <= i < self._len:
+            raise IndexError(f"episode row {i} of {self._len}")
+        return {k: col[i] for k, col in self._columns.items()}
+
+    def __iter__(self) -> Iterator[dict[str, Any]]:
+        return (self[i] for i in range(self._len))
+
+
+def column(rows: Sequence[dict[str, Any]], key: str) -> list[Any]:
+    """``key`` of every row: a column of ``EpisodeRows``, or read from row dicts."""
+    return rows.column(key) if isinstance(rows, EpisodeRows) else [r[key] for r in rows]
+
+
 #: The summary's means over episodes → the episode column they average (the bootstrapped ones).
 MEANS: dict[str, str] = {
     "mean_length_s": "length_s",
@@ -92,10 +142,10 @@ MEANS: dict[str, str] = {
 def intervals(rows: Sequence[dict[str, Any]]) -> dict[str, list[float]]:
     """``<summary key>_ci95`` of the survival rate (Wilson), of every mean in ``MEANS`` and of
     the crossing rate (bootstrap over episodes, all keys on the same resamples)."""
-    survived = sum(bool(r["survived"]) for r in rows)
+    survived = sum(bool(s) for s in column(rows, "survived"))
     out = {"survival_rate_ci95": list(wilson(survived, len(rows)))}
     columns = [*MEANS.values(), "crossings", "length_s"]
-    values = np.array([[float(r[c]) for c in columns] for r in rows], np.float64)
+    values = np.column_stack([np.array(column(rows, c), np.float64) for c in columns])
     reps = bootstrap_means(values)
     # Crossings per second: total crossings over total time, the ratio of the two means.
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -119,20 +169,21 @@ def with_intervals(summary: dict[str, Any], cis: dict[str, list[float]]) -> dict
 
 def summarize(rows: Sequence[dict[str, Any]], with_ci: bool = True) -> dict[str, Any]:
     """Aggregates the episode rows of one policy (keys documented in the README); with their
-    95 % intervals unless ``with_ci`` is false."""
+    95 % intervals unless ``with_ci`` is false. ``rows``: row dicts or ``EpisodeRows`` (the
+    same numbers, summed in the same order)."""
 
     def mean(key: str) -> float:
-        v = np.array([r[key] for r in rows], float)
+        v = np.array(column(rows, key), float)
         v = v[np.isfinite(v)]
         return float(v.mean()) if len(v) else float("nan")
 
     def peak(key: str) -> float:
-        return float(max(r[key] for r in rows))
+        return float(max(column(rows, key)))
 
-    total_time = sum(r["length_s"] for r in rows)
+    total_time = sum(column(rows, "length_s"))
     reasons: dict[str, int] = {}
-    for r in rows:
-        reasons[r["termination"]] = reasons.get(r["termination"], 0) + 1
+    for end in column(rows, "termination"):
+        reasons[end] = reasons.get(end, 0) + 1
     s: dict[str, Any] = {
         "episodes": len(rows),
         "survival_rate": mean("survived"),
@@ -143,12 +194,12 @@ def summarize(rows: Sequence[dict[str, Any]], with_ci: bool = True) -> dict[str,
         "mean_abs_theta_s_err": mean("mean_abs_theta_s_err"),
         "mean_abs_theta_b": mean("mean_abs_theta_b"),
         "max_abs_cp": peak("max_abs_cp"),
-        "crossings_per_s": sum(r["crossings"] for r in rows) / total_time if total_time else 0.0,
+        "crossings_per_s": sum(column(rows, "crossings")) / total_time if total_time else 0.0,
         "speed_rmse": mean("speed_rmse"),
         "work_per_m": mean("work_per_m"),
-        "min_f_saddle": float(min(r["min_f_saddle"] for r in rows)),
-        "min_pedal_force": float(min(r["min_pedal_force"] for r in rows)),
-        "pedal_violations": int(sum(r["pedal_violations"] for r in rows)),
+        "min_f_saddle": float(min(column(rows, "min_f_saddle"))),
+        "min_pedal_force": float(min(column(rows, "min_pedal_force"))),
+        "pedal_violations": int(sum(column(rows, "pedal_violations"))),
         "action_altered_frac": mean("action_altered_frac"),
         "action_rate": mean("action_rate"),
         "terminations": reasons,

@@ -37,7 +37,7 @@ the seed the evaluation callback then also used.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Iterator
 
 import numpy as np
 
@@ -59,6 +59,9 @@ STREAMS = {"test": TEST_SEED, "validation": VALIDATION_SEED}
 STREAM_EPISODES = 2**62
 #: Reset seeds are unsigned 64-bit integers.
 SEED_LIMIT = 2**64
+#: Riders per batch of ``episode_chunks``: one chunk's trajectories are alive at a time, held
+#: twice while they are cut into episodes (about 0.9 MB an episode of 1000 control steps).
+EPISODE_CHUNK = 128
 
 INFO = {name: i for i, name in enumerate(Batch.info_names)}
 TERMINATIONS = list(Batch.termination_names)
@@ -232,9 +235,10 @@ def run_episodes(
             progress.update(1)
     if progress is not None and k < max_steps:
         progress.update(max_steps - k)
-    # (steps, riders, …) arrays; k ≥ 1 since every rider takes a first step.
-    obs_, info_, states_ = np.stack(obs), np.stack(info), np.stack(states)
-    actions_, rewards_ = np.stack(actions), np.stack(rewards)
+    # (steps, riders, …) arrays; k ≥ 1 since every rider takes a first step. Each list goes
+    # once stacked: the trajectories are then held twice at most (stacked, and cut into
+    # episodes), not three times.
+    obs_, info_, states_, actions_, rewards_ = (_stacked(rows) for rows in (obs, info, states, actions, rewards))
     return [
         Episode(
             index=first + i,
@@ -255,3 +259,63 @@ def run_episodes(
         )
         for i in range(n)
     ]
+
+
+def _stacked(rows: list[np.ndarray]) -> np.ndarray:
+    """The rows as one array; the list is emptied (its rows freed)."""
+    out = np.stack(rows)
+    rows.clear()
+    return out
+
+
+class _ChunkProgress:
+    """One progress bar over the chunks of ``episode_chunks``: the first chunk's reset (to its
+    batch's ``max_steps``) sets the total of all of them."""
+
+    def __init__(self, bar: Any, chunks: int) -> None:
+        self.bar, self.chunks, self.started = bar, chunks, False
+
+    def reset(self, total: int) -> None:
+        if not self.started:
+            self.bar.reset(total=total * self.chunks)
+            self.started = True
+
+    def update(self, n: int) -> None:
+        self.bar.update(n)
+
+
+def episode_chunks(
+    policy: Policy,
+    task: str = "ride",
+    episodes: int = 100,
+    seed: int = TEST_SEED,
+    first: int = 0,
+    num_threads: int = 2,
+    config: dict | None = None,
+    params: dict | None = None,
+    progress: Any | None = None,
+    chunk: int | None = None,
+) -> Iterator[list[Episode]]:
+    """Episodes ``first … first + episodes − 1`` of ``seed``, run ``chunk`` riders at a time: a
+    batch per chunk (``run_episodes`` of the chunk's episodes), yielded in order. A caller that
+    drops each chunk before asking for the next holds one chunk's trajectories at a time,
+    however many episodes there are.
+
+    The episodes are those ``run_episodes`` gives for all of them in one batch: rider i draws
+    from (seed + i, i) alone and the in-batch controllers act on each rider alone. Only a
+    policy acting on the whole batch (an agent's network) sees chunks of at most ``chunk``
+    observations instead of all of them.
+
+    ``chunk``: riders per batch (default ``EPISODE_CHUNK``); ``progress``: a tqdm-like bar,
+    reset to the total of all chunks' control steps.
+    """
+    chunk = EPISODE_CHUNK if chunk is None else chunk
+    if episodes < 1:
+        raise ValueError(f"episodes must be >= 1 (got {episodes})")
+    if chunk < 1:
+        raise ValueError(f"chunk must be >= 1 rider (got {chunk})")
+    check_episodes(seed, first, episodes)
+    starts = range(first, first + episodes, chunk)
+    bar = None if progress is None else _ChunkProgress(progress, len(starts))
+    for start in starts:
+        yield run_episodes(policy, task, min(chunk, first + episodes - start), seed, start, num_threads, config, params, bar)
