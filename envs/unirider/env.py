@@ -155,6 +155,30 @@ def check_actions(actions: Any, num_envs: int, *, single: bool = False) -> np.nd
     return a.reshape(num_envs, 3)
 
 
+#: Reset seeds are unsigned 64-bit integers.
+SEED_LIMIT = 2**64
+
+
+def check_seed(seed: Any, name: str = "seed") -> int:
+    """A reset seed as an int in [0, 2**64): a Python or numpy integer, never a bool or a float
+    (``int()`` would read ``True`` as 1 and truncate 1.7 to 1), or ``ValueError`` naming it."""
+    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)):
+        raise ValueError(f"{name} must be an int in [0, 2**64), got {type(seed).__name__} {seed!r}")
+    if not 0 <= int(seed) < SEED_LIMIT:
+        raise ValueError(f"{name} = {int(seed)} must be in [0, 2**64)")
+    return int(seed)
+
+
+def check_seeds(seeds: Any, num_envs: int) -> list[int]:
+    """One reset seed per rider (``check_seed`` of each), or ``ValueError`` naming the first bad one."""
+    if isinstance(seeds, np.ndarray) and seeds.ndim != 1:
+        raise ValueError(f"seed must be an int or a list of {num_envs} ints, got an array of shape {seeds.shape}")
+    seeds = list(seeds)
+    if len(seeds) != num_envs:
+        raise ValueError(f"seed must be an int or a list of {num_envs} ints, got {len(seeds)} seeds")
+    return [check_seed(s, f"seed[{i}]") for i, s in enumerate(seeds)]
+
+
 def info_arrays(info: np.ndarray) -> dict[str, np.ndarray]:
     """The (N, K) info matrix as a dict of (N,) arrays with their natural dtypes."""
     out: dict[str, np.ndarray] = {}

@@ -29,6 +29,8 @@ from unirider.env import (
     Frames,
     check_actions,
     check_render_mode,
+    check_seed,
+    check_seeds,
     info_dict,
     render_fps,
     single_spaces,
@@ -277,10 +279,10 @@ class IwaseAstromVecEnv(VecEnv):
         seeds = self._seeds
         if any(s is not None for s in seeds):
             if all(s is not None for s in seeds):
-                self._batch.reset(seed=[int(s) for s in seeds])
+                self._batch.reset(seed=check_seeds(seeds, self.num_envs))
             else:  # only some riders reseeded: reseed those, keep the others' streams
                 mask = np.array([s is not None for s in seeds])
-                self._batch.reset(seed=[int(s) if s is not None else 0 for s in seeds], mask=mask)
+                self._batch.reset(seed=check_seeds([0 if s is None else s for s in seeds], self.num_envs), mask=mask)
                 self._batch.reset(mask=~mask)
         else:
             self._batch.reset()
@@ -325,7 +327,12 @@ class IwaseAstromVecEnv(VecEnv):
         self._frames.close()
 
     def seed(self, seed: int | None = None) -> Sequence[int | None]:
-        """Seeds for the next reset: rider i gets (seed + i, i)."""
+        """Seeds for the next reset: rider i gets (seed + i, i). ``seed``: an int (a float or a
+        bool is refused, not truncated) with seed + num_envs − 1 < 2**64, or None (a random one)."""
+        if seed is not None:
+            check_seed(seed)
+            check_seed(int(seed) + self.num_envs - 1, f"seed + {self.num_envs - 1} (the last rider's)")
+            seed = int(seed)
         return super().seed(seed)
 
     def _rider_values(self, attr_name: str) -> np.ndarray | None:

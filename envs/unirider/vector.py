@@ -24,6 +24,8 @@ from unirider.env import (
     check_actions,
     check_options,
     check_render_mode,
+    check_seed,
+    check_seeds,
     info_arrays,
     render_fps,
     single_spaces,
@@ -106,14 +108,15 @@ class IwaseAstromVectorEnv(VectorEnv):
             mask = np.asarray(mask)
             if mask.shape != (self.num_envs,) or mask.dtype != np.bool_:
                 raise ValueError(f"reset_mask must be a bool array of shape ({self.num_envs},), got {mask.dtype} {mask.shape}")
+        # Checked here, not converted: int() would read 1.7 as 1 and True as 1.
         if isinstance(seed, (list, tuple, np.ndarray)):
-            if len(seed) != self.num_envs:
-                raise ValueError(f"seed must be an int or a list of {self.num_envs} ints, got {len(seed)} seeds")
-            super().reset(seed=int(seed[0]))
-            self._batch.reset(seed=[int(s) for s in seed], mask=mask)
+            seeds = check_seeds(seed, self.num_envs)
+            super().reset(seed=seeds[0])
+            self._batch.reset(seed=seeds, mask=mask)
         elif seed is not None:
-            super().reset(seed=seed)
-            self._batch.reset(seed=int(seed), mask=mask)
+            one = check_seed(seed)
+            super().reset(seed=one)
+            self._batch.reset(seed=one, mask=mask)
         elif not self._seeded:
             self._batch.reset(seed=int(self.np_random.integers(2**63)), mask=mask)
         else:

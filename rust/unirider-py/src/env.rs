@@ -239,13 +239,21 @@ impl PyBatch {
         let n = self.batch.num_envs();
         let mut list: Vec<u64> = Vec::new();
         let mut one = None;
+        // A list, even an empty one, is one seed per rider (the core refuses a wrong count).
+        let mut listed = false;
         if let Some(s) = seed.filter(|s| !s.is_none()) {
             if s.call_method0("__index__").is_ok() {
                 one = Some(seed_from(s, "seed")?);
             } else {
+                listed = true;
                 for (i, item) in s
                     .try_iter()
-                    .map_err(|_| PyValueError::new_err(format!("seed must be an int or a list of {n} ints")))?
+                    .map_err(|_| {
+                        PyValueError::new_err(format!(
+                            "seed must be an int or a list of {n} ints, got {} {s}",
+                            type_name(s)
+                        ))
+                    })?
                     .enumerate()
                 {
                     list.push(seed_from(&item?, &format!("seed[{i}]"))?);
@@ -271,7 +279,7 @@ impl PyBatch {
         with_outputs(py, self, |b, out| {
             let seeds = match one {
                 Some(s) => Seeds::One(s),
-                None if !list.is_empty() => Seeds::PerRider(&list),
+                None if listed => Seeds::PerRider(&list),
                 None => Seeds::Keep,
             };
             b.reset(seeds, mask.as_deref(), out)
