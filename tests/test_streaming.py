@@ -131,3 +131,18 @@ def test_a_body_grid_in_chunks_is_the_grid_of_one_batch(monkeypatch):
         for entry in r["policies"].values():
             entry.pop("wall_s")
     assert whole == chunked
+
+
+def test_one_progress_bar_runs_over_every_chunk():
+    class Bar:
+        total, n = None, 0
+
+        def reset(self, total):
+            self.total, self.n = total, 0
+
+        def update(self, k):
+            self.n += k
+
+    bar = Bar()
+    chunks = list(episode_chunks(baseline("lqr"), episodes=5, config={"time_limit": 0.05}, progress=bar, chunk=2))
+    assert len(chunks) == 3 and bar.total == bar.n == 3 * 5  # 3 chunks of 5 control steps

@@ -52,7 +52,8 @@ def chosen_seed(args: argparse.Namespace) -> int:
 
 
 def progress_bar(desc: str, enabled: bool = True) -> Any:
-    """A bar of control steps; ``rollouts.run_episodes`` sets its total (the batch's ``max_steps``)."""
+    """A bar of control steps; ``rollouts.run_episodes`` sets its total (the batch's ``max_steps``;
+    ``episode_chunks``: all its chunks')."""
     from tqdm.auto import tqdm
 
     return tqdm(total=None, desc=desc, unit="step", disable=not enabled, leave=False)
