@@ -42,7 +42,7 @@ from typing import TYPE_CHECKING, Any, Iterator
 import numpy as np
 
 from unirider._core import Batch
-from unirider.env import make_batch
+from unirider.env import SEED_LIMIT, make_batch  # reset seeds are below SEED_LIMIT = 2**64
 
 if TYPE_CHECKING:
     from unirider.policies import Policy
@@ -57,8 +57,6 @@ TEST_SEED = 2**63 + 2**62
 STREAMS = {"test": TEST_SEED, "validation": VALIDATION_SEED}
 #: Episodes per named stream: episode 2**62 of validation would be test's episode 0's seed.
 STREAM_EPISODES = 2**62
-#: Reset seeds are unsigned 64-bit integers.
-SEED_LIMIT = 2**64
 #: Riders per batch of ``episode_chunks``: one chunk's trajectories are alive at a time, held
 #: twice while they are cut into episodes (about 0.9 MB an episode of 1000 control steps).
 EPISODE_CHUNK = 128
