@@ -14,8 +14,12 @@ Writes ``summary.json`` (policy name → metrics, each rate and mean with its 95
 identified by seed and episode index), ``summary.md`` (the Markdown table, also printed),
 ``evaluation.json`` (the settings) and, with ``--against NAME``, ``comparison.json`` and
 ``comparison.md``: every policy paired against NAME on these episodes (``unirider.evaluation.compare``).
-Every policy is evaluated first; the files are then written into a temporary folder and moved
-into ``--out`` together, so a failed run leaves an earlier evaluation untouched. A
+The episodes run in chunks of riders (``unirider.evaluation.rollouts.episode_chunks``): each chunk's rows go to
+its CSV as the chunk ends, the summary is made from the rows' per-episode numbers, and memory
+does not grow with the number of episodes. Every file is written into a temporary folder
+beside ``--out`` (the CSVs as the episodes end, the rest once every policy is evaluated) and
+moved into ``--out`` together at the end, so a failed or interrupted run leaves an earlier
+evaluation untouched. A
 folder that already holds an evaluation is refused unless ``--overwrite`` is given, which
 replaces those files (and removes that evaluation's other CSVs); other files in ``--out`` (the
 main job's ``agent/``, ``figures/`` …) are left alone.
@@ -31,6 +35,8 @@ is loaded only if its files match the ``manifest.json`` its training wrote, or w
 from __future__ import annotations
 
 import argparse
+import contextlib
+import csv
 import json
 import sys
 import time
@@ -40,12 +46,12 @@ from typing import Any, Sequence
 import unirider
 from unirider.evaluation.agents import limit_torch_threads, load_all
 from unirider.evaluation.compare import COMPARISON_FILES, compare, comparison_files, from_rows, markdown
-from unirider.evaluation.metrics import episode_metrics, summarize
-from unirider.evaluation.outputs import check_out, json_text, safe_name, write_files
-from unirider.evaluation.policies import Policy
-from unirider.evaluation.rollouts import progress_bar, run_episodes
+from unirider.evaluation.metrics import EpisodeRows, episode_metrics, summarize
+from unirider.evaluation.outputs import check_out, json_text, safe_name, staged_files, write_into
+from unirider.evaluation.policies import BASELINES, Policy
+from unirider.evaluation.rollouts import episode_chunks, progress_bar
 from unirider.evaluation.streams import TEST_SEED, add_stream_args, check_episodes, chosen_seed, episode_span, int_at_least, stream_name
-from unirider.evaluation.tables import csv_text, markdown_table
+from unirider.evaluation.tables import markdown_table
 
 #: What ``evaluate`` writes into ``--out`` (and replaces there with ``overwrite``; a comparison
 #: of an earlier evaluation goes with it).
@@ -62,12 +68,28 @@ def evaluate_policy(
     params: dict | None = None,
     progress: bool = True,
     first: int = 0,
-) -> tuple[dict[str, Any], list[dict[str, Any]]]:
-    """(summary, per-episode rows) of one policy on episodes first … first + episodes − 1 of ``seed``."""
+    csv_path: Path | None = None,
+) -> tuple[dict[str, Any], EpisodeRows]:
+    """(summary, per-episode rows) of one policy on episodes first … first + episodes − 1 of
+    ``seed``, run in chunks of riders (``rollouts.episode_chunks``). Each chunk's rows are
+    written to ``csv_path`` (if given; the text ``tables.csv_text`` makes of all the rows)
+    as the chunk ends; its trajectories are dropped before the next chunk runs."""
     model = unirider.Model(params)
-    with progress_bar(f"{policy.name} ({episodes} episodes)", progress) as bar:
-        eps = run_episodes(policy, task, episodes, seed, first, num_threads, config, params, bar)
-    rows = [episode_metrics(model, ep) for ep in eps]
+    rows = EpisodeRows()
+    with contextlib.ExitStack() as files:
+        f = files.enter_context(open(csv_path, "w", newline="")) if csv_path is not None else None
+        writer: csv.DictWriter | None = None
+        bar = files.enter_context(progress_bar(f"{policy.name} ({episodes} episodes)", progress))
+        for eps in episode_chunks(policy, task, episodes, seed, first, num_threads, config, params, bar):
+            chunk = [episode_metrics(model, ep) for ep in eps]
+            del eps  # before the next chunk's trajectories are recorded
+            if f is not None:
+                if writer is None:
+                    writer = csv.DictWriter(f, fieldnames=list(chunk[0]))
+                    writer.writeheader()
+                writer.writerows(chunk)
+                f.flush()  # on disk as the chunk ends (the file is in the staging folder until the end)
+            rows.extend(chunk)
     return summarize(rows), rows
 
 
@@ -76,16 +98,19 @@ def episodes_text(meta: dict[str, Any]) -> str:
     return episode_span(meta["seed"], meta.get("first_episode", 0), meta["episodes"])
 
 
+def csv_name(policy: str) -> str:
+    """The file of a policy's episode rows."""
+    return f"episodes_{safe_name(policy)}.csv"
+
+
 def result_files(
     summary: dict[str, dict[str, Any]],
-    rows: dict[str, list[dict[str, Any]]],
     meta: dict[str, Any],
     table: str,
     comparison: dict[str, Any] | None = None,
 ) -> dict[str, str]:
-    """The evaluation's files: name → text."""
-    files = {f"episodes_{safe_name(name)}.csv": csv_text(r) for name, r in rows.items()}
-    files["summary.json"] = json_text(summary)
+    """The evaluation's files but the episode CSVs (``evaluate_policy`` streams those): name → text."""
+    files = {"summary.json": json_text(summary)}
     files["evaluation.json"] = json_text(meta)
     files["summary.md"] = (
         f"Task `{meta['task']}`, {episodes_text(meta)}: episode i is rider i reset with seed + i. "
@@ -134,30 +159,34 @@ def evaluate(
     if against is not None:
         check_against(against, [p.name for _, p in loaded])
     summary: dict[str, dict[str, Any]] = {}
-    rows: dict[str, list[dict[str, Any]]] = {}
-    for source, policy in loaded:
-        t0 = time.perf_counter()
-        s, rows[policy.name] = evaluate_policy(policy, task, episodes, seed, num_threads, config, params, progress, first)
-        s["wall_s"] = time.perf_counter() - t0
-        s["source"] = source
-        if policy.meta:
-            s["trained"] = {k: policy.meta.get(k) for k in ("algo", "residual", "timesteps", "seed", "wall_s")}
-        summary[policy.name] = s
-    table = markdown_table(summary)
-    meta = {
-        "task": task,
-        "episodes": episodes,
-        "first_episode": first,
-        "seed": seed,
-        "stream": stream_name(seed),
-        "config": config or {},
-        "params": params or {},
-    }
-    comparison = None
-    if against is not None:
-        comparison = compare([from_rows(name, summary[name], r, meta) for name, r in rows.items()], against)
-    if out is not None:
-        write_files(Path(out), result_files(summary, rows, meta, table, comparison), overwrite, RESULT_FILES)
+    rows: dict[str, EpisodeRows] = {}
+    # The CSVs go into the staging folder as the episodes end, the rest once every policy is
+    # evaluated; the folder moves into ``out`` only when all of it is written.
+    with staged_files(Path(out), overwrite, RESULT_FILES) if out is not None else contextlib.nullcontext() as stage:
+        for source, policy in loaded:
+            t0 = time.perf_counter()
+            csv_path = None if stage is None else stage / csv_name(policy.name)
+            s, rows[policy.name] = evaluate_policy(policy, task, episodes, seed, num_threads, config, params, progress, first, csv_path)
+            s["wall_s"] = time.perf_counter() - t0
+            s["source"] = source
+            if policy.meta:
+                s["trained"] = {k: policy.meta.get(k) for k in ("algo", "residual", "timesteps", "seed", "wall_s")}
+            summary[policy.name] = s
+        table = markdown_table(summary)
+        meta = {
+            "task": task,
+            "episodes": episodes,
+            "first_episode": first,
+            "seed": seed,
+            "stream": stream_name(seed),
+            "config": config or {},
+            "params": params or {},
+        }
+        comparison = None
+        if against is not None:
+            comparison = compare([from_rows(name, summary[name], r, meta) for name, r in rows.items()], against)
+        if stage is not None:
+            write_into(stage, result_files(summary, meta, table, comparison))
     if not quiet:
         print(f"\nTask {task}, {episodes_text(meta)}\n")
         print(table)
@@ -201,10 +230,12 @@ def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.eval
     ap.add_argument("--params", type=parse_json, help="model parameter overrides (JSON object or file)")
     ap.add_argument("--no-progress", action="store_true")
     args = ap.parse_args(argv)
-    limit_torch_threads()
+    specs = args.policy or ["lqr", "split-lqr"]
+    if any(spec not in BASELINES for spec in specs):  # the baselines need no torch (importing it takes ~0.7 GB)
+        limit_torch_threads()
     try:
         evaluate(
-            args.policy or ["lqr", "split-lqr"],
+            specs,
             args.task,
             args.episodes,
             chosen_seed(args),

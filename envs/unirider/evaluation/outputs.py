@@ -127,11 +127,17 @@ def staged_files(out: Path, overwrite: bool, owned: Sequence[str]) -> Iterator[P
 def write_files(out: Path, files: Mapping[str, str | bytes], overwrite: bool, owned: Sequence[str]) -> None:
     """Writes ``files`` (name → text or bytes) into ``out`` as one step (``staged_files``)."""
     with staged_files(out, overwrite, owned) as stage:
-        for name, data in files.items():
-            if isinstance(data, bytes):
-                (stage / name).write_bytes(data)
-            else:
-                (stage / name).write_text(data, newline="" if name.endswith(".csv") else None)
+        write_into(stage, files)
+
+
+def write_into(folder: Path, files: Mapping[str, str | bytes]) -> None:
+    """Writes ``files`` (name → text or bytes) into ``folder`` (a staging folder: the files
+    are not yet where they will be read)."""
+    for name, data in files.items():
+        if isinstance(data, bytes):
+            (folder / name).write_bytes(data)
+        else:
+            (folder / name).write_text(data, newline="" if name.endswith(".csv") else None)
 
 
 def move_in(stage: Path, out: Path, owned: Sequence[str]) -> None:

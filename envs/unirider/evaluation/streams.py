@@ -40,6 +40,8 @@ from __future__ import annotations
 import argparse
 from typing import Callable
 
+from unirider.env import SEED_LIMIT  # reset seeds are below SEED_LIMIT = 2**64
+
 #: Training runs' seeds are below this (SB3 seeds riders ``seed + i``, numpy's seeds < 2**32).
 TRAINING_SEED_LIMIT = 2**32
 #: The evaluation callback's episodes (``best_model.zip`` is chosen on them).
@@ -50,8 +52,6 @@ TEST_SEED = 2**63 + 2**62
 STREAMS = {"test": TEST_SEED, "validation": VALIDATION_SEED}
 #: Episodes per named stream: episode 2**62 of validation would be test's episode 0's seed.
 STREAM_EPISODES = 2**62
-#: Reset seeds are unsigned 64-bit integers.
-SEED_LIMIT = 2**64
 
 
 def episode_seeds(seed: int, first: int, n: int) -> list[int]:
