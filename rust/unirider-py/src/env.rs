@@ -12,7 +12,7 @@ use unirider::env::{Autoreset, Batch, EnvConfig, Outputs, Seeds, Task, EPISODE_F
 use unirider::schema::Dtype;
 use unirider::Model;
 
-use crate::convert::{arg, boolean, integer, value_error};
+use crate::convert::{arg, boolean, describe, integer, value_error};
 use crate::guard::native;
 use crate::params::{params_from_dict, params_to_dict, PyModel};
 use crate::schema::names;
@@ -265,7 +265,7 @@ impl PyBatch {
                     .map_err(|_| {
                         PyValueError::new_err(format!(
                             "seed must be an int or a list of {n} ints, got {} {s}",
-                            type_name(s)
+                            describe(s)
                         ))
                     })?
                     .enumerate()
