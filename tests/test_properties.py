@@ -1345,3 +1345,12 @@ def test_booleans_are_refused_where_numbers_are_read(case, true):
     with time_limit():
         message = refused(calls[case])
     assert "boolean" in message or "= true must be" in message, message
+
+
+def test_numpy_and_large_ints_are_ints_in_config():
+    """An int field takes numpy ints and ints up to 2**64 - 1, as MPC(seed=...) does."""
+    with time_limit():
+        b = Batch(1, seed=0, config={"trim_points": np.int64(8), "mpc_seed": np.uint64(2**63), "mpc_horizon": np.int32(8)})
+        assert (b.config["trim_points"], b.config["mpc_seed"], b.config["mpc_horizon"]) == (8, 2**63, 8)
+        assert Batch(1, seed=0, config={"mpc_seed": 2**64 - 1}).config["mpc_seed"] == 2**64 - 1
+        assert "mpc_seed = " in refused(lambda: Batch(1, seed=0, config={"mpc_seed": 2**64}))

@@ -26,12 +26,15 @@ fn to_json(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<serde_json::Value> {
     if let Some(b) = boolean(obj)? {
         return Ok(Value::Bool(b));
     }
-    if obj.is_instance_of::<PyInt>() {
-        if let Ok(i) = obj.extract::<i64>() {
-            return Ok(Value::from(i));
-        }
-        if let Ok(u) = obj.extract::<u64>() {
-            return Ok(Value::from(u));
+    // Python and numpy ints (anything with `__index__`), never a float.
+    if obj.is_instance_of::<PyInt>() || (!obj.is_instance_of::<PyFloat>() && obj.hasattr("__index__")?) {
+        if let Ok(index) = obj.call_method0("__index__") {
+            if let Ok(i) = index.extract::<i64>() {
+                return Ok(Value::from(i));
+            }
+            if let Ok(u) = index.extract::<u64>() {
+                return Ok(Value::from(u));
+            }
         }
     }
     if let Ok(s) = obj.cast::<PyString>() {
