@@ -62,6 +62,19 @@ class Model:
 
 def trim(omega: float, theta_w: float, model: Model | None = None) -> dict[str, Any]: ...
 def trim_table(omega: float, n: int = 72, model: Model | None = None) -> list[dict[str, Any]]: ...
+def orbit(
+    omega: float,
+    model: Model | None = None,
+    *,
+    n: int = 0,
+    substeps: int = 5,
+    pedal_min: float = 5.0,
+    saddle_min: float = 150.0,
+    cp_max: float = 0.05,
+    reach_max: float = 0.97,
+    cp_weight: float = 1.0,
+    max_iterations: int = 150,
+) -> dict[str, Any]: ...
 def baseline_actions(kind: str, obs: ArrayLike, model: Model | None = None) -> NDArray[np.float32]: ...
 def linearize(
     q: ArrayLike, qd: ArrayLike, tau: ArrayLike, model: Model | None = None

@@ -19,6 +19,8 @@ the policies without a fixed speed, each row's own ω_ref (the in-batch controll
   the exact model and the pedal rule (what a controller can achieve from a start). It keeps a
   plan from step to step: ``act`` after ``reset``, ``predict`` on one rider's consecutive
   observations, ``controller=`` of ``Model.simulate``, or ``controller="mpc"`` in the env.
+- :func:`orbit`: a periodic orbit over one crank revolution at wheel speed ω (spec §8.3):
+  riding at human cadences is a periodic motion, not a still posture.
 ``model=None`` means the default ``unirider.Model()`` everywhere.
 """
 
@@ -42,6 +44,7 @@ __all__ = [
     "care",
     "dare",
     "linearize",
+    "orbit",
     "trim",
     "trim_table",
     "zoh",
@@ -61,6 +64,30 @@ def trim(omega: float, theta_w: float, model: Model | None = None) -> dict[str, 
 def trim_table(omega: float, n: int = 72, model: Model | None = None) -> list[dict[str, Any]]:
     """Trims at the crank angles 2πi/n, i = 0..n-1 (built once per parameters, ω, n)."""
     return _core.trim_table(omega, n, model)
+
+
+def orbit(omega: float, model: Model | None = None, **options: Any) -> dict[str, Any]:
+    """The periodic orbit at wheel speed ``omega`` [rad/s], solved in the Rust core.
+
+    One crank revolution, ``period`` = 2π/ω (the mean wheel speed is exactly ω), in ``n``
+    control steps of ``dt_control`` = period/n (n even, dt_control close to the environment's
+    10 ms), each integrated by RK4 with ``substeps`` sub-steps under the torques held over it:
+    ``Model.simulate(q[k], qd[k], tau=tau[k], t_end=dt_control, dt=dt_control/substeps)`` ends
+    at ``q[k+1]``, ``qd[k+1]`` (within ``max_defect``). Returns a dict with ``q``, ``qd``
+    (n+1, 4; the last row is the first with θw + 2π), ``tau`` (n, 3) [N·m], at the start of
+    every sub-step ``pedal_forces`` (n·substeps, 2) [N], ``f_saddle`` [N] and ``cp`` [m], and
+    ``max_defect``, ``feasible``, ``iterations``.
+
+    Options (keywords) and their defaults: ``n=0`` (automatic), ``substeps=5``, and the margins
+    met at every sub-step, ``pedal_min=5`` N (both feet push), ``saddle_min=150`` N (seated),
+    ``cp_max=0.05`` m (|cp|, inside the 0.12 m half saddle), ``reach_max=0.97`` (leg span over
+    leg length); ``cp_weight=1`` weighs cp² against torque² in the objective;
+    ``max_iterations=150``. |τ| stays within the model's limits. ``feasible`` is False when the
+    margins cannot be met at this speed (then the orbit is the least-violating one found).
+    Orbits are cached per parameters, options and ω; speeds above 8 rad/s continue from the
+    orbit at the multiple of 5 rad/s below (solved and cached the same way).
+    """
+    return _core.orbit(omega, model, **options)
 
 
 class _Policy:

@@ -10,6 +10,7 @@ mod env;
 mod guard;
 mod model;
 mod mpc;
+mod orbit;
 mod params;
 mod predict;
 mod schema;
@@ -20,6 +21,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     model::register(m)?;
     control::register(m)?;
     mpc::register(m)?;
+    orbit::register(m)?;
     env::register(m)?;
     schema::register(m)?;
     Ok(())

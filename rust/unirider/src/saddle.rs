@@ -2,7 +2,8 @@
 //! paper's force F (eq. 32), the physical saddle contact force, and the MBP (eq. 3).
 
 use crate::dynamics::{Dynamics, NU};
-use crate::kinematics::{idx, NQ, NX};
+use crate::jet::Real;
+use crate::kinematics::{idx, NQ, NX, V2};
 use crate::params::{MbpForce, Params};
 use crate::pedals::{inertial_load, pin_forces};
 
@@ -40,18 +41,7 @@ impl Saddle {
         let ctl_y = (dy.coordinate_acceleration(idx::X_H + 1, qdd) + p.g) * mass[idx::X_H + 1];
         let f_paper = f.saddle_normal.x * ctl_x + f.saddle_normal.y * ctl_y;
 
-        // Newton–Euler on the rider (hip, upper body, both legs with their feet): the only
-        // external forces are gravity, the saddle contact and the two crank pins.
-        let mut load = inertial_load(dy, p, p.m_h, idx::X_H, qdd) + inertial_load(dy, p, p.m_b, idx::X_B, qdd);
-        let pins = pin_forces(dy, p, qdd, tau);
-        for (k, pin) in pins.into_iter().enumerate() {
-            let b = idx::leg(k);
-            load = load
-                + inertial_load(dy, p, p.m_t, b + idx::THIGH, qdd)
-                + inertial_load(dy, p, p.m_c, b + idx::SHANK, qdd)
-                + inertial_load(dy, p, p.m_p, b + idx::PEDAL, qdd)
-                - pin;
-        }
+        let load = saddle_contact(dy, p, qdd, tau);
         let f_saddle = load.dot(f.saddle_normal);
         let f_saddle_t = load.dot(f.saddle_tangent);
 
@@ -75,6 +65,23 @@ impl Saddle {
             mbp_q: per_force(rhs[1]),
         }
     }
+}
+
+/// The saddle's contact force on the hip (world frame), by Newton–Euler on the rider (hip,
+/// upper body, both legs with their feet): the only external forces are gravity, the saddle
+/// contact and the two crank pins. Generic, so that jets differentiate `f_saddle`.
+pub fn saddle_contact<S: Real>(dy: &Dynamics<S>, p: &Params, qdd: &[S; NQ], tau: &[S; NU]) -> V2<S> {
+    let mut load = inertial_load(dy, p, p.m_h, idx::X_H, qdd) + inertial_load(dy, p, p.m_b, idx::X_B, qdd);
+    let pins = pin_forces(dy, p, qdd, tau);
+    for (k, pin) in pins.into_iter().enumerate() {
+        let b = idx::leg(k);
+        load = load
+            + inertial_load(dy, p, p.m_t, b + idx::THIGH, qdd)
+            + inertial_load(dy, p, p.m_c, b + idx::SHANK, qdd)
+            + inertial_load(dy, p, p.m_p, b + idx::PEDAL, qdd)
+            - pin;
+    }
+    load
 }
 
 /// The side of the ±ε band that `mbp − cp` was last seen on (spec §5): −1 below −ε, +1 above

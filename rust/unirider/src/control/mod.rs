@@ -10,6 +10,7 @@ pub mod allocation;
 pub mod kind;
 pub mod linearize;
 pub mod mpc;
+pub mod orbit;
 pub mod pedal_rule;
 pub mod policy;
 pub mod riccati;

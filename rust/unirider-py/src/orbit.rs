@@ -1,0 +1,84 @@
+//! Bindings of the periodic orbits (spec §8.3): `orbit(omega, model=None, **options)` and the
+//! orbit LQR that tracks them.
+
+use numpy::{PyArray1, PyArray2};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+use unirider::control::orbit::{orbit as solve_orbit, Orbit, OrbitOptions};
+
+use crate::convert::scalar;
+use crate::guard::native;
+use crate::params::{model_of, PyModel};
+
+/// An integer option in `lo..=hi`, named in the error.
+fn count(value: i64, name: &str, lo: i64, hi: i64) -> PyResult<usize> {
+    if (lo..=hi).contains(&value) {
+        Ok(value as usize)
+    } else {
+        Err(PyValueError::new_err(format!("{name} = {value} must be an integer in {lo}..={hi}")))
+    }
+}
+
+fn rows<'py, const N: usize>(py: Python<'py>, rows: &[[f64; N]]) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let v: Vec<Vec<f64>> = rows.iter().map(|r| r.to_vec()).collect();
+    Ok(PyArray2::from_vec2(py, &v)?)
+}
+
+pub fn orbit_dict<'py>(py: Python<'py>, o: &Orbit) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("omega", o.omega)?;
+    d.set_item("period", o.period)?;
+    d.set_item("n", o.n)?;
+    d.set_item("substeps", o.substeps)?;
+    d.set_item("dt_control", o.dt_control)?;
+    d.set_item("q", rows(py, &o.q)?)?;
+    d.set_item("qd", rows(py, &o.qd)?)?;
+    d.set_item("tau", rows(py, &o.tau)?)?;
+    d.set_item("pedal_forces", rows(py, &o.pedal_forces)?)?;
+    d.set_item("f_saddle", PyArray1::from_slice(py, &o.f_saddle))?;
+    d.set_item("cp", PyArray1::from_slice(py, &o.cp))?;
+    d.set_item("max_defect", o.max_defect)?;
+    d.set_item("feasible", o.feasible)?;
+    d.set_item("iterations", o.iterations)?;
+    Ok(d)
+}
+
+/// The periodic orbit at wheel speed ω [rad/s] (cached per parameters, options and ω).
+#[allow(clippy::too_many_arguments)]
+#[pyfunction]
+#[pyo3(signature = (omega, model=None, *, n=0, substeps=5, pedal_min=5.0, saddle_min=150.0,
+                    cp_max=0.05, reach_max=0.97, cp_weight=1.0, max_iterations=150))]
+fn orbit<'py>(
+    py: Python<'py>,
+    omega: f64,
+    model: Option<&Bound<'py, PyModel>>,
+    n: i64,
+    substeps: i64,
+    pedal_min: f64,
+    saddle_min: f64,
+    cp_max: f64,
+    reach_max: f64,
+    cp_weight: f64,
+    max_iterations: i64,
+) -> PyResult<Bound<'py, PyDict>> {
+    let omega = scalar(omega, "omega")?;
+    let options = OrbitOptions {
+        n: count(n, "n", 0, 2000)?,
+        substeps: count(substeps, "substeps", 1, 100)?,
+        pedal_min,
+        saddle_min,
+        cp_max,
+        reach_max,
+        cp_weight,
+        max_iterations: count(max_iterations, "max_iterations", 1, 10_000)?,
+    };
+    let model = model_of(model)?;
+    let o = native(py, || solve_orbit(&model, omega, &options))?;
+    orbit_dict(py, &o)
+}
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(orbit, m)?)?;
+    Ok(())
+}
