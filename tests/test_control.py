@@ -145,9 +145,16 @@ def test_a_controllers_predict_is_itself_at_its_own_speed(make):
 
 
 def test_the_controller_names_are_exported_once():
-    assert unirider._core.CONTROLLERS == control.CONTROLLERS == ("trim_lqr", "split_lqr", "mpc")
+    assert unirider._core.CONTROLLERS == control.CONTROLLERS == ("trim_lqr", "split_lqr", "mpc", "orbit_lqr")
     obs = observation([0.3, -0.05, -0.05, 0.0], [0.0] * 4, 0.0, 0.0)
     for name in control.CONTROLLERS:
+        if name == "orbit_lqr":
+            # At standstill there is no revolution to ride (tests/test_orbit.py rides it).
+            with pytest.raises(ValueError, match="omega = 0 rad/s"):
+                unirider._core.baseline_actions(name, obs)
+            with pytest.raises(ValueError, match="omega = 0 rad/s"):
+                unirider._core.Batch(1, "balance", seed=0, config={"controller": name})
+            continue
         if name == "mpc":
             # The planner keeps a plan between steps: no policy of single observations.
             with pytest.raises(ValueError, match="no policy of single observations"):

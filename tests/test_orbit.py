@@ -81,3 +81,81 @@ def test_bad_speeds_are_value_errors(omega: float) -> None:
 def test_unknown_options_are_type_errors() -> None:
     with pytest.raises(TypeError):
         control.orbit(15.0, margin=3.0)
+
+
+# The perturbation (θs +0.02, θh +0.02, θb −0.03 rad, θ̇w +0.4 rad/s) and draws from the
+# ride task's start noise (env/task.rs), uniform in (θs, φ, θb, θ̇w, θ̇s, φ̇, θ̇b). (Of its 22 corners
+# tried, one falls at 15 rad/s: all of them at their negative extreme at once.)
+def _start(ds: float, dphi: float, db: float, dw: float, dsd: float, dpd: float, dbd: float) -> tuple[list[float], list[float]]:
+    return [0.0, ds, ds + dphi, db], [dw, dsd, dsd + dpd, dbd]
+
+
+NOISE = np.array([0.02, 0.1, 0.05, 0.5, 0.1, 0.2, 0.2])
+STARTS = [([0.0, 0.02, 0.02, -0.03], [0.4, 0.0, 0.0, 0.0])] + [
+    _start(*draw) for draw in np.random.default_rng(19).uniform(-NOISE, NOISE, size=(4, 7))
+]
+
+
+@pytest.mark.parametrize("omega", [15.0, 18.5])
+def test_the_orbit_lqr_rides_ten_seconds_from_perturbed_orbit_starts(model: unirider.Model, omega: float) -> None:
+    c = control.OrbitLQR(omega)
+    o = c.orbit()
+    assert o["feasible"] and c.gains().shape == (o["n"], 3, 8)
+    for dq, dqd in STARTS:
+        run = model.simulate(
+            o["q"][0] + dq, o["qd"][0] + dqd, t_end=10.0, dt=0.002, controller=c, control_period=0.01,
+            pedal_mode="project",
+        )  # fmt: skip
+        assert run["stopped"] is None and run["t"][-1] == pytest.approx(10.0)
+        assert run["f_saddle"].min() > 0.0, (omega, dq, dqd)
+        assert np.abs(run["cp"]).max() < model.params["saddle_half_length"]
+        assert np.abs(run["q"][:, 1]).max() < 0.5 and np.abs(run["q"][:, 3]).max() < 0.8
+        assert run["pedal_forces"].min() >= -1e-6
+        # It rides at the orbit's speed: about 10 s · ω of wheel angle.
+        assert run["q"][-1, 0] - run["q"][0, 0] == pytest.approx(10.0 * omega, abs=1.0)
+
+
+def test_the_trim_lqr_falls_where_the_orbit_lqr_rides(model: unirider.Model) -> None:
+    # The test above would pass for any controller that rides 15 rad/s: the trim LQR does not.
+    o = control.orbit(15.0)
+    run = model.simulate(o["q"][0], o["qd"][0], t_end=10.0, dt=0.002, controller=control.TrimLQR(15.0),
+                         control_period=0.01, pedal_mode="project")  # fmt: skip
+    fell = (
+        run["stopped"] is not None
+        or run["f_saddle"].min() <= 0.0
+        or np.abs(run["cp"]).max() > model.params["saddle_half_length"]
+        or np.abs(run["q"][:, 1]).max() > 0.5
+    )
+    assert fell
+
+
+def test_orbit_lqr_in_the_batch_rides_the_ride_task() -> None:
+    from unirider import TERMINATION_NAMES, IwaseAstromEnv
+
+    env = IwaseAstromEnv(task="ride", controller="orbit_lqr", config={"speed_min": 1.0, "speed_max": 1.0})
+    assert env.unwrapped.config["controller"] == "orbit_lqr" if hasattr(env.unwrapped, "config") else True
+    for seed in range(3):
+        env.reset(seed=seed)
+        for _ in range(1000):
+            _, _, terminated, truncated, info = env.step(np.zeros(3))
+            assert not terminated, TERMINATION_NAMES[info["termination"]]
+        assert abs(info["speed"] - 1.0) < 0.3
+
+
+def test_orbit_lqr_predicts_on_observations_of_its_own_speed() -> None:
+    from unirider import IwaseAstromEnv
+
+    env = IwaseAstromEnv(task="ride", config={"speed_min": 15.0 * 0.225, "speed_max": 15.0 * 0.225})
+    obs, _ = env.reset(seed=1)
+    c = control.OrbitLQR(15.0)
+    action, state = c.predict(obs)
+    assert action.shape == (3,) and action.dtype == np.float32 and state is None
+    assert np.all(np.abs(action) <= 1.0)
+    with pytest.raises(ValueError, match="ω_ref"):
+        control.OrbitLQR(18.5).predict(obs)
+
+
+@pytest.mark.parametrize("omega", [float("nan"), 0.0, 0.5])
+def test_orbit_lqr_refuses_speeds_without_an_orbit(omega: float) -> None:
+    with pytest.raises(ValueError, match="omega"):
+        control.OrbitLQR(omega)

@@ -14,13 +14,17 @@ SB3-style policies, ``predict(obs) -> (actions, None)``, on the environment's ob
 its own gains at ``omega``, and refuses rows of another reference speed (their wheel-angle error
 is measured against another reference). :class:`TrimLQRPolicy` and :class:`SplitLQRPolicy` are
 the policies without a fixed speed, each row's own ω_ref (the in-batch controller's behaviour);
-``CONTROLLERS`` names the in-batch controllers (``"trim_lqr"``, ``"split_lqr"``, ``"mpc"``).
+``CONTROLLERS`` names the in-batch controllers (``"trim_lqr"``, ``"split_lqr"``, ``"mpc"``,
+``"orbit_lqr"``).
 - :class:`MPC`: predictive sampling around the trim LQR, planning on copies of the rider with
   the exact model and the pedal rule (what a controller can achieve from a start). It keeps a
   plan from step to step: ``act`` after ``reset``, ``predict`` on one rider's consecutive
   observations, ``controller=`` of ``Model.simulate``, or ``controller="mpc"`` in the env.
 - :func:`orbit`: a periodic orbit over one crank revolution at wheel speed ω (spec §8.3):
   riding at human cadences is a periodic motion, not a still posture.
+- :class:`OrbitLQR`: the periodic discrete LQR around that orbit, scheduled by crank angle,
+  with the trim LQR's push-only allocation; it rides 15 and 18.5 rad/s from the orbit's start
+  plus the ``ride`` task's start noise (``controller="orbit_lqr"`` in the environment).
 ``model=None`` means the default ``unirider.Model()`` everywhere.
 """
 
@@ -32,11 +36,12 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from unirider import _core
-from unirider._core import CONTROLLERS, MPC, Model, SplitLQR, TrimLQR, care, dare, linearize, zoh
+from unirider._core import CONTROLLERS, MPC, Model, OrbitLQR, SplitLQR, TrimLQR, care, dare, linearize, zoh
 
 __all__ = [
     "CONTROLLERS",
     "MPC",
+    "OrbitLQR",
     "SplitLQR",
     "SplitLQRPolicy",
     "TrimLQR",

@@ -35,6 +35,9 @@ fn unwrap_controller(obj: &Bound<'_, PyAny>, depth: usize) -> PyResult<Box<dyn C
     if let Ok(c) = obj.cast::<PySplitLqr>() {
         return Ok(Box::new(c.borrow().inner.clone()));
     }
+    if let Ok(c) = obj.cast::<crate::orbit::PyOrbitLqr>() {
+        return Ok(Box::new(c.borrow().inner.clone()));
+    }
     if let Some(c) = crate::mpc::controller_of(obj) {
         return Ok(c);
     }
@@ -45,7 +48,7 @@ fn unwrap_controller(obj: &Bound<'_, PyAny>, depth: usize) -> PyResult<Box<dyn C
         }
     }
     Err(PyValueError::new_err(format!(
-        "{} is not a unirider controller (use unirider.control.TrimLQR, SplitLQR or MPC)",
+        "{} is not a unirider controller (use unirider.control.TrimLQR, SplitLQR, OrbitLQR or MPC)",
         obj.get_type().name()?
     )))
 }

@@ -1,15 +1,19 @@
 //! Bindings of the periodic orbits (spec §8.3): `orbit(omega, model=None, **options)` and the
 //! orbit LQR that tracks them.
 
-use numpy::{PyArray1, PyArray2};
+use numpy::{PyArray1, PyArray2, PyArray3, PyArrayMethods};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use unirider::control::orbit::{orbit as solve_orbit, Orbit, OrbitOptions};
+use unirider::control::orbit_lqr::OrbitLqr;
+use unirider::control::{torques_at_own_reference, Controller};
+use unirider::Model;
 
-use crate::convert::scalar;
-use crate::guard::native;
+use crate::convert::{scalar, vector};
+use crate::guard::{guarded, native};
 use crate::params::{model_of, PyModel};
+use crate::predict::predict_with;
 
 /// An integer option in `lo..=hi`, named in the error.
 fn count(value: i64, name: &str, lo: i64, hi: i64) -> PyResult<usize> {
@@ -78,7 +82,91 @@ fn orbit<'py>(
     orbit_dict(py, &o)
 }
 
+/// The periodic LQR around the orbit at reference speed ω (spec §8.3), with the trim LQR's
+/// push-only allocation every control step. `act(q, qd, t)` returns (τb, τtL, τtR) in N·m at
+/// time t since `reset(q0)`; `predict(obs)` is this controller on observations of its own ω.
+#[pyclass(name = "OrbitLQR", module = "unirider._core")]
+pub struct PyOrbitLqr {
+    pub inner: OrbitLqr,
+    model: Model,
+}
+
+#[pymethods]
+impl PyOrbitLqr {
+    #[new]
+    #[pyo3(signature = (omega, model=None))]
+    fn new(py: Python<'_>, omega: f64, model: Option<&Bound<'_, PyModel>>) -> PyResult<Self> {
+        let omega = scalar(omega, "omega")?;
+        let model = model_of(model)?;
+        let inner = native(py, || OrbitLqr::new(&model, omega))?;
+        Ok(PyOrbitLqr { inner, model })
+    }
+
+    #[getter]
+    fn omega(&self) -> f64 {
+        self.inner.omega()
+    }
+
+    #[getter]
+    fn theta_w0(&self) -> f64 {
+        self.inner.theta_w0()
+    }
+
+    fn reset(&mut self, q0: &Bound<'_, PyAny>) -> PyResult<()> {
+        self.inner.reset(vector::<4>(q0, "q0")?);
+        Ok(())
+    }
+
+    fn act<'py>(
+        &mut self,
+        py: Python<'py>,
+        q: &Bound<'py, PyAny>,
+        qd: &Bound<'py, PyAny>,
+        t: f64,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let (q, qd, t) = (vector::<4>(q, "q")?, vector::<4>(qd, "qd")?, scalar(t, "t")?);
+        let tau = guarded(|| Ok(self.inner.act(&self.model, q, qd, t)))?;
+        Ok(PyArray1::from_slice(py, &tau))
+    }
+
+    /// The orbit it tracks (the dict of `control.orbit`).
+    fn orbit<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        orbit_dict(py, &self.inner.gains().orbit)
+    }
+
+    /// The periodic gains K, shape (n, 3, 8), one per orbit step: u = τ̄ − K (x − x̄).
+    fn gains<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray3<f64>>> {
+        let k = &self.inner.gains().k;
+        let flat: Vec<f64> = k
+            .iter()
+            .flat_map(|g| (0..3).flat_map(move |r| (0..8).map(move |c| g[(r, c)])))
+            .collect();
+        PyArray1::from_vec(py, flat).reshape([k.len(), 3, 8])
+    }
+
+    #[pyo3(signature = (obs, state=None, episode_start=None, deterministic=true))]
+    fn predict<'py>(
+        &self,
+        py: Python<'py>,
+        obs: &Bound<'py, PyAny>,
+        state: Option<&Bound<'py, PyAny>>,
+        episode_start: Option<&Bound<'py, PyAny>>,
+        deterministic: bool,
+    ) -> PyResult<(Bound<'py, PyAny>, Option<Py<PyAny>>)> {
+        let _ = (state, episode_start, deterministic);
+        let (c, model) = (&self.inner, &self.model);
+        let torques =
+            |rows: &[f32], width| torques_at_own_reference(c.omega(), rows, width, |d| c.act_observed(model, d));
+        Ok((predict_with(py, model, obs, torques)?, None))
+    }
+
+    fn __repr__(&self) -> String {
+        format!("unirider.control.OrbitLQR(omega={})", self.inner.omega())
+    }
+}
+
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(orbit, m)?)?;
+    m.add_class::<PyOrbitLqr>()?;
     Ok(())
 }

@@ -6,10 +6,28 @@ use criterion::{criterion_group, criterion_main, Criterion};
 use std::hint::black_box;
 use unirider::control::allocation::push_only;
 use unirider::control::mpc::{Mpc, MpcSettings};
+use unirider::control::orbit::{orbit, orbit_continued, orbit_from_trims, OrbitOptions};
 use unirider::control::split_lqr::SplitLqr;
 use unirider::control::trim_lqr::TrimLqr;
 use unirider::control::Controller;
 use unirider::{Model, Params};
+
+/// What a new orbit speed costs (issue 19's budget: 10 s on 2 cores): 25 rad/s continued from
+/// the cached 20 rad/s rung, and the lowest rung from the trims.
+fn bench_orbits(c: &mut Criterion) {
+    let model = Model::new(Params::default()).unwrap();
+    let o = OrbitOptions::default();
+    let rung = orbit(&model, 20.0, &o).unwrap();
+    let mut g = c.benchmark_group("orbit");
+    g.sample_size(10);
+    g.bench_function("25 rad/s from the 20 rad/s orbit", |b| {
+        b.iter(|| orbit_continued(&model, &rung, black_box(25.0), &o).unwrap())
+    });
+    g.bench_function("5 rad/s from the trims", |b| {
+        b.iter(|| orbit_from_trims(&model, black_box(5.0), &o).unwrap())
+    });
+    g.finish();
+}
 
 fn bench_control(c: &mut Criterion) {
     let model = Model::new(Params::default()).unwrap();
@@ -73,6 +91,6 @@ fn bench_control(c: &mut Criterion) {
 criterion_group! {
     name = benches;
     config = Criterion::default().sample_size(20).measurement_time(std::time::Duration::from_secs(2)).warm_up_time(std::time::Duration::from_millis(500));
-    targets = bench_control
+    targets = bench_control, bench_orbits
 }
 criterion_main!(benches);

@@ -6,6 +6,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::mpc::{Mpc, MpcSettings};
+use super::orbit_lqr::OrbitLqr;
 use super::split_lqr::SplitLqr;
 use super::trim_lqr::TrimLqr;
 use super::Controller;
@@ -23,16 +24,24 @@ pub enum ControllerKind {
     SplitLqr,
     /// Predictive sampling around the trim LQR ([`super::mpc`]): "mpc".
     Mpc,
+    /// The periodic LQR around the orbit at the reference speed ([`super::orbit_lqr`]): "orbit_lqr".
+    OrbitLqr,
 }
 
 impl ControllerKind {
     /// Every baseline, in the order of [`ControllerKind::NAMES`].
-    pub const ALL: [ControllerKind; 3] = [ControllerKind::TrimLqr, ControllerKind::SplitLqr, ControllerKind::Mpc];
+    pub const ALL: [ControllerKind; 4] = [
+        ControllerKind::TrimLqr,
+        ControllerKind::SplitLqr,
+        ControllerKind::Mpc,
+        ControllerKind::OrbitLqr,
+    ];
     /// Their names (Python: `unirider._core.CONTROLLERS`).
-    pub const NAMES: [&'static str; 3] = [
+    pub const NAMES: [&'static str; 4] = [
         ControllerKind::TrimLqr.name(),
         ControllerKind::SplitLqr.name(),
         ControllerKind::Mpc.name(),
+        ControllerKind::OrbitLqr.name(),
     ];
 
     pub const fn name(self) -> &'static str {
@@ -40,6 +49,7 @@ impl ControllerKind {
             ControllerKind::TrimLqr => "trim_lqr",
             ControllerKind::SplitLqr => "split_lqr",
             ControllerKind::Mpc => "mpc",
+            ControllerKind::OrbitLqr => "orbit_lqr",
         }
     }
 
@@ -61,6 +71,7 @@ impl ControllerKind {
             ControllerKind::SplitLqr => Box::new(SplitLqr::new(model, omega)?),
             ControllerKind::TrimLqr => Box::new(TrimLqr::new(model, omega)?),
             ControllerKind::Mpc => Box::new(Mpc::new(model, omega, *mpc)?),
+            ControllerKind::OrbitLqr => Box::new(OrbitLqr::new(model, omega)?),
         })
     }
 }
@@ -96,11 +107,12 @@ mod tests {
             assert_eq!(json, serde_json::Value::from(kind.name()));
             assert_eq!(serde_json::from_value::<ControllerKind>(json).unwrap(), kind);
         }
-        assert_eq!(ControllerKind::NAMES, ["trim_lqr", "split_lqr", "mpc"]);
+        assert_eq!(ControllerKind::NAMES, ["trim_lqr", "split_lqr", "mpc", "orbit_lqr"]);
         for bad in ["none", "TrimLqr", "TRIM_LQR", "lqr", ""] {
             let e = ControllerKind::from_name(bad).unwrap_err().to_string();
             assert!(
-                e.contains(&format!("{bad:?}")) && e.contains("\"trim_lqr\" or \"split_lqr\" or \"mpc\""),
+                e.contains(&format!("{bad:?}"))
+                    && e.contains("\"trim_lqr\" or \"split_lqr\" or \"mpc\" or \"orbit_lqr\""),
                 "{e}"
             );
             assert!(serde_json::from_value::<ControllerKind>(serde_json::json!(bad)).is_err());

@@ -11,6 +11,7 @@ pub mod kind;
 pub mod linearize;
 pub mod mpc;
 pub mod orbit;
+pub mod orbit_lqr;
 pub mod pedal_rule;
 pub mod policy;
 pub mod riccati;

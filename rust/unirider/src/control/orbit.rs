@@ -740,19 +740,25 @@ pub fn orbit(model: &Model, omega: f64, o: &OrbitOptions) -> Result<Arc<Orbit>> 
     check_finite("omega", &[omega])?;
     if !(1.0..=100.0).contains(&omega) {
         return Err(Error::Input(format!(
-            "omega = {omega} rad/s: orbits are solved for wheel speeds 1 to 100 rad/s"
+            "omega = {omega} rad/s: orbits are solved for wheel speeds 1 to 100 rad/s (below that the \
+             trims are the ride: use the trim LQR)"
         )));
     }
     o.validate(model)?;
     ORBITS.get_or_build(cache::key(model, &[o.key().as_slice(), &[omega]].concat()), || {
         match ladder_below(omega) {
             None => solve_from(model, o, omega, |m, n| from_trims(model, omega, m, n)),
-            Some(below) => {
-                let seed = orbit(model, below, o)?;
-                solve_from(model, o, omega, |m, n| Ok(resample(&seed, omega, m, n)))
-            }
+            Some(below) => orbit_continued(model, &*orbit(model, below, o)?, omega, o),
         }
     })
+}
+
+/// The orbit at ω continued from `seed`, an orbit at another speed (no cache): what a new
+/// speed costs once the rung below it is cached.
+pub fn orbit_continued(model: &Model, seed: &Orbit, omega: f64, o: &OrbitOptions) -> Result<Orbit> {
+    check_finite("omega", &[omega])?;
+    o.validate(model)?;
+    solve_from(model, o, omega, |m, n| Ok(resample(seed, omega, m, n)))
 }
 
 /// The orbit at ω solved from the trims alone (no continuation, no cache): for measurements.

@@ -2,6 +2,7 @@
 //! same information an agent gets, read back through [`crate::observation::decode`].
 
 use super::kind::ControllerKind;
+use super::orbit_lqr::OrbitLqr;
 use super::split_lqr::SplitLqr;
 use super::trim_lqr::TrimLqr;
 use crate::error::{Error, Result};
@@ -38,6 +39,7 @@ pub fn torques_from_observations(
     check_observations(obs, width)?;
     let mut split: Vec<(u64, SplitLqr)> = Vec::new();
     let mut trim: Vec<(u64, TrimLqr)> = Vec::new();
+    let mut orbit: Vec<(u64, OrbitLqr)> = Vec::new();
     obs.chunks_exact(width)
         .map(|row| {
             let d = decode(row);
@@ -57,6 +59,13 @@ pub fn torques_from_observations(
                          unirider.control.MPC"
                             .into(),
                     ))
+                }
+                ControllerKind::OrbitLqr => {
+                    if !orbit.iter().any(|(k, _)| *k == key) {
+                        orbit.push((key, OrbitLqr::new(model, d.omega_ref)?));
+                    }
+                    let c = &orbit.iter().find(|(k, _)| *k == key).expect("just inserted").1;
+                    c.act_observed(model, &d)
                 }
                 ControllerKind::TrimLqr => {
                     if !trim.iter().any(|(k, _)| *k == key) {

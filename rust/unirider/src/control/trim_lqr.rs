@@ -42,7 +42,7 @@ pub const ALLOCATION_WEIGHTS: [f64; NQ] = [0.01, 1.0, 1.0, 0.3];
 pub type Gain = SMatrix<f64, NU, NS>;
 
 /// `z = T x`: the posture coordinates of the weights, with φ = θh − θs (also for q̈).
-fn posture_map<const N: usize>() -> SMatrix<f64, N, N> {
+pub(crate) fn posture_map<const N: usize>() -> SMatrix<f64, N, N> {
     let mut t = SMatrix::<f64, N, N>::identity();
     for block in 0..N / NQ {
         let o = block * NQ;
@@ -219,7 +219,7 @@ impl TrimLqr {
 }
 
 /// min (τ − τ_cmd)ᵀ Aᵀ Wa A (τ − τ_cmd), A = ∂(θ̈w, θ̈s, φ̈, θ̈b)/∂τ, s.t. P ≥ 5 N, |τ| ≤ τmax.
-fn allocate(model: &Model, dy: &Dynamics<f64>, command: &[f64; NU], bounds: &[f64; NU]) -> Allocation {
+pub(crate) fn allocate(model: &Model, dy: &Dynamics<f64>, command: &[f64; NU], bounds: &[f64; NU]) -> Allocation {
     let per_torque = dy.qdd_per_torque();
     let a = posture_map::<NQ>() * SMatrix::<f64, NQ, NU>::from_fn(|r, c| per_torque[r][c]);
     let wa = SMatrix::<f64, NQ, NQ>::from_diagonal(&SVector::from(ALLOCATION_WEIGHTS));

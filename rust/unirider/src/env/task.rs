@@ -446,7 +446,8 @@ impl EnvConfig {
         // The trim LQR's gains are a discrete design for its own hold period: at another control
         // period they would be wrong, not just detuned.
         // The MPC plans around the trim LQR: the same holds for it.
-        if let Some(kind @ (ControllerKind::TrimLqr | ControllerKind::Mpc)) = self.controller {
+        // The orbit LQR's gains are designed for the orbit's steps, within 5 % of 10 ms.
+        if let Some(kind @ (ControllerKind::TrimLqr | ControllerKind::Mpc | ControllerKind::OrbitLqr)) = self.controller {
             if (self.control_period - crate::control::trim_lqr::CONTROL_PERIOD).abs() > 1e-12 {
                 return bad(format!(
                     "controller {:?} is designed for control_period = {} s, got {}",

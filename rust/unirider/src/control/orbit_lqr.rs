@@ -1,0 +1,387 @@
+//! The periodic LQR around an orbit (spec §8.3), with the trim LQR's push-only allocation.
+//!
+//! Offline, once per (parameters, ω) and cached: the orbit ([`super::orbit`]), each control
+//! step's exact sensitivity (A_k, B_k) with the θw column cleared (θw is the scheduling
+//! variable, as in the trim LQR), and the periodic discrete Riccati equation solved by backward
+//! sweeps over the revolution until P at the orbit's start repeats. Online, every control
+//! step: the orbit's state, torque and gain at the measured crank angle,
+//! `τ_cmd = τ̄ − K (x − x̄)`, then the same push-only allocation as the trim LQR.
+//!
+//! The wheel-angle error is the environment's, θw − (θw0 + ω t), less the orbit's own: the
+//! orbit's wheel speed varies within a revolution, so on the orbit that error is the bounded
+//! periodic g(θw) − g(θw0), g(θ) = θ − ω t̄(θ) with t̄ the orbit's time at crank angle θ.
+
+use std::f64::consts::TAU;
+use std::sync::{Arc, LazyLock};
+
+use nalgebra::{SMatrix, SVector};
+
+use super::allocation::Allocation;
+use super::linearize::{InputMatrix, StateMatrix, NS};
+use super::orbit::{orbit, Orbit, OrbitOptions};
+use super::trim_lqr::{allocate, posture_map, CONTROL_PERIOD, U_MAX, Z_MAX};
+use super::Controller;
+use crate::cache::{self, Cache, Footprint};
+use crate::dynamics::NU;
+use crate::error::{check_finite, Error, Result};
+use crate::interrupt;
+use crate::kinematics::NQ;
+use crate::model::Model;
+use crate::observation::Decoded;
+
+pub type Gain = SMatrix<f64, NU, NS>;
+
+/// Bryson scales of z = [θw, θs, φ, θb, θ̇w, θ̇s, φ̇, θ̇b]: the trim LQR's halved, but for the
+/// wheel angle's (the torques' scales are the trim LQR's). Measured from the orbit's start plus
+/// 22 corners of the `ride` task's start noise and the issue's perturbation, 10 s: 22 and 23 of
+/// 23 ride at 15 and 18.5 rad/s, against 21 and 22 with the trim LQR's scales (tighter, 0.3 or
+/// 0.25, and torque scales 0.5 or 2 times ride no more).
+pub const ORBIT_Z_MAX: [f64; NS] = [
+    Z_MAX[0],
+    Z_MAX[1] * 0.5,
+    Z_MAX[2] * 0.5,
+    Z_MAX[3] * 0.5,
+    Z_MAX[4] * 0.5,
+    Z_MAX[5] * 0.5,
+    Z_MAX[6] * 0.5,
+    Z_MAX[7] * 0.5,
+];
+
+/// Backward sweeps over the revolution at most before the periodic Riccati solution repeats.
+const MAX_SWEEPS: usize = 2000;
+/// Relative change of P at the orbit's start between two sweeps that counts as converged.
+const SWEEP_TOLERANCE: f64 = 1e-10;
+
+/// The schedule for one (parameters, ω): the orbit and a periodic LQR gain per step.
+#[derive(Clone, Debug)]
+pub struct OrbitLqrGains {
+    pub omega: f64,
+    pub orbit: Arc<Orbit>,
+    /// K at the start of each of the orbit's n steps (u = τ̄ − K (x − x̄)).
+    pub k: Vec<Gain>,
+    /// Backward sweeps the periodic Riccati equation took.
+    pub sweeps: usize,
+}
+
+impl Footprint for OrbitLqrGains {
+    fn bytes(&self) -> usize {
+        std::mem::size_of::<OrbitLqrGains>() + self.k.capacity() * std::mem::size_of::<Gain>()
+    }
+}
+
+static SCHEDULES: LazyLock<Cache<OrbitLqrGains>> = LazyLock::new(|| Cache::new(64 << 20));
+
+/// The periodic discrete LQR: P_k = Q + A_kᵀ P_{k+1} (A_k − B_k K_k),
+/// K_k = (R + B_kᵀ P_{k+1} B_k)⁻¹ B_kᵀ P_{k+1} A_k, swept backwards with P_n = P_0 until P_0
+/// repeats. Returns the gains and the sweeps taken.
+pub fn periodic_lqr(
+    a: &[StateMatrix],
+    b: &[InputMatrix],
+    q: &StateMatrix,
+    r: &SMatrix<f64, NU, NU>,
+) -> Result<(Vec<Gain>, usize)> {
+    let n = a.len();
+    if n == 0 || b.len() != n {
+        return Err(Error::Input(format!(
+            "periodic LQR: {} A and {} B matrices (need the same number, at least one)",
+            a.len(),
+            b.len()
+        )));
+    }
+    let mut p = *q;
+    let mut k = vec![Gain::zeros(); n];
+    for sweep in 1..=MAX_SWEEPS {
+        if sweep % 16 == 0 {
+            interrupt::poll()?;
+        }
+        let start = p;
+        for i in (0..n).rev() {
+            let bt_p = b[i].transpose() * p;
+            let s = r + bt_p * b[i];
+            let chol = s
+                .cholesky()
+                .ok_or_else(|| Error::State(format!("periodic LQR: R + BᵀPB is not positive definite at step {i}")))?;
+            k[i] = chol.solve(&(bt_p * a[i]));
+            let closed = a[i] - b[i] * k[i];
+            p = q + a[i].transpose() * p * closed;
+            p = (p + p.transpose()) * 0.5;
+        }
+        if !p.iter().all(|v| v.is_finite()) {
+            return Err(Error::State("periodic LQR: the Riccati sweep diverged".into()));
+        }
+        let change = (p - start).abs().max() / p.abs().max().max(1e-300);
+        if change < SWEEP_TOLERANCE {
+            return Ok((k, sweep));
+        }
+    }
+    Err(Error::State(format!(
+        "periodic LQR: P did not repeat within {MAX_SWEEPS} sweeps over the revolution"
+    )))
+}
+
+impl OrbitLqrGains {
+    fn build(model: &Model, omega: f64, options: &OrbitOptions) -> Result<OrbitLqrGains> {
+        let orbit = orbit(model, omega, options)?;
+        if !orbit.feasible {
+            return Err(Error::Input(format!(
+                "no feasible orbit at ω = {omega} rad/s with these margins and limits (max defect {:.1e}, \
+                 see control.orbit): the orbit LQR needs one",
+                orbit.max_defect
+            )));
+        }
+        if let Some(k) = (0..orbit.n).find(|&k| orbit.q[k + 1][0] <= orbit.q[k][0]) {
+            return Err(Error::Input(format!(
+                "the orbit at ω = {omega} rad/s turns the wheel backwards at step {k}: it cannot be scheduled by crank angle"
+            )));
+        }
+        let t = posture_map::<NS>();
+        let ts = orbit.dt_control;
+        let w = SMatrix::<f64, NS, NS>::from_diagonal(&SVector::from_fn(|i, _| 1.0 / (ORBIT_Z_MAX[i] * ORBIT_Z_MAX[i])));
+        let q = (t.transpose() * w * t) * ts;
+        let r = SMatrix::<f64, NU, NU>::from_diagonal(&SVector::from_fn(|i, _| 1.0 / (U_MAX[i] * U_MAX[i]))) * ts;
+        // θw schedules: only the wheel-angle error's own integration stays in its column.
+        let a: Vec<StateMatrix> = orbit
+            .a
+            .iter()
+            .map(|a| {
+                let mut a = *a;
+                a.column_mut(0).fill(0.0);
+                a[(0, 0)] = 1.0;
+                a
+            })
+            .collect();
+        let (k, sweeps) = periodic_lqr(&a, &orbit.b, &q, &r)
+            .map_err(|e| Error::State(format!("orbit LQR at ω = {omega} rad/s: {e}")))?;
+        Ok(OrbitLqrGains {
+            omega,
+            orbit,
+            k,
+            sweeps,
+        })
+    }
+
+    /// The step k and the fraction σ ∈ [0, 1) of it at which the orbit passes crank angle θw.
+    fn locate(&self, theta_w: f64) -> (usize, f64) {
+        let o = &self.orbit;
+        let crank = theta_w.rem_euclid(TAU);
+        // q[k][0] rises from 0 to 2π over the n + 1 rows.
+        let k = o.q[1..o.n].partition_point(|q| q[0] <= crank);
+        let (lo, hi) = (o.q[k][0], o.q[k + 1][0]);
+        (k, ((crank - lo) / (hi - lo)).clamp(0.0, 1.0 - 1e-15))
+    }
+
+    /// g(θ) = θ − ω t̄(θ) at crank angle θ (see the module doc), wrapped with the crank.
+    fn phase_lag(&self, theta_w: f64) -> f64 {
+        let (k, s) = self.locate(theta_w);
+        let t = (k as f64 + s) * self.orbit.dt_control;
+        theta_w.rem_euclid(TAU) - self.omega * t
+    }
+
+    /// The orbit's state x̄ (its θw entry 0), torque τ̄ and gain at crank angle θw: the state by
+    /// cubic Hermite interpolation between the steps (q with q̇ as its slope), q̇ linearly,
+    /// τ̄ that of the step the coming control period mostly lies in.
+    pub fn reference(&self, theta_w: f64, wheel_rate: f64) -> (SVector<f64, NS>, [f64; NU], Gain) {
+        let o = &self.orbit;
+        let (k, s) = self.locate(theta_w);
+        let h = o.dt_control;
+        let (s2, s3) = (s * s, s * s * s);
+        let (h00, h10, h01, h11) = (2.0 * s3 - 3.0 * s2 + 1.0, s3 - 2.0 * s2 + s, -2.0 * s3 + 3.0 * s2, s3 - s2);
+        let mut x = SVector::<f64, NS>::zeros();
+        for a in 1..NQ {
+            x[a] = h00 * o.q[k][a] + h10 * h * o.qd[k][a] + h01 * o.q[k + 1][a] + h11 * h * o.qd[k + 1][a];
+        }
+        for a in 0..NQ {
+            x[NQ + a] = o.qd[k][a] + s * (o.qd[k + 1][a] - o.qd[k][a]);
+        }
+        let ahead = theta_w + wheel_rate.max(0.0) * CONTROL_PERIOD * 0.5;
+        let (held, _) = self.locate(ahead);
+        let gain = self.k[k] * (1.0 - s) + self.k[(k + 1) % o.n] * s;
+        (x, o.tau[held], gain)
+    }
+}
+
+/// The orbit LQR for one reference speed ω. Cloning shares the cached schedule.
+#[derive(Clone, Debug)]
+pub struct OrbitLqr {
+    gains: Arc<OrbitLqrGains>,
+    theta_w0: f64,
+    /// g(θw0): the orbit's own wheel-angle error at the start.
+    lag0: f64,
+}
+
+impl OrbitLqr {
+    /// The controller on the default orbit margins ([`OrbitOptions::default`]).
+    pub fn new(model: &Model, omega: f64) -> Result<OrbitLqr> {
+        Self::with_options(model, omega, &OrbitOptions::default())
+    }
+
+    pub fn with_options(model: &Model, omega: f64, options: &OrbitOptions) -> Result<OrbitLqr> {
+        Ok(OrbitLqr {
+            gains: Self::schedule(model, omega, options)?,
+            theta_w0: 0.0,
+            lag0: 0.0,
+        })
+    }
+
+    /// The cached schedule for (parameters, options, ω).
+    pub fn schedule(model: &Model, omega: f64, options: &OrbitOptions) -> Result<Arc<OrbitLqrGains>> {
+        check_finite("omega", &[omega])?;
+        options.validate(model)?;
+        let key = [
+            &[omega][..],
+            &[
+                options.n as f64,
+                options.substeps as f64,
+                options.pedal_min,
+                options.saddle_min,
+                options.cp_max,
+                options.reach_max,
+                options.cp_weight,
+                options.max_iterations as f64,
+            ],
+        ]
+        .concat();
+        SCHEDULES.get_or_build(cache::key(model, &key), || OrbitLqrGains::build(model, omega, options))
+    }
+
+    pub fn omega(&self) -> f64 {
+        self.gains.omega
+    }
+
+    pub fn gains(&self) -> &OrbitLqrGains {
+        &self.gains
+    }
+
+    pub fn theta_w0(&self) -> f64 {
+        self.theta_w0
+    }
+
+    /// `τ̄ − K (x − x̄)` for the state and the environment's wheel-angle error θw − (θw0 + ω t).
+    pub fn command(&self, q: &[f64; NQ], qd: &[f64; NQ], wheel_error: f64) -> [f64; NU] {
+        let g = &self.gains;
+        let (x_ref, tau_ref, gain) = g.reference(q[0], qd[0]);
+        let mut dx = SVector::<f64, NS>::zeros();
+        dx[0] = wheel_error - (g.phase_lag(q[0]) - self.lag0);
+        for a in 1..NQ {
+            dx[a] = q[a] - x_ref[a];
+        }
+        for a in 0..NQ {
+            dx[NQ + a] = qd[a] - x_ref[NQ + a];
+        }
+        let u = gain * dx;
+        std::array::from_fn(|i| tau_ref[i] - u[i])
+    }
+
+    /// One control step: the command, then the push-only allocation (as the trim LQR's).
+    pub fn step(&self, model: &Model, q: &[f64; NQ], qd: &[f64; NQ], wheel_error: f64) -> ([f64; NU], Allocation) {
+        let command = self.command(q, qd, wheel_error);
+        let bounds = model.params.tau_max();
+        let allocation = match model.dynamics(*q, *qd) {
+            Ok(dy) if command.iter().all(|v| v.is_finite()) => allocate(model, &dy, &command, &bounds),
+            _ => Allocation {
+                tau: std::array::from_fn(|i| {
+                    if command[i].is_finite() {
+                        command[i].clamp(-bounds[i], bounds[i])
+                    } else {
+                        0.0
+                    }
+                }),
+                feasible: false,
+                violation: 0.0,
+            },
+        };
+        (command, allocation)
+    }
+
+    pub fn torque(&self, model: &Model, q: &[f64; NQ], qd: &[f64; NQ], wheel_error: f64) -> [f64; NU] {
+        self.step(model, q, qd, wheel_error).1.tau
+    }
+
+    /// The torques from an observation (its wheel-angle error counts from the episode's start,
+    /// whose crank angle the observation does not carry: g(θw0) is taken as 0, a bounded
+    /// offset the weak wheel-angle weight hardly feels).
+    pub fn act_observed(&self, model: &Model, obs: &Decoded) -> [f64; NU] {
+        let plain = OrbitLqr {
+            lag0: 0.0,
+            ..self.clone()
+        };
+        plain.torque(model, &obs.q, &obs.qd, obs.wheel_error)
+    }
+}
+
+impl Controller for OrbitLqr {
+    fn reset(&mut self, q0: [f64; NQ]) {
+        self.theta_w0 = q0[0];
+        self.lag0 = self.gains.phase_lag(q0[0]);
+    }
+
+    fn act(&mut self, model: &Model, q: [f64; NQ], qd: [f64; NQ], t: f64) -> [f64; 3] {
+        let wheel_error = q[0] - (self.theta_w0 + self.gains.omega * t);
+        self.torque(model, &q, &qd, wheel_error)
+    }
+
+    fn boxed_clone(&self) -> Box<dyn Controller> {
+        Box::new(self.clone())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::control::pedal_rule::PedalMode;
+    use crate::params::Params;
+    use crate::simulate::metrics::RunSummary;
+    use crate::simulate::{simulate, Torques};
+
+    /// A closed-loop run from the orbit's start plus (dq, dq̇): RK4 2 ms, control 10 ms, the
+    /// environment's default pedal rule ("project") at every sub-step.
+    fn ride(model: &Model, omega: f64, dq: [f64; NQ], dqd: [f64; NQ], t_end: f64) -> RunSummary {
+        let mut c = OrbitLqr::new(model, omega).unwrap();
+        let o = c.gains().orbit.clone();
+        let q0 = std::array::from_fn(|i| o.q[0][i] + dq[i]);
+        let qd0 = std::array::from_fn(|i| o.qd[0][i] + dqd[i]);
+        let torques = Torques::Controller {
+            controller: &mut c,
+            period: CONTROL_PERIOD,
+        };
+        let traj = simulate(model, q0, qd0, torques, t_end, 0.002, Some(PedalMode::Project)).unwrap();
+        RunSummary::new(&traj, t_end, 0.002, CONTROL_PERIOD, model.params.saddle_half_length, 0.002)
+    }
+
+    #[test]
+    fn periodic_lqr_of_a_constant_system_is_the_dare_gain() {
+        let model = Model::new(Params::default()).unwrap();
+        let o = orbit(&model, 5.0, &OrbitOptions::default()).unwrap();
+        let (a, b) = (o.a[0], o.b[0]);
+        let q = StateMatrix::identity();
+        let r = SMatrix::<f64, NU, NU>::identity();
+        let (k, _) = periodic_lqr(&vec![a; 50], &vec![b; 50], &q, &r).unwrap();
+        let to_d = |m: &[f64], rows, cols| nalgebra::DMatrix::from_column_slice(rows, cols, m);
+        let (_, kd) = super::super::riccati::dare(
+            &to_d(a.as_slice(), NS, NS),
+            &to_d(b.as_slice(), NS, NU),
+            &to_d(q.as_slice(), NS, NS),
+            &to_d(r.as_slice(), NU, NU),
+        )
+        .unwrap();
+        for g in &k {
+            assert!((g - Gain::from_column_slice(kd.as_slice())).abs().max() < 1e-6 * kd.abs().max());
+        }
+    }
+
+    #[test]
+    fn rides_ten_seconds_at_15_and_18_5_rad_s_from_perturbed_orbit_starts() {
+        let model = Model::new(Params::default()).unwrap();
+        for omega in [15.0, 18.5] {
+            // The issue's perturbation, and a corner of the ride task's start noise.
+            for (dq, dqd) in [
+                ([0.0, 0.02, 0.02, -0.03], [0.4, 0.0, 0.0, 0.0]),
+                ([0.0, 0.02, 0.12, 0.05], [0.5, 0.1, 0.3, 0.2]),
+            ] {
+                let s = ride(&model, omega, dq, dqd, 10.0);
+                assert!(s.survived, "ω = {omega}, {dq:?} {dqd:?}: {s:?}");
+                assert!(s.min_f_saddle > 0.0 && s.min_pedal_force >= -1e-6, "ω = {omega}: {s:?}");
+            }
+        }
+    }
+}
