@@ -159,3 +159,15 @@ def test_orbit_lqr_predicts_on_observations_of_its_own_speed() -> None:
 def test_orbit_lqr_refuses_speeds_without_an_orbit(omega: float) -> None:
     with pytest.raises(ValueError, match="omega"):
         control.OrbitLQR(omega)
+
+
+def test_the_frontier_command_sweeps_and_draws(tmp_path, capsys) -> None:
+    from training import orbits
+
+    out = tmp_path / "frontier.png"
+    assert orbits.main(["--limits", "300", "--start", "30", "--stop", "31", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "highest ω  31.0 rad/s" in printed and "orbit at 10π: yes" in printed
+    assert "least tau_t_max with an orbit at 10π: 300.0" in printed
+    assert out.stat().st_size > 10_000
+    assert orbits.main(["--limits", "300", "--out", str(out)]) == 2, "an existing figure is kept"

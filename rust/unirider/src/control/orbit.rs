@@ -55,6 +55,10 @@ const C_SCALE: [f64; NC] = [100.0, 100.0, 100.0, 0.01, 0.01, 0.01, 0.01];
 const PENALTY: f64 = 1e3;
 /// An orbit is closed when every step reproduces its successor within this [rad, rad/s].
 pub const DEFECT_TOLERANCE: f64 = 1e-9;
+/// A closed, feasible orbit is optimal enough when a subproblem predicts less merit reduction
+/// than this (relative): the Gauss–Newton steps converge only linearly near the torque limits,
+/// and a tighter tolerance there costs over a hundred iterations for digits nobody rides on.
+const OPTIMALITY_TOLERANCE: f64 = 1e-6;
 /// The lowest ω the trims serve as a first guess at; faster orbits continue from slower ones.
 const TRIM_SEED_MAX: f64 = 8.0;
 /// The largest speed increment of one continuation step [rad/s].
@@ -556,7 +560,7 @@ impl Problem<'_> {
             let reduction_predicted = merit - predicted;
             let converged = pt.max_defect <= DEFECT_TOLERANCE
                 && pt.max_violation <= 1e-9
-                && reduction_predicted <= 1e-8 * (1.0 + pt.objective.abs());
+                && reduction_predicted <= OPTIMALITY_TOLERANCE * (1.0 + pt.objective.abs());
             if converged {
                 return Ok((pt, it));
             }
