@@ -10,6 +10,8 @@ pub mod allocation;
 pub mod kind;
 pub mod linearize;
 pub mod mpc;
+pub mod orbit;
+pub mod orbit_lqr;
 pub mod pedal_rule;
 pub mod policy;
 pub mod riccati;

@@ -1,0 +1,173 @@
+"""Periodic orbits (spec §8.3) and the orbit LQR that rides them."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import unirider
+from unirider import control
+
+
+@pytest.fixture(scope="module")
+def model() -> unirider.Model:
+    return unirider.Model()
+
+
+@pytest.mark.parametrize("omega", [15.0, 25.0])
+def test_orbits_at_human_cadences_re_simulate_step_by_step(model: unirider.Model, omega: float) -> None:
+    o = control.orbit(omega)
+    assert o["feasible"], o["max_defect"]
+    n, substeps, dt = o["n"], o["substeps"], o["dt_control"]
+    assert o["period"] == pytest.approx(2 * math.pi / omega, rel=1e-15)
+    assert dt == pytest.approx(o["period"] / n, rel=1e-15)
+    assert n % 2 == 0 and abs(dt - 0.01) < 0.001
+    q, qd, tau = o["q"], o["qd"], o["tau"]
+    assert q.shape == (n + 1, 4) and qd.shape == (n + 1, 4) and tau.shape == (n, 3)
+    np.testing.assert_allclose(q[-1], q[0] + [2 * math.pi, 0, 0, 0], atol=1e-12)
+    np.testing.assert_allclose(qd[-1], qd[0], atol=1e-12)
+    assert o["pedal_forces"].shape == (n * substeps, 2)
+    assert o["f_saddle"].shape == o["cp"].shape == (n * substeps,)
+    limits = model.params["tau_b_max"], model.params["tau_t_max"], model.params["tau_t_max"]
+    assert np.all(np.abs(tau) <= np.array(limits) + 1e-9)
+    worst = 0.0
+    for k in range(n):
+        run = model.simulate(q[k], qd[k], tau=tau[k], t_end=dt, dt=dt / substeps)
+        assert run["stopped"] is None
+        worst = max(worst, np.abs(run["q"][-1] - q[k + 1]).max(), np.abs(run["qd"][-1] - qd[k + 1]).max())
+        # Every physics sub-step: both feet push, the rider sits near the saddle's centre.
+        rows = slice(k * substeps, (k + 1) * substeps)
+        np.testing.assert_allclose(run["pedal_forces"][:-1], o["pedal_forces"][rows], rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(run["f_saddle"][:-1], o["f_saddle"][rows], rtol=1e-9, atol=1e-9)
+        assert run["pedal_forces"].min() >= 5.0 - 1e-6
+        assert run["f_saddle"].min() >= 150.0 - 1e-6
+        assert np.abs(run["cp"]).max() <= 0.05 + 1e-9
+    assert worst < 1e-9 and o["max_defect"] < 1e-9, worst
+
+
+def test_the_orbit_at_15_rad_s_uses_small_torques() -> None:
+    # The issue's probe: RMS 4 / 19 / 19 N·m, peaks about 40 N·m (with other margins).
+    tau = control.orbit(15.0)["tau"]
+    assert np.abs(tau).max() < 60.0
+    rms = np.sqrt((tau**2).mean(axis=0))
+    assert rms[1] == pytest.approx(rms[2], rel=1e-9), "the legs' halves are mirror images"
+    assert 10.0 < rms[1] < 30.0, rms
+
+
+@pytest.mark.parametrize(
+    ("options", "word"),
+    [
+        ({"cp_max": 0.2}, "cp_max"),
+        ({"n": 7}, "n = 7"),
+        ({"saddle_min": 0.0}, "saddle_min"),
+        ({"pedal_min": float("nan")}, "pedal_min"),
+        ({"substeps": 0}, "substeps"),
+        ({"reach_max": 1.0}, "reach_max"),
+    ],
+)
+def test_bad_options_are_value_errors_naming_them(options: dict[str, float], word: str) -> None:
+    with pytest.raises(ValueError, match=word):
+        control.orbit(15.0, **options)
+
+
+@pytest.mark.parametrize("omega", [float("nan"), 0.0, -3.0, 1e3])
+def test_bad_speeds_are_value_errors(omega: float) -> None:
+    with pytest.raises(ValueError, match="omega"):
+        control.orbit(omega)
+
+
+def test_unknown_options_are_type_errors() -> None:
+    with pytest.raises(TypeError):
+        control.orbit(15.0, margin=3.0)
+
+
+# The issue's perturbation (θs +0.02, θh +0.02, θb −0.03 rad, θ̇w +0.4 rad/s) and draws from the
+# ride task's start noise (env/task.rs), uniform in (θs, φ, θb, θ̇w, θ̇s, φ̇, θ̇b). (Of its 22 corners
+# tried, one falls at 15 rad/s: all of them at their negative extreme at once.)
+def _start(ds: float, dphi: float, db: float, dw: float, dsd: float, dpd: float, dbd: float) -> tuple[list[float], list[float]]:
+    return [0.0, ds, ds + dphi, db], [dw, dsd, dsd + dpd, dbd]
+
+
+NOISE = np.array([0.02, 0.1, 0.05, 0.5, 0.1, 0.2, 0.2])
+STARTS = [([0.0, 0.02, 0.02, -0.03], [0.4, 0.0, 0.0, 0.0])] + [
+    _start(*draw) for draw in np.random.default_rng(19).uniform(-NOISE, NOISE, size=(4, 7))
+]
+
+
+@pytest.mark.parametrize("omega", [15.0, 18.5])
+def test_the_orbit_lqr_rides_ten_seconds_from_perturbed_orbit_starts(model: unirider.Model, omega: float) -> None:
+    c = control.OrbitLQR(omega)
+    o = c.orbit()
+    assert o["feasible"] and c.gains().shape == (o["n"], 3, 8)
+    for dq, dqd in STARTS:
+        run = model.simulate(
+            o["q"][0] + dq, o["qd"][0] + dqd, t_end=10.0, dt=0.002, controller=c, control_period=0.01,
+            pedal_mode="project",
+        )  # fmt: skip
+        assert run["stopped"] is None and run["t"][-1] == pytest.approx(10.0)
+        assert run["f_saddle"].min() > 0.0, (omega, dq, dqd)
+        assert np.abs(run["cp"]).max() < model.params["saddle_half_length"]
+        assert np.abs(run["q"][:, 1]).max() < 0.5 and np.abs(run["q"][:, 3]).max() < 0.8
+        assert run["pedal_forces"].min() >= -1e-6
+        # It rides at the orbit's speed: about 10 s · ω of wheel angle.
+        assert run["q"][-1, 0] - run["q"][0, 0] == pytest.approx(10.0 * omega, abs=1.0)
+
+
+def test_the_trim_lqr_falls_where_the_orbit_lqr_rides(model: unirider.Model) -> None:
+    # The test above would pass for any controller that rides 15 rad/s: the trim LQR does not.
+    o = control.orbit(15.0)
+    run = model.simulate(o["q"][0], o["qd"][0], t_end=10.0, dt=0.002, controller=control.TrimLQR(15.0),
+                         control_period=0.01, pedal_mode="project")  # fmt: skip
+    fell = (
+        run["stopped"] is not None
+        or run["f_saddle"].min() <= 0.0
+        or np.abs(run["cp"]).max() > model.params["saddle_half_length"]
+        or np.abs(run["q"][:, 1]).max() > 0.5
+    )
+    assert fell
+
+
+def test_orbit_lqr_in_the_batch_rides_the_ride_task() -> None:
+    from unirider import TERMINATION_NAMES, IwaseAstromEnv
+
+    env = IwaseAstromEnv(task="ride", controller="orbit_lqr", config={"speed_min": 1.0, "speed_max": 1.0})
+    assert env.unwrapped.config["controller"] == "orbit_lqr" if hasattr(env.unwrapped, "config") else True
+    for seed in range(3):
+        env.reset(seed=seed)
+        for _ in range(1000):
+            _, _, terminated, truncated, info = env.step(np.zeros(3))
+            assert not terminated, TERMINATION_NAMES[info["termination"]]
+        assert abs(info["speed"] - 1.0) < 0.3
+
+
+def test_orbit_lqr_predicts_on_observations_of_its_own_speed() -> None:
+    from unirider import IwaseAstromEnv
+
+    env = IwaseAstromEnv(task="ride", config={"speed_min": 15.0 * 0.225, "speed_max": 15.0 * 0.225})
+    obs, _ = env.reset(seed=1)
+    c = control.OrbitLQR(15.0)
+    action, state = c.predict(obs)
+    assert action.shape == (3,) and action.dtype == np.float32 and state is None
+    assert np.all(np.abs(action) <= 1.0)
+    with pytest.raises(ValueError, match="ω_ref"):
+        control.OrbitLQR(18.5).predict(obs)
+
+
+@pytest.mark.parametrize("omega", [float("nan"), 0.0, 0.5])
+def test_orbit_lqr_refuses_speeds_without_an_orbit(omega: float) -> None:
+    with pytest.raises(ValueError, match="omega"):
+        control.OrbitLQR(omega)
+
+
+def test_the_frontier_command_sweeps_and_draws(tmp_path, capsys) -> None:
+    from training import orbits
+
+    out = tmp_path / "frontier.png"
+    assert orbits.main(["--limits", "300", "--start", "30", "--stop", "31", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "highest ω  31.0 rad/s" in printed and "orbit at 10π: yes" in printed
+    assert "least tau_t_max with an orbit at 10π: 300.0" in printed
+    assert out.stat().st_size > 10_000
+    assert orbits.main(["--limits", "300", "--out", str(out)]) == 2, "an existing figure is kept"
