@@ -87,7 +87,7 @@ class _Config(TypedDict, total=False):
     muscle_activation_time: float
     muscle_deactivation_time: float
     pedal_mode: Literal["project", "clip", "free"]
-    controller: Literal["trim_lqr", "split_lqr", "mpc"] | None
+    controller: Literal["trim_lqr", "split_lqr", "mpc", "orbit_lqr"] | None
     mpc_horizon: int
     mpc_samples: int
     mpc_sigma: float

@@ -127,7 +127,7 @@ impl PyOrbitLqr {
         t: f64,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let (q, qd, t) = (vector::<4>(q, "q")?, vector::<4>(qd, "qd")?, scalar(t, "t")?);
-        let tau = guarded(|| Ok(self.inner.act(&self.model, q, qd, t)))?;
+        let tau = guarded(|| self.inner.act(&self.model, q, qd, t))?;
         Ok(PyArray1::from_slice(py, &tau))
     }
 
@@ -158,7 +158,7 @@ impl PyOrbitLqr {
         let _ = (state, episode_start, deterministic);
         let (c, model) = (&self.inner, &self.model);
         let torques =
-            |rows: &[f32], width| torques_at_own_reference(c.omega(), rows, width, |d| c.act_observed(model, d));
+            |rows: &[f32], width| torques_at_own_reference(c.omega(), rows, width, |d| Ok(c.act_observed(model, d)));
         Ok((predict_with(py, model, obs, torques)?, None))
     }
 

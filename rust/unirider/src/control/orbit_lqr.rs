@@ -321,9 +321,9 @@ impl Controller for OrbitLqr {
         self.lag0 = self.gains.phase_lag(q0[0]);
     }
 
-    fn act(&mut self, model: &Model, q: [f64; NQ], qd: [f64; NQ], t: f64) -> [f64; 3] {
+    fn act(&mut self, model: &Model, q: [f64; NQ], qd: [f64; NQ], t: f64) -> Result<[f64; 3]> {
         let wheel_error = q[0] - (self.theta_w0 + self.gains.omega * t);
-        self.torque(model, &q, &qd, wheel_error)
+        Ok(self.torque(model, &q, &qd, wheel_error))
     }
 
     fn boxed_clone(&self) -> Box<dyn Controller> {
