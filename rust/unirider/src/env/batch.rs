@@ -799,10 +799,11 @@ mod tests {
     #[test]
     fn a_planner_step_stops_inside_a_rider() {
         use crate::interrupt;
-        use std::time::{Duration, Instant};
         let p = Params::default();
-        // One plan ≈ 1.5·10⁵ sub-steps of rollouts (≈ 0.3 s of one core) a rider.
-        let json = serde_json::json!({"controller": "mpc", "mpc_screen": false, "mpc_horizon": 500, "mpc_samples": 60,
+        // One plan ≈ 0.45 s of one core a rider (measured on the development machine; rollouts
+        // end early where a rider falls): far longer than the interval between two asks of the
+        // hook, on a machine several times faster too.
+        let json = serde_json::json!({"controller": "mpc", "mpc_screen": false, "mpc_horizon": 500, "mpc_samples": 1500,
                                       "speed_min": 1.0, "speed_max": 1.0});
         let cfg = EnvConfig::with_overrides(Task::Ride, &p, &json).unwrap();
         for threads in [1, 2] {
@@ -821,9 +822,13 @@ mod tests {
             let mut buf = Buffers::new(2, ob::BASE_SIZE);
             b.reset(Seeds::Keep, None, &mut buf.outputs()).unwrap();
             fresh.reset(Seeds::Keep, None, &mut buf.outputs()).unwrap();
-            // Stop once the planning is under way: polled by riders, the step would not notice.
-            let start = Instant::now();
-            let hook: interrupt::Hook = Box::new(move || start.elapsed() > Duration::from_millis(60));
+            // Stop at the second ask of the hook, one interval (50 ms) into the first rider's
+            // plan: polled by riders, the step would not notice.
+            let asked = std::cell::Cell::new(0);
+            let hook: interrupt::Hook = Box::new(move || {
+                asked.set(asked.get() + 1);
+                asked.get() >= 2
+            });
             let stopped = interrupt::with_hook(hook, || b.step(&[0.0; 6], &mut buf.outputs()));
             assert_eq!(stopped, Err(Error::Interrupted), "{threads} threads");
             let stepped = b.riders().iter().filter(|r| r.steps == 1).count();

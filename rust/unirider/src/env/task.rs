@@ -551,7 +551,9 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(
-            e.contains("\"TrimLqr\"") && e.contains("\"trim_lqr\", \"split_lqr\" or \"mpc\"") && e.contains("\"none\""),
+            e.contains("\"TrimLqr\"")
+                && e.contains("\"trim_lqr\", \"split_lqr\", \"mpc\" or \"orbit_lqr\"")
+                && e.contains("\"none\""),
             "{e}"
         );
     }
