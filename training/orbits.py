@@ -5,6 +5,13 @@ peak torques and the least saddle force along each curve, and whether an orbit e
 paper's 10π rad/s.
 
     python -m training.orbits --out docs/figures/orbit_frontier.png
+    python -m training.orbits --rides 250     # the orbit LQR at 10π with tau_t_max = 250 N·m
+
+``--rides TAU`` builds the orbit LQR at 10π with that thigh limit and rides it for 10 s (RK4 at
+2 ms, the orbit's control steps, pedal rule "project") from the orbit's own start, from that
+start perturbed by θs +0.02, θh +0.02, θb −0.03 rad and θ̇w +0.4 rad/s, and from the paper's
+start (every angle 0, θ̇w = 10π); it prints when each of the environment's end rules would
+first end the ride.
 
 The PNG is written whole or not at all; an existing file is kept unless ``--overwrite``.
 """
@@ -51,6 +58,45 @@ def sweep(tau_t_max: float, start: float, step: float, stop: float) -> tuple[lis
         omega += step
     at_paper = bool(control.orbit(PAPER_SPEED, model)["feasible"])
     return rows, at_paper
+
+
+START_PERTURBATION = (np.array([0.0, 0.02, 0.02, -0.03]), np.array([0.4, 0.0, 0.0, 0.0]))
+
+
+def rides(tau_t_max: float, seconds: float = 10.0) -> None:
+    """The orbit LQR at 10π from three starts (module doc), judged by the environment's end rules."""
+    model = unirider.Model({"tau_t_max": tau_t_max})
+    lqr = control.OrbitLQR(PAPER_SPEED, model)
+    o = lqr.orbit()
+    defaults = {f["name"]: f["default"]["ride"] for f in unirider._core.CONFIG_FIELDS}
+    half = model.params["saddle_half_length"]
+    print(f"orbit at 10π with tau_t_max {tau_t_max:.0f} N·m: feasible {o['feasible']}, peak |τ| b/tL/tR "
+          + " / ".join(f"{x:.0f}" for x in np.abs(o["tau"]).max(axis=0)) + " N·m")  # fmt: skip
+    dq, dqd = START_PERTURBATION
+    starts = {
+        "the orbit's start": (np.asarray(o["q"][0]), np.asarray(o["qd"][0])),
+        "the orbit's start, perturbed": (np.asarray(o["q"][0]) + dq, np.asarray(o["qd"][0]) + dqd),
+        "the paper's start": (np.zeros(4), np.array([PAPER_SPEED, 0.0, 0.0, 0.0])),
+    }
+    for name, (q0, qd0) in starts.items():
+        lqr.reset(q0)
+        run = model.simulate(q0, qd0, t_end=seconds, dt=0.002, controller=lqr, control_period=o["dt_control"], pedal_mode="project")
+        t, q = np.asarray(run["t"]), np.asarray(run["q"])
+        ends = {
+            "slid off": np.abs(np.asarray(run["cp"])) > half,
+            "lifted off": np.asarray(run["f_saddle"]) <= 0,
+            "saddle angle": np.abs(q[:, 1]) > defaults["theta_s_limit"],
+            "body angle": np.abs(q[:, 3]) > defaults["theta_b_limit"],
+        }
+        first = {k: float(t[np.argmax(v)]) for k, v in ends.items() if v.any()}
+        if first:
+            verdict = "ends at " + ", ".join(f"{k} {v:.3f} s" for k, v in sorted(first.items(), key=lambda kv: kv[1]))
+        elif run.get("stopped"):
+            verdict = f"stopped at {t[-1]:.3f} s: {run['stopped']}"
+        else:
+            verdict = (f"rides {t[-1]:.1f} s (least saddle force {np.min(run['f_saddle']):.0f} N, "
+                       f"largest |cp| {np.max(np.abs(run['cp'])) * 1000:.0f} mm, least pedal force {np.min(run['pedal_forces']):.1f} N)")  # fmt: skip
+        print(f"  from {name}: {verdict}", flush=True)
 
 
 def draw(curves: dict[float, list[dict[str, float]]], path: Path) -> None:
@@ -100,7 +146,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--stop", type=float, default=60.0, help="last speed tried (rad/s)")
     ap.add_argument("--out", type=Path, default=Path("results/orbit_frontier.png"))
     ap.add_argument("--overwrite", action="store_true", help="replace an existing --out")
+    ap.add_argument("--rides", type=float, metavar="TAU", help="ride the orbit LQR at 10π with tau_t_max = TAU instead")
     a = ap.parse_args(argv)
+    if a.rides is not None:
+        try:
+            rides(a.rides)
+        except ValueError as e:  # a limit the model refuses
+            print(f"python -m training.orbits: error: {e}", flush=True)
+            return 2
+        return 0
     if a.out.exists() and not a.overwrite:
         print(f"python -m training.orbits: error: {a.out} exists: pass --overwrite to replace it", flush=True)
         return 2
