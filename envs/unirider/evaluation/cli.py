@@ -211,7 +211,7 @@ def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.eval
     ap.add_argument(
         "--policy",
         action="append",
-        help="lqr, split-lqr, zero, PATH.zip (SB3) or an RLlib run folder (repeatable; default: lqr and split-lqr)",
+        help="lqr, split-lqr, mpc, orbit-lqr, zero, PATH.zip (SB3) or an RLlib run folder (repeatable; default: lqr and split-lqr)",
     )
     ap.add_argument("--task", default="ride", choices=["ride", "balance", "paper"])
     ap.add_argument("--episodes", type=int_at_least(1), default=100, help="episodes per policy (>= 1)")

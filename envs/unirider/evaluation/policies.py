@@ -17,7 +17,7 @@ import numpy as np
 from unirider.env import scale_actions
 
 #: The command lines' controller names → the in-batch controller that produces the command.
-CONTROLLER_NAMES: dict[str, str] = {"lqr": "trim_lqr", "split-lqr": "split_lqr", "mpc": "mpc"}
+CONTROLLER_NAMES: dict[str, str] = {"lqr": "trim_lqr", "split-lqr": "split_lqr", "mpc": "mpc", "orbit-lqr": "orbit_lqr"}
 
 #: Baseline names → the in-batch controller that produces the command (the action is then 0).
 BASELINES: dict[str, str | None] = {**CONTROLLER_NAMES, "zero": None}
