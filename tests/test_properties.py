@@ -1354,3 +1354,81 @@ def test_numpy_and_large_ints_are_ints_in_config():
         assert (b.config["trim_points"], b.config["mpc_seed"], b.config["mpc_horizon"]) == (8, 2**63, 8)
         assert Batch(1, seed=0, config={"mpc_seed": 2**64 - 1}).config["mpc_seed"] == 2**64 - 1
         assert "mpc_seed = " in refused(lambda: Batch(1, seed=0, config={"mpc_seed": 2**64}))
+
+
+# --------------------------------------------------------------------------------------------
+# Periodic orbits and the orbit LQR
+# --------------------------------------------------------------------------------------------
+
+#: Valid speeds whose orbits the first example solves and the cache keeps (a new speed or new
+#: margins cost up to seconds of solving); every option's valid value is its default, so that
+#: the valid calls hit the cache and the refusals are what is explored.
+ORBIT_OMEGA = Arg(st.sampled_from([5.0, 15.0]), st.one_of(SPECIAL, GARBAGE, st.sampled_from([0.0, 0.5, -15.0, 101.0, 1e9])))
+#: Margins no orbit can have (a tiny positive one is valid, and may cost a long solve).
+NO_MARGIN = st.sampled_from([math.nan, math.inf, -math.inf, -1e300, 1e300, 1.7976931348623157e308])
+ORBIT_OPTIONS = {
+    "n": Arg(st.one_of(ABSENT, st.just(0)), st.sampled_from([-1, 1, 3, 2**64, 1.5, "8", None, True])),
+    "substeps": Arg(st.one_of(ABSENT, st.just(5)), st.sampled_from([0, -1, 10**6, 2**64, 2.5, None, True])),
+    "pedal_min": Arg(st.one_of(ABSENT, st.just(5.0)), st.one_of(NO_MARGIN, st.sampled_from([-1.0, 1e7, "5", None, True]))),
+    "saddle_min": Arg(st.one_of(ABSENT, st.just(150.0)), st.one_of(NO_MARGIN, st.sampled_from([-1.0, 1e7, "x", None, True]))),
+    "cp_max": Arg(st.one_of(ABSENT, st.just(0.05)), st.one_of(NO_MARGIN, st.sampled_from([0.0, -0.05, 1.0, "x", None, True]))),
+    "reach_max": Arg(st.one_of(ABSENT, st.just(0.97)), st.one_of(NO_MARGIN, st.sampled_from([0.0, 1.5, -1.0, None, True]))),
+    "cp_weight": Arg(st.one_of(ABSENT, st.just(1.0)), st.one_of(NO_MARGIN, st.sampled_from([-1.0, "x", None, True]))),
+    "max_iterations": Arg(st.one_of(ABSENT, st.just(150)), st.sampled_from([0, -1, 2**64, 1.5, None, True])),
+}
+ORBIT_MODEL = Arg(st.one_of(ABSENT, st.none(), st.just(MODEL_POOL[0])), MODEL_ARG.bad)
+
+
+@budget(40, shrink=False)
+@given(args=arguments({"omega": ORBIT_OMEGA, "model": ORBIT_MODEL, **ORBIT_OPTIONS}))
+def test_orbit(args):
+    with time_limit(30.0):
+        o = call("orbit", _core.orbit, **args)
+        if ok(o):
+            assert o["feasible"] and o["tau"].shape == (o["n"], 3)
+
+
+@budget(25, shrink=False)
+@given(data=st.data())
+def test_orbit_lqr(data):
+    args = data.draw(arguments({"omega": ORBIT_OMEGA, "model": ORBIT_MODEL}), "args")
+    with time_limit(30.0):
+        c = call("OrbitLQR()", _core.OrbitLQR, **args)
+        if not ok(c):
+            return
+        call("omega", lambda: c.omega)
+        for method in data.draw(st.lists(st.sampled_from(["reset", "act", "act", "predict", "orbit", "gains", "theta_w0"]), max_size=6), "methods"):
+            if method == "reset":
+                call("reset", c.reset, data.draw(st.one_of(STATES["moving"][0].valid, STATES["moving"][0].bad), "q0"))
+            elif method == "act":
+                margs = data.draw(state_arguments(("q", "qd", "tau"), {"t": T_ARG}), "act")
+                margs.pop("tau", None)
+                out = call("act", c.act, **margs)
+                if ok(out):
+                    assert out.shape == (3,)
+            elif method == "predict":
+                out = call("predict", c.predict, data.draw(st.one_of(OBS_ARG.valid, OBS_ARG.bad), "obs"))
+                if ok(out):
+                    assert out[1] is None
+            elif method == "theta_w0":
+                call("theta_w0", lambda: c.theta_w0)
+            else:
+                call(method, getattr(c, method))
+        call("repr", repr, c)
+
+
+#: Every public name of ``_core`` and the test above that throws values at it (the schema
+#: tables are data, read by the tests of the environment that uses them).
+COVERED = {
+    "Batch": test_batch, "Model": test_model_construction, "MPC": test_mpc, "OrbitLQR": test_orbit_lqr,
+    "SplitLQR": test_lqr_controllers, "TrimLQR": test_lqr_controllers, "baseline_actions": test_baseline_actions,
+    "care": test_riccati, "dare": test_riccati, "linearize": test_linearize, "orbit": test_orbit, "trim": test_trim,
+    "trim_table": test_trim_table, "zoh": test_zoh,
+    "CONFIG_FIELDS": test_every_declared_field_is_thrown_at, "CONTROLLERS": test_batch, "EPISODE_FIELDS": test_batch,
+    "INFO_FIELDS": test_batch, "OBSERVATION_FIELDS": test_batch, "TERMINATION_NAMES": test_batch,
+}  # fmt: skip
+
+
+def test_every_public_name_of_the_core_is_thrown_at():
+    public = {name for name in dir(_core) if not name.startswith("_") and name != "__version__"}
+    assert public == set(COVERED), f"not covered: {sorted(public - set(COVERED))}; gone: {sorted(set(COVERED) - public)}"
