@@ -19,7 +19,7 @@ use nalgebra::{SMatrix, SVector};
 use super::allocation::Allocation;
 use super::linearize::{InputMatrix, StateMatrix, NS};
 use super::orbit::{orbit, Orbit, OrbitOptions};
-use super::trim_lqr::{allocate, posture_map, CONTROL_PERIOD, U_MAX, Z_MAX};
+use super::trim_lqr::{allocate_at, posture_map, CONTROL_PERIOD, U_MAX, Z_MAX};
 use super::Controller;
 use crate::cache::{self, Cache, Footprint};
 use crate::dynamics::NU;
@@ -281,22 +281,7 @@ impl OrbitLqr {
     /// One control step: the command, then the push-only allocation (as the trim LQR's).
     pub fn step(&self, model: &Model, q: &[f64; NQ], qd: &[f64; NQ], wheel_error: f64) -> ([f64; NU], Allocation) {
         let command = self.command(q, qd, wheel_error);
-        let bounds = model.params.tau_max();
-        let allocation = match model.dynamics(*q, *qd) {
-            Ok(dy) if command.iter().all(|v| v.is_finite()) => allocate(model, &dy, &command, &bounds),
-            _ => Allocation {
-                tau: std::array::from_fn(|i| {
-                    if command[i].is_finite() {
-                        command[i].clamp(-bounds[i], bounds[i])
-                    } else {
-                        0.0
-                    }
-                }),
-                feasible: false,
-                violation: 0.0,
-            },
-        };
-        (command, allocation)
+        (command, allocate_at(model, q, qd, &command))
     }
 
     pub fn torque(&self, model: &Model, q: &[f64; NQ], qd: &[f64; NQ], wheel_error: f64) -> [f64; NU] {

@@ -187,22 +187,7 @@ impl TrimLqr {
     /// step 5). Where the state is outside the model's reach, the command clipped to the bounds.
     pub fn step(&self, model: &Model, q: &[f64; NQ], qd: &[f64; NQ], wheel_error: f64) -> TrimLqrStep {
         let command = self.command(q, qd, wheel_error);
-        let p = &model.params;
-        let bounds = p.tau_max();
-        let allocation = match model.dynamics(*q, *qd) {
-            Ok(dy) if command.iter().all(|v| v.is_finite()) => allocate(model, &dy, &command, &bounds),
-            _ => Allocation {
-                tau: std::array::from_fn(|i| {
-                    if command[i].is_finite() {
-                        command[i].clamp(-bounds[i], bounds[i])
-                    } else {
-                        0.0
-                    }
-                }),
-                feasible: false,
-                violation: 0.0,
-            },
-        };
+        let allocation = allocate_at(model, q, qd, &command);
         TrimLqrStep { command, allocation }
     }
 
@@ -218,8 +203,29 @@ impl TrimLqr {
     }
 }
 
+/// The push-only allocation of `command` at (q, q̇) (spec §8.2 step 5); where the state is
+/// outside the model's reach or the command is not finite, the command clipped to the bounds
+/// (0 where not finite), marked infeasible.
+pub(crate) fn allocate_at(model: &Model, q: &[f64; NQ], qd: &[f64; NQ], command: &[f64; NU]) -> Allocation {
+    let bounds = model.params.tau_max();
+    match model.dynamics(*q, *qd) {
+        Ok(dy) if command.iter().all(|v| v.is_finite()) => allocate(model, &dy, command, &bounds),
+        _ => Allocation {
+            tau: std::array::from_fn(|i| {
+                if command[i].is_finite() {
+                    command[i].clamp(-bounds[i], bounds[i])
+                } else {
+                    0.0
+                }
+            }),
+            feasible: false,
+            violation: 0.0,
+        },
+    }
+}
+
 /// min (τ − τ_cmd)ᵀ Aᵀ Wa A (τ − τ_cmd), A = ∂(θ̈w, θ̈s, φ̈, θ̈b)/∂τ, s.t. P ≥ 5 N, |τ| ≤ τmax.
-pub(crate) fn allocate(model: &Model, dy: &Dynamics<f64>, command: &[f64; NU], bounds: &[f64; NU]) -> Allocation {
+fn allocate(model: &Model, dy: &Dynamics<f64>, command: &[f64; NU], bounds: &[f64; NU]) -> Allocation {
     let per_torque = dy.qdd_per_torque();
     let a = posture_map::<NQ>() * SMatrix::<f64, NQ, NU>::from_fn(|r, c| per_torque[r][c]);
     let wa = SMatrix::<f64, NQ, NQ>::from_diagonal(&SVector::from(ALLOCATION_WEIGHTS));
