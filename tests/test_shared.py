@@ -59,7 +59,8 @@ def test_every_form_pickles_after_rendering_and_renders_again(form):
 def test_the_cli_vocabularies_come_from_one_table():
     from unirider.evaluation.policies import BASELINES, CONTROLLER_NAMES, RESIDUALS
 
-    assert list(BASELINES) == ["lqr", "split-lqr", "mpc", "zero"] and list(RESIDUALS) == ["none", "lqr", "split-lqr"]
+    assert list(BASELINES) == ["lqr", "split-lqr", "mpc", "orbit-lqr", "zero"]
+    assert list(RESIDUALS) == ["none", "lqr", "split-lqr", "orbit-lqr"]
     assert {k: v for k, v in BASELINES.items() if v} == CONTROLLER_NAMES
     assert {k: v for k, v in RESIDUALS.items() if v} == {k: v for k, v in CONTROLLER_NAMES.items() if k != "mpc"}
 
