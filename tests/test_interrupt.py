@@ -344,6 +344,22 @@ def test_ctrl_c_stops_a_long_plan_within_the_target(rayon_threads):
     stop_times(code, rayon_threads, budget=60.0)
 
 
+@pytest.mark.parametrize("rayon_threads", [1, 2], indirect=True)
+def test_ctrl_c_stops_an_orbit_solve_within_the_target(rayon_threads):
+    # The orbit LQR at 10π with stronger thighs: an orbit continued from the trims through
+    # 10, 15, … rad/s (about 10 s from an empty cache), then the periodic Riccati sweeps. Each
+    # try has its own thigh limit, so no try finds the orbits of an earlier one in the cache.
+    code = f"""
+        import itertools, math
+        limits = itertools.count(250.0)
+        def start():
+            model = core.Model({{"tau_t_max": next(limits)}})
+            return lambda: core.OrbitLQR(10 * math.pi, model)
+        stop_times(start, {TRIES}, {SETTLE})
+    """
+    stop_times(code, rayon_threads, budget=60.0)
+
+
 #: 20 heights × 22 masses = 440 bodies of the ride task's speeds: about a minute of one core.
 BODY_GRID = {"bodies": {"height": [1.15, 2.1], "mass": [20, 146], "mass_step": 6}}
 
