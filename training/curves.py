@@ -16,8 +16,8 @@ file is kept unless ``--overwrite``.
 from __future__ import annotations
 
 import argparse
+import io
 import json
-import os
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,6 +25,7 @@ from typing import Sequence
 
 import numpy as np
 
+from unirider.evaluation.outputs import write_bytes
 from unirider.evaluation.policies import Policy, baseline
 from unirider.evaluation.rollouts import run_episodes
 from unirider.evaluation.streams import VALIDATION_SEED
@@ -117,14 +118,10 @@ def draw(runs: Sequence[Run], levels: dict[str, tuple[float, float]], path: Path
     axes[0, 0].legend(fontsize=8, loc="lower right")
     fig.suptitle("Learning curves (mean over seeds; band: worst to best seed)")
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp.png")
-    try:
-        fig.savefig(tmp, dpi=100)
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
-        plt.close(fig)
+    png = io.BytesIO()
+    fig.savefig(png, format="png", dpi=100)
+    plt.close(fig)
+    write_bytes(path, png.getvalue())
 
 
 def main(argv: Sequence[str] | None = None) -> int:

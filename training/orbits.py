@@ -19,8 +19,8 @@ The PNG is written whole or not at all; an existing file is kept unless ``--over
 from __future__ import annotations
 
 import argparse
+import io
 import math
-import os
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -28,6 +28,7 @@ import numpy as np
 
 import unirider
 from unirider import control
+from unirider.evaluation.outputs import write_bytes
 
 PAPER_SPEED = 10 * math.pi
 
@@ -127,14 +128,10 @@ def draw(curves: dict[float, list[dict[str, float]]], path: Path) -> None:
         ax.grid(alpha=0.3)
     fig.suptitle("Periodic orbits with the default margins: the speed frontier")
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp.png")
-    try:
-        fig.savefig(tmp, dpi=100)
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
-        plt.close(fig)
+    png = io.BytesIO()
+    fig.savefig(png, format="png", dpi=100)
+    plt.close(fig)
+    write_bytes(path, png.getvalue())
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -58,11 +58,19 @@ def json_text(obj: Any) -> str:
 
 def write_text(path: Path, text: str) -> None:
     """Writes ``text`` to ``path`` through a temporary file and ``os.replace`` (never half a file)."""
-    path = Path(path)
+    _write_whole(Path(path), lambda tmp: tmp.write_text(text))
+
+
+def write_bytes(path: Path, data: bytes) -> None:
+    """Writes ``data`` to ``path`` as ``write_text`` writes text (a figure's PNG, say)."""
+    _write_whole(Path(path), lambda tmp: tmp.write_bytes(data))
+
+
+def _write_whole(path: Path, write: Any) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
-        tmp.write_text(text)
+        write(tmp)
         os.replace(tmp, path)
     finally:
         tmp.unlink(missing_ok=True)
