@@ -664,6 +664,33 @@ def test_baseline_actions(args):
 T_ARG = Arg(st.one_of(st.floats(0, 20), st.just(0.0)), st.one_of(ANY_FLOAT, GARBAGE))
 
 
+def exercise_controller(data: st.DataObject, c: Any, methods: list[str]) -> None:
+    """Calls a drawn sequence of ``methods`` of the controller ``c`` with drawn arguments (valid
+    mostly), then its properties and repr."""
+    call("omega", lambda: c.omega)
+    for method in data.draw(st.lists(st.sampled_from(methods), max_size=6), "methods"):
+        if method == "reset":
+            call("reset", c.reset, **data.draw(state_arguments(("q0", "qd", "tau")).map(lambda a: {k: v for k, v in a.items() if k == "q0"}), "reset"))
+        elif method in ("act", "step"):
+            margs = data.draw(state_arguments(("q", "qd", "tau"), {"t": T_ARG}), method)
+            margs.pop("tau", None)
+            out = call(method, getattr(c, method), **margs)
+            if ok(out) and method == "act":
+                assert out.shape == (3,)
+        elif method == "predict":
+            extra = data.draw(st.fixed_dictionaries({}, optional={
+                "state": st.one_of(st.none(), GARBAGE), "episode_start": st.one_of(st.none(), GARBAGE),
+                "deterministic": st.one_of(st.booleans(), st.sampled_from([np.bool_(True), 1, "yes", None]))}), "predict options")
+            out = call("predict", c.predict, data.draw(st.one_of(OBS_ARG.valid, OBS_ARG.valid, OBS_ARG.bad), "obs"), **extra)
+            if ok(out):
+                assert out[1] is None
+        elif method == "theta_w0":
+            call("theta_w0", lambda: c.theta_w0)
+        else:
+            call(method, getattr(c, method))
+    call("repr", repr, c)
+
+
 @budget(150)
 @given(data=st.data())
 def test_lqr_controllers(data):
@@ -674,29 +701,8 @@ def test_lqr_controllers(data):
         c = call(f"{cls.__name__}()", cls, **args)
         if not ok(c):
             return
-        call("omega", lambda: c.omega)
         methods = ["reset", "act", "act", "gains", "predict"] + (["step", "step", "angles", "theta_w0"] if hasattr(c, "step") else [])
-        for method in data.draw(st.lists(st.sampled_from(methods), max_size=6), "methods"):
-            if method == "reset":
-                call("reset", c.reset, **data.draw(state_arguments(("q0", "qd", "tau")).map(lambda a: {k: v for k, v in a.items() if k == "q0"}), "reset"))
-            elif method in ("act", "step"):
-                margs = data.draw(state_arguments(("q", "qd", "tau"), {"t": T_ARG}), method)
-                margs.pop("tau", None)
-                out = call(method, getattr(c, method), **margs)
-                if ok(out) and method == "act":
-                    assert out.shape == (3,)
-            elif method == "predict":
-                extra = data.draw(st.fixed_dictionaries({}, optional={
-                    "state": st.one_of(st.none(), GARBAGE), "episode_start": st.one_of(st.none(), GARBAGE),
-                    "deterministic": st.one_of(st.booleans(), st.sampled_from([np.bool_(True), 1, "yes", None]))}), "predict options")
-                out = call("predict", c.predict, data.draw(st.one_of(OBS_ARG.valid, OBS_ARG.valid, OBS_ARG.bad), "obs"), **extra)
-                if ok(out):
-                    assert out[1] is None
-            elif method == "theta_w0":
-                call("theta_w0", lambda: c.theta_w0)
-            else:
-                call(method, getattr(c, method))
-        call("repr", repr, c)
+        exercise_controller(data, c, methods)
 
 
 # --------------------------------------------------------------------------------------------
@@ -1396,25 +1402,7 @@ def test_orbit_lqr(data):
         c = call("OrbitLQR()", _core.OrbitLQR, **args)
         if not ok(c):
             return
-        call("omega", lambda: c.omega)
-        for method in data.draw(st.lists(st.sampled_from(["reset", "act", "act", "predict", "orbit", "gains", "theta_w0"]), max_size=6), "methods"):
-            if method == "reset":
-                call("reset", c.reset, data.draw(st.one_of(STATES["moving"][0].valid, STATES["moving"][0].bad), "q0"))
-            elif method == "act":
-                margs = data.draw(state_arguments(("q", "qd", "tau"), {"t": T_ARG}), "act")
-                margs.pop("tau", None)
-                out = call("act", c.act, **margs)
-                if ok(out):
-                    assert out.shape == (3,)
-            elif method == "predict":
-                out = call("predict", c.predict, data.draw(st.one_of(OBS_ARG.valid, OBS_ARG.bad), "obs"))
-                if ok(out):
-                    assert out[1] is None
-            elif method == "theta_w0":
-                call("theta_w0", lambda: c.theta_w0)
-            else:
-                call(method, getattr(c, method))
-        call("repr", repr, c)
+        exercise_controller(data, c, ["reset", "act", "act", "predict", "orbit", "gains", "theta_w0"])
 
 
 #: Every public name of ``_core`` and the test above that throws values at it (the schema
