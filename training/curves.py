@@ -16,7 +16,6 @@ file is kept unless ``--overwrite``.
 from __future__ import annotations
 
 import argparse
-import io
 import json
 import re
 from dataclasses import dataclass
@@ -25,7 +24,7 @@ from typing import Sequence
 
 import numpy as np
 
-from unirider.evaluation.outputs import write_bytes
+from unirider.evaluation.outputs import png_bytes, write_bytes
 from unirider.evaluation.policies import Policy, baseline
 from unirider.evaluation.rollouts import run_episodes
 from unirider.evaluation.streams import VALIDATION_SEED
@@ -118,10 +117,7 @@ def draw(runs: Sequence[Run], levels: dict[str, tuple[float, float]], path: Path
     axes[0, 0].legend(fontsize=8, loc="lower right")
     fig.suptitle("Learning curves (mean over seeds; band: worst to best seed)")
     fig.tight_layout()
-    png = io.BytesIO()
-    fig.savefig(png, format="png", dpi=100)
-    plt.close(fig)
-    write_bytes(path, png.getvalue())
+    write_bytes(path, png_bytes(fig, dpi=100))
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -19,7 +19,6 @@ The PNG is written whole or not at all; an existing file is kept unless ``--over
 from __future__ import annotations
 
 import argparse
-import io
 import math
 from pathlib import Path
 from typing import Any, Sequence
@@ -28,7 +27,7 @@ import numpy as np
 
 import unirider
 from unirider import control
-from unirider.evaluation.outputs import write_bytes
+from unirider.evaluation.outputs import png_bytes, write_bytes
 
 PAPER_SPEED = 10 * math.pi
 
@@ -128,10 +127,7 @@ def draw(curves: dict[float, list[dict[str, float]]], path: Path) -> None:
         ax.grid(alpha=0.3)
     fig.suptitle("Periodic orbits with the default margins: the speed frontier")
     fig.tight_layout()
-    png = io.BytesIO()
-    fig.savefig(png, format="png", dpi=100)
-    plt.close(fig)
-    write_bytes(path, png.getvalue())
+    write_bytes(path, png_bytes(fig, dpi=100))
 
 
 def main(argv: Sequence[str] | None = None) -> int:

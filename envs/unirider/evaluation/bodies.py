@@ -29,7 +29,7 @@ import numpy as np
 
 import unirider
 from unirider.evaluation.agents import limit_torch_threads, load_all
-from unirider.evaluation.outputs import check_out, json_text, safe_name, write_files
+from unirider.evaluation.outputs import check_out, json_text, png_bytes, safe_name, write_files
 from unirider.evaluation.policies import BASELINES, Policy
 from unirider.evaluation.rollouts import TERMINATIONS, episode_chunks
 from unirider.evaluation.stats import bootstrap_means, percentile_interval, wilson
@@ -214,8 +214,6 @@ def training_range(policy: Policy) -> dict[str, Any] | None:
 
 def heat_map(result: dict[str, Any], name: str, trained_on: dict[str, Any] | None) -> bytes:
     """The survival heat map of one policy as PNG bytes."""
-    import io
-
     import matplotlib
 
     matplotlib.use("Agg")
@@ -245,10 +243,7 @@ def heat_map(result: dict[str, Any], name: str, trained_on: dict[str, Any] | Non
     ax.set_title(f"{name}: survival (%) of {n} episodes of 10 s per body", fontsize=9)
     fig.colorbar(im, ax=ax, fraction=0.04, pad=0.02)
     fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png")
-    plt.close(fig)
-    return buf.getvalue()
+    return png_bytes(fig)
 
 
 def _span(value: Any) -> tuple[float, float]:

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
+import io
 import json
 import math
 import os
@@ -64,6 +65,16 @@ def write_text(path: Path, text: str) -> None:
 def write_bytes(path: Path, data: bytes) -> None:
     """Writes ``data`` to ``path`` as ``write_text`` writes text (a figure's PNG, say)."""
     _write_whole(Path(path), lambda tmp: tmp.write_bytes(data))
+
+
+def png_bytes(fig: Any, dpi: float | None = None) -> bytes:
+    """A matplotlib figure as PNG bytes; the figure is closed."""
+    import matplotlib.pyplot as plt  # only where a figure exists, so matplotlib is loaded already
+
+    png = io.BytesIO()
+    fig.savefig(png, format="png", dpi=dpi)
+    plt.close(fig)
+    return png.getvalue()
 
 
 def _write_whole(path: Path, write: Any) -> None:
