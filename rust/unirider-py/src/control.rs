@@ -2,7 +2,7 @@
 //! `Model.simulate` and as SB3-style policies on the environment's observation, and the
 //! linear-algebra pieces behind them (linearization, ZOH, Riccati solvers) for inspection.
 
-use numpy::{PyArray1, PyArray2, PyArray3, PyArrayMethods};
+use numpy::{PyArray1, PyArray2, PyArray3};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList, PyTuple};
@@ -11,9 +11,10 @@ use unirider::control::riccati::DMatrix;
 use unirider::control::split_lqr::SplitLqr;
 use unirider::control::trim::{solve_trim, Trim, TrimTable};
 use unirider::control::trim_lqr::TrimLqr;
-use unirider::control::{riccati, torques_at_own_reference, torques_from_observations, Controller, ControllerKind};
+use unirider::control::{riccati, torques_from_observations, Controller, ControllerKind};
 use unirider::Model;
 
+use crate::baseline;
 use crate::convert::{arg, float_array, scalar, value_error, vector};
 use crate::guard::{guarded, native};
 use crate::params::{model_of, PyModel};
@@ -151,9 +152,7 @@ impl PyTrimLqr {
         qd: &Bound<'py, PyAny>,
         t: f64,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let (q, qd, t) = (vector::<4>(q, "q")?, vector::<4>(qd, "qd")?, scalar(t, "t")?);
-        let tau = guarded(|| self.inner.act(&self.model, q, qd, t))?;
-        Ok(PyArray1::from_slice(py, &tau))
+        baseline::act(py, &mut self.inner, &self.model, q, qd, t)
     }
 
     /// One step with diagnostics: the command before allocation and the allocation's result.
@@ -177,12 +176,7 @@ impl PyTrimLqr {
 
     /// The gain table K, shape (n, 3, 8): u = τ* − K (x − x_ref), x = [q, q̇].
     fn gains<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray3<f64>>> {
-        let k = &self.inner.gains().k;
-        let flat: Vec<f64> = k
-            .iter()
-            .flat_map(|g| (0..3).flat_map(move |r| (0..8).map(move |c| g[(r, c)])))
-            .collect();
-        PyArray1::from_vec(py, flat).reshape([k.len(), 3, 8])
+        baseline::gains(py, &self.inner.gains().k)
     }
 
     /// The crank angles θw of the table entries, shape (n,).
@@ -203,9 +197,7 @@ impl PyTrimLqr {
     ) -> PyResult<(Bound<'py, PyAny>, Option<Py<PyAny>>)> {
         let _ = (state, episode_start, deterministic);
         let (c, model) = (&self.inner, &self.model);
-        let torques =
-            |rows: &[f32], width| torques_at_own_reference(c.omega(), rows, width, |d| Ok(c.act_observed(model, d)));
-        Ok((predict_with(py, model, obs, torques)?, None))
+        baseline::predict(py, model, c.omega(), obs, |d| c.act_observed(model, d))
     }
 
     fn __repr__(&self) -> String {
@@ -250,9 +242,7 @@ impl PySplitLqr {
         qd: &Bound<'py, PyAny>,
         t: f64,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let (q, qd, t) = (vector::<4>(q, "q")?, vector::<4>(qd, "qd")?, scalar(t, "t")?);
-        let tau = guarded(|| self.inner.act(&self.model, q, qd, t))?;
-        Ok(PyArray1::from_slice(py, &tau))
+        baseline::act(py, &mut self.inner, &self.model, q, qd, t)
     }
 
     /// The two gains and their linear models: `k_ws` (4,) on [θw − θw_ref, θs, θ̇w − ω, θ̇s],
@@ -280,9 +270,7 @@ impl PySplitLqr {
     ) -> PyResult<(Bound<'py, PyAny>, Option<Py<PyAny>>)> {
         let _ = (state, episode_start, deterministic);
         let (c, model) = (&self.inner, &self.model);
-        let torques =
-            |rows: &[f32], width| torques_at_own_reference(c.omega(), rows, width, |d| Ok(c.act_observed(model, d)));
-        Ok((predict_with(py, model, obs, torques)?, None))
+        baseline::predict(py, model, c.omega(), obs, |d| c.act_observed(model, d))
     }
 
     fn __repr__(&self) -> String {

@@ -4,6 +4,7 @@
 
 use pyo3::prelude::*;
 
+mod baseline;
 mod control;
 mod convert;
 mod env;

@@ -1,19 +1,19 @@
 //! Bindings of the periodic orbits (spec §8.3): `orbit(omega, model=None, **options)` and the
 //! orbit LQR that tracks them.
 
-use numpy::{PyArray1, PyArray2, PyArray3, PyArrayMethods};
+use numpy::{PyArray1, PyArray2, PyArray3};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use unirider::control::orbit::{orbit as solve_orbit, Orbit, OrbitOptions};
 use unirider::control::orbit_lqr::OrbitLqr;
-use unirider::control::{torques_at_own_reference, Controller};
+use unirider::control::Controller;
 use unirider::Model;
 
+use crate::baseline;
 use crate::convert::{scalar, vector};
-use crate::guard::{guarded, native};
+use crate::guard::native;
 use crate::params::{model_of, PyModel};
-use crate::predict::predict_with;
 
 /// An integer option in `lo..=hi`, named in the error.
 fn count(value: i64, name: &str, lo: i64, hi: i64) -> PyResult<usize> {
@@ -126,9 +126,7 @@ impl PyOrbitLqr {
         qd: &Bound<'py, PyAny>,
         t: f64,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let (q, qd, t) = (vector::<4>(q, "q")?, vector::<4>(qd, "qd")?, scalar(t, "t")?);
-        let tau = guarded(|| self.inner.act(&self.model, q, qd, t))?;
-        Ok(PyArray1::from_slice(py, &tau))
+        baseline::act(py, &mut self.inner, &self.model, q, qd, t)
     }
 
     /// The orbit it tracks (the dict of `control.orbit`).
@@ -138,12 +136,7 @@ impl PyOrbitLqr {
 
     /// The periodic gains K, shape (n, 3, 8), one per orbit step: u = τ̄ − K (x − x̄).
     fn gains<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray3<f64>>> {
-        let k = &self.inner.gains().k;
-        let flat: Vec<f64> = k
-            .iter()
-            .flat_map(|g| (0..3).flat_map(move |r| (0..8).map(move |c| g[(r, c)])))
-            .collect();
-        PyArray1::from_vec(py, flat).reshape([k.len(), 3, 8])
+        baseline::gains(py, &self.inner.gains().k)
     }
 
     #[pyo3(signature = (obs, state=None, episode_start=None, deterministic=true))]
@@ -157,9 +150,7 @@ impl PyOrbitLqr {
     ) -> PyResult<(Bound<'py, PyAny>, Option<Py<PyAny>>)> {
         let _ = (state, episode_start, deterministic);
         let (c, model) = (&self.inner, &self.model);
-        let torques =
-            |rows: &[f32], width| torques_at_own_reference(c.omega(), rows, width, |d| Ok(c.act_observed(model, d)));
-        Ok((predict_with(py, model, obs, torques)?, None))
+        baseline::predict(py, model, c.omega(), obs, |d| c.act_observed(model, d))
     }
 
     fn __repr__(&self) -> String {
