@@ -6,9 +6,12 @@ import json
 import math
 
 import numpy as np
+import pytest
 
 from unirider.evaluation.__main__ import main
-from unirider.evaluation.suite import SUITE_TASKS, scores, task_config
+from unirider.evaluation import suite as suite_module
+from unirider.evaluation.policies import baseline
+from unirider.evaluation.suite import SUITE_TASKS, cannot_ride, compact, scores, suite, task_config
 
 
 def test_the_score_is_zero_at_the_floor_one_at_the_ceiling_and_nan_where_they_tie():
@@ -46,3 +49,35 @@ def test_the_suite_runs_two_policies_on_every_task_and_writes_one_table(tmp_path
     assert result["summary"]["lqr"]["track"]["change_speed_rmse"] > 0
     assert "change_speed_rmse" not in result["summary"]["lqr"]["ride"]
     assert main(["suite", "--policy", "lqr", "--floor", "lqr", "--ceiling", "lqr", "--out", str(tmp_path / "x")]) == 2
+
+
+def test_a_policy_that_cannot_ride_a_task_scores_nan_there_with_its_reason_and_leaves_the_iqm():
+    n = 10
+    floor, ceiling, half = np.zeros(n, bool), np.ones(n, bool), np.arange(n) < 5
+    survived = {"ride": {"lqr": floor, "mpc": ceiling, "x": half}, "track": {"lqr": floor, "mpc": ceiling}}
+    s = scores(survived, "lqr", "mpc", resamples=100, unavailable={"track": {"x": "no orbit at 0 rad/s"}})
+    assert math.isnan(s["tasks"]["track"]["x"]["score"]) and s["tasks"]["track"]["x"]["n/a"] == "no orbit at 0 rad/s"
+    assert s["iqm"]["x"]["tasks"] == ["ride"] and s["iqm"]["x"]["iqm"] == 0.5
+    # Without its floor a task has no score for anyone.
+    s = scores({"ride": {"mpc": ceiling, "x": half}}, "lqr", "mpc", resamples=100, unavailable={"ride": {"lqr": "why"}})
+    assert all(math.isnan(v["score"]) and "n/a" in v for v in s["tasks"]["ride"].values())
+
+
+def test_the_orbit_lqr_is_n_a_where_it_cannot_ride_and_any_other_error_still_stops_the_suite(monkeypatch):
+    # The recovery curve is not under test (the orbit LQR's orbits at ride speeds take ~10 s to solve).
+    monkeypatch.setattr(suite_module, "curve", lambda *args: {"points": [], "tolerance": None})
+    out = suite(["zero", "lqr", "orbit-lqr"], episodes=1, num_threads=1, floor="zero", ceiling="lqr", impulses=[0.0],
+                tasks=("balance",), bodies=None, quiet=True)  # fmt: skip
+    reason = out["summary"]["orbit-lqr"]["balance"]["n/a"]
+    assert "ω = 0.000 rad/s" in reason and "1 to 100 rad/s" in reason
+    assert out["scores"]["tasks"]["balance"]["orbit-lqr"]["n/a"] == reason and out["scores"]["iqm"]["orbit-lqr"]["tasks"] == []
+    assert out["summary"]["lqr"]["balance"]["survival_rate"] == 1.0
+    assert "| orbit-lqr | n/a |" in compact(out)
+    # A task that does not build at all is an error, not an n/a.
+    error = ValueError("something else")
+    with pytest.raises(ValueError, match="push_impulse_max"):
+        cannot_ride(baseline("orbit-lqr"), "push", 0, {"push_impulse_max": -1.0}, error)
+    with pytest.raises(ValueError, match="something else"):
+        cannot_ride(baseline("zero"), "balance", 0, {}, error)
+    with pytest.raises(ValueError, match="something else"):
+        cannot_ride(baseline("lqr"), "balance", 0, {}, error)

@@ -113,3 +113,39 @@ track:
   clip_range: 0.2
   ent_coef: 0.0
   policy_kwargs: "dict(log_std_init=-1.5, activation_fn=nn.Tanh, net_arch=dict(pi=[64, 64], vf=[64, 64]))"
+
+# Residual PPO on push and track: the push/track recipe above (256 riders, 1.5M steps) with the
+# ride residual's action scale (0.3: ±45 N·m on top of the in-batch trim LQR, which schedules on
+# the current reference on track) and its smaller initial noise (σ = e^-1 = 0.37 of the scale).
+# Measured in docs/results.md ("Push and track").
+push-residual-lqr:
+  n_envs: 256
+  n_timesteps: !!float 1.5e6
+  policy: 'MlpPolicy'
+  normalize: true
+  action_scale: 0.3
+  learning_rate: lin_1e-3
+  n_steps: 16
+  batch_size: 1024
+  n_epochs: 5
+  gamma: 0.99
+  gae_lambda: 0.95
+  clip_range: 0.2
+  ent_coef: 0.0
+  policy_kwargs: "dict(log_std_init=-1.0, activation_fn=nn.Tanh, net_arch=dict(pi=[64, 64], vf=[64, 64]))"
+
+track-residual-lqr:
+  n_envs: 256
+  n_timesteps: !!float 1.5e6
+  policy: 'MlpPolicy'
+  normalize: true
+  action_scale: 0.3
+  learning_rate: lin_1e-3
+  n_steps: 16
+  batch_size: 1024
+  n_epochs: 5
+  gamma: 0.99
+  gae_lambda: 0.95
+  clip_range: 0.2
+  ent_coef: 0.0
+  policy_kwargs: "dict(log_std_init=-1.0, activation_fn=nn.Tanh, net_arch=dict(pi=[64, 64], vf=[64, 64]))"

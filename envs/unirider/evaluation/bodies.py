@@ -31,7 +31,7 @@ import unirider
 from unirider.evaluation.agents import limit_torch_threads, load_all
 from unirider.evaluation.outputs import check_out, json_text, png_bytes, safe_name, write_files
 from unirider.evaluation.policies import BASELINES, Policy
-from unirider.evaluation.rollouts import TERMINATIONS, episode_chunks
+from unirider.evaluation.rollouts import TERMINATIONS, add_progress_arg, episode_chunks
 from unirider.evaluation.stats import bootstrap_means, percentile_interval, wilson
 from unirider.evaluation.streams import add_stream_args, check_episodes, chosen_seed, int_at_least
 
@@ -274,7 +274,7 @@ def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.eval
     g.add_argument("--out", default="results/bodies")
     g.add_argument("--overwrite", action="store_true")
     g.add_argument("--trust", action="store_true", help="load agent folders that do not match their manifest")
-    g.add_argument("--no-progress", action="store_true")
+    add_progress_arg(g)
     args = ap.parse_args(argv)
     if args.command == "table":
         print(table_text())
@@ -298,7 +298,7 @@ def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.eval
         heights, masses = axis(*args.heights), axis(*args.masses)
         t0 = time.perf_counter()
         result = evaluate_grid(policies, heights, masses, args.task, args.episodes, chosen_seed(args),
-                               args.num_threads, progress=not args.no_progress)  # fmt: skip
+                               args.num_threads, progress=args.progress)  # fmt: skip
         result["wall_s"] = time.perf_counter() - t0
         files: dict[str, str | bytes] = {"grid.json": json_text(result)}
         for p in policies:

@@ -50,7 +50,7 @@ from unirider.evaluation.compare import COMPARISON_FILES, compare, comparison_fi
 from unirider.evaluation.metrics import EpisodeRows, episode_metrics, summarize
 from unirider.evaluation.outputs import check_out, json_text, safe_name, staged_files, write_into
 from unirider.evaluation.policies import BASELINES, Policy
-from unirider.evaluation.rollouts import episode_chunks, progress_bar
+from unirider.evaluation.rollouts import add_progress_arg, episode_chunks, progress_bar
 from unirider.evaluation.streams import TEST_SEED, add_stream_args, check_episodes, chosen_seed, episode_span, int_at_least, stream_name
 from unirider.evaluation.tables import markdown_table
 
@@ -232,7 +232,7 @@ def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.eval
     )
     ap.add_argument("--config", type=parse_json, help="environment overrides (JSON object or file)")
     ap.add_argument("--params", type=parse_json, help="model parameter overrides (JSON object or file)")
-    ap.add_argument("--no-progress", action="store_true")
+    add_progress_arg(ap)
     args = ap.parse_args(argv)
     specs = args.policy or ["lqr", "split-lqr"]
     if any(spec not in BASELINES for spec in specs):  # the baselines need no torch (importing it takes ~0.7 GB)
@@ -247,7 +247,7 @@ def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.eval
             args.out,
             args.config,
             args.params,
-            progress=not args.no_progress,
+            progress=args.progress,
             overwrite=args.overwrite,
             trust=args.trust,
             first=args.first_episode,

@@ -50,6 +50,7 @@ from unirider.control import MPC, OrbitLQR, SplitLQR, TrimLQR
 from unirider.evaluation.agents import limit_torch_threads, load_policy
 from unirider.evaluation.outputs import staged_run
 from unirider.evaluation.policies import BASELINES, Policy
+from unirider.evaluation.rollouts import add_progress_arg
 from unirider.evaluation.streams import check_episodes, int_at_least
 
 #: The standard datasets: name → policy.
@@ -304,14 +305,14 @@ def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.eval
     ap.add_argument("--num-threads", type=int_at_least(1), default=2, help="episodes recorded at a time")
     ap.add_argument("--overwrite", action="store_true", help="replace an earlier dataset at --out")
     ap.add_argument("--trust", action="store_true", help="load an agent folder that does not match its manifest.json")
-    ap.add_argument("--no-progress", action="store_true")
+    add_progress_arg(ap)
     args = ap.parse_args(argv)
     if args.policy not in BASELINES and args.policy != "random":
         limit_torch_threads()
     try:
         r = write_dataset(args.policy, args.out, args.episodes, args.task, args.seed, args.info, args.dataset_id, args.config,
                           num_threads=args.num_threads, overwrite=args.overwrite, trust=args.trust,
-                          progress=not args.no_progress)  # fmt: skip
+                          progress=args.progress)  # fmt: skip
     except (ValueError, OSError, ImportError) as e:
         print(f"{prog}: error: {e}", file=sys.stderr)
         return 2

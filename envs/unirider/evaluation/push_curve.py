@@ -33,7 +33,7 @@ from unirider.evaluation.agents import limit_torch_threads, load_all
 from unirider.evaluation.cli import parse_json
 from unirider.evaluation.outputs import check_out, json_text, png_bytes, write_files
 from unirider.evaluation.policies import BASELINES, Policy
-from unirider.evaluation.rollouts import episode_chunks, progress_bar
+from unirider.evaluation.rollouts import add_progress_arg, episode_chunks, progress_bar
 from unirider.evaluation.stats import wilson
 from unirider.evaluation.streams import TEST_SEED, add_stream_args, check_episodes, chosen_seed, episode_span, int_at_least
 
@@ -222,7 +222,7 @@ def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.eval
     ap.add_argument("--trust", action="store_true", help="load agent folders whose files do not match their manifest.json")
     ap.add_argument("--config", type=parse_json, help="environment overrides (JSON object or file)")
     ap.add_argument("--params", type=parse_json, help="model parameter overrides (JSON object or file)")
-    ap.add_argument("--progress", action="store_true")
+    add_progress_arg(ap)
     args = ap.parse_args(argv)
     specs = args.policy or ["lqr"]
     if any(spec not in BASELINES for spec in specs):

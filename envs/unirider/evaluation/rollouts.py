@@ -6,6 +6,7 @@ so every policy sees the same starts.
 
 from __future__ import annotations
 
+import argparse
 from dataclasses import dataclass, field
 from typing import Any, Iterator
 
@@ -73,6 +74,11 @@ class Episode:
     def tau(self) -> np.ndarray:
         """(T, 3) applied torques (τb, τtL, τtR), sub-step means of each control step."""
         return self.info[1:, [INFO[n] for n in TAU_NAMES]]
+
+
+def add_progress_arg(ap: argparse.ArgumentParser) -> None:
+    """``--progress``/``--no-progress``, on by default: the one pair every evaluation command takes."""
+    ap.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True, help="progress bars on stderr")
 
 
 def progress_bar(desc: str, enabled: bool = True) -> Any:

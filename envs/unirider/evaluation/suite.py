@@ -18,6 +18,14 @@ policy: they are the same riders), and its interquartile mean over the tasks (IQ
 aggregate, with the interval of the same resamples). A task where floor and ceiling survive
 alike scores NaN (nothing to normalize by) and is left out of the IQM.
 
+**A policy that cannot ride a task** is reported "n/a" there with the reason, never a 0: the
+orbit LQR (``orbit-lqr``) has orbits for wheel speeds of 1–100 rad/s only, so it cannot stand
+still (``balance``) or follow ``track`` down to 0 m/s. It is n/a exactly where the task's batch
+cannot be built with the policy's in-batch controller but can without it (``cannot_ride``); any
+other error still stops the suite. An n/a task has no score for that policy and is left out of
+its IQM (the IQM's tasks are listed beside it); where the floor or the ceiling is n/a, the task
+has no score for anyone.
+
 **The held-out test stream.** The suite's episodes are not the tasks' defaults: every episode
 draws its rider's body from the whole supported range (``SUITE_BODIES``: heights 1.15–2.10 m,
 masses 20–150 kg, on a 6 × 6 grid), which no shipped training recipe uses (they train the
@@ -47,6 +55,7 @@ from unirider.evaluation.outputs import check_out, json_text, write_files
 from unirider.evaluation.policies import BASELINES, Policy
 from unirider.evaluation.push_curve import CURVE_FILES, IMPULSES, curve, figure, parse_impulses, tolerance_text
 from unirider.evaluation.push_curve import markdown as curve_markdown
+from unirider.evaluation.rollouts import add_progress_arg, episode_batch
 from unirider.evaluation.stats import BOOTSTRAP_SEED, iqm, percentile_interval, resample_counts
 from unirider.evaluation.streams import TEST_SEED, add_stream_args, check_episodes, chosen_seed, episode_span, int_at_least
 from unirider.evaluation.tables import interval_text
@@ -78,22 +87,56 @@ def torque_step_rms(summary: dict[str, Any]) -> float:
     return float(np.mean([summary[f"rate_rms_{n}"] for n in ("tau_b", "tau_tL", "tau_tR")]))
 
 
+def cannot_ride(policy: Policy, task: str, seed: int, config: dict[str, Any], error: ValueError) -> str:
+    """Why ``policy`` cannot ride ``task`` (its evaluation raised ``error``): the task's batch
+    builds without the policy's in-batch controller but not with it. Re-raises ``error`` for
+    anything else (no controller, or a task that does not build at all)."""
+    if policy.controller is None:
+        raise error
+    episode_batch(1, task, None, seed, num_threads=1, config=config)  # the task itself builds (else this raises)
+    try:
+        episode_batch(1, task, policy.controller, seed, num_threads=1, config=config)
+    except ValueError as e:
+        return str(e).replace("invalid input: ", "")
+    raise error
+
+
 def scores(
-    survived: dict[str, np.ndarray], floor: str, ceiling: str, resamples: int = SCORE_RESAMPLES, seed: int = BOOTSTRAP_SEED
+    survived: dict[str, dict[str, np.ndarray]],
+    floor: str,
+    ceiling: str,
+    resamples: int = SCORE_RESAMPLES,
+    seed: int = BOOTSTRAP_SEED,
+    unavailable: dict[str, dict[str, str]] | None = None,
 ) -> dict[str, dict[str, Any]]:
     """Per task of ``survived`` (task → policy → (episodes,) bools): each policy's normalized
     score with its bootstrap interval, the episodes resampled together for all policies; and
-    per policy the IQM over tasks on the same resamples. NaN where floor and ceiling agree."""
+    per policy the IQM over tasks on the same resamples. NaN where floor and ceiling agree.
+    ``unavailable`` (task → policy → reason): the policies that cannot ride a task, absent from
+    its ``survived``; their score there is NaN with ``"n/a"`` the reason, and so is everyone's
+    where the floor or the ceiling is among them."""
+    unavailable = unavailable or {}
     per_task: dict[str, dict[str, Any]] = {}
     reps: dict[str, list[np.ndarray]] = {}
     for i, (task, by_policy) in enumerate(survived.items()):
+        missing = unavailable.get(task, {})
+        per_task[task] = {}
+        refs = [r for r in (floor, ceiling) if r in missing]
+        if refs:
+            for p in [*by_policy, *missing]:
+                reason = missing.get(p, f"{refs[0]} (the score's {'floor' if refs[0] == floor else 'ceiling'}) is n/a")
+                per_task[task][p] = {"score": math.nan, "score_ci95": [math.nan, math.nan], "n/a": reason}
+                reps.setdefault(p, []).append(np.full(resamples, np.nan))
+            continue
         n = len(by_policy[floor])
         rng = np.random.default_rng(seed + i)
         w = np.concatenate(list(resample_counts(n, resamples, rng)))  # (resamples, n) counts
         rate = {p: s.astype(np.float64) for p, s in by_policy.items()}
         lo, hi = rate[floor].mean(), rate[ceiling].mean()
         lo_r, hi_r = w @ rate[floor] / n, w @ rate[ceiling] / n
-        per_task[task] = {}
+        for p, reason in missing.items():
+            per_task[task][p] = {"score": math.nan, "score_ci95": [math.nan, math.nan], "n/a": reason}
+            reps.setdefault(p, []).append(np.full(resamples, np.nan))
         for p, r in rate.items():
             with np.errstate(invalid="ignore", divide="ignore"):
                 point = (r.mean() - lo) / (hi - lo) if hi != lo else math.nan
@@ -117,6 +160,8 @@ def scores(
 
 
 def _score_text(s: dict[str, Any]) -> str:
+    if "n/a" in s:
+        return "n/a"
     if math.isnan(s["score"]):
         return "–"
     lo, hi = s["score_ci95"]
@@ -132,6 +177,9 @@ def markdown(result: dict[str, Any]) -> str:
     lines = [head]
     for name, tasks in result["summary"].items():
         for task, s in tasks.items():
+            if "n/a" in s:
+                lines.append(f"| {name} | {task} | n/a: {s['n/a']} | – | – | – | – | n/a |")
+                continue
             survival = interval_text(s["survival_rate"], s.get("survival_ci95"), 0, 100, " %")
             change = f"{s['change_speed_rmse']:.3f}" if "change_speed_rmse" in s else "–"
             lines.append(
@@ -143,6 +191,18 @@ def markdown(result: dict[str, Any]) -> str:
         a = result["scores"]["iqm"][name]
         iqm_text = "–" if math.isnan(a["iqm"]) else f"{a['iqm']:.2f} [{a['iqm_ci95'][0]:.2f}, {a['iqm_ci95'][1]:.2f}]"
         lines.append(f"| {name} | {tolerance_text(result['push_curve'][name]['tolerance'])} | {iqm_text} ({', '.join(a['tasks'])}) |")
+    return "\n".join(lines)
+
+
+def compact(result: dict[str, Any]) -> str:
+    """The headline: one row per policy, its survival per task, push tolerance and IQM."""
+    tasks = list(next(iter(result["summary"].values())))
+    lines = ["| policy | " + " | ".join(tasks) + " | push tolerance | IQM of the scores [95 % CI] |", "|" + "---|" * (len(tasks) + 3)]
+    for name, by_task in result["summary"].items():
+        cells = ["n/a" if "n/a" in s else interval_text(s["survival_rate"], s.get("survival_ci95"), 0, 100, " %") for s in by_task.values()]
+        a = result["scores"]["iqm"][name]
+        iqm_text = "–" if math.isnan(a["iqm"]) else f"{a['iqm']:.2f} [{a['iqm_ci95'][0]:.2f}, {a['iqm_ci95'][1]:.2f}]"
+        lines.append(f"| {name} | " + " | ".join(cells) + f" | {tolerance_text(result['push_curve'][name]['tolerance'])} | {iqm_text} |")
     return "\n".join(lines)
 
 
@@ -179,16 +239,24 @@ def suite(
             raise ValueError(f"the reference {ref!r} is none of the policies {names}")
     summary: dict[str, dict[str, Any]] = {p.name: {} for _, p in loaded}
     survived: dict[str, dict[str, np.ndarray]] = {}
+    unavailable: dict[str, dict[str, str]] = {}
     for task in tasks:
         survived[task] = {}
+        config = task_config(task, bodies)
         for _, policy in loaded:
-            s, rows = evaluate_policy(policy, task, episodes, seed, num_threads, task_config(task, bodies), None, progress)
+            try:
+                s, rows = evaluate_policy(policy, task, episodes, seed, num_threads, config, None, progress)
+            except ValueError as e:
+                reason = cannot_ride(policy, task, seed, config, e)
+                summary[policy.name][task] = {"n/a": reason}
+                unavailable.setdefault(task, {})[policy.name] = reason
+                continue
             summary[policy.name][task] = s
             survived[task][policy.name] = np.array(rows.column("survived"), bool)
     curve_n = curve_episodes or episodes
     curves = {p.name: curve(p, curve_n, seed, num_threads, None, None, impulses, progress) for _, p in loaded}
-    result = {"summary": summary, "scores": scores(survived, floor, ceiling), "push_curve": curves}
-    table = markdown(result)
+    result = {"summary": summary, "scores": scores(survived, floor, ceiling, unavailable=unavailable), "push_curve": curves}
+    table = compact(result) + "\n\n" + markdown(result)
     settings = {"tasks": list(tasks), "episodes": episodes, "curve_episodes": curve_n, "seed": seed, "floor": floor, "ceiling": ceiling, "config": {t: task_config(t, bodies) for t in tasks}, "impulses": list(impulses)}
     if out is not None:
         where = "bodies from the whole supported range" if bodies is not None else "the default body"
@@ -218,7 +286,7 @@ def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.eval
     ap.add_argument("--overwrite", action="store_true")
     ap.add_argument("--trust", action="store_true", help="load agent folders whose files do not match their manifest.json")
     ap.add_argument("--default-body", action="store_true", help="ride the default body instead of the held-out bodies (quick runs)")
-    ap.add_argument("--progress", action="store_true")
+    add_progress_arg(ap)
     args = ap.parse_args(argv)
     specs = args.policy or []
     if any(spec not in BASELINES for spec in specs):
