@@ -117,7 +117,8 @@ track:
 # Residual PPO on push and track: the push/track recipe above (256 riders, 1.5M steps) with the
 # ride residual's action scale (0.3: ±45 N·m on top of the in-batch trim LQR, which schedules on
 # the current reference on track) and its smaller initial noise (σ = e^-1 = 0.37 of the scale).
-# Measured in docs/results.md ("Push and track").
+# Measured in docs/results.md ("PPO from scratch and residual PPO on push and track"): below
+# PPO from scratch on both tasks.
 push-residual-lqr:
   n_envs: 256
   n_timesteps: !!float 1.5e6
