@@ -33,6 +33,17 @@ BODIES}``, issue 10's example ranges on the default 5 cm × 5 kg grid), measured
 ``raw``'s one body; its grid is prepared once before the rows (``bodies_prepare_s``, not in them).
 ``--body-grids`` measures the grid's trade-off, each grid in a fresh process (cold caches):
 bodies, trim tables, preparation time, the memory the batch holds and the N = 64 throughput.
+
+``--c-reference``: issue 21's ratio. The sympy-generated, CSE'd C code of the bare RK4
+(``tools/c_reference``, compiled now with ``cc -O3 -march=native`` into a temporary directory)
+steps one rider from the 4 rad/s trim under its trim torques (starting again every 100 steps,
+0.2 s, so that it stays there) on one thread; in turn with it, the raw batch of
+``C_REFERENCE_RIDERS`` riders on one thread, in lanes and one rider at a time, everything
+included (pedal rule, saddle quantities, reward, resets; sub-steps/s = env-steps/s × sub-steps
+per step, as ``cargo bench -p unirider --bench env -- batch_substeps`` counts them). Each rate is
+the median of ``--repeats`` measurements of ``--seconds``; the two ratios batch / C follow.
+
+    python -m tools.benchmark --c-reference --sizes 1 64 1024 16384 --threads 1 2 --apis raw raw-scalar --no-reference
 """
 
 from __future__ import annotations
@@ -264,6 +275,58 @@ def bench_rllib_sampling(num_env_runners: int, repeats: int) -> dict[str, Any]:
     }
 
 
+#: Riders of the batch measured against the C reference (as the criterion bench ``batch_substeps``).
+C_REFERENCE_RIDERS = 256
+#: The C reference's run: RK4 steps before it starts again from the trim (0.2 s at 2 ms).
+C_REFERENCE_RESTART = 100
+
+
+def bench_c_reference(seconds: float, repeats: int) -> dict[str, Any]:
+    """RK4 steps/s of the C reference's bare RK4 and RK4 sub-steps/s of the batch (lanes and
+    scalar), one thread each, measured in turn ``repeats`` times; medians and the ratios."""
+    from tools.c_reference.build import CReference, body_parameters
+
+    ref = CReference()
+    model = unirider.Model()
+    p = body_parameters(model.params)
+    trim = unirider._core.trim(4.0, 0.0)
+    dt = Batch(1, "ride", seed=0).config["physics_dt"]
+    args = (p, trim["q"], trim["qd"], trim["tau"], dt)
+    steps = C_REFERENCE_RESTART
+    while ref.bench(*args, steps, C_REFERENCE_RESTART) < seconds / 4:  # calibrate: about `seconds` a run
+        steps *= 2
+    steps *= 4
+    n = C_REFERENCE_RIDERS
+    batches = {"lanes": stepper_raw(n, 1, lanes=True), "scalar": stepper_raw(n, 1, lanes=False)}
+    substeps = Batch(1, "ride", seed=0).substeps
+    samples: dict[str, list[float]] = {"c_rk4_steps_per_s": [], "lanes": [], "scalar": []}
+    for _ in range(repeats):
+        samples["c_rk4_steps_per_s"].append(steps / ref.bench(*args, steps, C_REFERENCE_RESTART))
+        for path, step in batches.items():
+            samples[path].append(measure(step, n, seconds)["env_steps_per_s"] * substeps)
+    median = {k: float(np.median(v)) for k, v in samples.items()}
+    result = {
+        "compile": ref.command,
+        "riders": n,
+        "threads": 1,
+        "dt": dt,
+        "c_rk4_steps_per_s": median["c_rk4_steps_per_s"],
+        "lanes_substeps_per_s": median["lanes"],
+        "scalar_substeps_per_s": median["scalar"],
+        "lanes_over_c": median["lanes"] / median["c_rk4_steps_per_s"],
+        "scalar_over_c": median["scalar"] / median["c_rk4_steps_per_s"],
+        "samples": samples,
+        "load_average": list(os.getloadavg()),
+    }
+    print(f"\nC reference (sympy, CSE'd; {ref.command.split(' -o ')[0]}), one thread, median of {repeats}, in turn:")
+    print(f"  C bare RK4                     {result['c_rk4_steps_per_s']:>12,.0f} RK4 steps/s")
+    for path in ("lanes", "scalar"):
+        print(f"  batch {path:>6}, N={n}, everything {result[f'{path}_substeps_per_s']:>10,.0f} RK4 sub-steps/s  "
+              f"= {result[f'{path}_over_c']:.2f}× the C")  # fmt: skip
+    print(f"  load average {' '.join(f'{v:.2f}' for v in result['load_average'])}", flush=True)
+    return result
+
+
 def bodies_raw_ratios(runs: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """A new body every episode over one body, env-steps/s, for every (N, threads) with both."""
     raw = {(r["num_envs"], r["threads"]): r["env_steps_per_s"] for r in runs if r["api"] == "raw"}
@@ -308,6 +371,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--no-reference", action="store_true", help="skip CartPole / MuJoCo references")
     ap.add_argument("--sampling", action="store_true", help="also RLlib env runners (1, 2) against SB3 rollout collection")
     ap.add_argument("--sampling-repeats", type=int, default=5, help="batches measured per sampling configuration")
+    ap.add_argument("--c-reference", action="store_true", help="also the batch's RK4 sub-steps/s against the generated C's bare RK4")
     ap.add_argument("--json", default="benchmark.json", help="where to write the results")
     return ap.parse_args(argv)
 
@@ -335,6 +399,19 @@ def bench_references(seconds: float) -> dict[str, Any]:
     return references
 
 
+def print_scaling(runs: list[dict[str, Any]]) -> None:
+    """The lane and scalar paths side by side per N and thread count (where both were measured)."""
+    rate = {(r["api"], r["num_envs"], r["threads"]): r["env_steps_per_s"] for r in runs}
+    ratios = lanes_ratios(runs)
+    if not ratios:
+        return
+    print("\n| N | threads | raw-scalar env-steps/s | raw (lanes) env-steps/s | lanes / scalar |")
+    print("|---:|---:|---:|---:|---:|")
+    for r in ratios:
+        n, t = r["num_envs"], r["threads"]
+        print(f"| {n} | {t} | {rate['raw-scalar', n, t]:,.0f} | {rate['raw', n, t]:,.0f} | {r['lanes_over_scalar']:.2f}× |")
+
+
 def print_tables(runs: list[dict[str, Any]], references: dict[str, Any], grids: list[dict[str, Any]]) -> None:
     print("\n| API | N | threads | env-steps/s | physics steps/s | µs·thread per rider-step |")
     print("|---|---:|---:|---:|---:|---:|")
@@ -345,6 +422,7 @@ def print_tables(runs: list[dict[str, Any]], references: dict[str, Any], grids: 
         )
     for r in lanes_ratios(runs):
         print(f"lanes / scalar N={r['num_envs']}, {r['threads']} threads: {r['lanes_over_scalar']:.2f}×")
+    print_scaling(runs)
     sb3_64 = [r for r in runs if r["api"] == "sb3" and r["num_envs"] == 64]
     for name, ref in references.items():
         for r in sb3_64:
@@ -401,6 +479,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     references = {} if args.no_reference else bench_references(args.seconds)
     print_tables(runs, references, grids)
     sampling = bench_sampling(args.sampling_repeats) if args.sampling else []
+    c_reference = bench_c_reference(args.seconds, args.repeats) if args.c_reference else None
     result = {
         "unirider": unirider.__version__,
         "machine": {"platform": platform.platform(), "python": platform.python_version(), "cpus": os.cpu_count()},
@@ -415,6 +494,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "bodies_over_raw": bodies_raw_ratios(runs),
         "body_grids": grids,
         "sampling": sampling,
+        "c_reference": c_reference,
     }
     from unirider.evaluation.outputs import write_json
 
