@@ -89,7 +89,7 @@ def test_a_leg_out_of_reach_is_refused(reference: CReference) -> None:
 
 
 def test_the_timing_loop_runs_from_the_trim(reference: CReference) -> None:
-    trim = unirider._core.trim(4.0, 0.0)
+    trim = unirider.control.trim(4.0, 0.0)
     p = body_parameters(unirider.Model().params)
     assert reference.bench(p, trim["q"], trim["qd"], trim["tau"], 0.002, 1000, 100) > 0.0
 

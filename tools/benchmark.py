@@ -289,7 +289,7 @@ def bench_c_reference(seconds: float, repeats: int) -> dict[str, Any]:
     ref = CReference()
     model = unirider.Model()
     p = body_parameters(model.params)
-    trim = unirider._core.trim(4.0, 0.0)
+    trim = unirider.control.trim(4.0, 0.0)
     dt = Batch(1, "ride", seed=0).config["physics_dt"]
     args = (p, trim["q"], trim["qd"], trim["tau"], dt)
     steps = C_REFERENCE_RESTART
