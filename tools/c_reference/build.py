@@ -102,9 +102,16 @@ class CReference:
         """Seconds for `steps` RK4 steps (one thread), restarting from (q0, q̇0) every `restart`."""
         p, tau = _vector(p, len(PARAMS), "p"), _vector(tau, 3, "tau")
         q0, qd0 = _vector(q0, 4, "q0"), _vector(qd0, 4, "qd0")
+        if restart < 1 or steps < 0:
+            raise ValueError(f"restart must be >= 1 and steps >= 0, got restart = {restart}, steps = {steps}")
         q, qd = np.empty(4), np.empty(4)
+        # In calls of whole restarts of about 10,000 steps (tens of ms), so that Ctrl-C stops it.
+        chunk, failed, done = restart * max(1, 10_000 // restart), 0, 0
         t0 = time.perf_counter()
-        failed = self._lib.unirider_bench(_ptr(p), _ptr(q0), _ptr(qd0), _ptr(tau), float(dt), int(steps), int(restart), _ptr(q), _ptr(qd))
+        while done < steps:
+            n = min(chunk, steps - done)
+            failed += self._lib.unirider_bench(_ptr(p), _ptr(q0), _ptr(qd0), _ptr(tau), float(dt), n, int(restart), _ptr(q), _ptr(qd))
+            done += n
         seconds = time.perf_counter() - t0
         if failed:
             raise ValueError(f"{failed} of {steps} RK4 steps of the C reference failed: choose a start that stays in reach")
