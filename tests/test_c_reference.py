@@ -100,3 +100,9 @@ def test_the_generated_files_name_their_command() -> None:
     for terms, legs in zip(TERMS, ("algebraic", "acos")):
         head = (HERE / terms).read_text().splitlines()[0]
         assert f"python -m tools.c_reference.generate --legs {legs}" in head, head
+
+
+def test_the_timing_loop_refuses_a_restart_below_one(reference: CReference) -> None:
+    trim = unirider.control.trim(4.0, 0.0)
+    with pytest.raises(ValueError, match="restart must be >= 1"):
+        reference.bench(body_parameters(unirider.Model().params), trim["q"], trim["qd"], trim["tau"], 0.002, 10, 0)
