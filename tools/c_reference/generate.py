@@ -196,10 +196,14 @@ def main(argv: list[str] | None = None) -> None:
     source = emit(*derive(args.legs), args.legs)
     # Written beside the target and renamed: an interrupted run leaves the old file.
     fd, tmp = tempfile.mkstemp(dir=args.out.parent, suffix=".tmp")
-    with os.fdopen(fd, "w") as f:
-        f.write(source)
-    os.chmod(tmp, 0o644)
-    os.replace(tmp, args.out)
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(source)
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, args.out)
+    except BaseException:
+        os.unlink(tmp)
+        raise
     print(f"wrote {args.out} ({len(source.splitlines())} lines) in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
 
 
