@@ -353,6 +353,15 @@ impl TrimTable {
         }
     }
 
+    /// The posture of [`TrimTable::at`] alone, bit for bit (`at(θw).q`), without interpolating
+    /// the torques, accelerations and forces: the reward's reference, once per rider and step.
+    pub fn posture_at(&self, theta_w: f64) -> [f64; NQ] {
+        let n = self.trims.len();
+        let t = &self.trims;
+        let cubic = |a: usize| periodic_cubic(n, theta_w, |i| t[i].q[a]).0;
+        [theta_w, cubic(1), cubic(2), cubic(3)]
+    }
+
     /// dq*/dθw at θw (1 for θw itself): times ω, the reference velocity of the trim posture.
     pub fn slope(&self, theta_w: f64) -> [f64; NQ] {
         let n = self.trims.len();
@@ -371,6 +380,16 @@ mod tests {
 
     fn model() -> Model {
         Model::new(Params::default()).unwrap()
+    }
+
+    #[test]
+    fn the_posture_lookup_is_the_full_lookups_posture_bit_for_bit() {
+        let table = TrimTable::new(&model(), 2.0, 36).unwrap();
+        for k in -50..250 {
+            let theta_w = 0.0371 * k as f64 * std::f64::consts::PI;
+            let (fast, full) = (table.posture_at(theta_w), table.at(theta_w).q);
+            assert_eq!(fast.map(f64::to_bits), full.map(f64::to_bits), "at θw = {theta_w}");
+        }
     }
 
     #[test]

@@ -290,7 +290,7 @@ impl Rider {
         let grid = &self.cell(sh).grid;
         match grid.orbits.get(self.grid) {
             Some(orbit) => orbit.posture_at(theta_w),
-            None => grid.trims[self.grid].at(theta_w).q,
+            None => grid.trims[self.grid].posture_at(theta_w),
         }
     }
 
