@@ -108,6 +108,7 @@ impl<S: Real> Dynamics<S> {
     }
 
     /// `∂q̈/∂τ` (4×3): q̈ is affine in τ, `q̈ = q̈(0) + A τ`.
+    #[inline(always)]
     pub fn qdd_per_torque(&self) -> [[S; NU]; NQ] {
         let mut a = [[S::zero(); NU]; NQ];
         for u in 0..NU {

@@ -2,9 +2,11 @@
 //! planner applies inside its rollouts, written once so that both judge a fall alike.
 
 use crate::dynamics::Dynamics;
+use crate::jet::Real;
 use crate::integrate::State;
 use crate::kinematics::idx;
 use crate::model::Model;
+use crate::params::Params;
 use crate::saddle::Saddle;
 
 /// Why an episode ended (the `termination` info entry).
@@ -51,15 +53,22 @@ pub struct Limits {
 
 /// The larger leg span |J − x_p| / (l_c + l_t) of the two legs.
 pub fn leg_reach(model: &Model, dy: &Dynamics<f64>) -> f64 {
-    let p = &model.params;
+    most_reach(leg_reaches(&model.params, dy))
+}
+
+/// Each leg's |J − x_p| / (l_c + l_t), generic (in lanes, each rider's own numbers).
+#[inline(always)]
+pub(crate) fn leg_reaches<S: Real>(p: &Params, dy: &Dynamics<S>) -> [S; 2] {
     let f = &dy.kin.frame;
-    f.legs
-        .iter()
-        .map(|leg| {
-            let d = f.hip_joint - leg.pedal;
-            d.dot(d).sqrt() / (p.l_c + p.l_t)
-        })
-        .fold(0.0, f64::max)
+    f.legs.map(|leg| {
+        let d = f.hip_joint - leg.pedal;
+        d.dot(d).sqrt() / (p.l_c + p.l_t)
+    })
+}
+
+/// The larger of the legs' reaches ([`leg_reach`]).
+pub(crate) fn most_reach(reaches: [f64; 2]) -> f64 {
+    reaches.into_iter().fold(0.0, f64::max)
 }
 
 /// Why the episode ends at state `s` with these saddle quantities and leg reach (the first

@@ -71,25 +71,33 @@ pub struct PedalAffine {
 
 impl PedalAffine {
     pub fn new(dy: &Dynamics<f64>, p: &Params) -> Self {
-        // P is linear in (q̈, τ) for fixed kinematics and q̈ is affine in τ: evaluate the
-        // constant part and each unit torque's increment exactly.
-        let qdd0 = dy.qdd(&[0.0; NU]);
-        let p0 = pedal_forces(dy, p, &qdd0, &[0.0; NU]);
-        let per_torque = dy.qdd_per_torque();
-        let mut g = [[0.0; NU]; 2];
-        for u in 0..NU {
-            let mut tau = [0.0; NU];
-            tau[u] = 1.0;
-            let qdd: [f64; NQ] = std::array::from_fn(|r| qdd0[r] + per_torque[r][u]);
-            let pu = pedal_forces(dy, p, &qdd, &tau);
-            for k in 0..2 {
-                g[k][u] = pu[k] - p0[k];
-            }
-        }
+        let (p0, g) = pedal_affine(dy, p);
         PedalAffine { p0, g }
     }
 
     pub fn eval(&self, tau: &[f64; NU]) -> [f64; 2] {
         std::array::from_fn(|k| self.p0[k] + (0..NU).map(|u| self.g[k][u] * tau[u]).sum::<f64>())
     }
+}
+
+/// `(P0, G)` of [`PedalAffine`], generic: in lanes each rider's own numbers bit for bit.
+#[inline(always)]
+pub fn pedal_affine<S: Real>(dy: &Dynamics<S>, p: &Params) -> ([S; 2], [[S; NU]; 2]) {
+    // P is linear in (q̈, τ) for fixed kinematics and q̈ is affine in τ: evaluate the
+    // constant part and each unit torque's increment exactly.
+    let zero = [S::zero(); NU];
+    let qdd0 = dy.qdd(&zero);
+    let p0 = pedal_forces(dy, p, &qdd0, &zero);
+    let per_torque = dy.qdd_per_torque();
+    let mut g = [[S::zero(); NU]; 2];
+    for u in 0..NU {
+        let mut tau = zero;
+        tau[u] = S::cst(1.0);
+        let qdd: [S; NQ] = std::array::from_fn(|r| qdd0[r] + per_torque[r][u]);
+        let pu = pedal_forces(dy, p, &qdd, &tau);
+        for k in 0..2 {
+            g[k][u] = pu[k] - p0[k];
+        }
+    }
+    (p0, g)
 }

@@ -31,9 +31,31 @@ pub struct Saddle {
 
 impl Saddle {
     pub fn new(dy: &Dynamics<f64>, p: &Params, mass: &[f64; NX], qdd: &[f64; NQ], tau: &[f64; NU]) -> Self {
+        SaddleTerms::new(dy, p, mass, qdd, tau).saddle(p)
+    }
+}
+
+/// What [`Saddle`] is made of before its divisions by the pressing force (which depend on
+/// the force's sign), generic: in lanes each rider's own numbers bit for bit.
+#[derive(Clone, Copy, Debug)]
+pub struct SaddleTerms<S> {
+    pub cp: S,
+    pub tau_s: S,
+    pub f_paper: S,
+    pub f_saddle: S,
+    pub f_saddle_t: S,
+    /// The numerators of mbp_w, mbp_h, mbp_b and mbp_q.
+    pub moments: [S; 4],
+}
+
+impl<S: Real> SaddleTerms<S> {
+    #[inline(always)]
+    pub fn new(dy: &Dynamics<S>, p: &Params, mass: &[f64; NX], qdd: &[S; NQ], tau: &[S; NU]) -> Self {
         let f = &dy.kin.frame;
         let q = f.q;
-        let cp = p.R * (q[idx::TH_H] - q[idx::TH_S]);
+        // R (θh − θs), written in the operand order of the lane type (the product is exact
+        // to commute).
+        let cp = (q[idx::TH_H] - q[idx::TH_S]) * p.R;
         let tau_s = dy.mq[1][1] * qdd[1];
 
         // eq. 32: sin θs (Cᵀλ)_9 + cos θs (Cᵀλ)_10 (1-based rows of the hip's x, y).
@@ -42,27 +64,53 @@ impl Saddle {
         let f_paper = f.saddle_normal.x * ctl_x + f.saddle_normal.y * ctl_y;
 
         let load = saddle_contact(dy, p, qdd, tau);
-        let f_saddle = load.dot(f.saddle_normal);
-        let f_saddle_t = load.dot(f.saddle_tangent);
-
-        let force = match p.mbp_force {
-            MbpForce::Saddle => f_saddle,
-            MbpForce::Paper => f_paper,
-        };
-        // eq. 29 split term by term (paper Fig. 15); undefined without a pressing force.
-        let per_force = |x: f64| if force > 0.0 { x / force } else { f64::NAN };
         let rhs = dy.generalized_force(tau);
-        Saddle {
+        SaddleTerms {
             cp,
             tau_s,
             f_paper,
-            f_saddle,
-            f_saddle_t,
-            mbp: cp + per_force(tau_s),
-            mbp_w: per_force(-dy.mq[1][0] * qdd[0]),
-            mbp_h: per_force(-dy.mq[1][2] * qdd[2]),
-            mbp_b: per_force(-dy.mq[1][3] * qdd[3]),
-            mbp_q: per_force(rhs[1]),
+            f_saddle: load.dot(f.saddle_normal),
+            f_saddle_t: load.dot(f.saddle_tangent),
+            moments: [-dy.mq[1][0] * qdd[0], -dy.mq[1][2] * qdd[2], -dy.mq[1][3] * qdd[3], rhs[1]],
+        }
+    }
+
+    /// Lane `i`'s terms (the terms themselves for scalars).
+    #[inline(always)]
+    pub fn lane(&self, i: usize) -> SaddleTerms<f64> {
+        let m = |v: S| v.lane(i);
+        SaddleTerms {
+            cp: m(self.cp),
+            tau_s: m(self.tau_s),
+            f_paper: m(self.f_paper),
+            f_saddle: m(self.f_saddle),
+            f_saddle_t: m(self.f_saddle_t),
+            moments: self.moments.map(m),
+        }
+    }
+}
+
+impl SaddleTerms<f64> {
+    /// The saddle quantities: the MBP and its terms per the force `p.mbp_force` chooses.
+    pub fn saddle(&self, p: &Params) -> Saddle {
+        let force = match p.mbp_force {
+            MbpForce::Saddle => self.f_saddle,
+            MbpForce::Paper => self.f_paper,
+        };
+        // eq. 29 split term by term (paper Fig. 15); undefined without a pressing force.
+        let per_force = |x: f64| if force > 0.0 { x / force } else { f64::NAN };
+        let [w, h, b, q] = self.moments;
+        Saddle {
+            cp: self.cp,
+            tau_s: self.tau_s,
+            f_paper: self.f_paper,
+            f_saddle: self.f_saddle,
+            f_saddle_t: self.f_saddle_t,
+            mbp: self.cp + per_force(self.tau_s),
+            mbp_w: per_force(w),
+            mbp_h: per_force(h),
+            mbp_b: per_force(b),
+            mbp_q: per_force(q),
         }
     }
 }
@@ -70,6 +118,7 @@ impl Saddle {
 /// The saddle's contact force on the hip (world frame), by Newton–Euler on the rider (hip,
 /// upper body, both legs with their feet): the only external forces are gravity, the saddle
 /// contact and the two crank pins. Generic, so that jets differentiate `f_saddle`.
+#[inline(always)]
 pub fn saddle_contact<S: Real>(dy: &Dynamics<S>, p: &Params, qdd: &[S; NQ], tau: &[S; NU]) -> V2<S> {
     let mut load = inertial_load(dy, p, p.m_h, idx::X_H, qdd) + inertial_load(dy, p, p.m_b, idx::X_B, qdd);
     let pins = pin_forces(dy, p, qdd, tau);

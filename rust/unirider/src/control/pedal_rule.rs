@@ -108,17 +108,43 @@ impl PedalRule {
 
     /// "project" past its first evaluation: the torques closest to the command with P ≥ 0.
     pub fn project(&self, dy: &Dynamics<f64>, p: &Params, cmd: &[f64; NU]) -> Applied {
-        let a = push_only(&self.hessian, cmd, &PedalAffine::new(dy, p), 0.0, &self.tau_max);
-        let altered = (0..NU).any(|u| (a.tau[u] - cmd[u]).abs() > 1e-9 * self.tau_max[u]);
-        let qdd = dy.qdd(&a.tau);
-        let pedals = pedal_forces(dy, p, &qdd, &a.tau);
-        Applied {
+        let projection = self.projected_torque(&PedalAffine::new(dy, p), cmd);
+        let qdd = dy.qdd(&projection.tau);
+        let pedals = pedal_forces(dy, p, &qdd, &projection.tau);
+        projection.applied(qdd, pedals)
+    }
+
+    /// The QP of "project" on a state's `P = P0 + Gτ` (`env::lanes` builds P0 and G and
+    /// evaluates the answer in lanes; the QP is each rider's own).
+    pub fn projected_torque(&self, pedals: &PedalAffine, cmd: &[f64; NU]) -> Projection {
+        let a = push_only(&self.hessian, cmd, pedals, 0.0, &self.tau_max);
+        Projection {
             tau: a.tau,
+            altered: (0..NU).any(|u| (a.tau[u] - cmd[u]).abs() > 1e-9 * self.tau_max[u]),
+            feasible: a.feasible,
+        }
+    }
+}
+
+/// The torque "project" applies instead of a command, before its evaluation.
+#[derive(Clone, Copy, Debug)]
+pub struct Projection {
+    pub tau: [f64; NU],
+    pub altered: bool,
+    /// Both pedal forces can be kept ≥ 0.
+    pub feasible: bool,
+}
+
+impl Projection {
+    /// The applied torque with its evaluation (q̈ and the pedal forces under `tau`).
+    pub fn applied(self, qdd: [f64; NQ], pedals: [f64; 2]) -> Applied {
+        Applied {
+            tau: self.tau,
             qdd,
             pedals,
-            altered,
+            altered: self.altered,
             // The same measure as the other modes (sum over the feet), not the QP's worst foot.
-            violation: if a.feasible { 0.0 } else { shortfall(&pedals) },
+            violation: if self.feasible { 0.0 } else { shortfall(&pedals) },
         }
     }
 }

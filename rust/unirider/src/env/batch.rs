@@ -206,7 +206,7 @@ impl Rows<'_> {
             let torques: [Option<[f64; NU]>; LANES] = commands.map(|c| c.map(|c| c.tau));
             let subs = lanes::integrate(sh, &mut self.riders[start..end], &torques[..end - start]);
             for k in start..end {
-                let (Some(command), Some(sub)) = (&commands[k - start], &subs[k - start]) else {
+                let (Some(command), Some((sub, end))) = (&commands[k - start], &subs[k - start]) else {
                     continue;
                 };
                 let rider = &mut self.riders[k];
@@ -217,7 +217,7 @@ impl Rows<'_> {
                     terminated: &mut self.terminated[k],
                     truncated: &mut self.truncated[k],
                 };
-                rider.finish_step(sh, command, sub, &mut slot);
+                rider.finish_step(sh, command, sub, end.as_ref(), &mut slot);
                 if mode == Autoreset::SameStep && rider.needs_reset {
                     self.terminal_obs[k * w..(k + 1) * w].copy_from_slice(slot.obs);
                     rider.reset(sh, slot.obs, None);

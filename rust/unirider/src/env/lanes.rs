@@ -1,25 +1,31 @@
 //! Phase 2 of a control step (the sub-steps, `Rider::substep`) for up to four riders at once:
 //! their dynamics, first pedal-rule evaluation and RK4 stages in [`F64x4`] lanes, the per-rider
-//! decisions (the pedal rule's projection, a sub-step's failure) after each vector evaluation.
+//! decisions (the pedal rule's projection, a sub-step's failure) after each vector evaluation;
+//! then the evaluation at the step's end state (`Rider::evaluate_end`: dynamics, the pedal
+//! rule, the saddle quantities and the legs' reach) in lanes too. Where "project" finds a foot
+//! pulling, its `P = P0 + Gτ` and the evaluation of its answer are lane work as well; only
+//! the QP itself is each rider's alone.
 //!
 //! Lanes give every rider the numbers of its scalar sub-step bit for bit (`crate::lanes`), so
 //! the batch may group riders as it likes: wherever a lane evaluation fails (a rider out of
 //! its legs' reach, a non-finite state), the sub-step is done again rider by rider by the scalar
 //! code, which then decides, and a rider that fails stops as it would alone.
 
-use crate::control::pedal_rule::Applied;
+use crate::control::pedal_rule::{Applied, PedalRule};
 use crate::dynamics::{accelerations, Dynamics, NU};
 use crate::env::actuator::Muscles;
-use crate::env::rider::{Rider, SubStepRun, SubSteps};
+use crate::env::rider::{EndEval, Readout, Rider, SubStepRun, SubSteps};
 use crate::env::shared::Shared;
 use crate::env::step_info::actuator_angles;
+use crate::episode_end::{leg_reaches, most_reach};
 use crate::error::Result;
 use crate::integrate::{rk4_step_from, State};
 use crate::kinematics::{NQ, NX};
 use crate::lanes::{avx2, F64x4, LANES};
 use crate::model::MAX_ANGLE;
 use crate::params::Params;
-use crate::pedals::pedal_forces;
+use crate::pedals::{pedal_affine, pedal_forces, PedalAffine};
+use crate::saddle::SaddleTerms;
 
 /// One rider's sub-step, evaluated and not yet committed.
 struct Planned {
@@ -30,9 +36,14 @@ struct Planned {
     next: Option<State>,
 }
 
+/// What the sub-steps of a control step did and the evaluation at its end state
+/// (`Rider::evaluate_end`).
+pub(crate) type Stepped = (SubSteps, Option<EndEval>);
+
 /// The sub-steps of one control step for `riders[k]` under `cmds[k]` (None: not stepped), in
-/// lanes while at least two riders of one body are still stepping. Returns their [`SubSteps`].
-pub(crate) fn integrate(sh: &Shared, riders: &mut [Rider], cmds: &[Option<[f64; NU]>]) -> [Option<SubSteps>; LANES] {
+/// lanes while at least two riders of one body are still stepping, and the evaluation at the
+/// end states, in lanes where two or more riders of one body got there unpushed.
+pub(crate) fn integrate(sh: &Shared, riders: &mut [Rider], cmds: &[Option<[f64; NU]>]) -> [Option<Stepped>; LANES] {
     debug_assert!(riders.len() <= LANES && cmds.len() == riders.len());
     let mut runs: [SubStepRun; LANES] =
         std::array::from_fn(|k| SubStepRun::under_push(riders.get(k).map_or(0.0, Rider::push_force)));
@@ -76,7 +87,156 @@ pub(crate) fn integrate(sh: &Shared, riders: &mut [Rider], cmds: &[Option<[f64; 
             live[k] = riders[k].substep(sh, &cmd, &mut runs[k]);
         }
     }
-    std::array::from_fn(|k| cmds.get(k).copied().flatten().map(|_| runs[k].finish()))
+    let subs: [Option<SubSteps>; LANES] =
+        std::array::from_fn(|k| cmds.get(k).copied().flatten().map(|_| runs[k].finish()));
+    let ends = evaluate_ends(sh, riders, cmds, &subs, use_lanes);
+    std::array::from_fn(|k| subs[k].map(|sub| (sub, ends[k])))
+}
+
+/// `Rider::evaluate_end` of every stepped rider: in lanes for the unpushed riders that
+/// completed their sub-steps where at least two of one body did, else rider by rider.
+fn evaluate_ends(
+    sh: &Shared,
+    riders: &[Rider],
+    cmds: &[Option<[f64; NU]>],
+    subs: &[Option<SubSteps>; LANES],
+    use_lanes: bool,
+) -> [Option<EndEval>; LANES] {
+    let mut ends = [None; LANES];
+    let mut group = [0usize; LANES];
+    let mut n = 0;
+    for k in 0..LANES {
+        let (Some(sub), Some(cmd)) = (&subs[k], cmds.get(k).copied().flatten()) else {
+            continue;
+        };
+        if sub.failed() {
+            continue;
+        }
+        if sub.push() == 0.0 {
+            group[n] = k;
+            n += 1;
+        } else {
+            ends[k] = riders[k].evaluate_end(sh, &cmd, sub);
+        }
+    }
+    let group = &group[..n];
+    let one_body = group
+        .iter()
+        .all(|&k| std::ptr::eq(riders[k].cell(sh), riders[group[0]].cell(sh)));
+    if use_lanes && n >= 2 && one_body {
+        let body: [[f64; NU]; LANES] = std::array::from_fn(|j| {
+            let k = group[j.min(n - 1)];
+            riders[k].body_torque(sh, &cmds[k].expect("a stepped rider has a command"))
+        });
+        if let Some(evals) = end(sh, riders, group, &body) {
+            for (e, &k) in evals.into_iter().zip(group) {
+                ends[k] = Some(e);
+            }
+            return ends;
+        }
+    }
+    for &k in group {
+        let cmd = cmds[k].expect("a stepped rider has a command");
+        ends[k] = riders[k].evaluate_end(sh, &cmd, subs[k].as_ref().expect("a stepped rider"));
+    }
+    ends
+}
+
+/// The evaluation at the end states of the riders of `group` (2 to 4, of one body, unpushed)
+/// under their body torques `body` (lane j: rider `group[j]`, unused lanes repeating the last)
+/// through lanes; None where the lane dynamics fail (the caller then evaluates rider by rider,
+/// and the model's refusal decides). Compiled for AVX2 where the CPU has it.
+fn end(sh: &Shared, riders: &[Rider], group: &[usize], body: &[[f64; NU]; LANES]) -> Option<[EndEval; LANES]> {
+    #[cfg(target_arch = "x86_64")]
+    if avx2() {
+        #[target_feature(enable = "avx,avx2")]
+        unsafe fn avx(
+            sh: &Shared,
+            riders: &[Rider],
+            group: &[usize],
+            body: &[[f64; NU]; LANES],
+        ) -> Option<[EndEval; LANES]> {
+            end_in(sh, riders, group, body)
+        }
+        // SAFETY: the CPU has AVX2.
+        return unsafe { avx(sh, riders, group, body) };
+    }
+    end_in(sh, riders, group, body)
+}
+
+#[inline(always)]
+fn end_in(sh: &Shared, riders: &[Rider], group: &[usize], body: &[[f64; NU]; LANES]) -> Option<[EndEval; LANES]> {
+    let cell = riders[group[0]].cell(sh);
+    let (params, mass) = (&cell.model.params, cell.model.mass());
+    let rider = |j: usize| group[j.min(group.len() - 1)];
+    let q = gather(|j, i| riders[rider(j)].state.q[i]);
+    let qd = gather(|j, i| riders[rider(j)].state.qd[i]);
+    if !inputs_ok(&q, &qd) {
+        return None;
+    }
+    let dy = Dynamics::new(params, mass, q, qd).ok()?;
+    // Model::dynamics refuses a state whose Mq or generalized forces are not finite.
+    if !(all_finite(dy.mq.as_flattened()) && all_finite(&dy.bias)) {
+        return None;
+    }
+    // `PedalRule::apply` under the body's torque, then `Saddle::new` under what it applied.
+    let rule = &cell.actuation.pedal_rule;
+    let first: [([f64; NU], bool); LANES] = std::array::from_fn(|j| rule.first_torque(&body[j]));
+    let tau = gather(|j, u| first[j].0[u]);
+    let qdd = dy.qdd(&tau);
+    let pedals = pedal_forces(&dy, params, &qdd, &tau);
+    let mut applied: [Applied; LANES] =
+        std::array::from_fn(|j| Applied::first(first[j].0, qdd.map(|v| v.0[j]), pedals.map(|v| v.0[j]), first[j].1));
+    project_in(rule, &dy, params, body, &mut applied);
+    let tau = gather(|j, u| applied[j].tau[u]);
+    let qdd = gather(|j, i| applied[j].qdd[i]);
+    let saddle = SaddleTerms::new(&dy, params, mass, &qdd, &tau);
+    let reaches = leg_reaches(params, &dy);
+    let psi = actuator_angles(&dy);
+    Some(std::array::from_fn(|j| EndEval {
+        psi: psi.map(|v| v.0[j]),
+        readout: Readout {
+            saddle: saddle.lane(j).saddle(params),
+            pedal_forces: applied[j].pedals,
+            reach: most_reach(reaches.map(|v| v.0[j])),
+        },
+    }))
+}
+
+/// "project" past its first evaluation for the lanes where a foot pulls (`PedalRule::project`
+/// rider by rider): `P0 + Gτ` in lanes, each such rider's QP on its own, the answers'
+/// q̈ and pedal forces in lanes. `cmds` are the commands, `applied` the first evaluations.
+#[inline(always)]
+fn project_in(
+    rule: &PedalRule,
+    dy: &Dynamics<F64x4>,
+    p: &Params,
+    cmds: &[[f64; NU]; LANES],
+    applied: &mut [Applied; LANES],
+) {
+    let pulling: [bool; LANES] = std::array::from_fn(|j| rule.needs_projection(&applied[j]));
+    if !pulling.contains(&true) {
+        return;
+    }
+    let (p0, g) = pedal_affine(dy, p);
+    let projections = std::array::from_fn::<_, LANES, _>(|j| {
+        pulling[j].then(|| {
+            let affine = PedalAffine {
+                p0: p0.map(|v| v.0[j]),
+                g: g.map(|row| row.map(|v| v.0[j])),
+            };
+            rule.projected_torque(&affine, &cmds[j])
+        })
+    });
+    // The lanes without a projection carry their first torque along, unused.
+    let tau = gather(|j, u| projections[j].map_or(applied[j].tau[u], |pr| pr.tau[u]));
+    let qdd = dy.qdd(&tau);
+    let pedals = pedal_forces(dy, p, &qdd, &tau);
+    for (j, pr) in projections.into_iter().enumerate() {
+        if let Some(pr) = pr {
+            applied[j] = pr.applied(qdd.map(|v| v.0[j]), pedals.map(|v| v.0[j]));
+        }
+    }
 }
 
 /// One sub-step of the riders of `group` (2 to 4, of one body) through lanes; None where a
@@ -125,14 +285,10 @@ fn plan_in(sh: &Shared, riders: &[Rider], group: &[usize], cmds: &[Option<[f64; 
         return None;
     }
     let psi = actuator_angles(&dy);
-    let applied: [Applied; LANES] = std::array::from_fn(|j| {
-        let a = Applied::first(first[j].0, qdd.map(|v| v.0[j]), pedals.map(|v| v.0[j]), first[j].1);
-        if rule.needs_projection(&a) {
-            rule.project(&dy.lane(j), params, &torques[j].1)
-        } else {
-            a
-        }
-    });
+    let mut applied: [Applied; LANES] =
+        std::array::from_fn(|j| Applied::first(first[j].0, qdd.map(|v| v.0[j]), pedals.map(|v| v.0[j]), first[j].1));
+    let body: [[f64; NU]; LANES] = std::array::from_fn(|j| torques[j].1);
+    project_in(rule, &dy, params, &body, &mut applied);
     let dt = sh.cfg.physics_dt;
     let tau = gather(|j, u| applied[j].tau[u]);
     let qdd = gather(|j, i| applied[j].qdd[i]);

@@ -73,10 +73,18 @@ fn never_reset(needs_reset: bool, steps: u64) -> bool {
 
 /// What one evaluation at the end of a step gives the observation, reward and info.
 #[derive(Clone, Copy, Debug, Default)]
-struct Readout {
-    saddle: Saddle,
-    pedal_forces: [f64; 2],
-    reach: f64,
+pub(crate) struct Readout {
+    pub(crate) saddle: Saddle,
+    pub(crate) pedal_forces: [f64; 2],
+    pub(crate) reach: f64,
+}
+
+/// The evaluation at a step's end state: the actuator angles there (the last sub-step's work)
+/// and the readout under the body's torque. By [`Rider::evaluate_end`], or in lanes.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct EndEval {
+    pub(crate) psi: [f64; NU],
+    pub(crate) readout: Readout,
 }
 
 /// The torque commanded for a control step, from the action and the in-batch controller.
@@ -133,6 +141,18 @@ pub(crate) struct SubStepRun {
     done: usize,
     /// The last completed sub-step's torque and actuator angles before it, for its work.
     pending: Option<([f64; NU], [f64; NU])>,
+}
+
+impl SubSteps {
+    /// A sub-step failed: there is no end state to evaluate.
+    pub(crate) fn failed(&self) -> bool {
+        self.failed
+    }
+
+    /// The push held over the step (N).
+    pub(crate) fn push(&self) -> f64 {
+        self.push
+    }
 }
 
 impl SubStepRun {
@@ -573,7 +593,7 @@ impl Rider {
 
     /// The torque the body produces at the step's end for a command: the command itself, or
     /// the muscles' net activation.
-    fn body_torque(&self, sh: &Shared, cmd: &[f64; NU]) -> [f64; NU] {
+    pub(crate) fn body_torque(&self, sh: &Shared, cmd: &[f64; NU]) -> [f64; NU] {
         let actuation = &self.cell(sh).actuation;
         match actuation.muscle {
             Some(_) => {
@@ -593,14 +613,23 @@ impl Rider {
     pub fn step(&mut self, sh: &Shared, action: &[f64], out: &mut Slot<'_>) -> Result<()> {
         let command = self.command(sh, action)?;
         let sub = self.integrate(sh, &command.tau);
-        self.finish_step(sh, &command, &sub, out);
+        let end = self.evaluate_end(sh, &command.tau, &sub);
+        self.finish_step(sh, &command, &sub, end.as_ref(), out);
         Ok(())
     }
 
-    /// Phases 3 to 5 after the sub-steps (`env::lanes` runs phase 2 for four riders at once).
-    pub(crate) fn finish_step(&mut self, sh: &Shared, command: &Command, sub: &SubSteps, out: &mut Slot<'_>) {
+    /// Phases 3 to 5 after the sub-steps and the evaluation at the end state (None: a
+    /// sub-step or that evaluation failed); `env::lanes` runs both for four riders at once.
+    pub(crate) fn finish_step(
+        &mut self,
+        sh: &Shared,
+        command: &Command,
+        sub: &SubSteps,
+        eval: Option<&EndEval>,
+        out: &mut Slot<'_>,
+    ) {
         self.steps += 1;
-        let end = self.step_end(sh, command, sub);
+        let end = self.step_end(sh, sub, eval);
         let terms = self.reward(sh, command, sub, end.paid);
         self.prev_action = command.action;
         // The step was rewarded against the reference it was taken under; the observation
@@ -745,19 +774,28 @@ impl Rider {
         true
     }
 
-    /// Phase 3, the step's end: the readout under the body's torque, termination and the
-    /// crossing; none after a failed sub-step (the state is then the last valid one).
-    fn step_end(&mut self, sh: &Shared, command: &Command, sub: &SubSteps) -> StepEnd {
-        let end = if sub.failed {
-            None
-        } else {
-            // Under the step's push, as under its command.
-            self.cell(sh)
-                .model
-                .dynamics_pushed(self.state.q, self.state.qd, sub.push)
-                .ok()
-        };
-        let Some(dy) = end else {
+    /// The evaluation at the end state of a step under command torque `cmd`: none after a
+    /// failed sub-step (the state is then the last valid one) or where the model refuses it.
+    pub(crate) fn evaluate_end(&self, sh: &Shared, cmd: &[f64; NU], sub: &SubSteps) -> Option<EndEval> {
+        if sub.failed {
+            return None;
+        }
+        // Under the step's push, as under its command.
+        let dy = self
+            .cell(sh)
+            .model
+            .dynamics_pushed(self.state.q, self.state.qd, sub.push)
+            .ok()?;
+        Some(EndEval {
+            psi: actuator_angles(&dy),
+            readout: self.read(sh, &dy, &self.body_torque(sh, cmd)).0,
+        })
+    }
+
+    /// Phase 3, the step's end: the readout's termination and crossing, and the last sub-step's
+    /// work; none without an evaluation at the end state.
+    fn step_end(&mut self, sh: &Shared, sub: &SubSteps, eval: Option<&EndEval>) -> StepEnd {
+        let Some(&EndEval { psi, readout }) = eval else {
             return StepEnd {
                 readout: Readout::default(),
                 reason: Termination::ModelFailure,
@@ -767,9 +805,8 @@ impl Rider {
             };
         };
         if let Some((tau, before)) = sub.last {
-            self.episode.work(&tau, &before, &actuator_angles(&dy));
+            self.episode.work(&tau, &before, &psi);
         }
-        let (readout, _) = self.read(sh, &dy, &self.body_torque(sh, &command.tau));
         let reason = self.termination(sh, &self.state, &readout);
         let (crossed, paid) = self
             .crossings
