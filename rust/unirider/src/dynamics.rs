@@ -55,7 +55,18 @@ pub struct Dynamics<S: Real> {
 impl<S: Real> Dynamics<S> {
     #[inline(always)]
     pub fn new(p: &Params, mass: &[f64; NX], q: [S; NQ], qd: [S; NQ]) -> Result<Self> {
-        let jf = jet_frame(p, q, qd, Angles::Values)?;
+        Self::with_angles(p, mass, q, qd, Angles::Values)
+    }
+
+    /// [`Dynamics::new`] with the leg angles' values as `angles` asks (the rest bit for bit).
+    #[inline(always)]
+    pub(crate) fn with_angles(p: &Params, mass: &[f64; NX], q: [S; NQ], qd: [S; NQ], angles: Angles) -> Result<Self> {
+        // Read in place: moving the frame of jets out of its Result is a copy of kilobytes.
+        let frame = jet_frame(p, q, qd, angles);
+        let jf = match &frame {
+            Ok(jf) => jf,
+            Err(_) => return frame.map(|_| unreachable!()),
+        };
         let jx = coordinates(&jf);
         let Projection { mq, bias, actuation } = project(p, mass, &qd, &jx);
         Ok(Dynamics {
@@ -232,7 +243,11 @@ pub(crate) fn accelerations_pushed<S: Real>(
     tau: &[S; NU],
     push: Option<S>,
 ) -> Result<[S; NQ]> {
-    let jx = coordinates(&jet_frame(p, q, qd, Angles::RatesOnly)?);
+    let frame = jet_frame(p, q, qd, Angles::RatesOnly);
+    let jx = match &frame {
+        Ok(jf) => coordinates(jf),
+        Err(_) => return frame.map(|_| unreachable!()),
+    };
     let Projection {
         mut bias,
         mq,

@@ -161,6 +161,9 @@ pub fn frame<S: Real>(p: &Params, q: [S; NQ]) -> Result<Frame<S>> {
 pub(crate) enum Angles {
     Values,
     RatesOnly,
+    /// θt's values (the actuator angles) and θc's rates only: for the lanes' evaluations,
+    /// which read neither θc nor x (`env::lanes`).
+    ThighValues,
 }
 
 #[inline(always)]
@@ -248,17 +251,17 @@ fn leg<S: Real>(p: &Params, k: usize, pedal: V2<S>, hip_joint: V2<S>, theta_w: S
     let knee = pedal + knee_offset;
     let shank_dir = knee_offset.scaled(1.0 / p.l_c);
     let thigh_dir = (hip_joint - knee).scaled(1.0 / p.l_t);
-    let angle = |e: V2<S>| match angles {
-        Angles::Values => S::angle_of(e.x, e.y),
-        Angles::RatesOnly => S::angle_rates_of(e.x, e.y),
+    let angle = |e: V2<S>, value: bool| match value {
+        true => S::angle_of(e.x, e.y),
+        false => S::angle_rates_of(e.x, e.y),
     };
     Ok(Leg {
         pedal,
         shank: pedal + shank_dir.scaled(p.r_c), // eqs. 15, 17
         knee,
         thigh: knee + thigh_dir.scaled(p.r_t), // eqs. 19–20
-        theta_c: angle(shank_dir),
-        theta_t: angle(thigh_dir),
+        theta_c: angle(shank_dir, angles == Angles::Values),
+        theta_t: angle(thigh_dir, angles != Angles::RatesOnly),
         shank_dir,
     })
 }

@@ -20,7 +20,7 @@ use crate::env::step_info::actuator_angles;
 use crate::episode_end::{leg_reaches, most_reach};
 use crate::error::Result;
 use crate::integrate::{rk4_step_from, State};
-use crate::kinematics::{NQ, NX};
+use crate::kinematics::{Angles, NQ, NX};
 use crate::lanes::{avx2, F64x4, LANES};
 use crate::model::MAX_ANGLE;
 use crate::params::Params;
@@ -171,16 +171,32 @@ fn end_in(sh: &Shared, riders: &[Rider], group: &[usize], body: &[[f64; NU]; LAN
     let rider = |j: usize| group[j.min(group.len() - 1)];
     let q = gather(|j, i| riders[rider(j)].state.q[i]);
     let qd = gather(|j, i| riders[rider(j)].state.qd[i]);
+    evaluate_end_in(&cell.actuation.pedal_rule, params, mass, q, qd, body)
+}
+
+/// `Rider::evaluate_end` (unpushed) of four states in lanes under the pedal rule and body
+/// torques; None where a lane fails `Model::dynamics`' checks or the legs' reach.
+#[inline(always)]
+fn evaluate_end_in(
+    rule: &PedalRule,
+    params: &Params,
+    mass: &[f64; NX],
+    q: [F64x4; NQ],
+    qd: [F64x4; NQ],
+    body: &[[f64; NU]; LANES],
+) -> Option<[EndEval; LANES]> {
     if !inputs_ok(&q, &qd) {
         return None;
     }
-    let dy = Dynamics::new(params, mass, q, qd).ok()?;
+    let dy = lane_dynamics(params, mass, q, qd);
+    let Ok(dy) = &dy else {
+        return None;
+    };
     // Model::dynamics refuses a state whose Mq or generalized forces are not finite.
     if !(all_finite(dy.mq.as_flattened()) && all_finite(&dy.bias)) {
         return None;
     }
     // `PedalRule::apply` under the body's torque, then `Saddle::new` under what it applied.
-    let rule = &cell.actuation.pedal_rule;
     let first: [([f64; NU], bool); LANES] = std::array::from_fn(|j| rule.first_torque(&body[j]));
     let tau = gather(|j, u| first[j].0[u]);
     let qdd = dy.qdd(&tau);
@@ -279,7 +295,13 @@ fn plan_in(sh: &Shared, riders: &[Rider], group: &[usize], cmds: &[Option<[f64; 
     let rule = &cell.actuation.pedal_rule;
     let first: [([f64; NU], bool); LANES] = std::array::from_fn(|j| rule.first_torque(&torques[j].1));
     let tau = gather(|j, u| first[j].0[u]);
-    let (dy, qdd, pedals) = evaluate_in(params, mass, q, qd, tau).ok()?;
+    // Read in place (a move of the lanes' dynamics is a copy of kilobytes).
+    let dy = lane_dynamics(params, mass, q, qd);
+    let Ok(dy) = &dy else {
+        return None;
+    };
+    let qdd = dy.qdd(&tau);
+    let pedals = pedal_forces(dy, params, &qdd, &tau);
     // Model::dynamics refuses a state whose Mq or generalized forces are not finite.
     if !(all_finite(dy.mq.as_flattened()) && all_finite(&dy.bias)) {
         return None;
@@ -342,15 +364,11 @@ fn inputs_ok(q: &[F64x4; NQ], qd: &[F64x4; NQ]) -> bool {
     all_finite(q) && all_finite(qd) && in_range
 }
 
-type Evaluated = (Dynamics<F64x4>, [F64x4; NQ], [F64x4; 2]);
-
-/// Dynamics at the state, q̈ and the pedal forces under τ, in lanes.
+/// `Dynamics::new` in lanes without θc's values (two `atan2` per rider): nothing here reads
+/// θc or x, only D, Ḋq̇, the positions and θt (the actuator angles).
 #[inline(always)]
-fn evaluate_in(p: &Params, mass: &[f64; NX], q: [F64x4; NQ], qd: [F64x4; NQ], tau: [F64x4; NU]) -> Result<Evaluated> {
-    let dy = Dynamics::new(p, mass, q, qd)?;
-    let qdd = dy.qdd(&tau);
-    let pedals = pedal_forces(&dy, p, &qdd, &tau);
-    Ok((dy, qdd, pedals))
+fn lane_dynamics(p: &Params, mass: &[f64; NX], q: [F64x4; NQ], qd: [F64x4; NQ]) -> Result<Dynamics<F64x4>> {
+    Dynamics::with_angles(p, mass, q, qd, Angles::ThighValues)
 }
 
 /// `rk4_step_from` in lanes, with `Model::accelerations`' checks at every stage; None where a
@@ -410,4 +428,111 @@ fn rate(p: &Params, mass: &[f64; NX], s: &([F64x4; NQ], [F64x4; NQ]), tau: &[F64
     }
     let a = accelerations(p, mass, s.0, s.1, tau).ok()?;
     all_finite(&a).then_some(a)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::control::pedal_rule::PedalMode;
+    use crate::episode_end::leg_reach;
+    use crate::model::Model;
+    use crate::saddle::Saddle;
+    use rand::{Rng, SeedableRng};
+    use rand_xoshiro::Xoshiro256PlusPlus;
+
+    fn uniform(rng: &mut Xoshiro256PlusPlus, h: f64) -> f64 {
+        h * (2.0 * ((rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64) - 1.0)
+    }
+
+    /// Random groups of four states and commands, large enough that feet pull.
+    fn groups(seed: u64) -> impl Iterator<Item = ([[f64; NQ]; LANES], [[f64; NQ]; LANES], [[f64; NU]; LANES])> {
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
+        (0..600).map(move |_| {
+            let q = std::array::from_fn(|_| {
+                [uniform(&mut rng, 40.0), uniform(&mut rng, 0.3), uniform(&mut rng, 0.4), uniform(&mut rng, 0.5)]
+            });
+            let qd = std::array::from_fn(|_| std::array::from_fn(|_| uniform(&mut rng, 6.0)));
+            let tau = std::array::from_fn(|_| std::array::from_fn(|_| uniform(&mut rng, 80.0)));
+            (q, qd, tau)
+        })
+    }
+
+    fn lanes_of(a: &[[f64; NQ]; LANES]) -> [F64x4; NQ] {
+        gather(|j, i| a[j][i])
+    }
+
+    fn bits<const M: usize>(a: [f64; M]) -> [u64; M] {
+        a.map(f64::to_bits)
+    }
+
+    #[test]
+    fn the_pedal_rule_in_lanes_is_each_riders_own() {
+        let model = Model::new(Params::default()).unwrap();
+        let (p, mass) = (&model.params, model.mass());
+        for mode in [PedalMode::Project, PedalMode::Clip, PedalMode::Free] {
+            let rule = PedalRule::new(mode, p);
+            let (mut compared, mut projected) = (0, 0);
+            for (q, qd, cmd) in groups(7) {
+                let Ok(dy) = lane_dynamics(p, mass, lanes_of(&q), lanes_of(&qd)) else {
+                    continue;
+                };
+                // As `plan_in`: the first evaluation in lanes, then the projection.
+                let first: [([f64; NU], bool); LANES] = std::array::from_fn(|j| rule.first_torque(&cmd[j]));
+                let tau = gather(|j, u| first[j].0[u]);
+                let qdd = dy.qdd(&tau);
+                let pedals = pedal_forces(&dy, p, &qdd, &tau);
+                let mut applied: [Applied; LANES] = std::array::from_fn(|j| {
+                    Applied::first(first[j].0, qdd.map(|v| v.0[j]), pedals.map(|v| v.0[j]), first[j].1)
+                });
+                projected += applied.iter().filter(|a| rule.needs_projection(a)).count();
+                project_in(&rule, &dy, p, &cmd, &mut applied);
+                for j in 0..LANES {
+                    let scalar = rule.apply(&model.dynamics(q[j], qd[j]).unwrap(), p, &cmd[j]);
+                    let a = &applied[j];
+                    assert_eq!(bits(a.tau), bits(scalar.tau), "{mode:?} rider {j}");
+                    assert_eq!(bits(a.qdd), bits(scalar.qdd), "{mode:?} rider {j}");
+                    assert_eq!(bits(a.pedals), bits(scalar.pedals), "{mode:?} rider {j}");
+                    assert_eq!(a.violation.to_bits(), scalar.violation.to_bits());
+                    assert_eq!(a.altered, scalar.altered);
+                }
+                compared += 1;
+            }
+            assert!(compared > 300, "{mode:?}: only {compared} groups within reach");
+            if mode == PedalMode::Project {
+                assert!(projected > 300, "only {projected} projections");
+            }
+        }
+    }
+
+    #[test]
+    fn the_step_end_in_lanes_is_each_riders_own() {
+        let model = Model::new(Params::default()).unwrap();
+        let (p, mass) = (&model.params, model.mass());
+        let rule = PedalRule::new(PedalMode::Project, p);
+        let mut compared = 0;
+        for (q, qd, body) in groups(8) {
+            let scalar: Vec<_> = (0..LANES).map(|j| model.dynamics(q[j], qd[j])).collect();
+            let Some(ends) = evaluate_end_in(&rule, p, mass, lanes_of(&q), lanes_of(&qd), &body) else {
+                // Out of reach in some lane: so is that rider alone.
+                assert!(scalar.iter().any(|s| s.is_err()));
+                continue;
+            };
+            for (j, (end, dy)) in ends.iter().zip(&scalar).enumerate() {
+                // `Rider::evaluate_end` and `Rider::read`, unpushed.
+                let dy = dy.as_ref().expect("lanes succeed only where every rider does");
+                let applied = rule.apply(dy, p, &body[j]);
+                let saddle = Saddle::new(dy, p, mass, &applied.qdd, &applied.tau);
+                let r = &end.readout;
+                assert_eq!(bits(end.psi), bits(actuator_angles(dy)), "rider {j}");
+                assert_eq!(bits(r.pedal_forces), bits(applied.pedals), "rider {j}");
+                assert_eq!(r.reach.to_bits(), leg_reach(&model, dy).to_bits(), "rider {j}");
+                let fields = |s: &Saddle| {
+                    bits([s.cp, s.tau_s, s.f_paper, s.f_saddle, s.f_saddle_t, s.mbp, s.mbp_w, s.mbp_h, s.mbp_b, s.mbp_q])
+                };
+                assert_eq!(fields(&r.saddle), fields(&saddle), "rider {j}");
+            }
+            compared += 1;
+        }
+        assert!(compared > 300, "only {compared} groups within reach");
+    }
 }
