@@ -12,8 +12,16 @@ fn main() {
     let n = 256;
     let p = Params::default();
     let cfg = EnvConfig::preset(Task::Ride, &p);
-    let mut b = Batch::new(Model::new(p).expect("valid parameters"), cfg, n, 0, 0, 1, Autoreset::NextStep)
-        .expect("a valid batch");
+    let mut b = Batch::new(
+        Model::new(p).expect("valid parameters"),
+        cfg,
+        n,
+        0,
+        0,
+        1,
+        Autoreset::NextStep,
+    )
+    .expect("a valid batch");
     b.set_lanes(lanes);
     let mut buf = Buffers::new(n, unirider::observation::BASE_SIZE);
     b.reset(Seeds::Keep, None, &mut buf.outputs()).expect("reset");

@@ -67,10 +67,10 @@ impl<S: Real> Dynamics<S> {
             Ok(jf) => jf,
             Err(_) => return frame.map(|_| unreachable!()),
         };
-        let jx = coordinates(&jf);
+        let jx = coordinates(jf);
         let Projection { mq, bias, actuation } = project(p, mass, &qd, &jx);
         Ok(Dynamics {
-            kin: Kinematics::from_jets(&jf, &jx),
+            kin: Kinematics::from_jets(jf, &jx),
             mq,
             bias,
             actuation,

@@ -2,8 +2,8 @@
 //! planner applies inside its rollouts, written once so that both judge a fall alike.
 
 use crate::dynamics::Dynamics;
-use crate::jet::Real;
 use crate::integrate::State;
+use crate::jet::Real;
 use crate::kinematics::idx;
 use crate::model::Model;
 use crate::params::Params;

@@ -71,7 +71,12 @@ impl<S: Real> SaddleTerms<S> {
             f_paper,
             f_saddle: load.dot(f.saddle_normal),
             f_saddle_t: load.dot(f.saddle_tangent),
-            moments: [-dy.mq[1][0] * qdd[0], -dy.mq[1][2] * qdd[2], -dy.mq[1][3] * qdd[3], rhs[1]],
+            moments: [
+                -dy.mq[1][0] * qdd[0],
+                -dy.mq[1][2] * qdd[2],
+                -dy.mq[1][3] * qdd[3],
+                rhs[1],
+            ],
         }
     }
 

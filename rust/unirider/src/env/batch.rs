@@ -170,8 +170,9 @@ impl Rows<'_> {
     }
 
     /// Steps the chunk's riders (`Batch::step`'s work) four at a time: each rider's command
-    /// (or next-step reset) in turn after an interrupt poll, their sub-steps together in lanes,
-    /// then each rider's step end, reward and outputs (and same-step reset). Returns on how
+    /// (or next-step reset) in turn after an interrupt poll, their sub-steps and the evaluation
+    /// at their end states together in lanes, then each rider's step end, reward and outputs
+    /// (and same-step reset). Returns on how
     /// many riders it ran, and the first error: a command fails only when interrupted, before
     /// changing its rider, and the riders before it in the group are stepped first.
     fn step_in_lanes(self, sh: &Shared, mode: Autoreset) -> (usize, Result<()>) {

@@ -449,7 +449,12 @@ mod tests {
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
         (0..600).map(move |_| {
             let q = std::array::from_fn(|_| {
-                [uniform(&mut rng, 40.0), uniform(&mut rng, 0.3), uniform(&mut rng, 0.4), uniform(&mut rng, 0.5)]
+                [
+                    uniform(&mut rng, 40.0),
+                    uniform(&mut rng, 0.3),
+                    uniform(&mut rng, 0.4),
+                    uniform(&mut rng, 0.5),
+                ]
             });
             let qd = std::array::from_fn(|_| std::array::from_fn(|_| uniform(&mut rng, 6.0)));
             let tau = std::array::from_fn(|_| std::array::from_fn(|_| uniform(&mut rng, 80.0)));
@@ -527,7 +532,18 @@ mod tests {
                 assert_eq!(bits(r.pedal_forces), bits(applied.pedals), "rider {j}");
                 assert_eq!(r.reach.to_bits(), leg_reach(&model, dy).to_bits(), "rider {j}");
                 let fields = |s: &Saddle| {
-                    bits([s.cp, s.tau_s, s.f_paper, s.f_saddle, s.f_saddle_t, s.mbp, s.mbp_w, s.mbp_h, s.mbp_b, s.mbp_q])
+                    bits([
+                        s.cp,
+                        s.tau_s,
+                        s.f_paper,
+                        s.f_saddle,
+                        s.f_saddle_t,
+                        s.mbp,
+                        s.mbp_w,
+                        s.mbp_h,
+                        s.mbp_b,
+                        s.mbp_q,
+                    ])
                 };
                 assert_eq!(fields(&r.saddle), fields(&saddle), "rider {j}");
             }
