@@ -55,11 +55,22 @@ pub struct Dynamics<S: Real> {
 impl<S: Real> Dynamics<S> {
     #[inline(always)]
     pub fn new(p: &Params, mass: &[f64; NX], q: [S; NQ], qd: [S; NQ]) -> Result<Self> {
-        let jf = jet_frame(p, q, qd, Angles::Values)?;
-        let jx = coordinates(&jf);
+        Self::with_angles(p, mass, q, qd, Angles::Values)
+    }
+
+    /// [`Dynamics::new`] with the leg angles' values as `angles` asks (the rest bit for bit).
+    #[inline(always)]
+    pub(crate) fn with_angles(p: &Params, mass: &[f64; NX], q: [S; NQ], qd: [S; NQ], angles: Angles) -> Result<Self> {
+        // Read in place: moving the frame of jets out of its Result is a copy of kilobytes.
+        let frame = jet_frame(p, q, qd, angles);
+        let jf = match &frame {
+            Ok(jf) => jf,
+            Err(_) => return frame.map(|_| unreachable!()),
+        };
+        let jx = coordinates(jf);
         let Projection { mq, bias, actuation } = project(p, mass, &qd, &jx);
         Ok(Dynamics {
-            kin: Kinematics::from_jets(&jf, &jx),
+            kin: Kinematics::from_jets(jf, &jx),
             mq,
             bias,
             actuation,
@@ -108,6 +119,7 @@ impl<S: Real> Dynamics<S> {
     }
 
     /// `∂q̈/∂τ` (4×3): q̈ is affine in τ, `q̈ = q̈(0) + A τ`.
+    #[inline(always)]
     pub fn qdd_per_torque(&self) -> [[S; NU]; NQ] {
         let mut a = [[S::zero(); NU]; NQ];
         for u in 0..NU {
@@ -231,7 +243,11 @@ pub(crate) fn accelerations_pushed<S: Real>(
     tau: &[S; NU],
     push: Option<S>,
 ) -> Result<[S; NQ]> {
-    let jx = coordinates(&jet_frame(p, q, qd, Angles::RatesOnly)?);
+    let frame = jet_frame(p, q, qd, Angles::RatesOnly);
+    let jx = match &frame {
+        Ok(jf) => coordinates(jf),
+        Err(_) => return frame.map(|_| unreachable!()),
+    };
     let Projection {
         mut bias,
         mq,

@@ -170,8 +170,9 @@ impl Rows<'_> {
     }
 
     /// Steps the chunk's riders (`Batch::step`'s work) four at a time: each rider's command
-    /// (or next-step reset) in turn after an interrupt poll, their sub-steps together in lanes,
-    /// then each rider's step end, reward and outputs (and same-step reset). Returns on how
+    /// (or next-step reset) in turn after an interrupt poll, their sub-steps and the evaluation
+    /// at their end states together in lanes, then each rider's step end, reward and outputs
+    /// (and same-step reset). Returns on how
     /// many riders it ran, and the first error: a command fails only when interrupted, before
     /// changing its rider, and the riders before it in the group are stepped first.
     fn step_in_lanes(self, sh: &Shared, mode: Autoreset) -> (usize, Result<()>) {
@@ -206,7 +207,7 @@ impl Rows<'_> {
             let torques: [Option<[f64; NU]>; LANES] = commands.map(|c| c.map(|c| c.tau));
             let subs = lanes::integrate(sh, &mut self.riders[start..end], &torques[..end - start]);
             for k in start..end {
-                let (Some(command), Some(sub)) = (&commands[k - start], &subs[k - start]) else {
+                let (Some(command), Some((sub, end))) = (&commands[k - start], &subs[k - start]) else {
                     continue;
                 };
                 let rider = &mut self.riders[k];
@@ -217,7 +218,7 @@ impl Rows<'_> {
                     terminated: &mut self.terminated[k],
                     truncated: &mut self.truncated[k],
                 };
-                rider.finish_step(sh, command, sub, &mut slot);
+                rider.finish_step(sh, command, sub, end.as_ref(), &mut slot);
                 if mode == Autoreset::SameStep && rider.needs_reset {
                     self.terminal_obs[k * w..(k + 1) * w].copy_from_slice(slot.obs);
                     rider.reset(sh, slot.obs, None);
