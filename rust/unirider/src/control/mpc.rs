@@ -19,6 +19,7 @@
 use rand::{Rng, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
 use rayon::prelude::*;
+use std::sync::atomic::{AtomicU64, Ordering};
 
 use super::orbit_lqr::OrbitLqr;
 use super::pedal_rule::{PedalMode, PedalRule};
@@ -30,10 +31,14 @@ use crate::error::{Error, Result};
 use crate::integrate::{rk4_step_from, State};
 use crate::interrupt;
 use crate::kinematics::{idx, NQ};
+use crate::lanes::LANES;
 use crate::model::Model;
 use crate::observation::Decoded;
 
 use crate::saddle::Saddle;
+
+#[path = "mpc_lanes.rs"]
+mod lanes;
 
 crate::named_enum! {
     /// The feedback the planner's residual plans sit on. Serialised as its name.
@@ -197,6 +202,54 @@ impl MpcSettings {
 /// A residual plan: one torque per planned control step, in units of τmax.
 type Plan = Vec<[f64; NU]>;
 
+/// What a rollout found: its running cost (up to where it fell or was stopped), the step at
+/// which it fell, and its running cost at a marked step.
+#[derive(Clone, Copy, Debug)]
+struct Run {
+    cost: f64,
+    fell: Option<usize>,
+    marked: Option<f64>,
+    steps: u64,
+}
+
+impl Run {
+    /// The plan's cost over `h` planned steps: a fall at step k adds `FALL_COST · (h − k)`.
+    fn cost(&self, h: usize) -> f64 {
+        match self.fell {
+            Some(k) => self.cost + FALL_COST * (h - k) as f64,
+            None => self.cost,
+        }
+    }
+
+    /// The cost of the plan's first `mark` steps alone, where the rollout decided it: a fall
+    /// before the mark, or a running cost at the mark (a rollout stopped early knows neither).
+    fn prefix_cost(&self, mark: usize) -> Option<f64> {
+        match (self.fell, self.marked) {
+            (Some(k), _) if k < mark => Some(self.cost + FALL_COST * (mark - k) as f64),
+            (_, marked) => marked,
+        }
+    }
+
+    /// Adds the rollout's simulated control steps to [`rollout_steps`].
+    fn counted(self) -> Run {
+        count(self.steps);
+        self
+    }
+}
+
+/// Control steps simulated by every planner's rollouts so far (pruning is measured by it:
+/// `examples/mpc_episodes.rs`). Summed over threads, so a total does not depend on their count.
+static ROLLOUT_STEPS: AtomicU64 = AtomicU64::new(0);
+
+fn count(steps: u64) {
+    ROLLOUT_STEPS.fetch_add(steps, Ordering::Relaxed);
+}
+
+/// Control steps simulated by the rollouts of every planner of this process so far.
+pub fn rollout_steps() -> u64 {
+    ROLLOUT_STEPS.load(Ordering::Relaxed)
+}
+
 /// Cost of a fall at planned step k: more than any surviving plan can cost, and less the
 /// later it comes, so that among falling plans the one that falls last wins.
 const FALL_COST: f64 = 1e6;
@@ -264,43 +317,73 @@ impl Mpc {
 
     /// The cost of a plan from state `start` at time `t0`: squared deviations from the
     /// nominal's posture (trim or orbit) and speed (the reward's scales), a small price on the residual, and a fall.
-    /// Polls for an interruption every planned step (a rollout can be seconds long).
     fn rollout(&self, model: &Model, start: &State, t0: f64, plan: &[[f64; NU]]) -> Result<f64> {
+        Ok(self.simulate(model, start, t0, plan, f64::INFINITY, 0)?.cost(plan.len()))
+    }
+
+    /// A plan's rollout ([`Mpc::rollout`]), stopped early once its running cost reaches `bound`
+    /// (every term of the cost is nonnegative, so the plan then costs at least `bound`), with
+    /// the running cost after `mark` control steps kept aside. Polls for an interruption every
+    /// planned step (a rollout can be seconds long).
+    fn simulate(&self, model: &Model, start: &State, t0: f64, plan: &[[f64; NU]], bound: f64, mark: usize) -> Result<Run> {
         let set = &self.settings;
         let mut s = *start;
-        let mut cost = 0.0;
-        let h = plan.len();
+        let mut run = Run {
+            cost: 0.0,
+            fell: None,
+            marked: None,
+            steps: 0,
+        };
         // The dynamics at the current state: evaluated once per sub-step, the end of one
         // sub-step's being the start of the next (and the step's end, where the rule is judged).
         let Ok(mut dy) = model.dynamics(s.q, s.qd) else {
-            return Ok(FALL_COST * h as f64);
+            run.fell = Some(0);
+            return Ok(run.counted());
         };
         for (k, residual) in plan.iter().enumerate() {
+            if k == mark {
+                run.marked = Some(run.cost);
+            }
+            if run.cost >= bound {
+                return Ok(run.counted());
+            }
             interrupt::poll()?;
+            run.steps += 1;
             let t = t0 + k as f64 * set.control_period;
             let cmd = self.command(model, &s, t, residual);
             for _ in 0..set.substeps() {
                 let applied = self.rule.apply(&dy, &model.params, &cmd);
-                match rk4_step_from(model, &s, applied.qdd, &applied.tau, set.physics_dt) {
-                    Ok(next) if next.is_finite() => s = next,
-                    _ => return Ok(cost + FALL_COST * (h - k) as f64),
-                }
+                let next = match rk4_step_from(model, &s, applied.qdd, &applied.tau, set.physics_dt) {
+                    Ok(next) if next.is_finite() => next,
+                    _ => {
+                        run.fell = Some(k);
+                        return Ok(run.counted());
+                    }
+                };
+                s = next;
                 dy = match model.dynamics(s.q, s.qd) {
                     Ok(next) => next,
-                    Err(_) => return Ok(cost + FALL_COST * (h - k) as f64),
+                    Err(_) => {
+                        run.fell = Some(k);
+                        return Ok(run.counted());
+                    }
                 };
             }
             if self.ends(model, &dy, &s, &cmd) {
-                return Ok(cost + FALL_COST * (h - k) as f64);
+                run.fell = Some(k);
+                return Ok(run.counted());
             }
             let posture = self.lqr.posture(s.q[idx::TH_W]);
             let zs = (s.q[idx::TH_S] - posture[idx::TH_S]) / 0.05;
             let zb = (s.q[idx::TH_B] - posture[idx::TH_B]) / 0.1;
             let zv = model.params.r_w * (s.qd[idx::TH_W] - self.lqr.omega()) / 0.25;
             let effort: f64 = residual.iter().map(|r| r * r).sum();
-            cost += zs * zs + zb * zb + 0.5 * zv * zv + 0.1 * effort;
+            run.cost += zs * zs + zb * zb + 0.5 * zv * zv + 0.1 * effort;
         }
-        Ok(cost)
+        if plan.len() == mark {
+            run.marked = Some(run.cost);
+        }
+        Ok(run.counted())
     }
 
     /// The candidates of this step: the warm start, the plain LQR, the warm start plus noise
@@ -358,14 +441,26 @@ impl Controller for Mpc {
 
     fn act(&mut self, model: &Model, q: [f64; NQ], qd: [f64; NQ], t: f64) -> Result<[f64; NU]> {
         let start = State::new(q, qd);
+        let h = self.settings.horizon;
+        // Costs known before the candidates are rolled out (indexed as the candidates).
+        let mut known: [Option<f64>; 2] = [None, None];
         if self.settings.screen {
             // The plain LQR while it is predicted to ride twice the horizon: the planner
             // intervenes only to rescue, so the riders the LQR keeps are never put at risk by a
             // plan that is cheaper over the horizon and fails beyond it.
-            let check = vec![[0.0; NU]; 2 * self.settings.horizon];
-            if self.rollout(model, &start, t, &check)? < FALL_COST {
+            let check = vec![[0.0; NU]; 2 * h];
+            let run = self.simulate(model, &start, t, &check, FALL_COST, h)?;
+            if run.cost(2 * h) < FALL_COST {
                 self.plan.iter_mut().for_each(|r| *r = [0.0; NU]);
                 return Ok(self.command(model, &start, t, &[0.0; NU]));
+            }
+            // The check's first `h` steps are the plain LQR's candidate, number by number (and
+            // the warm start's too, where the warm start is the plain LQR).
+            if let Some(lqr) = run.prefix_cost(h) {
+                known[1] = Some(lqr);
+                if self.plan.as_flattened().iter().all(|r| r.to_bits() == 0) {
+                    known[0] = Some(lqr);
+                }
             }
         }
         // The noise comes from a copy of the generator, kept once the step is planned: an
@@ -374,10 +469,28 @@ impl Controller for Mpc {
         let candidates = self.candidates(&mut rng);
         let this = &*self;
         let costs: Vec<f64> = interrupt::install(None, |c| {
-            candidates
-                .par_iter()
-                .map(|plan| c.run(|| this.rollout(model, &start, t, plan)))
-                .collect::<Result<Vec<f64>>>()
+            // First the warm start and the plain LQR (where not known already), in full.
+            let first: Vec<f64> = (0..2)
+                .into_par_iter()
+                .map(|i| match known[i] {
+                    Some(cost) => Ok(cost),
+                    None => c.run(|| this.rollout(model, &start, t, &candidates[i])),
+                })
+                .collect::<Result<Vec<f64>>>()?;
+            // Then the rest, each stopped once it costs as much as the cheaper of the two: a
+            // later candidate must cost strictly less to win, so a stopped one cannot, and the
+            // chosen plan is the one of rolling out everything in full, on any thread count.
+            let bound = first[0].min(first[1]);
+            // Four at a time, in lanes (a last group of fewer repeats its last plan).
+            let rest = candidates[2..]
+                .par_chunks(LANES)
+                .map(|group| {
+                    let plans = std::array::from_fn(|j| group[j.min(group.len() - 1)].as_slice());
+                    c.run(|| this.simulate_x4(model, &start, t, plans, bound))
+                        .map(|costs| costs[..group.len()].to_vec())
+                })
+                .collect::<Result<Vec<Vec<f64>>>>()?;
+            Ok(first.into_iter().chain(rest.into_iter().flatten()).collect())
         })?;
         self.rng = rng;
         // The cheapest; ties (and NaN, which never wins) go to the lower index.

@@ -1,0 +1,303 @@
+//! Four of the planner's rollouts at once: candidates are the same instructions on different
+//! numbers, so their sub-steps (dynamics, the pedal rule's first evaluation, the RK4 stages) run
+//! on [`F64x4`] lanes, and the per-candidate decisions (the nominal's command, the "project"
+//! rule's QP where a foot would pull, falls, episode ends, the cost, pruning) are taken per lane
+//! after each vector evaluation.
+//!
+//! Lanes give every lane the numbers of the scalar code bit for bit (`crate::lanes`), so a
+//! candidate costs what [`Mpc::simulate`] makes it cost: wherever a lane evaluation fails (a leg
+//! out of reach, a non-finite stage), that sub-step is done again lane by lane by the scalar
+//! code, which then decides. A lane whose candidate has ended carries a copy of a live one.
+
+use super::{Mpc, FALL_COST};
+use crate::control::pedal_rule::Applied;
+use crate::dynamics::{accelerations, Dynamics, NU};
+use crate::error::Result;
+use crate::integrate::{rk4_step_from, State};
+use crate::interrupt;
+use crate::kinematics::{idx, NQ, NX};
+use crate::lanes::{avx2, F64x4, LANES};
+use crate::model::{Model, MAX_ANGLE};
+use crate::params::Params;
+use crate::pedals::pedal_forces;
+
+impl Mpc {
+    /// The costs of up to four plans from one start ([`Mpc::simulate`] of each, with `bound`),
+    /// in lanes; `plans` may repeat a plan (its lanes then agree).
+    pub(super) fn simulate_x4(
+        &self,
+        model: &Model,
+        start: &State,
+        t0: f64,
+        plans: [&[[f64; NU]]; LANES],
+        bound: f64,
+    ) -> Result<[f64; LANES]> {
+        let set = &self.settings;
+        let h = plans[0].len();
+        debug_assert!(plans.iter().all(|p| p.len() == h));
+        let mut s = [*start; LANES];
+        let mut cost = [0.0f64; LANES];
+        let mut out: [Option<f64>; LANES] = [None; LANES];
+        let mut steps = 0u64;
+        if model.dynamics(start.q, start.qd).is_err() {
+            super::count(0);
+            return Ok([FALL_COST * h as f64; LANES]);
+        }
+        for k in 0..h {
+            for j in 0..LANES {
+                if out[j].is_none() && cost[j] >= bound {
+                    out[j] = Some(cost[j]);
+                }
+            }
+            // A live lane to copy into the ended ones.
+            let Some(live) = (0..LANES).find(|&j| out[j].is_none()) else {
+                break;
+            };
+            interrupt::poll()?;
+            let fill = |j: usize| if out[j].is_none() { j } else { live };
+            for j in 0..LANES {
+                if out[j].is_none() {
+                    steps += 1;
+                } else {
+                    s[j] = s[live];
+                }
+            }
+            let t = t0 + k as f64 * set.control_period;
+            let cmds: [[f64; NU]; LANES] = std::array::from_fn(|j| self.command(model, &s[j], t, &plans[fill(j)][k]));
+            let mut fell = [false; LANES];
+            for _ in 0..set.substeps() {
+                match self.substep_x4(model, &s, &cmds) {
+                    Some(next) => {
+                        for j in 0..LANES {
+                            match next[j] {
+                                Some(n) => s[j] = n,
+                                None => fell[j] = true,
+                            }
+                        }
+                    }
+                    // A lane evaluation failed: each lane's scalar sub-step decides.
+                    None => {
+                        for j in 0..LANES {
+                            if fell[j] {
+                                continue;
+                            }
+                            let next = model.dynamics(s[j].q, s[j].qd).ok().and_then(|dy| {
+                                let applied = self.rule.apply(&dy, &model.params, &cmds[j]);
+                                rk4_step_from(model, &s[j], applied.qdd, &applied.tau, set.physics_dt)
+                                    .ok()
+                                    .filter(State::is_finite)
+                            });
+                            match next {
+                                Some(n) => s[j] = n,
+                                None => fell[j] = true,
+                            }
+                        }
+                    }
+                }
+                if (0..LANES).all(|j| fell[j] || out[j].is_some()) {
+                    break;
+                }
+                // Fallen lanes carry a live lane's state on (their numbers are not used).
+                if let Some(alive) = (0..LANES).find(|&j| !fell[j]) {
+                    for j in 0..LANES {
+                        if fell[j] {
+                            s[j] = s[alive];
+                        }
+                    }
+                }
+            }
+            // The step's end: the episode-end rule and the cost, per lane, on the dynamics at
+            // the state reached (which the scalar rollout computed at its last sub-step).
+            let ends = self.dynamics_x4(model, &s);
+            for j in 0..LANES {
+                if out[j].is_some() {
+                    continue;
+                }
+                let dy = match (&ends, fell[j]) {
+                    (_, true) => None,
+                    (Some(lanes), false) => Some(lanes.lane(j)),
+                    (None, false) => model.dynamics(s[j].q, s[j].qd).ok(),
+                };
+                if dy.is_none_or(|dy| self.ends(model, &dy, &s[j], &cmds[j])) {
+                    out[j] = Some(cost[j] + FALL_COST * (h - k) as f64);
+                    continue;
+                }
+                let posture = self.lqr.posture(s[j].q[idx::TH_W]);
+                let zs = (s[j].q[idx::TH_S] - posture[idx::TH_S]) / 0.05;
+                let zb = (s[j].q[idx::TH_B] - posture[idx::TH_B]) / 0.1;
+                let zv = model.params.r_w * (s[j].qd[idx::TH_W] - self.lqr.omega()) / 0.25;
+                let effort: f64 = plans[j][k].iter().map(|r| r * r).sum();
+                cost[j] += zs * zs + zb * zb + 0.5 * zv * zv + 0.1 * effort;
+            }
+        }
+        super::count(steps);
+        Ok(std::array::from_fn(|j| out[j].unwrap_or(cost[j])))
+    }
+
+    /// One sub-step of four lanes under their commands: the next states (None where a lane
+    /// fell: a non-finite state), or None where a lane evaluation failed (the caller then steps
+    /// each lane with the scalar code). Compiled for AVX2 where the CPU has it.
+    fn substep_x4(&self, model: &Model, s: &[State; LANES], cmds: &[[f64; NU]; LANES]) -> Option<[Option<State>; LANES]> {
+        #[cfg(target_arch = "x86_64")]
+        if avx2() {
+            #[target_feature(enable = "avx,avx2")]
+            unsafe fn avx(
+                mpc: &Mpc,
+                model: &Model,
+                s: &[State; LANES],
+                cmds: &[[f64; NU]; LANES],
+            ) -> Option<[Option<State>; LANES]> {
+                mpc.substep_in(model, s, cmds)
+            }
+            // SAFETY: the CPU has AVX2.
+            return unsafe { avx(self, model, s, cmds) };
+        }
+        self.substep_in(model, s, cmds)
+    }
+
+    #[inline(always)]
+    fn substep_in(&self, model: &Model, s: &[State; LANES], cmds: &[[f64; NU]; LANES]) -> Option<[Option<State>; LANES]> {
+        let (p, mass) = (&model.params, model.mass());
+        let q = gather(|j, i| s[j].q[i]);
+        let qd = gather(|j, i| s[j].qd[i]);
+        let dy = dynamics_in(p, mass, q, qd)?;
+        // The pedal rule (`PedalRule::apply`): its first evaluation in lanes, the projection per lane.
+        let first: [([f64; NU], bool); LANES] = std::array::from_fn(|j| self.rule.first_torque(&cmds[j]));
+        let tau = gather(|j, u| first[j].0[u]);
+        let qdd = dy.qdd(&tau);
+        let pedals = pedal_forces(&dy, p, &qdd, &tau);
+        let applied: [Applied; LANES] = std::array::from_fn(|j| {
+            let a = Applied::first(first[j].0, qdd.map(|v| v.0[j]), pedals.map(|v| v.0[j]), first[j].1);
+            if self.rule.needs_projection(&a) {
+                self.rule.project(&dy.lane(j), p, &cmds[j])
+            } else {
+                a
+            }
+        });
+        let dt = self.settings.physics_dt;
+        let tau = gather(|j, u| applied[j].tau[u]);
+        let qdd = gather(|j, i| applied[j].qdd[i]);
+        Some(match rk4_in(p, mass, q, qd, qdd, tau, dt) {
+            Some((q1, qd1)) => {
+                std::array::from_fn(|j| Some(State::new(q1.map(|v| v.0[j]), qd1.map(|v| v.0[j]))).filter(State::is_finite))
+            }
+            // A stage out of reach in some lane: each lane's RK4 alone decides which.
+            None => std::array::from_fn(|j| {
+                rk4_step_from(model, &s[j], applied[j].qdd, &applied[j].tau, dt)
+                    .ok()
+                    .filter(State::is_finite)
+            }),
+        })
+    }
+
+    /// `Model::dynamics` of four states in lanes; None where a lane fails its checks.
+    fn dynamics_x4(&self, model: &Model, s: &[State; LANES]) -> Option<Dynamics<F64x4>> {
+        #[cfg(target_arch = "x86_64")]
+        if avx2() {
+            #[target_feature(enable = "avx,avx2")]
+            unsafe fn avx(p: &Params, mass: &[f64; NX], s: &[State; LANES]) -> Option<Dynamics<F64x4>> {
+                dynamics_in(p, mass, gather(|j, i| s[j].q[i]), gather(|j, i| s[j].qd[i]))
+            }
+            // SAFETY: the CPU has AVX2.
+            return unsafe { avx(&model.params, model.mass(), s) };
+        }
+        dynamics_in(&model.params, model.mass(), gather(|j, i| s[j].q[i]), gather(|j, i| s[j].qd[i]))
+    }
+}
+
+/// `Model::dynamics` in lanes, with its checks in every lane; None where a lane fails them.
+#[inline(always)]
+fn dynamics_in(p: &Params, mass: &[f64; NX], q: [F64x4; NQ], qd: [F64x4; NQ]) -> Option<Dynamics<F64x4>> {
+    if !inputs_ok(&q, &qd) {
+        return None;
+    }
+    let dy = Dynamics::new(p, mass, q, qd).ok()?;
+    (all_finite(dy.mq.as_flattened()) && all_finite(&dy.bias)).then_some(dy)
+}
+
+// The lane helpers of `env/lanes.rs`, for the planner's rollouts (the control layer sits below
+// the environment's).
+
+/// Every lane of every entry is finite.
+#[inline(always)]
+fn all_finite(a: &[F64x4]) -> bool {
+    let mut finite = true;
+    for v in a {
+        for x in v.0 {
+            finite &= x.is_finite();
+        }
+    }
+    finite
+}
+
+/// Lanes from per-lane values: entry i of lane j is `f(j, i)`.
+#[inline(always)]
+fn gather<const M: usize>(f: impl Fn(usize, usize) -> f64) -> [F64x4; M] {
+    std::array::from_fn(|i| F64x4::from_fn(|j| f(j, i)))
+}
+
+/// What `Model::accelerations` and `Model::dynamics` check of a state, for every lane.
+#[inline(always)]
+fn inputs_ok(q: &[F64x4; NQ], qd: &[F64x4; NQ]) -> bool {
+    let mut in_range = true;
+    for v in q {
+        for x in v.0 {
+            in_range &= x.abs() <= MAX_ANGLE;
+        }
+    }
+    all_finite(q) && all_finite(qd) && in_range
+}
+
+/// `rk4_step_from` in lanes, with `Model::accelerations`' checks at every stage; None where a
+/// lane's stage fails them or leaves the legs' reach.
+#[inline(always)]
+fn rk4_in(
+    p: &Params,
+    mass: &[f64; NX],
+    q: [F64x4; NQ],
+    qd: [F64x4; NQ],
+    qdd: [F64x4; NQ],
+    tau: [F64x4; NU],
+    dt: f64,
+) -> Option<([F64x4; NQ], [F64x4; NQ])> {
+    if !all_finite(&tau) {
+        return None;
+    }
+    // The same operations in the same order as `State::advanced` and `rk4_step_from`.
+    let s2 = advanced(&q, &qd, &qd, &qdd, dt / 2.0);
+    let a2 = rate(p, mass, &s2, &tau)?;
+    let s3 = advanced(&q, &qd, &s2.1, &a2, dt / 2.0);
+    let a3 = rate(p, mass, &s3, &tau)?;
+    let s4 = advanced(&q, &qd, &s3.1, &a3, dt);
+    let a4 = rate(p, mass, &s4, &tau)?;
+    let w = dt / 6.0;
+    Some((
+        std::array::from_fn(|i| q[i] + (qd[i] + s2.1[i] * 2.0 + s3.1[i] * 2.0 + s4.1[i]) * w),
+        std::array::from_fn(|i| qd[i] + (qdd[i] + a2[i] * 2.0 + a3[i] * 2.0 + a4[i]) * w),
+    ))
+}
+
+/// The state `(q, qd) + h · (rq, rqd)`.
+#[inline(always)]
+fn advanced(
+    q: &[F64x4; NQ],
+    qd: &[F64x4; NQ],
+    rq: &[F64x4; NQ],
+    rqd: &[F64x4; NQ],
+    h: f64,
+) -> ([F64x4; NQ], [F64x4; NQ]) {
+    (
+        std::array::from_fn(|i| q[i] + rq[i] * h),
+        std::array::from_fn(|i| qd[i] + rqd[i] * h),
+    )
+}
+
+/// q̈ at a stage under `Model::accelerations`' checks; None where a lane fails them.
+#[inline(always)]
+fn rate(p: &Params, mass: &[f64; NX], s: &([F64x4; NQ], [F64x4; NQ]), tau: &[F64x4; NU]) -> Option<[F64x4; NQ]> {
+    if !inputs_ok(&s.0, &s.1) {
+        return None;
+    }
+    let a = accelerations(p, mass, s.0, s.1, tau).ok()?;
+    all_finite(&a).then_some(a)
+}
