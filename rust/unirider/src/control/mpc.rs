@@ -93,10 +93,18 @@ impl Nominal {
         }
     }
 
+    /// [`Nominal::torque`] with the dynamics at (q, q̇) evaluated.
+    fn torque_with(&self, model: &Model, dy: &Dynamics<f64>, q: &[f64; NQ], qd: &[f64; NQ], wheel_error: f64) -> [f64; NU] {
+        match self {
+            Nominal::Trim(c) => c.torque_with(model, dy, q, qd, wheel_error),
+            Nominal::Orbit(c) => c.torque_with(model, dy, q, qd, wheel_error),
+        }
+    }
+
     /// The trim's posture, or the orbit's, at crank angle θw.
     fn posture(&self, theta_w: f64) -> [f64; NQ] {
         match self {
-            Nominal::Trim(c) => c.gains().table.at(theta_w).q,
+            Nominal::Trim(c) => c.gains().table.posture_at(theta_w),
             Nominal::Orbit(c) => c.gains().orbit.posture_at(theta_w),
         }
     }
@@ -297,7 +305,17 @@ impl Mpc {
     /// The LQR's command plus a residual, within the actuator limits.
     fn command(&self, model: &Model, s: &State, t: f64, residual: &[f64; NU]) -> [f64; NU] {
         let wheel_error = s.q[idx::TH_W] - (self.lqr.theta_w0() + self.lqr.omega() * t);
-        let base = self.lqr.torque(model, &s.q, &s.qd, wheel_error);
+        self.limited(&self.lqr.torque(model, &s.q, &s.qd, wheel_error), residual)
+    }
+
+    /// [`Mpc::command`] with the dynamics at the state evaluated (`Model::dynamics`).
+    fn command_with(&self, model: &Model, dy: &Dynamics<f64>, s: &State, t: f64, residual: &[f64; NU]) -> [f64; NU] {
+        let wheel_error = s.q[idx::TH_W] - (self.lqr.theta_w0() + self.lqr.omega() * t);
+        self.limited(&self.lqr.torque_with(model, dy, &s.q, &s.qd, wheel_error), residual)
+    }
+
+    /// The nominal's torque plus a residual, within the actuator limits.
+    fn limited(&self, base: &[f64; NU], residual: &[f64; NU]) -> [f64; NU] {
         std::array::from_fn(|u| {
             let c = base[u] + residual[u] * self.tau_max[u];
             if c.is_finite() {
@@ -350,7 +368,7 @@ impl Mpc {
             interrupt::poll()?;
             run.steps += 1;
             let t = t0 + k as f64 * set.control_period;
-            let cmd = self.command(model, &s, t, residual);
+            let cmd = self.command_with(model, &dy, &s, t, residual);
             for _ in 0..set.substeps() {
                 let applied = self.rule.apply(&dy, &model.params, &cmd);
                 let next = match rk4_step_from(model, &s, applied.qdd, &applied.tau, set.physics_dt) {

@@ -39,10 +39,11 @@ impl Mpc {
         let mut cost = [0.0f64; LANES];
         let mut out: [Option<f64>; LANES] = [None; LANES];
         let mut steps = 0u64;
-        if model.dynamics(start.q, start.qd).is_err() {
-            super::count(0);
+        // The dynamics at each lane's state at the start of a step (the nominal's allocation reads them).
+        let Ok(dy0) = model.dynamics(start.q, start.qd) else {
             return Ok([FALL_COST * h as f64; LANES]);
-        }
+        };
+        let mut dys = [dy0; LANES];
         for k in 0..h {
             for j in 0..LANES {
                 if out[j].is_none() && cost[j] >= bound {
@@ -60,10 +61,11 @@ impl Mpc {
                     steps += 1;
                 } else {
                     s[j] = s[live];
+                    dys[j] = dys[live];
                 }
             }
             let t = t0 + k as f64 * set.control_period;
-            let cmds: [[f64; NU]; LANES] = std::array::from_fn(|j| self.command(model, &s[j], t, &plans[fill(j)][k]));
+            let cmds: [[f64; NU]; LANES] = std::array::from_fn(|j| self.command_with(model, &dys[j], &s[j], t, &plans[fill(j)][k]));
             let mut fell = [false; LANES];
             for _ in 0..set.substeps() {
                 match self.substep_x4(model, &s, &cmds) {
@@ -118,9 +120,12 @@ impl Mpc {
                     (Some(lanes), false) => Some(lanes.lane(j)),
                     (None, false) => model.dynamics(s[j].q, s[j].qd).ok(),
                 };
-                if dy.is_none_or(|dy| self.ends(model, &dy, &s[j], &cmds[j])) {
-                    out[j] = Some(cost[j] + FALL_COST * (h - k) as f64);
-                    continue;
+                match dy.filter(|dy| !self.ends(model, dy, &s[j], &cmds[j])) {
+                    Some(dy) => dys[j] = dy,
+                    None => {
+                        out[j] = Some(cost[j] + FALL_COST * (h - k) as f64);
+                        continue;
+                    }
                 }
                 let posture = self.lqr.posture(s[j].q[idx::TH_W]);
                 let zs = (s[j].q[idx::TH_S] - posture[idx::TH_S]) / 0.05;

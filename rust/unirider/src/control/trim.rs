@@ -343,7 +343,7 @@ impl TrimTable {
         let h = TAU / n as f64;
         let i = ((theta_w.rem_euclid(TAU) / h).floor() as usize).min(n - 1);
         Trim {
-            q: [theta_w, cubic(&|x| x.q[1]), cubic(&|x| x.q[2]), cubic(&|x| x.q[3])],
+            q: self.posture_at(theta_w),
             qd: t[i].qd,
             tau: std::array::from_fn(|u| cubic(&|x| x.tau[u])),
             qdd: std::array::from_fn(|a| cubic(&|x| x.qdd[a])),
@@ -351,6 +351,13 @@ impl TrimTable {
             f_saddle: cubic(&|x| x.f_saddle),
             exact: t[i].exact && t[(i + 1) % n].exact,
         }
+    }
+
+    /// The trim posture at θw, [`TrimTable::at`]'s q alone (what the planner's cost reads).
+    pub fn posture_at(&self, theta_w: f64) -> [f64; NQ] {
+        let t = &self.trims;
+        let cubic = |a: usize| periodic_cubic(t.len(), theta_w, |i| t[i].q[a]).0;
+        [theta_w, cubic(1), cubic(2), cubic(3)]
     }
 
     /// dq*/dθw at θw (1 for θw itself): times ω, the reference velocity of the trim posture.

@@ -196,6 +196,12 @@ impl TrimLqr {
         self.step(model, q, qd, wheel_error).allocation.tau
     }
 
+    /// [`TrimLqr::torque`] with the dynamics at (q, q̇) already evaluated (`Model::dynamics`),
+    /// as the planner's rollouts have them: the same torques, one dynamics evaluation fewer.
+    pub fn torque_with(&self, model: &Model, dy: &Dynamics<f64>, q: &[f64; NQ], qd: &[f64; NQ], wheel_error: f64) -> [f64; NU] {
+        allocate_with(model, dy, &self.command(q, qd, wheel_error)).tau
+    }
+
     /// The torques from an observation read back by [`crate::observation::decode`]; the
     /// schedule is this controller's (build it with the observation's ω_ref).
     pub fn act_observed(&self, model: &Model, obs: &Decoded) -> [f64; NU] {
@@ -207,20 +213,34 @@ impl TrimLqr {
 /// outside the model's reach or the command is not finite, the command clipped to the bounds
 /// (0 where not finite), marked infeasible.
 pub(crate) fn allocate_at(model: &Model, q: &[f64; NQ], qd: &[f64; NQ], command: &[f64; NU]) -> Allocation {
-    let bounds = model.params.tau_max();
     match model.dynamics(*q, *qd) {
-        Ok(dy) if command.iter().all(|v| v.is_finite()) => allocate(model, &dy, command, &bounds),
-        _ => Allocation {
-            tau: std::array::from_fn(|i| {
-                if command[i].is_finite() {
-                    command[i].clamp(-bounds[i], bounds[i])
-                } else {
-                    0.0
-                }
-            }),
-            feasible: false,
-            violation: 0.0,
-        },
+        Ok(dy) => allocate_with(model, &dy, command),
+        Err(_) => clipped(model, command),
+    }
+}
+
+/// [`allocate_at`] with the dynamics at the state evaluated.
+pub(crate) fn allocate_with(model: &Model, dy: &Dynamics<f64>, command: &[f64; NU]) -> Allocation {
+    if command.iter().all(|v| v.is_finite()) {
+        allocate(model, dy, command, &model.params.tau_max())
+    } else {
+        clipped(model, command)
+    }
+}
+
+/// The command clipped to the bounds (0 where not finite), marked infeasible.
+fn clipped(model: &Model, command: &[f64; NU]) -> Allocation {
+    let bounds = model.params.tau_max();
+    Allocation {
+        tau: std::array::from_fn(|i| {
+            if command[i].is_finite() {
+                command[i].clamp(-bounds[i], bounds[i])
+            } else {
+                0.0
+            }
+        }),
+        feasible: false,
+        violation: 0.0,
     }
 }
 
