@@ -15,6 +15,13 @@
 //! averages of surviving and falling samples need not survive. Rollouts run in parallel with
 //! rayon; the noise is drawn serially from the planner's own generator, so a plan depends on
 //! the seed alone, never on the thread count.
+//!
+//! What makes a planning step cheaper without changing its plan (`tests/mpc_plans.rs` pins
+//! the plans): the warm start and the plain LQR are rolled out first (the plain LQR's cost is
+//! the screen's first `horizon` steps, already simulated), and every other candidate stops as
+//! soon as its running cost reaches the cheaper of the two, since each term of the cost is
+//! nonnegative and a later candidate must cost strictly less to win; those candidates roll out
+//! four at a time in SIMD lanes (`mpc_lanes.rs`), bit for bit the scalar rollout's numbers.
 
 use rand::{Rng, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
@@ -344,8 +351,7 @@ impl Mpc {
     /// the running cost after `mark` control steps kept aside. Polls for an interruption every
     /// planned step (a rollout can be seconds long).
     fn simulate(&self, model: &Model, start: &State, t0: f64, plan: &[[f64; NU]], bound: f64, mark: usize) -> Result<Run> {
-        let set = &self.settings;
-        let mut s = *start;
+        let s = *start;
         let mut run = Run {
             cost: 0.0,
             fell: None,
@@ -354,11 +360,30 @@ impl Mpc {
         };
         // The dynamics at the current state: evaluated once per sub-step, the end of one
         // sub-step's being the start of the next (and the step's end, where the rule is judged).
-        let Ok(mut dy) = model.dynamics(s.q, s.qd) else {
+        let Ok(dy) = model.dynamics(s.q, s.qd) else {
             run.fell = Some(0);
             return Ok(run.counted());
         };
-        for (k, residual) in plan.iter().enumerate() {
+        self.simulate_from(model, s, dy, t0, plan, 0, run, bound, mark)
+    }
+
+    /// [`Mpc::simulate`] from planned step `k0` on, at state `s` with its dynamics `dy`, the
+    /// running cost and steps so far in `run`.
+    #[allow(clippy::too_many_arguments)]
+    fn simulate_from(
+        &self,
+        model: &Model,
+        mut s: State,
+        mut dy: Dynamics<f64>,
+        t0: f64,
+        plan: &[[f64; NU]],
+        k0: usize,
+        mut run: Run,
+        bound: f64,
+        mark: usize,
+    ) -> Result<Run> {
+        let set = &self.settings;
+        for (k, residual) in plan.iter().enumerate().skip(k0) {
             if k == mark {
                 run.marked = Some(run.cost);
             }
@@ -605,6 +630,32 @@ mod tests {
         let throw = mpc.rollout(&model, &s, 0.0, &vec![[-1.0, 1.0, 1.0]; 30]).unwrap();
         assert!(lqr < FALL_COST, "the plain LQR from its trim falls: {lqr}");
         assert!(throw >= FALL_COST, "{throw}");
+    }
+
+    #[test]
+    fn a_candidate_stops_once_it_costs_the_bound_and_lanes_cost_what_the_scalar_rollout_does() {
+        let (model, omega, s) = rider();
+        let mpc = Mpc::new(&model, omega, MpcSettings::default()).unwrap();
+        let h = mpc.settings.horizon;
+        let wobble: Plan = (0..h).map(|k| [0.3 * (k as f64 * 0.4).sin(), -0.2, 0.1]).collect();
+        let plans: [Plan; LANES] = [vec![[0.0; NU]; h], wobble, vec![[-1.0, 1.0, 1.0]; h], vec![[0.05, 0.0, -0.05]; h]];
+        let full: Vec<Run> = plans
+            .iter()
+            .map(|p| mpc.simulate(&model, &s, 0.0, p, f64::INFINITY, h).unwrap())
+            .collect();
+        assert!(full[2].fell.is_some() && full[0].fell.is_none(), "{full:?}");
+        // Stopped at a bound below its full cost: fewer steps, a cost between the two.
+        let bound = 0.5 * full[1].cost;
+        let stopped = mpc.simulate(&model, &s, 0.0, &plans[1], bound, h).unwrap();
+        assert!(stopped.steps < full[1].steps && stopped.cost >= bound && stopped.cost <= full[1].cost);
+        let refs: [&[[f64; NU]]; LANES] = std::array::from_fn(|j| plans[j].as_slice());
+        for bound in [f64::INFINITY, bound] {
+            let lanes = mpc.simulate_x4(&model, &s, 0.0, refs, bound).unwrap();
+            for j in 0..LANES {
+                let scalar = mpc.simulate(&model, &s, 0.0, &plans[j], bound, h).unwrap().cost(h);
+                assert_eq!(lanes[j].to_bits(), scalar.to_bits(), "lane {j}, bound {bound}");
+            }
+        }
     }
 
     #[test]

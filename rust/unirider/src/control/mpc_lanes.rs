@@ -9,7 +9,7 @@
 //! out of reach, a non-finite stage), that sub-step is done again lane by lane by the scalar
 //! code, which then decides. A lane whose candidate has ended carries a copy of a live one.
 
-use super::{Mpc, FALL_COST};
+use super::{Mpc, Run, FALL_COST};
 use crate::control::pedal_rule::Applied;
 use crate::dynamics::{accelerations, Dynamics, NU};
 use crate::error::Result;
@@ -54,6 +54,21 @@ impl Mpc {
             let Some(live) = (0..LANES).find(|&j| out[j].is_none()) else {
                 break;
             };
+            // Two live lanes or fewer: the scalar rollout finishes them (lanes would run idle).
+            if (0..LANES).filter(|&j| out[j].is_none()).count() <= 2 {
+                for j in 0..LANES {
+                    if out[j].is_none() {
+                        let run = Run {
+                            cost: cost[j],
+                            fell: None,
+                            marked: None,
+                            steps: 0,
+                        };
+                        out[j] = Some(self.simulate_from(model, s[j], dys[j], t0, plans[j], k, run, bound, h)?.cost(h));
+                    }
+                }
+                break;
+            }
             interrupt::poll()?;
             let fill = |j: usize| if out[j].is_none() { j } else { live };
             for j in 0..LANES {
