@@ -343,7 +343,7 @@ impl TrimTable {
         let h = TAU / n as f64;
         let i = ((theta_w.rem_euclid(TAU) / h).floor() as usize).min(n - 1);
         Trim {
-            q: [theta_w, cubic(&|x| x.q[1]), cubic(&|x| x.q[2]), cubic(&|x| x.q[3])],
+            q: self.posture_at(theta_w),
             qd: t[i].qd,
             tau: std::array::from_fn(|u| cubic(&|x| x.tau[u])),
             qdd: std::array::from_fn(|a| cubic(&|x| x.qdd[a])),
@@ -353,12 +353,11 @@ impl TrimTable {
         }
     }
 
-    /// The posture of [`TrimTable::at`] alone, bit for bit (`at(θw).q`), without interpolating
-    /// the torques, accelerations and forces: the reward's reference, once per rider and step.
+    /// The trim posture at θw, [`TrimTable::at`]'s q alone, without interpolating the torques,
+    /// accelerations and forces: the reward's reference and the planner's cost read it.
     pub fn posture_at(&self, theta_w: f64) -> [f64; NQ] {
-        let n = self.trims.len();
         let t = &self.trims;
-        let cubic = |a: usize| periodic_cubic(n, theta_w, |i| t[i].q[a]).0;
+        let cubic = |a: usize| periodic_cubic(t.len(), theta_w, |i| t[i].q[a]).0;
         [theta_w, cubic(1), cubic(2), cubic(3)]
     }
 
@@ -380,16 +379,6 @@ mod tests {
 
     fn model() -> Model {
         Model::new(Params::default()).unwrap()
-    }
-
-    #[test]
-    fn the_posture_lookup_is_the_full_lookups_posture_bit_for_bit() {
-        let table = TrimTable::new(&model(), 2.0, 36).unwrap();
-        for k in -50..250 {
-            let theta_w = 0.0371 * k as f64 * std::f64::consts::PI;
-            let (fast, full) = (table.posture_at(theta_w), table.at(theta_w).q);
-            assert_eq!(fast.map(f64::to_bits), full.map(f64::to_bits), "at θw = {theta_w}");
-        }
     }
 
     #[test]
