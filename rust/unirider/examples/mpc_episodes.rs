@@ -24,8 +24,16 @@ fn main() {
     let overrides = serde_json::json!({"controller": "mpc"});
     let cfg = EnvConfig::with_overrides(task, &params, &overrides).expect("a valid configuration");
     let steps = cfg.max_steps();
-    let mut batch = Batch::new(Model::new(params).unwrap(), cfg, episodes, 0, 0, threads, Autoreset::NextStep)
-        .expect("a batch");
+    let mut batch = Batch::new(
+        Model::new(params).unwrap(),
+        cfg,
+        episodes,
+        0,
+        0,
+        threads,
+        Autoreset::NextStep,
+    )
+    .expect("a batch");
     let mut buf = Buffers::new(episodes, batch.obs_size());
     batch.reset(Seeds::One(1), None, &mut buf.outputs()).unwrap();
     let zero = vec![0.0; 3 * episodes];

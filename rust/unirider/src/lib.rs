@@ -17,6 +17,7 @@ pub mod interrupt;
 pub mod jet;
 pub mod kinematics;
 pub mod lanes;
+pub mod lanes_rk4;
 pub mod model;
 pub mod named;
 pub mod observation;

@@ -78,7 +78,10 @@ fn planned_torques(threads: usize) -> (u64, Vec<[f64; 3]>) {
 fn planning_steps_choose_the_pinned_plans() {
     let (one, torques) = planned_torques(1);
     let (two, _) = planned_torques(2);
-    println!("planned torques {one:016x}: first {:?}, last {:?}", torques[0], torques[11]);
+    println!(
+        "planned torques {one:016x}: first {:?}, last {:?}",
+        torques[0], torques[11]
+    );
     assert_eq!(one, two, "1 and 2 threads plan differently");
     assert_eq!(one, 0x3028_ab9c_2ea0_1568, "the planned torques changed: {torques:?}");
 }
@@ -108,7 +111,11 @@ fn episodes(task: Task, overrides: &str, steps: usize, threads: usize) -> u64 {
 #[test]
 fn the_planner_rides_the_pinned_episodes() {
     let runs: Vec<(Task, &str, u64, u64, u64)> = [
-        (Task::Ride, r#"{"controller": "mpc", "time_limit": 2.0}"#, 0xc92b_c2fc_c0ff_2192),
+        (
+            Task::Ride,
+            r#"{"controller": "mpc", "time_limit": 2.0}"#,
+            0xc92b_c2fc_c0ff_2192,
+        ),
         (
             Task::Push,
             r#"{"controller": "mpc", "time_limit": 2.0, "push_interval": 0.5, "push_impulse_min": 12}"#,

@@ -101,7 +101,14 @@ impl Nominal {
     }
 
     /// [`Nominal::torque`] with the dynamics at (q, q̇) evaluated.
-    fn torque_with(&self, model: &Model, dy: &Dynamics<f64>, q: &[f64; NQ], qd: &[f64; NQ], wheel_error: f64) -> [f64; NU] {
+    fn torque_with(
+        &self,
+        model: &Model,
+        dy: &Dynamics<f64>,
+        q: &[f64; NQ],
+        qd: &[f64; NQ],
+        wheel_error: f64,
+    ) -> [f64; NU] {
         match self {
             Nominal::Trim(c) => c.torque_with(model, dy, q, qd, wheel_error),
             Nominal::Orbit(c) => c.torque_with(model, dy, q, qd, wheel_error),
@@ -343,14 +350,24 @@ impl Mpc {
     /// The cost of a plan from state `start` at time `t0`: squared deviations from the
     /// nominal's posture (trim or orbit) and speed (the reward's scales), a small price on the residual, and a fall.
     fn rollout(&self, model: &Model, start: &State, t0: f64, plan: &[[f64; NU]]) -> Result<f64> {
-        Ok(self.simulate(model, start, t0, plan, f64::INFINITY, 0)?.cost(plan.len()))
+        Ok(self
+            .simulate(model, start, t0, plan, f64::INFINITY, 0)?
+            .cost(plan.len()))
     }
 
     /// A plan's rollout ([`Mpc::rollout`]), stopped early once its running cost reaches `bound`
     /// (every term of the cost is nonnegative, so the plan then costs at least `bound`), with
     /// the running cost after `mark` control steps kept aside. Polls for an interruption every
     /// planned step (a rollout can be seconds long).
-    fn simulate(&self, model: &Model, start: &State, t0: f64, plan: &[[f64; NU]], bound: f64, mark: usize) -> Result<Run> {
+    fn simulate(
+        &self,
+        model: &Model,
+        start: &State,
+        t0: f64,
+        plan: &[[f64; NU]],
+        bound: f64,
+        mark: usize,
+    ) -> Result<Run> {
         let s = *start;
         let mut run = Run {
             cost: 0.0,
@@ -638,7 +655,12 @@ mod tests {
         let mpc = Mpc::new(&model, omega, MpcSettings::default()).unwrap();
         let h = mpc.settings.horizon;
         let wobble: Plan = (0..h).map(|k| [0.3 * (k as f64 * 0.4).sin(), -0.2, 0.1]).collect();
-        let plans: [Plan; LANES] = [vec![[0.0; NU]; h], wobble, vec![[-1.0, 1.0, 1.0]; h], vec![[0.05, 0.0, -0.05]; h]];
+        let plans: [Plan; LANES] = [
+            vec![[0.0; NU]; h],
+            wobble,
+            vec![[-1.0, 1.0, 1.0]; h],
+            vec![[0.05, 0.0, -0.05]; h],
+        ];
         let full: Vec<Run> = plans
             .iter()
             .map(|p| mpc.simulate(&model, &s, 0.0, p, f64::INFINITY, h).unwrap())

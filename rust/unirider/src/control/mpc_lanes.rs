@@ -11,13 +11,14 @@
 
 use super::{Mpc, Run, FALL_COST};
 use crate::control::pedal_rule::Applied;
-use crate::dynamics::{accelerations, Dynamics, NU};
+use crate::dynamics::{Dynamics, NU};
 use crate::error::Result;
 use crate::integrate::{rk4_step_from, State};
 use crate::interrupt;
 use crate::kinematics::{idx, NQ, NX};
 use crate::lanes::{avx2, F64x4, LANES};
-use crate::model::{Model, MAX_ANGLE};
+use crate::lanes_rk4::{all_finite, gather, inputs_ok, rk4_in};
+use crate::model::Model;
 use crate::params::Params;
 use crate::pedals::pedal_forces;
 
@@ -64,7 +65,10 @@ impl Mpc {
                             marked: None,
                             steps: 0,
                         };
-                        out[j] = Some(self.simulate_from(model, s[j], dys[j], t0, plans[j], k, run, bound, h)?.cost(h));
+                        out[j] = Some(
+                            self.simulate_from(model, s[j], dys[j], t0, plans[j], k, run, bound, h)?
+                                .cost(h),
+                        );
                     }
                 }
                 break;
@@ -80,7 +84,8 @@ impl Mpc {
                 }
             }
             let t = t0 + k as f64 * set.control_period;
-            let cmds: [[f64; NU]; LANES] = std::array::from_fn(|j| self.command_with(model, &dys[j], &s[j], t, &plans[fill(j)][k]));
+            let cmds: [[f64; NU]; LANES] =
+                std::array::from_fn(|j| self.command_with(model, &dys[j], &s[j], t, &plans[fill(j)][k]));
             let mut fell = [false; LANES];
             for _ in 0..set.substeps() {
                 match self.substep_x4(model, &s, &cmds) {
@@ -157,7 +162,12 @@ impl Mpc {
     /// One sub-step of four lanes under their commands: the next states (None where a lane
     /// fell: a non-finite state), or None where a lane evaluation failed (the caller then steps
     /// each lane with the scalar code). Compiled for AVX2 where the CPU has it.
-    fn substep_x4(&self, model: &Model, s: &[State; LANES], cmds: &[[f64; NU]; LANES]) -> Option<[Option<State>; LANES]> {
+    fn substep_x4(
+        &self,
+        model: &Model,
+        s: &[State; LANES],
+        cmds: &[[f64; NU]; LANES],
+    ) -> Option<[Option<State>; LANES]> {
         #[cfg(target_arch = "x86_64")]
         if avx2() {
             #[target_feature(enable = "avx,avx2")]
@@ -176,7 +186,12 @@ impl Mpc {
     }
 
     #[inline(always)]
-    fn substep_in(&self, model: &Model, s: &[State; LANES], cmds: &[[f64; NU]; LANES]) -> Option<[Option<State>; LANES]> {
+    fn substep_in(
+        &self,
+        model: &Model,
+        s: &[State; LANES],
+        cmds: &[[f64; NU]; LANES],
+    ) -> Option<[Option<State>; LANES]> {
         let (p, mass) = (&model.params, model.mass());
         let q = gather(|j, i| s[j].q[i]);
         let qd = gather(|j, i| s[j].qd[i]);
@@ -198,9 +213,9 @@ impl Mpc {
         let tau = gather(|j, u| applied[j].tau[u]);
         let qdd = gather(|j, i| applied[j].qdd[i]);
         Some(match rk4_in(p, mass, q, qd, qdd, tau, dt) {
-            Some((q1, qd1)) => {
-                std::array::from_fn(|j| Some(State::new(q1.map(|v| v.0[j]), qd1.map(|v| v.0[j]))).filter(State::is_finite))
-            }
+            Some((q1, qd1)) => std::array::from_fn(|j| {
+                Some(State::new(q1.map(|v| v.0[j]), qd1.map(|v| v.0[j]))).filter(State::is_finite)
+            }),
             // A stage out of reach in some lane: each lane's RK4 alone decides which.
             None => std::array::from_fn(|j| {
                 rk4_step_from(model, &s[j], applied[j].qdd, &applied[j].tau, dt)
@@ -221,7 +236,12 @@ impl Mpc {
             // SAFETY: the CPU has AVX2.
             return unsafe { avx(&model.params, model.mass(), s) };
         }
-        dynamics_in(&model.params, model.mass(), gather(|j, i| s[j].q[i]), gather(|j, i| s[j].qd[i]))
+        dynamics_in(
+            &model.params,
+            model.mass(),
+            gather(|j, i| s[j].q[i]),
+            gather(|j, i| s[j].qd[i]),
+        )
     }
 }
 
@@ -233,91 +253,4 @@ fn dynamics_in(p: &Params, mass: &[f64; NX], q: [F64x4; NQ], qd: [F64x4; NQ]) ->
     }
     let dy = Dynamics::new(p, mass, q, qd).ok()?;
     (all_finite(dy.mq.as_flattened()) && all_finite(&dy.bias)).then_some(dy)
-}
-
-// The lane helpers of `env/lanes.rs`, for the planner's rollouts (the control layer sits below
-// the environment's).
-
-/// Every lane of every entry is finite.
-#[inline(always)]
-fn all_finite(a: &[F64x4]) -> bool {
-    let mut finite = true;
-    for v in a {
-        for x in v.0 {
-            finite &= x.is_finite();
-        }
-    }
-    finite
-}
-
-/// Lanes from per-lane values: entry i of lane j is `f(j, i)`.
-#[inline(always)]
-fn gather<const M: usize>(f: impl Fn(usize, usize) -> f64) -> [F64x4; M] {
-    std::array::from_fn(|i| F64x4::from_fn(|j| f(j, i)))
-}
-
-/// What `Model::accelerations` and `Model::dynamics` check of a state, for every lane.
-#[inline(always)]
-fn inputs_ok(q: &[F64x4; NQ], qd: &[F64x4; NQ]) -> bool {
-    let mut in_range = true;
-    for v in q {
-        for x in v.0 {
-            in_range &= x.abs() <= MAX_ANGLE;
-        }
-    }
-    all_finite(q) && all_finite(qd) && in_range
-}
-
-/// `rk4_step_from` in lanes, with `Model::accelerations`' checks at every stage; None where a
-/// lane's stage fails them or leaves the legs' reach.
-#[inline(always)]
-fn rk4_in(
-    p: &Params,
-    mass: &[f64; NX],
-    q: [F64x4; NQ],
-    qd: [F64x4; NQ],
-    qdd: [F64x4; NQ],
-    tau: [F64x4; NU],
-    dt: f64,
-) -> Option<([F64x4; NQ], [F64x4; NQ])> {
-    if !all_finite(&tau) {
-        return None;
-    }
-    // The same operations in the same order as `State::advanced` and `rk4_step_from`.
-    let s2 = advanced(&q, &qd, &qd, &qdd, dt / 2.0);
-    let a2 = rate(p, mass, &s2, &tau)?;
-    let s3 = advanced(&q, &qd, &s2.1, &a2, dt / 2.0);
-    let a3 = rate(p, mass, &s3, &tau)?;
-    let s4 = advanced(&q, &qd, &s3.1, &a3, dt);
-    let a4 = rate(p, mass, &s4, &tau)?;
-    let w = dt / 6.0;
-    Some((
-        std::array::from_fn(|i| q[i] + (qd[i] + s2.1[i] * 2.0 + s3.1[i] * 2.0 + s4.1[i]) * w),
-        std::array::from_fn(|i| qd[i] + (qdd[i] + a2[i] * 2.0 + a3[i] * 2.0 + a4[i]) * w),
-    ))
-}
-
-/// The state `(q, qd) + h · (rq, rqd)`.
-#[inline(always)]
-fn advanced(
-    q: &[F64x4; NQ],
-    qd: &[F64x4; NQ],
-    rq: &[F64x4; NQ],
-    rqd: &[F64x4; NQ],
-    h: f64,
-) -> ([F64x4; NQ], [F64x4; NQ]) {
-    (
-        std::array::from_fn(|i| q[i] + rq[i] * h),
-        std::array::from_fn(|i| qd[i] + rqd[i] * h),
-    )
-}
-
-/// q̈ at a stage under `Model::accelerations`' checks; None where a lane fails them.
-#[inline(always)]
-fn rate(p: &Params, mass: &[f64; NX], s: &([F64x4; NQ], [F64x4; NQ]), tau: &[F64x4; NU]) -> Option<[F64x4; NQ]> {
-    if !inputs_ok(&s.0, &s.1) {
-        return None;
-    }
-    let a = accelerations(p, mass, s.0, s.1, tau).ok()?;
-    all_finite(&a).then_some(a)
 }

@@ -283,7 +283,14 @@ impl OrbitLqr {
     }
 
     /// [`OrbitLqr::torque`] with the dynamics at (q, q̇) already evaluated (`Model::dynamics`).
-    pub fn torque_with(&self, model: &Model, dy: &Dynamics<f64>, q: &[f64; NQ], qd: &[f64; NQ], wheel_error: f64) -> [f64; NU] {
+    pub fn torque_with(
+        &self,
+        model: &Model,
+        dy: &Dynamics<f64>,
+        q: &[f64; NQ],
+        qd: &[f64; NQ],
+        wheel_error: f64,
+    ) -> [f64; NU] {
         allocate_with(model, dy, &self.command(q, qd, wheel_error)).tau
     }
 

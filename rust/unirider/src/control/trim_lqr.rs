@@ -198,7 +198,14 @@ impl TrimLqr {
 
     /// [`TrimLqr::torque`] with the dynamics at (q, q̇) already evaluated (`Model::dynamics`),
     /// as the planner's rollouts have them: the same torques, one dynamics evaluation fewer.
-    pub fn torque_with(&self, model: &Model, dy: &Dynamics<f64>, q: &[f64; NQ], qd: &[f64; NQ], wheel_error: f64) -> [f64; NU] {
+    pub fn torque_with(
+        &self,
+        model: &Model,
+        dy: &Dynamics<f64>,
+        q: &[f64; NQ],
+        qd: &[f64; NQ],
+        wheel_error: f64,
+    ) -> [f64; NU] {
         allocate_with(model, dy, &self.command(q, qd, wheel_error)).tau
     }
 

@@ -1,0 +1,99 @@
+//! The RK4 sub-step of four riders in SIMD lanes (`lanes.rs`), with the checks of
+//! `Model::accelerations` in every lane: the same operations in the same order as
+//! `integrate::rk4_step_from`, so each lane's numbers are its scalar numbers bit for bit. The
+//! batch (`env/lanes.rs`) and the planner's rollouts (`control/mpc_lanes.rs`) step through it.
+
+use crate::dynamics::{accelerations, NU};
+use crate::kinematics::{NQ, NX};
+use crate::lanes::F64x4;
+use crate::model::MAX_ANGLE;
+use crate::params::Params;
+
+/// Every lane of every entry is finite.
+#[inline(always)]
+pub(crate) fn all_finite(a: &[F64x4]) -> bool {
+    let mut finite = true;
+    for v in a {
+        for x in v.0 {
+            finite &= x.is_finite();
+        }
+    }
+    finite
+}
+
+/// Lanes from per-rider (or per-plan) values: entry i of lane j is `f(j, i)`.
+#[inline(always)]
+pub(crate) fn gather<const M: usize>(f: impl Fn(usize, usize) -> f64) -> [F64x4; M] {
+    std::array::from_fn(|i| F64x4::from_fn(|j| f(j, i)))
+}
+
+/// What `Model::accelerations` and `Model::dynamics` check of a state, for every lane.
+#[inline(always)]
+pub(crate) fn inputs_ok(q: &[F64x4; NQ], qd: &[F64x4; NQ]) -> bool {
+    let mut in_range = true;
+    for v in q {
+        for x in v.0 {
+            in_range &= x.abs() <= MAX_ANGLE;
+        }
+    }
+    all_finite(q) && all_finite(qd) && in_range
+}
+
+/// `rk4_step_from` in lanes, with `Model::accelerations`' checks at every stage; None where a
+/// lane's stage fails them or leaves the legs' reach.
+#[inline(always)]
+pub(crate) fn rk4_in(
+    p: &Params,
+    mass: &[f64; NX],
+    q: [F64x4; NQ],
+    qd: [F64x4; NQ],
+    qdd: [F64x4; NQ],
+    tau: [F64x4; NU],
+    dt: f64,
+) -> Option<([F64x4; NQ], [F64x4; NQ])> {
+    if !all_finite(&tau) {
+        return None;
+    }
+    // The same operations in the same order as `State::advanced` and `rk4_step_from`.
+    let s2 = advanced(&q, &qd, &qd, &qdd, dt / 2.0);
+    let a2 = rate(p, mass, &s2, &tau)?;
+    let s3 = advanced(&q, &qd, &s2.1, &a2, dt / 2.0);
+    let a3 = rate(p, mass, &s3, &tau)?;
+    let s4 = advanced(&q, &qd, &s3.1, &a3, dt);
+    let a4 = rate(p, mass, &s4, &tau)?;
+    let w = dt / 6.0;
+    Some((
+        std::array::from_fn(|i| q[i] + (qd[i] + s2.1[i] * 2.0 + s3.1[i] * 2.0 + s4.1[i]) * w),
+        std::array::from_fn(|i| qd[i] + (qdd[i] + a2[i] * 2.0 + a3[i] * 2.0 + a4[i]) * w),
+    ))
+}
+
+/// The state `(q, qd) + h · (rq, rqd)`.
+#[inline(always)]
+fn advanced(
+    q: &[F64x4; NQ],
+    qd: &[F64x4; NQ],
+    rq: &[F64x4; NQ],
+    rqd: &[F64x4; NQ],
+    h: f64,
+) -> ([F64x4; NQ], [F64x4; NQ]) {
+    (
+        [q[0] + rq[0] * h, q[1] + rq[1] * h, q[2] + rq[2] * h, q[3] + rq[3] * h],
+        [
+            qd[0] + rqd[0] * h,
+            qd[1] + rqd[1] * h,
+            qd[2] + rqd[2] * h,
+            qd[3] + rqd[3] * h,
+        ],
+    )
+}
+
+/// q̈ at a stage under `Model::accelerations`' checks; None where a lane fails them.
+#[inline(always)]
+fn rate(p: &Params, mass: &[f64; NX], s: &([F64x4; NQ], [F64x4; NQ]), tau: &[F64x4; NU]) -> Option<[F64x4; NQ]> {
+    if !inputs_ok(&s.0, &s.1) {
+        return None;
+    }
+    let a = accelerations(p, mass, s.0, s.1, tau).ok()?;
+    all_finite(&a).then_some(a)
+}
