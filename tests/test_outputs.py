@@ -88,3 +88,15 @@ def test_one_rule_for_every_out(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
     with pytest.raises(FileExistsError, match="not a folder"):
         check_out(out / "notes.txt", True, owned)
+
+
+def test_the_benchmark_refuses_to_overwrite_an_earlier_run(tmp_path, capsys):
+    from tools import benchmark
+
+    earlier = tmp_path / "benchmark.json"
+    earlier.write_text('{"runs": []}')
+    with pytest.raises(SystemExit):
+        benchmark.parse_args(["--json", str(earlier)])
+    assert "earlier run" in capsys.readouterr().err and earlier.read_text() == '{"runs": []}'
+    assert benchmark.parse_args(["--json", str(earlier), "--overwrite"]).overwrite
+    assert benchmark.parse_args(["--json", str(tmp_path / "new.json")]).json == tmp_path / "new.json"

@@ -372,8 +372,12 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--sampling", action="store_true", help="also RLlib env runners (1, 2) against SB3 rollout collection")
     ap.add_argument("--sampling-repeats", type=int, default=5, help="batches measured per sampling configuration")
     ap.add_argument("--c-reference", action="store_true", help="also the batch's RK4 sub-steps/s against the generated C's bare RK4")
-    ap.add_argument("--json", default="benchmark.json", help="where to write the results")
-    return ap.parse_args(argv)
+    ap.add_argument("--json", type=Path, default=Path("results/benchmark.json"), help="where to write the results")
+    ap.add_argument("--overwrite", action="store_true", help="replace an earlier run's --json file")
+    args = ap.parse_args(argv)
+    if args.json.exists() and not args.overwrite:
+        ap.error(f"{args.json} holds an earlier run: pass another --json, or --overwrite to replace it")
+    return args
 
 
 def rate_row(api: str, n: int, threads: int, r: dict[str, float], substeps: int) -> dict[str, Any]:
@@ -498,6 +502,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     }
     from unirider.evaluation.outputs import write_json
 
+    args.json.parent.mkdir(parents=True, exist_ok=True)
     write_json(args.json, result)  # atomically
     print(f"\nwrote {args.json}")
     return result
