@@ -173,7 +173,7 @@ def test_the_link_checker_catches_what_it_should() -> None:
 
 def test_the_readme_is_a_front_page() -> None:
     text = (ROOT / "README.md").read_text(encoding="utf-8")
-    assert len(text.splitlines()) < 200, "README.md is a front page: the manual belongs in docs/"
+    assert len(text.splitlines()) < 100, "README.md is a front page of under a hundred lines: the manual belongs in docs/"
     assert (ROOT / "CONTRIBUTING.md").resolve() in {(ROOT / t.partition("#")[0]).resolve() for t in _links(text)}
 
 
