@@ -1,5 +1,6 @@
 //! The integrator's documented accuracy: energy drift of passive motion (C_ws = 0, τ = 0)
-//! against the RK4 step. Prints the README's table: `cargo run --release --example energy_drift`.
+//! against the RK4 step. Prints the table of docs/model.md, "Integrator accuracy":
+//! `cargo run --release --example energy_drift`.
 
 use unirider::{Model, Params, State};
 

@@ -2,8 +2,8 @@
 //!
 //! RK4 rather than a symplectic scheme: the model is dissipative (friction, actuators) and
 //! its mass matrix depends on q, so explicit symplectic splittings do not apply; RK4's
-//! energy error falls as dt⁴ (measured table in the README), 1 ms keeps it far below the
-//! energy the actuators exchange.
+//! energy error falls as dt⁴ (the measured table: docs/model.md, "Integrator accuracy"), and
+//! 1 ms keeps it far below the energy the actuators exchange.
 
 use crate::error::Result;
 use crate::kinematics::NQ;
