@@ -288,23 +288,62 @@ impl Footprint for TrimTable {
     }
 }
 
-/// Periodic cubic (Catmull–Rom) interpolation of table column `value(i)` at crank angle θw:
-/// the value and its θw-derivative, continuous across the table's seams.
-pub(crate) fn periodic_cubic(n: usize, theta_w: f64, value: impl Fn(usize) -> f64) -> (f64, f64) {
-    let h = TAU / n as f64;
-    let u = theta_w.rem_euclid(TAU) / h;
-    let i = (u.floor() as usize).min(n - 1);
-    let s = u - i as f64;
-    let at = |k: isize| value((i as isize + k).rem_euclid(n as isize) as usize);
-    let (p0, p1, p2, p3) = (at(-1), at(0), at(1), at(2));
-    let (m1, m2) = (0.5 * (p2 - p0), 0.5 * (p3 - p1));
-    let (s2, s3) = (s * s, s * s * s);
-    let v = (2.0 * s3 - 3.0 * s2 + 1.0) * p1 + (s3 - 2.0 * s2 + s) * m1 + (-2.0 * s3 + 3.0 * s2) * p2 + (s3 - s2) * m2;
-    let dv = (6.0 * s2 - 6.0 * s) * p1
-        + (3.0 * s2 - 4.0 * s + 1.0) * m1
-        + (-6.0 * s2 + 6.0 * s) * p2
-        + (3.0 * s2 - 2.0 * s) * m2;
-    (v, dv / h)
+/// Periodic cubic (Catmull–Rom) interpolation of an n-entry table at crank angle θw,
+/// continuous across the table's seams: the four entries it reads and their weights, found once
+/// and applied to every column (the index arithmetic, a floating-point remainder and four
+/// integer ones, costs more than a column's few products).
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct PeriodicCubic {
+    /// The entries i − 1, i, i + 1, i + 2 (mod n), i the interval θw lies in.
+    at: [usize; 4],
+    /// Hermite weights of the value and of its derivative in s ∈ [0, 1), for p1, m1, p2, m2.
+    value: [f64; 4],
+    slope: [f64; 4],
+    /// The table's step in θw.
+    h: f64,
+}
+
+impl PeriodicCubic {
+    pub(crate) fn new(n: usize, theta_w: f64) -> PeriodicCubic {
+        let h = TAU / n as f64;
+        let u = theta_w.rem_euclid(TAU) / h;
+        let i = (u.floor() as usize).min(n - 1);
+        let s = u - i as f64;
+        let at = [-1, 0, 1, 2].map(|k: isize| (i as isize + k).rem_euclid(n as isize) as usize);
+        let (s2, s3) = (s * s, s * s * s);
+        let value = [
+            2.0 * s3 - 3.0 * s2 + 1.0,
+            s3 - 2.0 * s2 + s,
+            -2.0 * s3 + 3.0 * s2,
+            s3 - s2,
+        ];
+        let slope = [
+            6.0 * s2 - 6.0 * s,
+            3.0 * s2 - 4.0 * s + 1.0,
+            -6.0 * s2 + 6.0 * s,
+            3.0 * s2 - 2.0 * s,
+        ];
+        PeriodicCubic { at, value, slope, h }
+    }
+
+    /// The interval's first entry i.
+    pub(crate) fn entry(&self) -> usize {
+        self.at[1]
+    }
+
+    /// Column `value(entry)` interpolated at θw.
+    pub(crate) fn value(&self, value: impl Fn(usize) -> f64) -> f64 {
+        let ([p0, p1, p2, p3], w) = (self.at.map(value), &self.value);
+        let (m1, m2) = (0.5 * (p2 - p0), 0.5 * (p3 - p1));
+        w[0] * p1 + w[1] * m1 + w[2] * p2 + w[3] * m2
+    }
+
+    /// The column's θw-derivative at θw.
+    pub(crate) fn slope(&self, value: impl Fn(usize) -> f64) -> f64 {
+        let ([p0, p1, p2, p3], w) = (self.at.map(value), &self.slope);
+        let (m1, m2) = (0.5 * (p2 - p0), 0.5 * (p3 - p1));
+        (w[0] * p1 + w[1] * m1 + w[2] * p2 + w[3] * m2) / self.h
+    }
 }
 
 impl TrimTable {
@@ -337,36 +376,37 @@ impl TrimTable {
 
     /// The trim posture/torques at crank angle θw (any real θw; periodic interpolation).
     pub fn at(&self, theta_w: f64) -> Trim {
-        let n = self.trims.len();
-        let t = &self.trims;
-        let cubic = |f: &dyn Fn(&Trim) -> f64| periodic_cubic(n, theta_w, |i| f(&t[i])).0;
-        let h = TAU / n as f64;
-        let i = ((theta_w.rem_euclid(TAU) / h).floor() as usize).min(n - 1);
+        let (t, w) = (&self.trims, PeriodicCubic::new(self.trims.len(), theta_w));
+        let cubic = |f: &dyn Fn(&Trim) -> f64| w.value(|i| f(&t[i]));
+        let i = w.entry();
         Trim {
-            q: self.posture_at(theta_w),
+            q: self.posture_with(&w, theta_w),
             qd: t[i].qd,
             tau: std::array::from_fn(|u| cubic(&|x| x.tau[u])),
             qdd: std::array::from_fn(|a| cubic(&|x| x.qdd[a])),
             pedal_forces: std::array::from_fn(|k| cubic(&|x| x.pedal_forces[k])),
             f_saddle: cubic(&|x| x.f_saddle),
-            exact: t[i].exact && t[(i + 1) % n].exact,
+            exact: t[i].exact && t[(i + 1) % t.len()].exact,
         }
     }
 
     /// The trim posture at θw, [`TrimTable::at`]'s q alone, without interpolating the torques,
     /// accelerations and forces: the reward's reference and the planner's cost read it.
     pub fn posture_at(&self, theta_w: f64) -> [f64; NQ] {
-        let t = &self.trims;
-        let cubic = |a: usize| periodic_cubic(t.len(), theta_w, |i| t[i].q[a]).0;
+        self.posture_with(&PeriodicCubic::new(self.trims.len(), theta_w), theta_w)
+    }
+
+    fn posture_with(&self, w: &PeriodicCubic, theta_w: f64) -> [f64; NQ] {
+        let cubic = |a: usize| w.value(|i| self.trims[i].q[a]);
         [theta_w, cubic(1), cubic(2), cubic(3)]
     }
 
     /// dq*/dθw at θw (1 for θw itself): times ω, the reference velocity of the trim posture.
     pub fn slope(&self, theta_w: f64) -> [f64; NQ] {
-        let n = self.trims.len();
+        let w = PeriodicCubic::new(self.trims.len(), theta_w);
         let mut d = [1.0, 0.0, 0.0, 0.0];
         for (a, da) in d.iter_mut().enumerate().skip(1) {
-            *da = periodic_cubic(n, theta_w, |i| self.trims[i].q[a]).1;
+            *da = w.slope(|i| self.trims[i].q[a]);
         }
         d
     }

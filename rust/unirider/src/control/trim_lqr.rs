@@ -15,7 +15,7 @@ use nalgebra::{DMatrix, SMatrix, SVector};
 use super::allocation::{push_only, Allocation};
 use super::linearize::{linearize, zoh, NS};
 use super::riccati::dare;
-use super::trim::{periodic_cubic, TrimTable};
+use super::trim::{PeriodicCubic, TrimTable};
 use super::Controller;
 use crate::cache::{self, Cache, Footprint};
 use crate::dynamics::{Dynamics, NU};
@@ -94,8 +94,8 @@ impl TrimLqrGains {
 
     /// K interpolated periodically at crank angle θw.
     pub fn gain_at(&self, theta_w: f64) -> Gain {
-        let n = self.k.len();
-        Gain::from_fn(|r, c| periodic_cubic(n, theta_w, |i| self.k[i][(r, c)]).0)
+        let w = PeriodicCubic::new(self.k.len(), theta_w);
+        Gain::from_fn(|r, c| w.value(|i| self.k[i][(r, c)]))
     }
 
     /// The reference state `[θw − θw_ref = 0, θs*, θh*, θb*, ω, (dx*/dθw) ω]` and τ* at θw
