@@ -39,10 +39,7 @@ pub fn predict<'py>(
 }
 
 /// A gain table as an array of shape (n, 3, 8): one K per table entry, u = ū − K (x − x̄).
-pub fn gains<'py>(
-    py: Python<'py>,
-    k: &[unirider::control::trim_lqr::Gain],
-) -> PyResult<Bound<'py, PyArray3<f64>>> {
+pub fn gains<'py>(py: Python<'py>, k: &[unirider::control::trim_lqr::Gain]) -> PyResult<Bound<'py, PyArray3<f64>>> {
     let flat: Vec<f64> = k
         .iter()
         .flat_map(|g| (0..3).flat_map(move |r| (0..8).map(move |c| g[(r, c)])))
