@@ -118,3 +118,10 @@ def test_the_evaluation_takes_agent_names(tmp_path, capsys):
     assert summary["ppo-ride-residual-lqr"]["trained"]["residual"] == "lqr"
     assert main(["--policy", "agent:nope", "--episodes", "1", "--out", str(tmp_path / "x"), "--no-progress"]) == 2
     assert "no shipped agent 'nope'" in capsys.readouterr().err
+
+
+def test_a_run_of_an_unknown_algorithm_is_refused_by_name(tmp_path):
+    (tmp_path / "model.zip").write_bytes(b"")
+    (tmp_path / "config.json").write_text('{"algo": "dqn"}')
+    with pytest.raises(ValueError, match=r"unknown algo 'dqn' in .*config\.json \(use ppo or sac\)"):
+        agent_files.load_agent(tmp_path / "model.zip", trust=True)

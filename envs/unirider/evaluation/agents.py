@@ -146,16 +146,21 @@ def load_agent(path: str | Path, trust: bool = False) -> Policy:
     if not trust:
         verify_agent_files(path, [path, normalizer_path(path)] + ([cfg_path] if cfg_path else []))
     meta = json.loads(cfg_path.read_text()) if cfg_path else {}
-    algo = meta.get("algo", "ppo")
+    algorithm = sb3_algorithm(meta.get("algo", "ppo"), f"the SB3 agent {path}", cfg_path)
+    return sb3_policy(algorithm, path, normalizer_path(path), meta, meta.get("name") or path.parent.name)
+
+
+def sb3_algorithm(algo: str, what: str, source: object) -> type:
+    """The SB3 class of ``algo`` ("ppo" or "sac") to load ``what`` with; ``source`` is the file
+    that named it (for the error)."""
     try:
         from stable_baselines3 import PPO, SAC
     except ImportError as e:
-        raise ModuleNotFoundError(f"loading the SB3 agent {path} needs stable-baselines3: pip install 'unirider[train]'", name=e.name) from e
-
+        raise ModuleNotFoundError(f"loading {what} needs stable-baselines3: pip install 'unirider[train]'", name=e.name) from e
     classes = {"ppo": PPO, "sac": SAC}
     if algo not in classes:
-        raise ValueError(f"unknown algo {algo!r} in {cfg_path} (use ppo or sac)")
-    return sb3_policy(classes[algo], path, normalizer_path(path), meta, meta.get("name") or path.parent.name)
+        raise ValueError(f"unknown algo {algo!r} in {source} (use ppo or sac)")
+    return classes[algo]
 
 
 def sb3_policy(cls: Any, model_path: Path, norm_path: Path, meta: dict, name: str) -> Policy:
@@ -277,14 +282,8 @@ def load_shipped(name: str, trust: bool = False) -> Policy:
     meta = json.loads((folder / CONFIG).read_text())
     algo = meta.get("algo", "ppo")
     env_id = meta.get("env_id", "unirider/IwaseAstrom-v1")
-    try:
-        from stable_baselines3 import PPO, SAC
-    except ImportError as e:
-        raise ModuleNotFoundError(f"loading the agent {name} needs stable-baselines3: pip install 'unirider[train]'", name=e.name) from e
-    classes = {"ppo": PPO, "sac": SAC}
-    if algo not in classes:
-        raise ValueError(f"unknown algo {algo!r} in {folder / CONFIG} (use ppo or sac)")
-    return sb3_policy(classes[algo], folder / hub_model_name(algo, env_id), folder / HUB_NORMALIZER, meta, name)
+    algorithm = sb3_algorithm(algo, f"the agent {name}", folder / CONFIG)
+    return sb3_policy(algorithm, folder / hub_model_name(algo, env_id), folder / HUB_NORMALIZER, meta, name)
 
 
 # --------------------------------------------------------------------------------------------
