@@ -3,11 +3,13 @@
 //! `integrate::rk4_step_from`, so each lane's numbers are its scalar numbers bit for bit. The
 //! batch (`env/lanes.rs`) and the planner's rollouts (`control/mpc_lanes.rs`) step through it.
 
-use crate::dynamics::{accelerations, NU};
+use crate::control::pedal_rule::{Applied, PedalRule};
+use crate::dynamics::{accelerations, Dynamics, NU};
 use crate::kinematics::{NQ, NX};
-use crate::lanes::F64x4;
+use crate::lanes::{F64x4, LANES};
 use crate::model::MAX_ANGLE;
 use crate::params::Params;
+use crate::pedals::{pedal_affine, pedal_forces, PedalAffine};
 
 /// Every lane of every entry is finite.
 #[inline(always)]
@@ -25,6 +27,43 @@ pub(crate) fn all_finite(a: &[F64x4]) -> bool {
 #[inline(always)]
 pub(crate) fn gather<const M: usize>(f: impl Fn(usize, usize) -> f64) -> [F64x4; M] {
     std::array::from_fn(|i| F64x4::from_fn(|j| f(j, i)))
+}
+
+/// "project" past its first evaluation for the lanes where a foot pulls (`PedalRule::project`
+/// rider by rider): `P0 + Gτ` in lanes, each such rider's QP on its own, the answers'
+/// q̈ and pedal forces in lanes. `cmds` are the commands, `applied` the first evaluations:
+/// each lane's `PedalRule::apply` bit for bit, without a copy of its dynamics.
+#[inline(always)]
+pub(crate) fn project_in(
+    rule: &PedalRule,
+    dy: &Dynamics<F64x4>,
+    p: &Params,
+    cmds: &[[f64; NU]; LANES],
+    applied: &mut [Applied; LANES],
+) {
+    let pulling: [bool; LANES] = std::array::from_fn(|j| rule.needs_projection(&applied[j]));
+    if !pulling.contains(&true) {
+        return;
+    }
+    let (p0, g) = pedal_affine(dy, p);
+    let projections = std::array::from_fn::<_, LANES, _>(|j| {
+        pulling[j].then(|| {
+            let affine = PedalAffine {
+                p0: p0.map(|v| v.0[j]),
+                g: g.map(|row| row.map(|v| v.0[j])),
+            };
+            rule.projected_torque(&affine, &cmds[j])
+        })
+    });
+    // The lanes without a projection carry their first torque along, unused.
+    let tau = gather(|j, u| projections[j].map_or(applied[j].tau[u], |pr| pr.tau[u]));
+    let qdd = dy.qdd(&tau);
+    let pedals = pedal_forces(dy, p, &qdd, &tau);
+    for (j, pr) in projections.into_iter().enumerate() {
+        if let Some(pr) = pr {
+            applied[j] = pr.applied(qdd.map(|v| v.0[j]), pedals.map(|v| v.0[j]));
+        }
+    }
 }
 
 /// What `Model::accelerations` and `Model::dynamics` check of a state, for every lane.

@@ -1,8 +1,9 @@
 //! Four of the planner's rollouts at once: candidates are the same instructions on different
 //! numbers, so their sub-steps (dynamics, the pedal rule's first evaluation, the RK4 stages) run
-//! on [`F64x4`] lanes, and the per-candidate decisions (the nominal's command, the "project"
-//! rule's QP where a foot would pull, falls, episode ends, the cost, pruning) are taken per lane
-//! after each vector evaluation.
+//! on [`F64x4`] lanes, as do `P = P0 + Gτ` and the evaluation of the answer where the
+//! "project" rule finds a foot pulling; the per-candidate decisions (the nominal's command,
+//! that rule's QP, falls, episode ends, the cost, pruning) are taken per lane after each
+//! vector evaluation.
 //!
 //! Lanes give every lane the numbers of the scalar code bit for bit (`crate::lanes`), so a
 //! candidate costs what [`Mpc::simulate`] makes it cost: wherever a lane evaluation fails (a leg
@@ -17,7 +18,7 @@ use crate::integrate::{rk4_step_from, State};
 use crate::interrupt;
 use crate::kinematics::{idx, NQ, NX};
 use crate::lanes::{avx2, F64x4, LANES};
-use crate::lanes_rk4::{all_finite, gather, inputs_ok, rk4_in};
+use crate::lanes_rk4::{all_finite, gather, inputs_ok, project_in, rk4_in};
 use crate::model::Model;
 use crate::params::Params;
 use crate::pedals::pedal_forces;
@@ -45,6 +46,9 @@ impl Mpc {
             return Ok([FALL_COST * h as f64; LANES]);
         };
         let mut dys = [dy0; LANES];
+        // The lanes' dynamics at the states that start this step, where known: the last step's
+        // end evaluated them, and its first sub-step reads them unless a lane was refilled.
+        let mut start_lanes: Option<Dynamics<F64x4>> = None;
         for k in 0..h {
             for j in 0..LANES {
                 if out[j].is_none() && cost[j] >= bound {
@@ -79,6 +83,9 @@ impl Mpc {
                 if out[j].is_none() {
                     steps += 1;
                 } else {
+                    if !same_state(&s[j], &s[live]) {
+                        start_lanes = None;
+                    }
                     s[j] = s[live];
                     dys[j] = dys[live];
                 }
@@ -87,8 +94,9 @@ impl Mpc {
             let cmds: [[f64; NU]; LANES] =
                 std::array::from_fn(|j| self.command_with(model, &dys[j], &s[j], t, &plans[fill(j)][k]));
             let mut fell = [false; LANES];
-            for _ in 0..set.substeps() {
-                match self.substep_x4(model, &s, &cmds) {
+            for i in 0..set.substeps() {
+                let known = if i == 0 { start_lanes.as_ref() } else { None };
+                match self.substep_x4(model, &s, known, &cmds) {
                     Some(next) => {
                         for j in 0..LANES {
                             match next[j] {
@@ -154,6 +162,7 @@ impl Mpc {
                 let effort: f64 = plans[j][k].iter().map(|r| r * r).sum();
                 cost[j] += zs * zs + zb * zb + 0.5 * zv * zv + 0.1 * effort;
             }
+            start_lanes = ends;
         }
         super::count(steps);
         Ok(std::array::from_fn(|j| out[j].unwrap_or(cost[j])))
@@ -161,11 +170,13 @@ impl Mpc {
 
     /// One sub-step of four lanes under their commands: the next states (None where a lane
     /// fell: a non-finite state), or None where a lane evaluation failed (the caller then steps
-    /// each lane with the scalar code). Compiled for AVX2 where the CPU has it.
+    /// each lane with the scalar code). `known`: the lanes' dynamics at `s`, where already
+    /// evaluated. Compiled for AVX2 where the CPU has it.
     fn substep_x4(
         &self,
         model: &Model,
         s: &[State; LANES],
+        known: Option<&Dynamics<F64x4>>,
         cmds: &[[f64; NU]; LANES],
     ) -> Option<[Option<State>; LANES]> {
         #[cfg(target_arch = "x86_64")]
@@ -175,14 +186,15 @@ impl Mpc {
                 mpc: &Mpc,
                 model: &Model,
                 s: &[State; LANES],
+                known: Option<&Dynamics<F64x4>>,
                 cmds: &[[f64; NU]; LANES],
             ) -> Option<[Option<State>; LANES]> {
-                mpc.substep_in(model, s, cmds)
+                mpc.substep_in(model, s, known, cmds)
             }
             // SAFETY: the CPU has AVX2.
-            return unsafe { avx(self, model, s, cmds) };
+            return unsafe { avx(self, model, s, known, cmds) };
         }
-        self.substep_in(model, s, cmds)
+        self.substep_in(model, s, known, cmds)
     }
 
     #[inline(always)]
@@ -190,25 +202,29 @@ impl Mpc {
         &self,
         model: &Model,
         s: &[State; LANES],
+        known: Option<&Dynamics<F64x4>>,
         cmds: &[[f64; NU]; LANES],
     ) -> Option<[Option<State>; LANES]> {
         let (p, mass) = (&model.params, model.mass());
         let q = gather(|j, i| s[j].q[i]);
         let qd = gather(|j, i| s[j].qd[i]);
-        let dy = dynamics_in(p, mass, q, qd)?;
+        let evaluated;
+        let dy = match known {
+            Some(dy) => dy,
+            None => {
+                evaluated = dynamics_in(p, mass, q, qd)?;
+                &evaluated
+            }
+        };
         // The pedal rule (`PedalRule::apply`): its first evaluation in lanes, the projection per lane.
         let first: [([f64; NU], bool); LANES] = std::array::from_fn(|j| self.rule.first_torque(&cmds[j]));
         let tau = gather(|j, u| first[j].0[u]);
         let qdd = dy.qdd(&tau);
-        let pedals = pedal_forces(&dy, p, &qdd, &tau);
-        let applied: [Applied; LANES] = std::array::from_fn(|j| {
-            let a = Applied::first(first[j].0, qdd.map(|v| v.0[j]), pedals.map(|v| v.0[j]), first[j].1);
-            if self.rule.needs_projection(&a) {
-                self.rule.project(&dy.lane(j), p, &cmds[j])
-            } else {
-                a
-            }
+        let pedals = pedal_forces(dy, p, &qdd, &tau);
+        let mut applied: [Applied; LANES] = std::array::from_fn(|j| {
+            Applied::first(first[j].0, qdd.map(|v| v.0[j]), pedals.map(|v| v.0[j]), first[j].1)
         });
+        project_in(&self.rule, dy, p, cmds, &mut applied);
         let dt = self.settings.physics_dt;
         let tau = gather(|j, u| applied[j].tau[u]);
         let qdd = gather(|j, i| applied[j].qdd[i]);
@@ -253,4 +269,12 @@ fn dynamics_in(p: &Params, mass: &[f64; NX], q: [F64x4; NQ], qd: [F64x4; NQ]) ->
     }
     let dy = Dynamics::new(p, mass, q, qd).ok()?;
     (all_finite(dy.mq.as_flattened()) && all_finite(&dy.bias)).then_some(dy)
+}
+
+/// Bit for bit the same state (a NaN equals itself; 0.0 and -0.0 differ).
+fn same_state(a: &State, b: &State) -> bool {
+    a.q.iter()
+        .chain(&a.qd)
+        .zip(b.q.iter().chain(&b.qd))
+        .all(|(x, y)| x.to_bits() == y.to_bits())
 }

@@ -22,9 +22,9 @@ use crate::error::Result;
 use crate::integrate::{rk4_step_from, State};
 use crate::kinematics::{Angles, NQ, NX};
 use crate::lanes::{avx2, F64x4, LANES};
-use crate::lanes_rk4::{all_finite, gather, inputs_ok, rk4_in};
+use crate::lanes_rk4::{all_finite, gather, inputs_ok, project_in, rk4_in};
 use crate::params::Params;
-use crate::pedals::{pedal_affine, pedal_forces, PedalAffine};
+use crate::pedals::pedal_forces;
 use crate::saddle::SaddleTerms;
 
 /// One rider's sub-step, evaluated and not yet committed.
@@ -217,42 +217,6 @@ fn evaluate_end_in(
             reach: most_reach(reaches.map(|v| v.0[j])),
         },
     }))
-}
-
-/// "project" past its first evaluation for the lanes where a foot pulls (`PedalRule::project`
-/// rider by rider): `P0 + Gτ` in lanes, each such rider's QP on its own, the answers'
-/// q̈ and pedal forces in lanes. `cmds` are the commands, `applied` the first evaluations.
-#[inline(always)]
-fn project_in(
-    rule: &PedalRule,
-    dy: &Dynamics<F64x4>,
-    p: &Params,
-    cmds: &[[f64; NU]; LANES],
-    applied: &mut [Applied; LANES],
-) {
-    let pulling: [bool; LANES] = std::array::from_fn(|j| rule.needs_projection(&applied[j]));
-    if !pulling.contains(&true) {
-        return;
-    }
-    let (p0, g) = pedal_affine(dy, p);
-    let projections = std::array::from_fn::<_, LANES, _>(|j| {
-        pulling[j].then(|| {
-            let affine = PedalAffine {
-                p0: p0.map(|v| v.0[j]),
-                g: g.map(|row| row.map(|v| v.0[j])),
-            };
-            rule.projected_torque(&affine, &cmds[j])
-        })
-    });
-    // The lanes without a projection carry their first torque along, unused.
-    let tau = gather(|j, u| projections[j].map_or(applied[j].tau[u], |pr| pr.tau[u]));
-    let qdd = dy.qdd(&tau);
-    let pedals = pedal_forces(dy, p, &qdd, &tau);
-    for (j, pr) in projections.into_iter().enumerate() {
-        if let Some(pr) = pr {
-            applied[j] = pr.applied(qdd.map(|v| v.0[j]), pedals.map(|v| v.0[j]));
-        }
-    }
 }
 
 /// One sub-step of the riders of `group` (2 to 4, of one body) through lanes; None where a
