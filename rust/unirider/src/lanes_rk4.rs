@@ -29,6 +29,25 @@ pub(crate) fn gather<const M: usize>(f: impl Fn(usize, usize) -> f64) -> [F64x4;
     std::array::from_fn(|i| F64x4::from_fn(|j| f(j, i)))
 }
 
+/// The pedal rule in lanes under the commands `cmds`: each lane's `PedalRule::apply` bit for
+/// bit (its first evaluation in lanes, then [`project_in`] where a foot pulls).
+#[inline(always)]
+pub(crate) fn apply_in(
+    rule: &PedalRule,
+    dy: &Dynamics<F64x4>,
+    p: &Params,
+    cmds: &[[f64; NU]; LANES],
+) -> [Applied; LANES] {
+    let first: [([f64; NU], bool); LANES] = std::array::from_fn(|j| rule.first_torque(&cmds[j]));
+    let tau = gather(|j, u| first[j].0[u]);
+    let qdd = dy.qdd(&tau);
+    let pedals = pedal_forces(dy, p, &qdd, &tau);
+    let mut applied: [Applied; LANES] =
+        std::array::from_fn(|j| Applied::first(first[j].0, qdd.map(|v| v.0[j]), pedals.map(|v| v.0[j]), first[j].1));
+    project_in(rule, dy, p, cmds, &mut applied);
+    applied
+}
+
 /// "project" past its first evaluation for the lanes where a foot pulls (`PedalRule::project`
 /// rider by rider): `P0 + Gτ` in lanes, each such rider's QP on its own, the answers'
 /// q̈ and pedal forces in lanes. `cmds` are the commands, `applied` the first evaluations:

@@ -11,17 +11,17 @@
 //! code, which then decides. A lane whose candidate has ended carries a copy of a live one.
 
 use super::{Mpc, Run, FALL_COST};
-use crate::control::pedal_rule::Applied;
 use crate::dynamics::{Dynamics, NU};
+use crate::episode_end::{leg_reaches, most_reach, termination, Termination};
 use crate::error::Result;
 use crate::integrate::{rk4_step_from, State};
 use crate::interrupt;
 use crate::kinematics::{idx, NQ, NX};
 use crate::lanes::{avx2, F64x4, LANES};
-use crate::lanes_rk4::{all_finite, gather, inputs_ok, project_in, rk4_in};
+use crate::lanes_rk4::{all_finite, apply_in, gather, inputs_ok, rk4_in};
 use crate::model::Model;
 use crate::params::Params;
-use crate::pedals::pedal_forces;
+use crate::saddle::SaddleTerms;
 
 impl Mpc {
     /// The costs of up to four plans from one start ([`Mpc::simulate`] of each, with `bound`),
@@ -137,18 +137,23 @@ impl Mpc {
                 }
             }
             // The step's end: the episode-end rule and the cost, per lane, on the dynamics at
-            // the state reached (which the scalar rollout computed at its last sub-step).
-            let ends = self.dynamics_x4(model, &s);
+            // the state reached (which the scalar rollout computed at its last sub-step); the
+            // rule's evaluation in lanes where the lanes' dynamics pass their checks.
+            let ends = self.end_x4(model, &s, &cmds);
             for j in 0..LANES {
                 if out[j].is_some() {
                     continue;
                 }
                 let dy = match (&ends, fell[j]) {
                     (_, true) => None,
-                    (Some(lanes), false) => Some(lanes.lane(j)),
-                    (None, false) => model.dynamics(s[j].q, s[j].qd).ok(),
+                    (Some((_, stop)), false) if stop[j] => None,
+                    (Some((lanes, _)), false) => Some(lanes.lane(j)),
+                    (None, false) => model
+                        .dynamics(s[j].q, s[j].qd)
+                        .ok()
+                        .filter(|dy| !self.ends(model, dy, &s[j], &cmds[j])),
                 };
-                match dy.filter(|dy| !self.ends(model, dy, &s[j], &cmds[j])) {
+                match dy {
                     Some(dy) => dys[j] = dy,
                     None => {
                         out[j] = Some(cost[j] + FALL_COST * (h - k) as f64);
@@ -162,7 +167,7 @@ impl Mpc {
                 let effort: f64 = plans[j][k].iter().map(|r| r * r).sum();
                 cost[j] += zs * zs + zb * zb + 0.5 * zv * zv + 0.1 * effort;
             }
-            start_lanes = ends;
+            start_lanes = ends.map(|(dy, _)| dy);
         }
         super::count(steps);
         Ok(std::array::from_fn(|j| out[j].unwrap_or(cost[j])))
@@ -216,15 +221,7 @@ impl Mpc {
                 &evaluated
             }
         };
-        // The pedal rule (`PedalRule::apply`): its first evaluation in lanes, the projection per lane.
-        let first: [([f64; NU], bool); LANES] = std::array::from_fn(|j| self.rule.first_torque(&cmds[j]));
-        let tau = gather(|j, u| first[j].0[u]);
-        let qdd = dy.qdd(&tau);
-        let pedals = pedal_forces(dy, p, &qdd, &tau);
-        let mut applied: [Applied; LANES] = std::array::from_fn(|j| {
-            Applied::first(first[j].0, qdd.map(|v| v.0[j]), pedals.map(|v| v.0[j]), first[j].1)
-        });
-        project_in(&self.rule, dy, p, cmds, &mut applied);
+        let applied = apply_in(&self.rule, dy, p, cmds);
         let dt = self.settings.physics_dt;
         let tau = gather(|j, u| applied[j].tau[u]);
         let qdd = gather(|j, i| applied[j].qdd[i]);
@@ -241,23 +238,53 @@ impl Mpc {
         })
     }
 
-    /// `Model::dynamics` of four states in lanes; None where a lane fails its checks.
-    fn dynamics_x4(&self, model: &Model, s: &[State; LANES]) -> Option<Dynamics<F64x4>> {
+    /// The step's end in lanes: `Model::dynamics` of four states and, per lane, whether the
+    /// state ends the episode under the command just applied (`Mpc::ends`); None where a lane
+    /// fails the dynamics' checks. Compiled for AVX2 where the CPU has it.
+    fn end_x4(
+        &self,
+        model: &Model,
+        s: &[State; LANES],
+        cmds: &[[f64; NU]; LANES],
+    ) -> Option<(Dynamics<F64x4>, [bool; LANES])> {
         #[cfg(target_arch = "x86_64")]
         if avx2() {
             #[target_feature(enable = "avx,avx2")]
-            unsafe fn avx(p: &Params, mass: &[f64; NX], s: &[State; LANES]) -> Option<Dynamics<F64x4>> {
-                dynamics_in(p, mass, gather(|j, i| s[j].q[i]), gather(|j, i| s[j].qd[i]))
+            unsafe fn avx(
+                mpc: &Mpc,
+                model: &Model,
+                s: &[State; LANES],
+                cmds: &[[f64; NU]; LANES],
+            ) -> Option<(Dynamics<F64x4>, [bool; LANES])> {
+                mpc.end_in(model, s, cmds)
             }
             // SAFETY: the CPU has AVX2.
-            return unsafe { avx(&model.params, model.mass(), s) };
+            return unsafe { avx(self, model, s, cmds) };
         }
-        dynamics_in(
-            &model.params,
-            model.mass(),
-            gather(|j, i| s[j].q[i]),
-            gather(|j, i| s[j].qd[i]),
-        )
+        self.end_in(model, s, cmds)
+    }
+
+    /// `Mpc::ends` of four lanes: the pedal rule, the saddle and the legs' reach in lanes, the
+    /// episode-end rule per lane.
+    #[inline(always)]
+    fn end_in(
+        &self,
+        model: &Model,
+        s: &[State; LANES],
+        cmds: &[[f64; NU]; LANES],
+    ) -> Option<(Dynamics<F64x4>, [bool; LANES])> {
+        let (p, mass) = (&model.params, model.mass());
+        let dy = dynamics_in(p, mass, gather(|j, i| s[j].q[i]), gather(|j, i| s[j].qd[i]))?;
+        let applied = apply_in(&self.rule, &dy, p, cmds);
+        let tau = gather(|j, u| applied[j].tau[u]);
+        let qdd = gather(|j, i| applied[j].qdd[i]);
+        let saddle = SaddleTerms::new(&dy, p, mass, &qdd, &tau);
+        let reaches = leg_reaches(p, &dy);
+        let stop = std::array::from_fn(|j| {
+            let reach = most_reach(reaches.map(|v| v.0[j]));
+            termination(model, &self.settings.limits, &s[j], &saddle.lane(j).saddle(p), reach) != Termination::None
+        });
+        Some((dy, stop))
     }
 }
 

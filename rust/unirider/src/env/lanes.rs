@@ -22,9 +22,8 @@ use crate::error::Result;
 use crate::integrate::{rk4_step_from, State};
 use crate::kinematics::{Angles, NQ, NX};
 use crate::lanes::{avx2, F64x4, LANES};
-use crate::lanes_rk4::{all_finite, gather, inputs_ok, project_in, rk4_in};
+use crate::lanes_rk4::{all_finite, apply_in, gather, inputs_ok, rk4_in};
 use crate::params::Params;
-use crate::pedals::pedal_forces;
 use crate::saddle::SaddleTerms;
 
 /// One rider's sub-step, evaluated and not yet committed.
@@ -197,13 +196,7 @@ fn evaluate_end_in(
         return None;
     }
     // `PedalRule::apply` under the body's torque, then `Saddle::new` under what it applied.
-    let first: [([f64; NU], bool); LANES] = std::array::from_fn(|j| rule.first_torque(&body[j]));
-    let tau = gather(|j, u| first[j].0[u]);
-    let qdd = dy.qdd(&tau);
-    let pedals = pedal_forces(&dy, params, &qdd, &tau);
-    let mut applied: [Applied; LANES] =
-        std::array::from_fn(|j| Applied::first(first[j].0, qdd.map(|v| v.0[j]), pedals.map(|v| v.0[j]), first[j].1));
-    project_in(rule, &dy, params, body, &mut applied);
+    let applied = apply_in(rule, dy, params, body);
     let tau = gather(|j, u| applied[j].tau[u]);
     let qdd = gather(|j, i| applied[j].qdd[i]);
     let saddle = SaddleTerms::new(&dy, params, mass, &qdd, &tau);
@@ -257,24 +250,18 @@ fn plan_in(sh: &Shared, riders: &[Rider], group: &[usize], cmds: &[Option<[f64; 
         riders[rider(j)].substep_torque(sh, &cmd)
     });
     let rule = &cell.actuation.pedal_rule;
-    let first: [([f64; NU], bool); LANES] = std::array::from_fn(|j| rule.first_torque(&torques[j].1));
-    let tau = gather(|j, u| first[j].0[u]);
     // Read in place (a move of the lanes' dynamics is a copy of kilobytes).
     let dy = lane_dynamics(params, mass, q, qd);
     let Ok(dy) = &dy else {
         return None;
     };
-    let qdd = dy.qdd(&tau);
-    let pedals = pedal_forces(dy, params, &qdd, &tau);
     // Model::dynamics refuses a state whose Mq or generalized forces are not finite.
     if !(all_finite(dy.mq.as_flattened()) && all_finite(&dy.bias)) {
         return None;
     }
-    let psi = actuator_angles(&dy);
-    let mut applied: [Applied; LANES] =
-        std::array::from_fn(|j| Applied::first(first[j].0, qdd.map(|v| v.0[j]), pedals.map(|v| v.0[j]), first[j].1));
+    let psi = actuator_angles(dy);
     let body: [[f64; NU]; LANES] = std::array::from_fn(|j| torques[j].1);
-    project_in(rule, &dy, params, &body, &mut applied);
+    let applied = apply_in(rule, dy, params, &body);
     let dt = sh.cfg.physics_dt;
     let tau = gather(|j, u| applied[j].tau[u]);
     let qdd = gather(|j, i| applied[j].qdd[i]);
@@ -311,6 +298,7 @@ mod tests {
     use crate::control::pedal_rule::PedalMode;
     use crate::episode_end::leg_reach;
     use crate::model::Model;
+    use crate::pedals::pedal_forces;
     use crate::saddle::Saddle;
     use rand::{Rng, SeedableRng};
     use rand_xoshiro::Xoshiro256PlusPlus;
@@ -361,11 +349,13 @@ mod tests {
                 let tau = gather(|j, u| first[j].0[u]);
                 let qdd = dy.qdd(&tau);
                 let pedals = pedal_forces(&dy, p, &qdd, &tau);
-                let mut applied: [Applied; LANES] = std::array::from_fn(|j| {
-                    Applied::first(first[j].0, qdd.map(|v| v.0[j]), pedals.map(|v| v.0[j]), first[j].1)
-                });
-                projected += applied.iter().filter(|a| rule.needs_projection(a)).count();
-                project_in(&rule, &dy, p, &cmd, &mut applied);
+                projected += (0..LANES)
+                    .filter(|&j| {
+                        let a = Applied::first(first[j].0, qdd.map(|v| v.0[j]), pedals.map(|v| v.0[j]), first[j].1);
+                        rule.needs_projection(&a)
+                    })
+                    .count();
+                let applied = apply_in(&rule, &dy, p, &cmd);
                 for j in 0..LANES {
                     let scalar = rule.apply(&model.dynamics(q[j], qd[j]).unwrap(), p, &cmd[j]);
                     let a = &applied[j];
