@@ -83,12 +83,17 @@ impl PedalAffine {
 /// `(P0, G)` of [`PedalAffine`], generic: in lanes each rider's own numbers bit for bit.
 #[inline(always)]
 pub fn pedal_affine<S: Real>(dy: &Dynamics<S>, p: &Params) -> ([S; 2], [[S; NU]; 2]) {
+    pedal_affine_with(dy, p, &dy.qdd_per_torque())
+}
+
+/// [`pedal_affine`] with `∂q̈/∂τ` (`Dynamics::qdd_per_torque`) already evaluated.
+#[inline(always)]
+pub fn pedal_affine_with<S: Real>(dy: &Dynamics<S>, p: &Params, per_torque: &[[S; NU]; NQ]) -> ([S; 2], [[S; NU]; 2]) {
     // P is linear in (q̈, τ) for fixed kinematics and q̈ is affine in τ: evaluate the
     // constant part and each unit torque's increment exactly.
     let zero = [S::zero(); NU];
     let qdd0 = dy.qdd(&zero);
     let p0 = pedal_forces(dy, p, &qdd0, &zero);
-    let per_torque = dy.qdd_per_torque();
     let mut g = [[S::zero(); NU]; 2];
     for u in 0..NU {
         let mut tau = zero;

@@ -30,7 +30,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 
 use super::orbit_lqr::OrbitLqr;
 use super::pedal_rule::{PedalMode, PedalRule};
-use super::trim_lqr::TrimLqr;
+use super::trim_lqr::{AllocationTerms, TrimLqr};
 use super::Controller;
 use crate::dynamics::{Dynamics, NU};
 use crate::episode_end::{leg_reach, termination, Limits, Termination};
@@ -100,18 +100,18 @@ impl Nominal {
         }
     }
 
-    /// [`Nominal::torque`] with the dynamics at (q, q̇) evaluated.
+    /// [`Nominal::torque`] with what its allocation reads of the dynamics at (q, q̇) evaluated.
     fn torque_with(
         &self,
         model: &Model,
-        dy: &Dynamics<f64>,
+        terms: &AllocationTerms,
         q: &[f64; NQ],
         qd: &[f64; NQ],
         wheel_error: f64,
     ) -> [f64; NU] {
         match self {
-            Nominal::Trim(c) => c.torque_with(model, dy, q, qd, wheel_error),
-            Nominal::Orbit(c) => c.torque_with(model, dy, q, qd, wheel_error),
+            Nominal::Trim(c) => c.torque_with(model, terms, q, qd, wheel_error),
+            Nominal::Orbit(c) => c.torque_with(model, terms, q, qd, wheel_error),
         }
     }
 
@@ -322,10 +322,18 @@ impl Mpc {
         self.limited(&self.lqr.torque(model, &s.q, &s.qd, wheel_error), residual)
     }
 
-    /// [`Mpc::command`] with the dynamics at the state evaluated (`Model::dynamics`).
-    fn command_with(&self, model: &Model, dy: &Dynamics<f64>, s: &State, t: f64, residual: &[f64; NU]) -> [f64; NU] {
+    /// [`Mpc::command`] with what the nominal's allocation reads of the dynamics at the state
+    /// evaluated.
+    fn command_with(
+        &self,
+        model: &Model,
+        terms: &AllocationTerms,
+        s: &State,
+        t: f64,
+        residual: &[f64; NU],
+    ) -> [f64; NU] {
         let wheel_error = s.q[idx::TH_W] - (self.lqr.theta_w0() + self.lqr.omega() * t);
-        self.limited(&self.lqr.torque_with(model, dy, &s.q, &s.qd, wheel_error), residual)
+        self.limited(&self.lqr.torque_with(model, terms, &s.q, &s.qd, wheel_error), residual)
     }
 
     /// The nominal's torque plus a residual, within the actuator limits.
@@ -410,7 +418,7 @@ impl Mpc {
             interrupt::poll()?;
             run.steps += 1;
             let t = t0 + k as f64 * set.control_period;
-            let cmd = self.command_with(model, &dy, &s, t, residual);
+            let cmd = self.command_with(model, &AllocationTerms::new(&dy, &model.params), &s, t, residual);
             for _ in 0..set.substeps() {
                 let applied = self.rule.apply(&dy, &model.params, &cmd);
                 let next = match rk4_step_from(model, &s, applied.qdd, &applied.tau, set.physics_dt) {

@@ -11,6 +11,7 @@
 //! code, which then decides. A lane whose candidate has ended carries a copy of a live one.
 
 use super::{Mpc, Run, FALL_COST};
+use crate::control::trim_lqr::AllocationTerms;
 use crate::dynamics::{Dynamics, NU};
 use crate::episode_end::{leg_reaches, most_reach, termination, Termination};
 use crate::error::Result;
@@ -21,6 +22,7 @@ use crate::lanes::{avx2, F64x4, LANES};
 use crate::lanes_rk4::{all_finite, apply_in, gather, inputs_ok, rk4_in};
 use crate::model::Model;
 use crate::params::Params;
+use crate::pedals::{pedal_affine_with, PedalAffine};
 use crate::saddle::SaddleTerms;
 
 impl Mpc {
@@ -45,7 +47,9 @@ impl Mpc {
         let Ok(dy0) = model.dynamics(start.q, start.qd) else {
             return Ok([FALL_COST * h as f64; LANES]);
         };
-        let mut dys = [dy0; LANES];
+        // What the nominal's allocation reads of each lane's dynamics (no rider's dynamics are
+        // kept: a copy is kilobytes).
+        let mut terms = [AllocationTerms::new(&dy0, &model.params); LANES];
         // The lanes' dynamics at the states that start this step, where known: the last step's
         // end evaluated them, and its first sub-step reads them unless a lane was refilled.
         let mut start_lanes: Option<Dynamics<F64x4>> = None;
@@ -69,8 +73,13 @@ impl Mpc {
                             marked: None,
                             steps: 0,
                         };
+                        // The scalar rollout starts from this state's dynamics.
+                        let dy = match &start_lanes {
+                            Some(lanes) => lanes.lane(j),
+                            None => model.dynamics(s[j].q, s[j].qd)?,
+                        };
                         out[j] = Some(
-                            self.simulate_from(model, s[j], dys[j], t0, plans[j], k, run, bound, h)?
+                            self.simulate_from(model, s[j], dy, t0, plans[j], k, run, bound, h)?
                                 .cost(h),
                         );
                     }
@@ -87,12 +96,12 @@ impl Mpc {
                         start_lanes = None;
                     }
                     s[j] = s[live];
-                    dys[j] = dys[live];
+                    terms[j] = terms[live];
                 }
             }
             let t = t0 + k as f64 * set.control_period;
             let cmds: [[f64; NU]; LANES] =
-                std::array::from_fn(|j| self.command_with(model, &dys[j], &s[j], t, &plans[fill(j)][k]));
+                std::array::from_fn(|j| self.command_with(model, &terms[j], &s[j], t, &plans[fill(j)][k]));
             let mut fell = [false; LANES];
             for i in 0..set.substeps() {
                 let known = if i == 0 { start_lanes.as_ref() } else { None };
@@ -144,17 +153,17 @@ impl Mpc {
                 if out[j].is_some() {
                     continue;
                 }
-                let dy = match (&ends, fell[j]) {
+                let next = match (&ends, fell[j]) {
                     (_, true) => None,
-                    (Some((_, stop)), false) if stop[j] => None,
-                    (Some((lanes, _)), false) => Some(lanes.lane(j)),
+                    (Some(end), false) => (!end.stop[j]).then_some(end.terms[j]),
                     (None, false) => model
                         .dynamics(s[j].q, s[j].qd)
                         .ok()
-                        .filter(|dy| !self.ends(model, dy, &s[j], &cmds[j])),
+                        .filter(|dy| !self.ends(model, dy, &s[j], &cmds[j]))
+                        .map(|dy| AllocationTerms::new(&dy, &model.params)),
                 };
-                match dy {
-                    Some(dy) => dys[j] = dy,
+                match next {
+                    Some(next) => terms[j] = next,
                     None => {
                         out[j] = Some(cost[j] + FALL_COST * (h - k) as f64);
                         continue;
@@ -167,7 +176,7 @@ impl Mpc {
                 let effort: f64 = plans[j][k].iter().map(|r| r * r).sum();
                 cost[j] += zs * zs + zb * zb + 0.5 * zv * zv + 0.1 * effort;
             }
-            start_lanes = ends.map(|(dy, _)| dy);
+            start_lanes = ends.map(|end| end.dy);
         }
         super::count(steps);
         Ok(std::array::from_fn(|j| out[j].unwrap_or(cost[j])))
@@ -238,24 +247,15 @@ impl Mpc {
         })
     }
 
-    /// The step's end in lanes: `Model::dynamics` of four states and, per lane, whether the
-    /// state ends the episode under the command just applied (`Mpc::ends`); None where a lane
-    /// fails the dynamics' checks. Compiled for AVX2 where the CPU has it.
-    fn end_x4(
-        &self,
-        model: &Model,
-        s: &[State; LANES],
-        cmds: &[[f64; NU]; LANES],
-    ) -> Option<(Dynamics<F64x4>, [bool; LANES])> {
+    /// The step's end in lanes: `Model::dynamics` of four states, per lane whether the state
+    /// ends the episode under the command just applied (`Mpc::ends`), and what the nominal's
+    /// next allocation reads; None where a lane fails the dynamics' checks. Compiled for AVX2
+    /// where the CPU has it.
+    fn end_x4(&self, model: &Model, s: &[State; LANES], cmds: &[[f64; NU]; LANES]) -> Option<LaneEnd> {
         #[cfg(target_arch = "x86_64")]
         if avx2() {
             #[target_feature(enable = "avx,avx2")]
-            unsafe fn avx(
-                mpc: &Mpc,
-                model: &Model,
-                s: &[State; LANES],
-                cmds: &[[f64; NU]; LANES],
-            ) -> Option<(Dynamics<F64x4>, [bool; LANES])> {
+            unsafe fn avx(mpc: &Mpc, model: &Model, s: &[State; LANES], cmds: &[[f64; NU]; LANES]) -> Option<LaneEnd> {
                 mpc.end_in(model, s, cmds)
             }
             // SAFETY: the CPU has AVX2.
@@ -267,12 +267,7 @@ impl Mpc {
     /// `Mpc::ends` of four lanes: the pedal rule, the saddle and the legs' reach in lanes, the
     /// episode-end rule per lane.
     #[inline(always)]
-    fn end_in(
-        &self,
-        model: &Model,
-        s: &[State; LANES],
-        cmds: &[[f64; NU]; LANES],
-    ) -> Option<(Dynamics<F64x4>, [bool; LANES])> {
+    fn end_in(&self, model: &Model, s: &[State; LANES], cmds: &[[f64; NU]; LANES]) -> Option<LaneEnd> {
         let (p, mass) = (&model.params, model.mass());
         let dy = dynamics_in(p, mass, gather(|j, i| s[j].q[i]), gather(|j, i| s[j].qd[i]))?;
         let applied = apply_in(&self.rule, &dy, p, cmds);
@@ -284,8 +279,28 @@ impl Mpc {
             let reach = most_reach(reaches.map(|v| v.0[j]));
             termination(model, &self.settings.limits, &s[j], &saddle.lane(j).saddle(p), reach) != Termination::None
         });
-        Some((dy, stop))
+        // `AllocationTerms::new` of each lane.
+        let per_torque = dy.qdd_per_torque();
+        let (p0, g) = pedal_affine_with(&dy, p, &per_torque);
+        let terms = std::array::from_fn(|j| AllocationTerms {
+            per_torque: per_torque.map(|row| row.map(|v| v.0[j])),
+            pedals: PedalAffine {
+                p0: p0.map(|v| v.0[j]),
+                g: g.map(|row| row.map(|v| v.0[j])),
+            },
+        });
+        Some(LaneEnd { dy, stop, terms })
     }
+}
+
+/// What a step's end found in four lanes (`Mpc::end_x4`).
+struct LaneEnd {
+    /// The dynamics at the lanes' states.
+    dy: Dynamics<F64x4>,
+    /// Whether each lane's state ends the episode.
+    stop: [bool; LANES],
+    /// What each lane's next allocation reads of `dy`.
+    terms: [AllocationTerms; LANES],
 }
 
 /// `Model::dynamics` in lanes, with its checks in every lane; None where a lane fails them.

@@ -19,10 +19,10 @@ use nalgebra::{SMatrix, SVector};
 use super::allocation::Allocation;
 use super::linearize::{InputMatrix, StateMatrix, NS};
 use super::orbit::{orbit, Orbit, OrbitOptions};
-use super::trim_lqr::{allocate_at, allocate_with, posture_map, CONTROL_PERIOD, U_MAX, Z_MAX};
+use super::trim_lqr::{allocate_at, allocate_with, posture_map, AllocationTerms, CONTROL_PERIOD, U_MAX, Z_MAX};
 use super::Controller;
 use crate::cache::{self, Cache, Footprint};
-use crate::dynamics::{Dynamics, NU};
+use crate::dynamics::NU;
 use crate::error::{check_finite, Error, Result};
 use crate::interrupt;
 use crate::kinematics::NQ;
@@ -282,16 +282,17 @@ impl OrbitLqr {
         self.step(model, q, qd, wheel_error).1.tau
     }
 
-    /// [`OrbitLqr::torque`] with the dynamics at (q, q̇) already evaluated (`Model::dynamics`).
+    /// [`OrbitLqr::torque`] with what the allocation reads of the dynamics at (q, q̇) already
+    /// evaluated (as the trim LQR's).
     pub fn torque_with(
         &self,
         model: &Model,
-        dy: &Dynamics<f64>,
+        terms: &AllocationTerms,
         q: &[f64; NQ],
         qd: &[f64; NQ],
         wheel_error: f64,
     ) -> [f64; NU] {
-        allocate_with(model, dy, &self.command(q, qd, wheel_error)).tau
+        allocate_with(model, terms, &self.command(q, qd, wheel_error)).tau
     }
 
     /// The torques from an observation (its wheel-angle error counts from the episode's start,

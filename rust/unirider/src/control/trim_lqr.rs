@@ -24,7 +24,8 @@ use crate::interrupt;
 use crate::kinematics::NQ;
 use crate::model::Model;
 use crate::observation::Decoded;
-use crate::pedals::PedalAffine;
+use crate::params::Params;
+use crate::pedals::{pedal_affine_with, PedalAffine};
 
 /// Control period the gains are designed for [s] (spec §8.2 step 3).
 pub const CONTROL_PERIOD: f64 = 0.01;
@@ -196,17 +197,17 @@ impl TrimLqr {
         self.step(model, q, qd, wheel_error).allocation.tau
     }
 
-    /// [`TrimLqr::torque`] with the dynamics at (q, q̇) already evaluated (`Model::dynamics`),
-    /// as the planner's rollouts have them: the same torques, one dynamics evaluation fewer.
+    /// [`TrimLqr::torque`] with what the allocation reads of the dynamics at (q, q̇) already
+    /// evaluated, as the planner's rollouts have it: the same torques, no dynamics evaluation.
     pub fn torque_with(
         &self,
         model: &Model,
-        dy: &Dynamics<f64>,
+        terms: &AllocationTerms,
         q: &[f64; NQ],
         qd: &[f64; NQ],
         wheel_error: f64,
     ) -> [f64; NU] {
-        allocate_with(model, dy, &self.command(q, qd, wheel_error)).tau
+        allocate_with(model, terms, &self.command(q, qd, wheel_error)).tau
     }
 
     /// The torques from an observation read back by [`crate::observation::decode`]; the
@@ -221,17 +222,42 @@ impl TrimLqr {
 /// (0 where not finite), marked infeasible.
 pub(crate) fn allocate_at(model: &Model, q: &[f64; NQ], qd: &[f64; NQ], command: &[f64; NU]) -> Allocation {
     match model.dynamics(*q, *qd) {
-        Ok(dy) => allocate_with(model, &dy, command),
-        Err(_) => clipped(model, command),
+        Ok(dy) if command.iter().all(|v| v.is_finite()) => allocate(
+            &AllocationTerms::new(&dy, &model.params),
+            command,
+            &model.params.tau_max(),
+        ),
+        _ => clipped(model, command),
     }
 }
 
-/// [`allocate_at`] with the dynamics at the state evaluated.
-pub(crate) fn allocate_with(model: &Model, dy: &Dynamics<f64>, command: &[f64; NU]) -> Allocation {
+/// [`allocate_at`] with what it reads of the dynamics at the state evaluated.
+pub(crate) fn allocate_with(model: &Model, terms: &AllocationTerms, command: &[f64; NU]) -> Allocation {
     if command.iter().all(|v| v.is_finite()) {
-        allocate(model, dy, command, &model.params.tau_max())
+        allocate(terms, command, &model.params.tau_max())
     } else {
         clipped(model, command)
+    }
+}
+
+/// What the push-only allocation reads of the dynamics at a state (the planner's rollouts
+/// evaluate it in lanes and keep no rider's dynamics).
+#[derive(Clone, Copy, Debug)]
+pub struct AllocationTerms {
+    /// ∂q̈/∂τ (`Dynamics::qdd_per_torque`).
+    pub per_torque: [[f64; NU]; NQ],
+    /// The pedal forces' `P = P0 + Gτ`.
+    pub pedals: PedalAffine,
+}
+
+impl AllocationTerms {
+    pub fn new(dy: &Dynamics<f64>, p: &Params) -> Self {
+        let per_torque = dy.qdd_per_torque();
+        let (p0, g) = pedal_affine_with(dy, p, &per_torque);
+        AllocationTerms {
+            per_torque,
+            pedals: PedalAffine { p0, g },
+        }
     }
 }
 
@@ -252,14 +278,12 @@ fn clipped(model: &Model, command: &[f64; NU]) -> Allocation {
 }
 
 /// min (τ − τ_cmd)ᵀ Aᵀ Wa A (τ − τ_cmd), A = ∂(θ̈w, θ̈s, φ̈, θ̈b)/∂τ, s.t. P ≥ 5 N, |τ| ≤ τmax.
-fn allocate(model: &Model, dy: &Dynamics<f64>, command: &[f64; NU], bounds: &[f64; NU]) -> Allocation {
-    let per_torque = dy.qdd_per_torque();
-    let a = posture_map::<NQ>() * SMatrix::<f64, NQ, NU>::from_fn(|r, c| per_torque[r][c]);
+fn allocate(terms: &AllocationTerms, command: &[f64; NU], bounds: &[f64; NU]) -> Allocation {
+    let a = posture_map::<NQ>() * SMatrix::<f64, NQ, NU>::from_fn(|r, c| terms.per_torque[r][c]);
     let wa = SMatrix::<f64, NQ, NQ>::from_diagonal(&SVector::from(ALLOCATION_WEIGHTS));
     let h = a.transpose() * wa * a;
     let hessian: [[f64; NU]; NU] = std::array::from_fn(|r| std::array::from_fn(|c| h[(r, c)]));
-    let pedals = PedalAffine::new(dy, &model.params);
-    push_only(&hessian, command, &pedals, ALLOCATION_MIN_FORCE, bounds)
+    push_only(&hessian, command, &terms.pedals, ALLOCATION_MIN_FORCE, bounds)
 }
 
 impl Controller for TrimLqr {
