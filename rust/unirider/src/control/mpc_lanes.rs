@@ -17,7 +17,7 @@ use crate::episode_end::{leg_reaches, most_reach, termination, Termination};
 use crate::error::Result;
 use crate::integrate::{rk4_step_from, State};
 use crate::interrupt;
-use crate::kinematics::{idx, NQ, NX};
+use crate::kinematics::{idx, Angles, NQ, NX};
 use crate::lanes::{avx2, F64x4, LANES};
 use crate::lanes_rk4::{all_finite, apply_in, gather, inputs_ok, rk4_in};
 use crate::model::Model;
@@ -73,11 +73,9 @@ impl Mpc {
                             marked: None,
                             steps: 0,
                         };
-                        // The scalar rollout starts from this state's dynamics.
-                        let dy = match &start_lanes {
-                            Some(lanes) => lanes.lane(j),
-                            None => model.dynamics(s[j].q, s[j].qd)?,
-                        };
+                        // The scalar rollout starts from this state's dynamics (evaluated
+                        // before, so they pass the model's checks).
+                        let dy = model.dynamics(s[j].q, s[j].qd)?;
                         out[j] = Some(
                             self.simulate_from(model, s[j], dy, t0, plans[j], k, run, bound, h)?
                                 .cost(h),
@@ -304,12 +302,14 @@ struct LaneEnd {
 }
 
 /// `Model::dynamics` in lanes, with its checks in every lane; None where a lane fails them.
+/// Without θc's values (two `atan2` per lane), as the batch's lanes: nothing here reads θc or
+/// x, so these dynamics are not a rider's whole `Model::dynamics`.
 #[inline(always)]
 fn dynamics_in(p: &Params, mass: &[f64; NX], q: [F64x4; NQ], qd: [F64x4; NQ]) -> Option<Dynamics<F64x4>> {
     if !inputs_ok(&q, &qd) {
         return None;
     }
-    let dy = Dynamics::new(p, mass, q, qd).ok()?;
+    let dy = Dynamics::with_angles(p, mass, q, qd, Angles::ThighValues).ok()?;
     (all_finite(dy.mq.as_flattened()) && all_finite(&dy.bias)).then_some(dy)
 }
 
