@@ -320,3 +320,63 @@ fn same_state(a: &State, b: &State) -> bool {
         .zip(b.q.iter().chain(&b.qd))
         .all(|(x, y)| x.to_bits() == y.to_bits())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::control::mpc::MpcSettings;
+    use rand::{Rng, SeedableRng};
+    use rand_xoshiro::Xoshiro256PlusPlus;
+
+    fn uniform(rng: &mut Xoshiro256PlusPlus, h: f64) -> f64 {
+        h * (2.0 * ((rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64) - 1.0)
+    }
+
+    fn bits(a: &[f64]) -> Vec<u64> {
+        a.iter().map(|v| v.to_bits()).collect()
+    }
+
+    #[test]
+    fn a_steps_end_in_lanes_is_each_candidates_scalar_end() {
+        let model = Model::new(Params::default()).unwrap();
+        let mpc = Mpc::new(&model, 1.0 / model.params.r_w, MpcSettings::default()).unwrap();
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(11);
+        let (mut compared, mut stopped, mut projected) = (0, 0, 0);
+        for _ in 0..600 {
+            let s: [State; LANES] = std::array::from_fn(|_| {
+                let q = [
+                    uniform(&mut rng, 40.0),
+                    uniform(&mut rng, 0.3),
+                    uniform(&mut rng, 0.4),
+                    uniform(&mut rng, 0.5),
+                ];
+                State::new(q, std::array::from_fn(|_| uniform(&mut rng, 6.0)))
+            });
+            let cmds: [[f64; NU]; LANES] = std::array::from_fn(|_| std::array::from_fn(|_| uniform(&mut rng, 80.0)));
+            let Some(end) = mpc.end_x4(&model, &s, &cmds) else {
+                continue;
+            };
+            for j in 0..LANES {
+                let dy = model.dynamics(s[j].q, s[j].qd).unwrap();
+                assert_eq!(end.stop[j], mpc.ends(&model, &dy, &s[j], &cmds[j]), "lane {j}");
+                let (lanes, scalar) = (&end.terms[j], AllocationTerms::new(&dy, &model.params));
+                assert_eq!(
+                    bits(lanes.per_torque.as_flattened()),
+                    bits(scalar.per_torque.as_flattened())
+                );
+                assert_eq!(bits(&lanes.pedals.p0), bits(&scalar.pedals.p0));
+                assert_eq!(
+                    bits(lanes.pedals.g.as_flattened()),
+                    bits(scalar.pedals.g.as_flattened())
+                );
+                compared += 1;
+                stopped += usize::from(end.stop[j]);
+                projected += usize::from(mpc.rule.apply(&dy, &model.params, &cmds[j]).tau != cmds[j]);
+            }
+        }
+        // Both outcomes of the episode-end rule, and feet that pull, are among the compared.
+        assert!(compared > 1000, "{compared}");
+        assert!(stopped > 50 && compared - stopped > 50, "{stopped} of {compared} ended");
+        assert!(projected > 50, "{projected} projected");
+    }
+}
