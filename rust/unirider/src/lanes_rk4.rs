@@ -1,7 +1,8 @@
 //! The RK4 sub-step of four riders in SIMD lanes (`lanes.rs`), with the checks of
 //! `Model::accelerations` in every lane: the same operations in the same order as
-//! `integrate::rk4_step_from`, so each lane's numbers are its scalar numbers bit for bit. The
-//! batch (`env/lanes.rs`) and the planner's rollouts (`control/mpc_lanes.rs`) step through it.
+//! `integrate::rk4_step_from`, so each lane's numbers are its scalar numbers bit for bit; and the
+//! pedal rule in lanes ([`apply_in`]), each lane's `PedalRule::apply`. The batch
+//! (`env/lanes.rs`) and the planner's rollouts (`control/mpc_lanes.rs`) step through both.
 
 use crate::control::pedal_rule::{Applied, PedalRule};
 use crate::dynamics::{accelerations, Dynamics, NU};
