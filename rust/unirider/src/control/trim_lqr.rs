@@ -222,12 +222,8 @@ impl TrimLqr {
 /// (0 where not finite), marked infeasible.
 pub(crate) fn allocate_at(model: &Model, q: &[f64; NQ], qd: &[f64; NQ], command: &[f64; NU]) -> Allocation {
     match model.dynamics(*q, *qd) {
-        Ok(dy) if command.iter().all(|v| v.is_finite()) => allocate(
-            &AllocationTerms::new(&dy, &model.params),
-            command,
-            &model.params.tau_max(),
-        ),
-        _ => clipped(model, command),
+        Ok(dy) => allocate_with(model, &AllocationTerms::new(&dy, &model.params), command),
+        Err(_) => clipped(model, command),
     }
 }
 
