@@ -54,7 +54,7 @@ pub(crate) fn apply_in(
 /// q̈ and pedal forces in lanes. `cmds` are the commands, `applied` the first evaluations:
 /// each lane's `PedalRule::apply` bit for bit, without a copy of its dynamics.
 #[inline(always)]
-pub(crate) fn project_in(
+fn project_in(
     rule: &PedalRule,
     dy: &Dynamics<F64x4>,
     p: &Params,
@@ -67,13 +67,7 @@ pub(crate) fn project_in(
     }
     let (p0, g) = pedal_affine(dy, p);
     let projections = std::array::from_fn::<_, LANES, _>(|j| {
-        pulling[j].then(|| {
-            let affine = PedalAffine {
-                p0: p0.map(|v| v.0[j]),
-                g: g.map(|row| row.map(|v| v.0[j])),
-            };
-            rule.projected_torque(&affine, &cmds[j])
-        })
+        pulling[j].then(|| rule.projected_torque(&pedal_affine_lane(&p0, &g, j), &cmds[j]))
     });
     // The lanes without a projection carry their first torque along, unused.
     let tau = gather(|j, u| projections[j].map_or(applied[j].tau[u], |pr| pr.tau[u]));
@@ -83,6 +77,15 @@ pub(crate) fn project_in(
         if let Some(pr) = pr {
             applied[j] = pr.applied(qdd.map(|v| v.0[j]), pedals.map(|v| v.0[j]));
         }
+    }
+}
+
+/// Lane j of `pedal_affine`'s `(P0, G)` in lanes, as `PedalAffine::new` of that rider gives it.
+#[inline(always)]
+pub(crate) fn pedal_affine_lane(p0: &[F64x4; 2], g: &[[F64x4; NU]; 2], j: usize) -> PedalAffine {
+    PedalAffine {
+        p0: p0.map(|v| v.0[j]),
+        g: g.map(|row| row.map(|v| v.0[j])),
     }
 }
 

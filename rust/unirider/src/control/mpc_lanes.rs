@@ -19,10 +19,10 @@ use crate::integrate::{rk4_step_from, State};
 use crate::interrupt;
 use crate::kinematics::{idx, Angles, NQ, NX};
 use crate::lanes::{avx2, F64x4, LANES};
-use crate::lanes_rk4::{all_finite, apply_in, gather, inputs_ok, rk4_in};
+use crate::lanes_rk4::{all_finite, apply_in, gather, inputs_ok, pedal_affine_lane, rk4_in};
 use crate::model::Model;
 use crate::params::Params;
-use crate::pedals::{pedal_affine_with, PedalAffine};
+use crate::pedals::pedal_affine_with;
 use crate::saddle::SaddleTerms;
 
 impl Mpc {
@@ -282,10 +282,7 @@ impl Mpc {
         let (p0, g) = pedal_affine_with(&dy, p, &per_torque);
         let terms = std::array::from_fn(|j| AllocationTerms {
             per_torque: per_torque.map(|row| row.map(|v| v.0[j])),
-            pedals: PedalAffine {
-                p0: p0.map(|v| v.0[j]),
-                g: g.map(|row| row.map(|v| v.0[j])),
-            },
+            pedals: pedal_affine_lane(&p0, &g, j),
         });
         Some(LaneEnd { dy, stop, terms })
     }
