@@ -35,10 +35,9 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import torch
+import unirider
 from torch import nn
 from torch.distributions import Normal
-
-import unirider
 from unirider.evaluation.cli import evaluate
 from unirider.evaluation.metrics import episode_metrics, summarize
 from unirider.evaluation.outputs import staged_run, write_bytes, write_json
@@ -113,8 +112,12 @@ class Agent(nn.Module):
     def __init__(self, n_obs: int, n_act: int, hidden: int, log_std_init: float) -> None:
         super().__init__()
         g = np.sqrt(2.0)
-        self.critic = nn.Sequential(layer(n_obs, hidden, g), nn.Tanh(), layer(hidden, hidden, g), nn.Tanh(), layer(hidden, 1, 1.0))
-        self.actor = nn.Sequential(layer(n_obs, hidden, g), nn.Tanh(), layer(hidden, hidden, g), nn.Tanh(), layer(hidden, n_act, 0.01))
+        self.critic = nn.Sequential(
+            layer(n_obs, hidden, g), nn.Tanh(), layer(hidden, hidden, g), nn.Tanh(), layer(hidden, 1, 1.0)
+        )
+        self.actor = nn.Sequential(
+            layer(n_obs, hidden, g), nn.Tanh(), layer(hidden, hidden, g), nn.Tanh(), layer(hidden, n_act, 0.01)
+        )
         self.log_std = nn.Parameter(torch.full((1, n_act), float(log_std_init)))
 
     def value(self, x: torch.Tensor) -> torch.Tensor:
@@ -140,7 +143,9 @@ def as_policy(agent: Agent, obs_rms: RunningMeanStd, name: str) -> Policy:
 
 
 def validation(agent: Agent, obs_rms: RunningMeanStd, args: Args) -> dict[str, float]:
-    eps = run_episodes(as_policy(agent, obs_rms, "ppo-vector"), args.task, args.eval_episodes, VALIDATION_SEED, 0, args.num_threads, {})
+    eps = run_episodes(
+        as_policy(agent, obs_rms, "ppo-vector"), args.task, args.eval_episodes, VALIDATION_SEED, 0, args.num_threads, {}
+    )
     s = summarize([episode_metrics(unirider.Model(), e) for e in eps], with_ci=False)
     return {k: s[k] for k in ("survival_rate", "mean_length_s", "mean_return")}
 
@@ -162,7 +167,9 @@ def gae(rewards, values, next_value, terminated, truncated, resetting, args: Arg
     return advantages
 
 
-def update_policy(agent, optimizer, obs, actions, logp_old, advantages, returns, valid, minibatch: int, args: Args) -> dict:
+def update_policy(
+    agent, optimizer, obs, actions, logp_old, advantages, returns, valid, minibatch: int, args: Args
+) -> dict:
     """``update_epochs`` passes of clipped-surrogate SGD over the rollout's valid steps."""
     keep = torch.from_numpy(valid.reshape(-1))
     b_obs = torch.from_numpy(obs.reshape(-1, obs.shape[-1]))[keep]
@@ -188,7 +195,12 @@ def update_policy(agent, optimizer, obs, actions, logp_old, advantages, returns,
             nn.utils.clip_grad_norm_(agent.parameters(), args.max_grad_norm)
             optimizer.step()
             clip_fractions.append(((ratio - 1.0).abs() > args.clip_coef).float().mean().item())
-    return {"pg_loss": pg_loss.item(), "v_loss": v_loss.item(), "clip_fraction": float(np.mean(clip_fractions)), "std": agent.log_std.exp().mean().item()}
+    return {
+        "pg_loss": pg_loss.item(),
+        "v_loss": v_loss.item(),
+        "clip_fraction": float(np.mean(clip_fractions)),
+        "std": agent.log_std.exp().mean().item(),
+    }
 
 
 def train(args: Args, work: Path) -> dict:
@@ -229,7 +241,9 @@ def train(args: Args, work: Path) -> dict:
                 with torch.no_grad():
                     action, logp, _, value = agent.act(torch.from_numpy(obs_buf[t]))
                 act_buf[t], logp_buf[t], val_buf[t] = action, logp, value
-                raw_obs, reward, terminated, truncated, _ = envs.step(np.clip(action.numpy().astype(np.float64), -1.0, 1.0))
+                raw_obs, reward, terminated, truncated, _ = envs.step(
+                    np.clip(action.numpy().astype(np.float64), -1.0, 1.0)
+                )
                 live = ~resetting
                 discounted = np.where(live, discounted * args.gamma + reward, 0.0)
                 ret_rms.update(discounted[live])
@@ -241,7 +255,18 @@ def train(args: Args, work: Path) -> dict:
                 next_value = agent.value(torch.from_numpy(normalized(raw_obs, obs_rms))).numpy()
             values = val_buf.numpy()
             advantages = gae(rew_buf, values, next_value, term_buf, trunc_buf, reset_buf, args)
-            stats = update_policy(agent, optimizer, obs_buf, act_buf, logp_buf, advantages, advantages + values, ~reset_buf, minibatch, args)
+            stats = update_policy(
+                agent,
+                optimizer,
+                obs_buf,
+                act_buf,
+                logp_buf,
+                advantages,
+                advantages + values,
+                ~reset_buf,
+                minibatch,
+                args,
+            )
             if args.eval_freq > 0 and (steps >= next_eval or steps >= args.total_steps):
                 next_eval += args.eval_freq
                 row = {"timesteps": steps, "wall_s": time.perf_counter() - t0, "cpu_s": cpu_seconds() - c0}
@@ -253,7 +278,13 @@ def train(args: Args, work: Path) -> dict:
                 print(f"{steps:>9} steps {row['wall_s']:6.0f} s wall {row['cpu_s']:6.0f} s CPU: "
                       f"validation survival {row['survival_rate']:.2f}", flush=True)  # fmt: skip
     envs.close()
-    return {"steps": steps, "wall_s": time.perf_counter() - t0, "cpu_s": cpu_seconds() - c0, "agent": agent, "obs_rms": obs_rms}
+    return {
+        "steps": steps,
+        "wall_s": time.perf_counter() - t0,
+        "cpu_s": cpu_seconds() - c0,
+        "agent": agent,
+        "obs_rms": obs_rms,
+    }
 
 
 def save(agent: Agent, obs_rms: RunningMeanStd, path: Path) -> None:
@@ -272,7 +303,15 @@ def parse_args(argv=None) -> Args:
         else:
             ap.add_argument(flag, type=type(value) if value is not None else str, default=value)
     args = Args(**vars(ap.parse_args(argv)))
-    for name in ("total_steps", "num_envs", "num_steps", "num_minibatches", "update_epochs", "num_threads", "torch_threads"):
+    for name in (
+        "total_steps",
+        "num_envs",
+        "num_steps",
+        "num_minibatches",
+        "update_epochs",
+        "num_threads",
+        "torch_threads",
+    ):
         if getattr(args, name) < 1:
             ap.error(f"argument --{name.replace('_', '-')}: must be >= 1, got {getattr(args, name)}")
     if args.eval_freq > 0 and args.eval_episodes < 1:

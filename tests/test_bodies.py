@@ -8,7 +8,6 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
-
 import unirider
 from unirider._core import Batch
 
@@ -94,7 +93,10 @@ def test_bad_bodies_are_a_value_error_naming_the_field(kwargs, message):
         ({"height": [0.5, 1.7], "mass": 60}, "bodies.height = [0.5, 1.7] m leaves the supported [1.15, 2.1] m"),
         ({"height": 1.7}, "bodies needs mass"),
         ({"height": 1.7, "mass": 60, "bmi": 20}, 'unknown bodies option "bmi"'),
-        ({"height": [1.5, 1.9], "mass": 60, "height_step": -0.1}, "bodies.height_step = -0.1 must be a positive number"),
+        (
+            {"height": [1.5, 1.9], "mass": 60, "height_step": -0.1},
+            "bodies.height_step = -0.1 must be a positive number",
+        ),
     ],
 )
 def test_bad_body_ranges_are_a_value_error_naming_the_field(bodies, message):
@@ -157,7 +159,9 @@ def test_given_parameters_hold_for_every_body():
 @pytest.mark.parametrize("height, mass", [(1.30, 30.0), (1.90, 100.0)])
 def test_the_trim_lqr_rides_a_child_and_a_heavy_adult_10_s_from_their_trims_at_4_rad_s(height, mass):
     r_w = unirider.Model.from_body(height, mass).params["r_w"]
-    noise = {f"noise_{k}": 0.0 for k in ("theta_s", "phi", "theta_b", "theta_w_dot", "theta_s_dot", "phi_dot", "theta_b_dot")}
+    noise = {
+        f"noise_{k}": 0.0 for k in ("theta_s", "phi", "theta_b", "theta_w_dot", "theta_s_dot", "phi_dot", "theta_b_dot")
+    }
     config = {"bodies": {"height": height, "mass": mass}, "speed_min": 4.0 * r_w, "speed_max": 4.0 * r_w, **noise}
     env = gym.make_vec(unirider.ENV_ID, num_envs=4, vectorization_mode="vector_entry_point",
                        num_threads=1, controller="trim_lqr", config=config)  # fmt: skip

@@ -9,15 +9,17 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 import unirider
+
 from tools.c_reference import PARAMS
 from tools.c_reference.build import CReference, body_parameters, compiler
 
 TOLERANCE = 1e-9
 TERMS = ["model_terms.c", "model_terms_acos.c"]
 
-pytestmark = pytest.mark.skipif(compiler() is None, reason="no C compiler (cc, gcc or clang, or $CC) found: the C reference cannot be built")
+pytestmark = pytest.mark.skipif(
+    compiler() is None, reason="no C compiler (cc, gcc or clang, or $CC) found: the C reference cannot be built"
+)
 
 
 @pytest.fixture(scope="module", params=TERMS)

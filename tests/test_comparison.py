@@ -12,9 +12,8 @@ import pytest
 
 pytest.importorskip("stable_baselines3")
 
-from unirider.evaluation import compare, stats
 from unirider.evaluation import cli as evaluate
-from training import train as train_module
+from unirider.evaluation import compare, stats
 from unirider.evaluation.compare import Evaluated
 from unirider.evaluation.metrics import MEANS, summarize
 from unirider.evaluation.policies import baseline
@@ -27,6 +26,8 @@ from unirider.evaluation.streams import (
     VALIDATION_SEED,
     episode_seeds,
 )
+
+from training import train as train_module
 from training.train import TrainConfig
 
 SHORT = {"time_limit": 0.5}
@@ -52,7 +53,17 @@ def cli(entry, argv, capsys) -> tuple[int, str, str]:
 
 def evaluate_into(out: Path, *policies: str, extra: tuple[str, ...] = (), episodes: int = 3) -> None:
     flags = [a for p in policies for a in ("--policy", p)]
-    argv = [*flags, "--episodes", str(episodes), "--out", str(out), "--config", json.dumps(SHORT), "--no-progress", *extra]
+    argv = [
+        *flags,
+        "--episodes",
+        str(episodes),
+        "--out",
+        str(out),
+        "--config",
+        json.dumps(SHORT),
+        "--no-progress",
+        *extra,
+    ]
     assert evaluate.main(argv) == 0
 
 
@@ -176,7 +187,11 @@ def test_the_training_callback_evaluates_on_the_validation_stream(tmp_path, monk
 
 
 def test_evaluate_chooses_the_stream(tmp_path):
-    for extra, seed in [((), TEST_SEED), (("--stream", "validation"), VALIDATION_SEED), (("--seed", "20240501"), 20240501)]:
+    for extra, seed in [
+        ((), TEST_SEED),
+        (("--stream", "validation"), VALIDATION_SEED),
+        (("--seed", "20240501"), 20240501),
+    ]:
         out = tmp_path / str(seed)
         evaluate_into(out, "zero", extra=extra, episodes=1)
         meta = json.loads((out / "evaluation.json").read_text())
@@ -190,7 +205,10 @@ def test_first_episode_reruns_that_episode_bit_for_bit(tmp_path):
     evaluate_into(tmp_path / "all", "lqr", "zero", episodes=4)
     evaluate_into(tmp_path / "one", "lqr", "zero", extra=("--first-episode", "2"), episodes=1)
     for name in ("lqr", "zero"):
-        full, alone = csv_lines(tmp_path / "all" / f"episodes_{name}.csv"), csv_lines(tmp_path / "one" / f"episodes_{name}.csv")
+        full, alone = (
+            csv_lines(tmp_path / "all" / f"episodes_{name}.csv"),
+            csv_lines(tmp_path / "one" / f"episodes_{name}.csv"),
+        )
         assert alone[0] == full[0] and len(alone) == 2
         assert alone[1] == full[3]  # row of episode 2: every metric, as text, identical
     meta = json.loads((tmp_path / "one" / "evaluation.json").read_text())
@@ -281,8 +299,8 @@ def test_the_summary_has_an_interval_next_to_every_rate_and_mean(tmp_path):
 
 def test_summaries_are_reproducible():
     eps = run_episodes(baseline("lqr"), episodes=3, config=SHORT)
-    from unirider.evaluation.metrics import episode_metrics
     import unirider
+    from unirider.evaluation.metrics import episode_metrics
 
     rows = [episode_metrics(unirider.Model(), e) for e in eps]
     assert summarize(rows) == summarize(rows)
@@ -311,7 +329,12 @@ def test_a_paired_comparison_counts_the_discordant_pairs():
     ref = evaluated("lqr", [1] * 90 + [0] * 10)
     ppo = evaluated("ppo-s0", [1] * 88 + [0] * 2 + [1] * 5 + [0] * 5)
     (p,) = compare.compare([ref, ppo], "lqr")["pairs"]
-    assert (p["both_survived"], p["only_policy_survived"], p["only_reference_survived"], p["neither_survived"]) == (88, 5, 2, 5)
+    assert (p["both_survived"], p["only_policy_survived"], p["only_reference_survived"], p["neither_survived"]) == (
+        88,
+        5,
+        2,
+        5,
+    )
     assert p["survival_difference"] == pytest.approx(0.03)
     assert p["survival_difference_ci95"] == pytest.approx(list(stats.newcombe_paired(88, 5, 2, 5)[1:]))
     assert p["mcnemar_p"] == stats.mcnemar_exact(5, 2)
@@ -388,7 +411,9 @@ def test_evaluate_against_writes_the_comparison(tmp_path, capsys):
     again = json.loads((tmp_path / "c" / "comparison.json").read_text())
     assert again["pairs"] == written["pairs"]
     # A reference that is not evaluated is refused before anything runs.
-    code, _, err = cli(evaluate.main, ["--policy", "zero", "--against", "lqr", "--out", str(tmp_path / "x"), "--no-progress"], capsys)
+    code, _, err = cli(
+        evaluate.main, ["--policy", "zero", "--against", "lqr", "--out", str(tmp_path / "x"), "--no-progress"], capsys
+    )
     assert code == 2 and "--against lqr: no such policy" in err and not (tmp_path / "x").exists()
     # A new evaluation replaces the old comparison with it.
     evaluate_into(tmp_path / "e", "lqr", extra=("--overwrite",))

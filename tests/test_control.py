@@ -4,7 +4,6 @@ import math
 
 import numpy as np
 import pytest
-
 import unirider
 from unirider import control
 
@@ -178,7 +177,9 @@ def test_linear_algebra_pieces():
     for j in range(4):
         dq = np.zeros(4)
         dq[j] = h
-        fd = (m.accelerations(t["q"] + dq, t["qd"], t["tau"]) - m.accelerations(t["q"] - dq, t["qd"], t["tau"])) / (2 * h)
+        fd = (m.accelerations(t["q"] + dq, t["qd"], t["tau"]) - m.accelerations(t["q"] - dq, t["qd"], t["tau"])) / (
+            2 * h
+        )
         np.testing.assert_allclose(a[4:, j], fd, rtol=1e-5, atol=1e-5)
     ad, bd = control.zoh(a, b, 0.01)
     assert ad.shape == (8, 8) and bd.shape == (8, 3)

@@ -53,15 +53,22 @@ def test_a_dataset_round_trips_through_minari(tmp_path, monkeypatch):
     assert [bool(ep.terminations[-1]) for ep in episodes] == [False, True, False, True]
     assert [int(ep.infos["termination"][-1]) > 0 for ep in episodes] == [False, True, False, True]
     assert episodes[1].infos["termination"].dtype == np.int64
-    assert {k: len(v) for k, v in episodes[0].infos.items()} == {"cp": len(episodes[0]) + 1, "termination": len(episodes[0]) + 1}
+    assert {k: len(v) for k, v in episodes[0].infos.items()} == {
+        "cp": len(episodes[0]) + 1,
+        "termination": len(episodes[0]) + 1,
+    }
     assert replay(dataset) == dataset.total_steps
     assert main(argv) == 2  # an earlier dataset is refused unless --overwrite
 
 
 def test_the_planner_and_random_datasets_replay_and_threads_change_nothing(tmp_path):
     for policy in ("mpc", "random"):
-        one = datasets.write_dataset(policy, tmp_path / f"{policy}1", 2, config={"time_limit": 0.1}, num_threads=1, progress=False)
-        two = datasets.write_dataset(policy, tmp_path / f"{policy}2", 2, config={"time_limit": 0.1}, num_threads=2, progress=False)
+        one = datasets.write_dataset(
+            policy, tmp_path / f"{policy}1", 2, config={"time_limit": 0.1}, num_threads=1, progress=False
+        )
+        two = datasets.write_dataset(
+            policy, tmp_path / f"{policy}2", 2, config={"time_limit": 0.1}, num_threads=2, progress=False
+        )
         assert one["id"] == f"unirider/ride/{'expert' if policy == 'mpc' else 'random'}-v0"
         a, b = (minari.MinariDataset(tmp_path / f"{policy}{n}" / "data") for n in (1, 2))
         assert replay(a) == a.total_steps == two["steps"]

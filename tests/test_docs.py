@@ -31,7 +31,15 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
 DOC_FILES = [ROOT / "README.md", ROOT / "CONTRIBUTING.md", *sorted(DOCS.glob("*.md"))]
-EXPECTED_DOCS = ("model.md", "controllers.md", "environment.md", "results.md", "bodies.md", "performance.md", "rllib.md")
+EXPECTED_DOCS = (
+    "model.md",
+    "controllers.md",
+    "environment.md",
+    "results.md",
+    "bodies.md",
+    "performance.md",
+    "rllib.md",
+)
 
 #: The command lines the docs quote: ``python -m MODULE`` of this project, and its console scripts.
 MODULE_COMMAND = re.compile(r"(?:\bpython3?|/bin/python)\s+-m\s+(?P<module>(?:unirider|training|tools)(?:\.\w+)*)")
@@ -39,7 +47,9 @@ SCRIPT_COMMAND = re.compile(r"(?<![\w/.-])(?P<script>unirider-(?!py\b)[a-z]+)\b"
 
 FENCE = re.compile(r"^ {0,3}(```|~~~).*?^ {0,3}\1[^\n]*$", re.M | re.S)
 CODE_SPAN = re.compile(r"(`+)(.+?)\1", re.S)
-INLINE_LINK = re.compile(r"!?\[(?P<text>(?:[^\[\]]|\[[^\[\]]*\])*)\]\(\s*(?P<target><[^>]*>|[^)\s]*)(?:\s+(?:\"[^\"]*\"|'[^']*'|\([^)]*\)))?\s*\)")
+INLINE_LINK = re.compile(
+    r"!?\[(?P<text>(?:[^\[\]]|\[[^\[\]]*\])*)\]\(\s*(?P<target><[^>]*>|[^)\s]*)(?:\s+(?:\"[^\"]*\"|'[^']*'|\([^)]*\)))?\s*\)"
+)
 REFERENCE_DEF = re.compile(r"^ {0,3}\[[^\]]+\]:\s*(?P<target><[^>]*>|\S+)", re.M)
 AUTOLINK = re.compile(r"<(?P<target>[A-Za-z][A-Za-z0-9+.-]*:[^>\s]*)>")
 BARE_URL = re.compile(r"\bhttps?://\S+")
@@ -149,7 +159,9 @@ def test_links_stay_inside_the_repository(path: Path) -> None:
         if PATHLIKE_CODE.match(span):
             why = _problem(path, span)
             if why in ("an absolute path", "it leaves the repository"):
-                bad.append(f"`{span}`: a path that {'is absolute' if why.startswith('an') else 'leaves the repository'}")
+                bad.append(
+                    f"`{span}`: a path that {'is absolute' if why.startswith('an') else 'leaves the repository'}"
+                )
     assert not bad, f"{path.relative_to(ROOT)}:\n  " + "\n  ".join(bad)
 
 
@@ -162,7 +174,7 @@ def test_the_link_checker_catches_what_it_should() -> None:
     assert _problem(source, "docs/no-such-file.md") == "no such file in the repository"
     assert _problem(DOCS / "model.md", "../README.md") is None
     assert _problem(DOCS / "model.md", "../../README.md") == "it leaves the repository"
-    assert _links("[a](x.md) `[b](y.md)` ![c](img.png \"t\")\n```\n[d](z.md)\n```\n[e]: <w.md>\n") == [
+    assert _links('[a](x.md) `[b](y.md)` ![c](img.png "t")\n```\n[d](z.md)\n```\n[e]: <w.md>\n') == [
         "x.md",
         "img.png",
         "w.md",
@@ -173,7 +185,9 @@ def test_the_link_checker_catches_what_it_should() -> None:
 
 def test_the_readme_is_a_front_page() -> None:
     text = (ROOT / "README.md").read_text(encoding="utf-8")
-    assert len(text.splitlines()) < 100, "README.md is a front page of under a hundred lines: the manual belongs in docs/"
+    assert len(text.splitlines()) < 100, (
+        "README.md is a front page of under a hundred lines: the manual belongs in docs/"
+    )
     assert (ROOT / "CONTRIBUTING.md").resolve() in {(ROOT / t.partition("#")[0]).resolve() for t in _links(text)}
 
 
@@ -228,7 +242,9 @@ def test_every_quoted_command_runs() -> None:
     assert not unknown, f"the docs quote console scripts that pyproject.toml does not declare: {unknown}"
     assert {"unirider.evaluation", "training.main", "training.train", "tools.benchmark"} <= modules
     args = [f"module={m}=" for m in sorted(modules)] + [f"script={s}={entry_points[s]}" for s in sorted(scripts)]
-    r = subprocess.run([sys.executable, "-c", HELP_RUNNER, *args], cwd=ROOT, capture_output=True, text=True, timeout=600)
+    r = subprocess.run(
+        [sys.executable, "-c", HELP_RUNNER, *args], cwd=ROOT, capture_output=True, text=True, timeout=600
+    )
     assert r.returncode == 0, r.stderr[-2000:]
     assert not r.stdout.strip(), "commands quoted in the docs that do not run:\n" + r.stdout
 
@@ -245,8 +261,10 @@ def test_the_readme_example_runs() -> None:
     text = (ROOT / "README.md").read_text(encoding="utf-8")
     code = re.search(r"```python\n(.*?)```", text, re.S).group(1)
     assert "gym.make(" in code and "gym.make_vec(" in code and "make_vec_env(" in code and "evaluate(" in code
-    code = code.replace('evaluate(["lqr", "mpc"], task="ride", episodes=20, out=None)',
-                        'evaluate(["lqr", "mpc"], task="ride", episodes=2, out=None, config={"time_limit": 0.2}, progress=False)')
+    code = code.replace(
+        'evaluate(["lqr", "mpc"], task="ride", episodes=20, out=None)',
+        'evaluate(["lqr", "mpc"], task="ride", episodes=2, out=None, config={"time_limit": 0.2}, progress=False)',
+    )
     namespace: dict = {}
     exec(compile(code, "README.md", "exec"), namespace)
     assert set(namespace["summary"]) == {"lqr", "mpc"}
@@ -301,7 +319,9 @@ def test_info_table_dtypes_are_what_the_gymnasium_forms_deliver(batch) -> None:
     batch.reset(seed=0)
     arrays = info_arrays(batch.info)
     rows = _table(DOCS / "environment.md", "info-fields")
-    wrong = {_name(r[0]): (r[1], str(arrays[_name(r[0])].dtype)) for r in rows if np.dtype(r[1]) != arrays[_name(r[0])].dtype}
+    wrong = {
+        _name(r[0]): (r[1], str(arrays[_name(r[0])].dtype)) for r in rows if np.dtype(r[1]) != arrays[_name(r[0])].dtype
+    }
     assert not wrong, f"info-fields: (documented, delivered) dtypes differ: {wrong}"
 
 

@@ -7,9 +7,8 @@ import cloudpickle
 import gymnasium as gym
 import numpy as np
 import pytest
-from gymnasium.utils.env_checker import check_env
-
 import unirider
+from gymnasium.utils.env_checker import check_env
 from unirider import ENV_ID, INFO_NAMES, TERMINATION_NAMES, IwaseAstromEnv
 
 

@@ -147,7 +147,9 @@ def test_no_import_cycle():
 
 def test_every_module_has_a_layer():
     unplaced = sorted(set(modules()) - set(FRONT) - set(TOOLKIT))
-    assert not unplaced, f"modules in neither the front nor the toolkit's layers (add them to tests/test_imports.py): {unplaced}"
+    assert not unplaced, (
+        f"modules in neither the front nor the toolkit's layers (add them to tests/test_imports.py): {unplaced}"
+    )
 
 
 def test_the_front_imports_nothing_of_the_toolkit():

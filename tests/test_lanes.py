@@ -4,7 +4,6 @@ rider at a time give the same steps bit for bit."""
 from __future__ import annotations
 
 import numpy as np
-
 from unirider._core import Batch
 
 

@@ -73,7 +73,10 @@ def test_time_to_pass_is_the_first_evaluation_above_the_lqr():
     assert runs[0].first_pass(0.84375) == 2  # equal to the LQR is not above it
     assert runs[2].first_pass(0.84375) is None
     lines = curves.pass_lines(runs, 0.84375)
-    assert lines[0] == "a-s0: above the trim LQR (0.844) at 3000 steps, 30 s wall, 9 s CPU; peak 1.00, lowest after it 1.00, last 1.00"
+    assert (
+        lines[0]
+        == "a-s0: above the trim LQR (0.844) at 3000 steps, 30 s wall, 9 s CPU; peak 1.00, lowest after it 1.00, last 1.00"
+    )
     assert lines[2].startswith("a-s2: never above the trim LQR")
     # The median of three seeds counts the one that never passes as infinitely late.
     assert lines[3] == "a: median over 3 seed(s) (2 passing): 3000 steps, 30 s wall, 9 s CPU"
@@ -128,7 +131,13 @@ def test_the_single_file_ppo_trains_saves_and_is_evaluated(ppo_vector, tmp_path,
     torch.manual_seed(0)
     initial = ppo_vector.Agent(20, 3, 64, -1.5).state_dict()
     assert ppo_vector.main(argv) == 0
-    assert {p.name for p in out.iterdir()} == {"config.json", "evaluations.jsonl", "agent.pt", "test.json", "manifest.json"}
+    assert {p.name for p in out.iterdir()} == {
+        "config.json",
+        "evaluations.jsonl",
+        "agent.pt",
+        "test.json",
+        "manifest.json",
+    }
     rows = [json.loads(line) for line in (out / "evaluations.jsonl").read_text().splitlines()]
     assert len(rows) == 2 and rows[-1]["timesteps"] >= 600 - 8
     assert all(np.isfinite([r["v_loss"], r["pg_loss"], r["cpu_s"]]).all() for r in rows)

@@ -5,7 +5,6 @@ import pickle
 
 import numpy as np
 import pytest
-
 import unirider
 
 REST = ([math.pi / 2, -0.05, -0.05, 0.0], [0.0] * 4, [0.0] * 3)
@@ -126,8 +125,21 @@ def test_simulation_stops_where_the_legs_cannot_reach():
 
 def test_positions(model):
     pos = model.positions(MOVING[0])
-    names = {"wheel", "saddle", "hip", "hip_joint", "body", "knee_L", "knee_R", "pedal_L", "pedal_R",
-             "thigh_L", "thigh_R", "shank_L", "shank_R"}
+    names = {
+        "wheel",
+        "saddle",
+        "hip",
+        "hip_joint",
+        "body",
+        "knee_L",
+        "knee_R",
+        "pedal_L",
+        "pedal_R",
+        "thigh_L",
+        "thigh_R",
+        "shank_L",
+        "shank_R",
+    }
     assert names <= set(pos)
     assert all(v.shape == (2,) for v in pos.values())
     knee_to_joint = np.linalg.norm(pos["hip_joint"] - pos["knee_L"])

@@ -3,7 +3,6 @@ loses, keeps the riders the LQR keeps, and its plans depend on the seed alone.""
 
 import numpy as np
 import pytest
-
 from unirider import control
 from unirider._core import Batch
 from unirider.evaluation.policies import baseline
@@ -24,7 +23,14 @@ def test_the_planner_rides_a_start_the_lqr_loses(episode):
 
 def test_plans_do_not_depend_on_the_thread_count():
     def run(threads):
-        b = Batch(4, "ride", seed=11, num_threads=threads, autoreset="disabled", config={"controller": "mpc", "mpc_screen": False, "mpc_samples": 8})
+        b = Batch(
+            4,
+            "ride",
+            seed=11,
+            num_threads=threads,
+            autoreset="disabled",
+            config={"controller": "mpc", "mpc_screen": False, "mpc_samples": 8},
+        )
         b.reset()
         for _ in range(20):
             b.step(np.zeros((4, 3)))

@@ -6,7 +6,6 @@ import math
 
 import numpy as np
 import pytest
-
 import unirider
 from unirider import control
 
@@ -86,7 +85,9 @@ def test_unknown_options_are_type_errors() -> None:
 # The perturbation (θs +0.02, θh +0.02, θb −0.03 rad, θ̇w +0.4 rad/s) and draws from the
 # ride task's start noise (env/task.rs), uniform in (θs, φ, θb, θ̇w, θ̇s, φ̇, θ̇b). (Of its 22 corners
 # tried, one falls at 15 rad/s: all of them at their negative extreme at once.)
-def _start(ds: float, dphi: float, db: float, dw: float, dsd: float, dpd: float, dbd: float) -> tuple[list[float], list[float]]:
+def _start(
+    ds: float, dphi: float, db: float, dw: float, dsd: float, dpd: float, dbd: float
+) -> tuple[list[float], list[float]]:
     return [0.0, ds, ds + dphi, db], [dw, dsd, dsd + dpd, dbd]
 
 
@@ -182,7 +183,9 @@ def test_the_least_limit_bisection_keeps_its_bracket(capsys) -> None:
     assert "need no orbit at 10π with 250.0" in capsys.readouterr().out
 
 
-NO_NOISE = {f"noise_{k}": 0.0 for k in ("theta_s", "phi", "theta_b", "theta_w_dot", "theta_s_dot", "phi_dot", "theta_b_dot")}
+NO_NOISE = {
+    f"noise_{k}": 0.0 for k in ("theta_s", "phi", "theta_b", "theta_w_dot", "theta_s_dot", "phi_dot", "theta_b_dot")
+}
 
 
 def test_cruise_starts_on_the_orbit_of_its_speed_and_rewards_its_posture() -> None:

@@ -4,7 +4,6 @@ earlier run, whatever interrupts it, and one rule for every command's ``--out``.
 import os
 
 import pytest
-
 from unirider.evaluation import outputs
 from unirider.evaluation.outputs import WHOLE, check_out, replace_folder, staged_run, write_files
 

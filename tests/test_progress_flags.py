@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import pytest
-
 from unirider.evaluation import bodies, cli, datasets, push_curve, suite
 
 
@@ -34,7 +33,9 @@ COMMANDS = {
 
 @pytest.mark.parametrize("command", list(COMMANDS))
 @pytest.mark.parametrize(("flags", "expected"), [([], True), (["--progress"], True), (["--no-progress"], False)])
-def test_every_evaluation_command_takes_the_progress_pair_on_by_default(command, flags, expected, monkeypatch, tmp_path):
+def test_every_evaluation_command_takes_the_progress_pair_on_by_default(
+    command, flags, expected, monkeypatch, tmp_path
+):
     main, module, name, argv = COMMANDS[command]
     seen = _caught(monkeypatch, module, name)
     if command == "bodies grid":

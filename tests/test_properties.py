@@ -29,8 +29,8 @@ import subprocess
 import sys
 import textwrap
 import warnings
-from collections.abc import Mapping
-from typing import Any, Callable, NamedTuple
+from collections.abc import Callable, Mapping
+from typing import Any, NamedTuple
 
 import numpy as np
 import pytest
@@ -38,11 +38,10 @@ import pytest
 pytest.importorskip("hypothesis", reason="the property tests need hypothesis (the 'test' extra)")
 
 import gymnasium as gym  # noqa: E402
+import unirider  # noqa: E402
 from hypothesis import HealthCheck, Phase, currently_in_test_context, event, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 from hypothesis.extra import numpy as hnp  # noqa: E402
-
-import unirider  # noqa: E402
 from unirider import _core  # noqa: E402
 from unirider._core import Batch, Model  # noqa: E402
 
@@ -110,9 +109,7 @@ def assert_finite(value: Any, where: str, nan_ok: bool = False) -> None:
                 bad &= ~np.isnan(value)
             if bad.any():
                 first = tuple(int(i) for i in np.argwhere(bad)[0])
-                raise AssertionError(
-                    f"{where}: {int(bad.sum())} non-finite entries, first {first} = {value[first]}"
-                )
+                raise AssertionError(f"{where}: {int(bad.sum())} non-finite entries, first {first} = {value[first]}")
         elif value.dtype == object:
             for i, v in np.ndenumerate(value):
                 assert_finite(v, f"{where}[{i}]", nan_ok)
@@ -192,8 +189,24 @@ def budget(n: int, shrink: bool = True) -> settings:
 # --------------------------------------------------------------------------------------------
 
 SPECIAL_FLOATS = [
-    math.nan, math.inf, -math.inf, 0.0, -0.0, 5e-324, 1e-320, 1e-300, 1e-12,
-    1e6, 1.0000001e6, 1e9, 2e9, 1e17, 2.0**63, 1e300, -1e300, 1.7976931348623157e308,
+    math.nan,
+    math.inf,
+    -math.inf,
+    0.0,
+    -0.0,
+    5e-324,
+    1e-320,
+    1e-300,
+    1e-12,
+    1e6,
+    1.0000001e6,
+    1e9,
+    2e9,
+    1e17,
+    2.0**63,
+    1e300,
+    -1e300,
+    1.7976931348623157e308,
 ]
 SPECIAL = st.sampled_from(SPECIAL_FLOATS)
 ANY_FLOAT = st.one_of(st.floats(allow_nan=True, allow_infinity=True), SPECIAL)
@@ -207,8 +220,25 @@ class Opaque:
 
 
 GARBAGE = st.sampled_from(
-    [None, "x", "1.5", "", b"\x00\xff", [], [[]], {}, {"a": 1}, Opaque(), 1j, [1.0, [2.0, 3.0]],
-     (1.0, "a"), True, [None, None], range(3), np.datetime64("2020-01-01")]
+    [
+        None,
+        "x",
+        "1.5",
+        "",
+        b"\x00\xff",
+        [],
+        [[]],
+        {},
+        {"a": 1},
+        Opaque(),
+        1j,
+        [1.0, [2.0, 3.0]],
+        (1.0, "a"),
+        True,
+        [None, None],
+        range(3),
+        np.datetime64("2020-01-01"),
+    ]
 )
 
 #: Omitted optional argument.
@@ -312,8 +342,10 @@ def state_arguments(draw, names: tuple[str, ...] = ("q", "qd", "tau"), extra: di
 
 #: A few valid models, shared by the examples (trims and controllers are cached per model).
 MODEL_POOL = [Model(), Model({"mbp_force": "paper"}), Model({"m_b": 40.0})]
-MODEL_ARG = Arg(st.one_of(ABSENT, st.none(), st.sampled_from(MODEL_POOL)),
-                st.sampled_from(["model", 3, {}, Opaque(), unirider.control.TrimLQRPolicy()]))
+MODEL_ARG = Arg(
+    st.one_of(ABSENT, st.none(), st.sampled_from(MODEL_POOL)),
+    st.sampled_from(["model", 3, {}, Opaque(), unirider.control.TrimLQRPolicy()]),
+)
 
 PARAM_NAMES = list(Model().params)
 NUMERIC_PARAMS = [k for k, v in Model().params.items() if isinstance(v, float)]
@@ -342,8 +374,16 @@ def param_overrides(draw, valid: bool) -> Any:
     if key == "mbp_force":
         d[key] = draw(st.sampled_from(["glue", "PAPER", "", 1.0, None]))
     else:
-        d[key] = draw(st.one_of(SPECIAL, st.floats(-10, 10), GARBAGE, st.integers(-(2**70), 2**70),
-                                st.just(DEFAULTS[key] * 10), st.just(-DEFAULTS[key])))
+        d[key] = draw(
+            st.one_of(
+                SPECIAL,
+                st.floats(-10, 10),
+                GARBAGE,
+                st.integers(-(2**70), 2**70),
+                st.just(DEFAULTS[key] * 10),
+                st.just(-DEFAULTS[key]),
+            )
+        )
     return d
 
 
@@ -368,8 +408,13 @@ def test_model_construction(args):
 
 
 METHOD_ARGUMENTS = {
-    "accelerations": ("q", "qd", "tau"), "saddle": ("q", "qd", "tau"), "pedal_forces": ("q", "qd", "tau"),
-    "constraint_forces": ("q", "qd", "tau"), "pedal_affine": ("q", "qd"), "energy": ("q", "qd"), "positions": ("q",),
+    "accelerations": ("q", "qd", "tau"),
+    "saddle": ("q", "qd", "tau"),
+    "pedal_forces": ("q", "qd", "tau"),
+    "constraint_forces": ("q", "qd", "tau"),
+    "pedal_affine": ("q", "qd"),
+    "energy": ("q", "qd"),
+    "positions": ("q",),
 }
 
 
@@ -421,20 +466,40 @@ def wrapped_controllers(draw):
     return c
 
 
-CONTROLLER_ARG = Arg(wrapped_controllers(), st.sampled_from(
-    [SelfWrapped(), BrokenWrapper(), Unwraps(None), Unwraps("trim_lqr"), "trim_lqr", 3, Opaque(),
-     unirider.control.TrimLQRPolicy()]))
+CONTROLLER_ARG = Arg(
+    wrapped_controllers(),
+    st.sampled_from(
+        [
+            SelfWrapped(),
+            BrokenWrapper(),
+            Unwraps(None),
+            Unwraps("trim_lqr"),
+            "trim_lqr",
+            3,
+            Opaque(),
+            unirider.control.TrimLQRPolicy(),
+        ]
+    ),
+)
 
 #: t_end and dt: a short run (<= 2000 steps) or values refused whatever the other is (a valid
 #: but long run, t_end/dt up to 1e7 samples, would only measure this machine).
-T_END_ARG = Arg(st.one_of(ABSENT, st.floats(0.0, 0.05), st.just(0.0)),
-                st.one_of(st.sampled_from([-1.0, -1e-9, math.nan, math.inf, -math.inf, 1e300]), GARBAGE))
-DT_ARG = Arg(st.one_of(st.floats(2.5e-5, 0.05), st.sampled_from([0.001, 0.002])),
-             st.one_of(st.sampled_from([0.0, -0.0, -1e-3, math.nan, math.inf, 1e-300, 5e-324]), GARBAGE))
-PEDAL_MODE_ARG = Arg(st.one_of(ABSENT, ABSENT, st.sampled_from([None, "project", "clip", "free"])),
-                     st.sampled_from(["glue", "", "Project", 3, 1.0]))
-PERIOD_ARG = Arg(st.one_of(ABSENT, st.sampled_from([0.01, 0.002, 0.05, 1.0, 1e300])),
-                 st.one_of(st.sampled_from([0.0, -0.01, math.nan, math.inf, -math.inf, 1e-300]), GARBAGE))
+T_END_ARG = Arg(
+    st.one_of(ABSENT, st.floats(0.0, 0.05), st.just(0.0)),
+    st.one_of(st.sampled_from([-1.0, -1e-9, math.nan, math.inf, -math.inf, 1e300]), GARBAGE),
+)
+DT_ARG = Arg(
+    st.one_of(st.floats(2.5e-5, 0.05), st.sampled_from([0.001, 0.002])),
+    st.one_of(st.sampled_from([0.0, -0.0, -1e-3, math.nan, math.inf, 1e-300, 5e-324]), GARBAGE),
+)
+PEDAL_MODE_ARG = Arg(
+    st.one_of(ABSENT, ABSENT, st.sampled_from([None, "project", "clip", "free"])),
+    st.sampled_from(["glue", "", "Project", 3, 1.0]),
+)
+PERIOD_ARG = Arg(
+    st.one_of(ABSENT, st.sampled_from([0.01, 0.002, 0.05, 1.0, 1e300])),
+    st.one_of(st.sampled_from([0.0, -0.01, math.nan, math.inf, -math.inf, 1e-300]), GARBAGE),
+)
 
 
 @budget(200)
@@ -452,8 +517,14 @@ def test_model_simulate(data):
         t_end, dt = args.get("t_end", 1.0), args["dt"]
         steps = round(t_end / dt) if isinstance(t_end, float) and isinstance(dt, float) and dt > 1e-6 else 3
         steps = max(0, min(steps, 2000) + data.draw(st.sampled_from([0, 0, 0, 1, -1]), "off by"))
-        args["tau"] = data.draw(hnp.arrays(np.float64, (steps, 3), elements=st.one_of(
-            st.floats(-200, 200), st.floats(-200, 200), st.floats(-200, 200), SPECIAL)), "tau rows")
+        args["tau"] = data.draw(
+            hnp.arrays(
+                np.float64,
+                (steps, 3),
+                elements=st.one_of(st.floats(-200, 200), st.floats(-200, 200), st.floats(-200, 200), SPECIAL),
+            ),
+            "tau rows",
+        )
     with time_limit():
         run = call("Model.simulate", model.simulate, **args)
         if ok(run):
@@ -468,7 +539,9 @@ def test_model_simulate(data):
 
 JSON_VALUES = st.recursive(
     st.one_of(st.none(), st.booleans(), st.integers(-(2**70), 2**70), st.floats(allow_nan=False), st.text(max_size=5)),
-    lambda children: st.one_of(st.lists(children, max_size=3), st.dictionaries(st.text(max_size=5), children, max_size=3)),
+    lambda children: st.one_of(
+        st.lists(children, max_size=3), st.dictionaries(st.text(max_size=5), children, max_size=3)
+    ),
     max_leaves=8,
 )
 
@@ -508,8 +581,11 @@ def parameter_files(draw) -> tuple[str, bytes]:
     elif kind == 5:  # random bytes (invalid UTF-8 among them)
         return suffix, draw(st.binary(max_size=50))
     elif kind == 6:  # a valid file padded past 1 MiB
-        text = ("m_b = 30.0\n" + "#" * (1 << 20) + "\n") if suffix.lower().startswith(".toml") else (
-            '{"m_b": 30.0' + " " * (1 << 20) + "}")
+        text = (
+            ("m_b = 30.0\n" + "#" * (1 << 20) + "\n")
+            if suffix.lower().startswith(".toml")
+            else ('{"m_b": 30.0' + " " * (1 << 20) + "}")
+        )
     else:
         text = ""
     return suffix, text.encode("utf-8", "surrogatepass")
@@ -528,7 +604,11 @@ def test_model_from_file(tmp_path_factory, file, as_str):
 
 
 @budget(25)
-@given(path=st.one_of(GARBAGE, st.sampled_from(["", "/nonexistent/rider.toml", "/", ".", "\x00.toml", "/tmp", b"/tmp/x.toml"])))
+@given(
+    path=st.one_of(
+        GARBAGE, st.sampled_from(["", "/nonexistent/rider.toml", "/", ".", "\x00.toml", "/tmp", b"/tmp/x.toml"])
+    )
+)
 def test_model_from_file_odd_paths(path):
     with time_limit():
         call("Model.from_file", Model.from_file, path)
@@ -538,10 +618,14 @@ def test_model_from_file_odd_paths(path):
 # Control functions
 # --------------------------------------------------------------------------------------------
 
-OMEGA_ARG = Arg(st.one_of(st.floats(-5.0, 35.0), st.sampled_from([0.0, 2.0, 4.0, 10 * math.pi])),
-                st.one_of(SPECIAL, GARBAGE, st.sampled_from([1e3, -1e3, 1e9]), st.just(np.float64("nan"))))
-ANGLE_ARG = Arg(st.one_of(st.floats(-10.0, 10.0), st.sampled_from([0.0, math.pi / 2, math.pi])),
-                st.one_of(SPECIAL, GARBAGE, st.sampled_from([1e9, 1.0000001e9, -1e10])))
+OMEGA_ARG = Arg(
+    st.one_of(st.floats(-5.0, 35.0), st.sampled_from([0.0, 2.0, 4.0, 10 * math.pi])),
+    st.one_of(SPECIAL, GARBAGE, st.sampled_from([1e3, -1e3, 1e9]), st.just(np.float64("nan"))),
+)
+ANGLE_ARG = Arg(
+    st.one_of(st.floats(-10.0, 10.0), st.sampled_from([0.0, math.pi / 2, math.pi])),
+    st.one_of(SPECIAL, GARBAGE, st.sampled_from([1e9, 1.0000001e9, -1e10])),
+)
 
 
 @budget(150)
@@ -554,8 +638,10 @@ def test_trim(args):
             call("control.trim", unirider.control.trim, **args)
 
 
-TRIM_POINTS_ARG = Arg(st.one_of(ABSENT, st.integers(4, 16), st.just(np.int64(8))),
-                      st.sampled_from([3, 2, 0, -1, 10_001, 2**63, 2**64, 2**70, 1.5, "8", None, True]))
+TRIM_POINTS_ARG = Arg(
+    st.one_of(ABSENT, st.integers(4, 16), st.just(np.int64(8))),
+    st.sampled_from([3, 2, 0, -1, 10_001, 2**63, 2**64, 2**70, 1.5, "8", None, True]),
+)
 
 
 @budget(100)
@@ -579,8 +665,9 @@ def matrix_arg(shape: tuple[int, ...], scale: float = 3.0) -> Arg:
     valid = hnp.arrays(np.float64, shape, elements=st.floats(-scale, scale))
     values = st.one_of(st.floats(-scale, scale), SPECIAL)
     bad = st.one_of(
-        hnp.arrays(np.float64, shape, elements=st.floats(-scale, scale)).flatmap(
-            lambda a: st.tuples(st.just(a), st.integers(0, max(a.size - 1, 0)), SPECIAL)).map(poke_array),
+        hnp.arrays(np.float64, shape, elements=st.floats(-scale, scale))
+        .flatmap(lambda a: st.tuples(st.just(a), st.integers(0, max(a.size - 1, 0)), SPECIAL))
+        .map(poke_array),
         hnp.arrays(np.float64, hnp.array_shapes(min_dims=0, max_dims=3, min_side=0, max_side=9), elements=values),
         valid.map(lambda a: a.tolist()).map(lambda rows: rows[:-1] + [rows[-1][:-1]] if rows and rows[-1] else rows),
         GARBAGE,
@@ -597,8 +684,15 @@ def poke_array(t):
 
 
 @budget(100)
-@given(args=arguments({"a": matrix_arg((8, 8)), "b": matrix_arg((8, 3)),
-                       "ts": Arg(st.sampled_from([0.01, 0.002, 1.0, 1e-6]), st.one_of(ANY_FLOAT, GARBAGE))}))
+@given(
+    args=arguments(
+        {
+            "a": matrix_arg((8, 8)),
+            "b": matrix_arg((8, 3)),
+            "ts": Arg(st.sampled_from([0.01, 0.002, 1.0, 1e-6]), st.one_of(ANY_FLOAT, GARBAGE)),
+        }
+    )
+)
 def test_zoh(args):
     with time_limit():
         call("zoh", _core.zoh, **args)
@@ -637,7 +731,9 @@ def observations(draw, valid: bool):
     else:
         kind = draw(st.integers(0, 3))
         if kind == 0:
-            return draw(st.one_of(GARBAGE, hnp.arrays(np.float64, hnp.array_shapes(min_dims=0, max_dims=3, max_side=21))))
+            return draw(
+                st.one_of(GARBAGE, hnp.arrays(np.float64, hnp.array_shapes(min_dims=0, max_dims=3, max_side=21)))
+            )
         n = max(n, 1)
         rows = draw(hnp.arrays(np.float64, (n, 20), elements=st.one_of(st.floats(-2, 2), st.floats(-2, 2), ANY_FLOAT)))
         rows[:, 9] = draw(st.lists(st.one_of(OBS_SPEEDS, OBS_SPEEDS, ANY_FLOAT), min_size=n, max_size=n))
@@ -674,7 +770,14 @@ def exercise_controller(data: st.DataObject, c: Any, methods: list[str]) -> None
     call("omega", lambda: c.omega)
     for method in data.draw(st.lists(st.sampled_from(methods), max_size=6), "methods"):
         if method == "reset":
-            call("reset", c.reset, **data.draw(state_arguments(("q0", "qd", "tau")).map(lambda a: {k: v for k, v in a.items() if k == "q0"}), "reset"))
+            call(
+                "reset",
+                c.reset,
+                **data.draw(
+                    state_arguments(("q0", "qd", "tau")).map(lambda a: {k: v for k, v in a.items() if k == "q0"}),
+                    "reset",
+                ),
+            )
         elif method in ("act", "step"):
             margs = data.draw(state_arguments(("q", "qd", "tau"), {"t": T_ARG}), method)
             margs.pop("tau", None)
@@ -682,10 +785,20 @@ def exercise_controller(data: st.DataObject, c: Any, methods: list[str]) -> None
             if ok(out) and method == "act":
                 assert out.shape == (3,)
         elif method == "predict":
-            extra = data.draw(st.fixed_dictionaries({}, optional={
-                "state": st.one_of(st.none(), GARBAGE), "episode_start": st.one_of(st.none(), GARBAGE),
-                "deterministic": st.one_of(st.booleans(), st.sampled_from([np.bool_(True), 1, "yes", None]))}), "predict options")
-            out = call("predict", c.predict, data.draw(st.one_of(OBS_ARG.valid, OBS_ARG.valid, OBS_ARG.bad), "obs"), **extra)
+            extra = data.draw(
+                st.fixed_dictionaries(
+                    {},
+                    optional={
+                        "state": st.one_of(st.none(), GARBAGE),
+                        "episode_start": st.one_of(st.none(), GARBAGE),
+                        "deterministic": st.one_of(st.booleans(), st.sampled_from([np.bool_(True), 1, "yes", None])),
+                    },
+                ),
+                "predict options",
+            )
+            out = call(
+                "predict", c.predict, data.draw(st.one_of(OBS_ARG.valid, OBS_ARG.valid, OBS_ARG.bad), "obs"), **extra
+            )
             if ok(out):
                 assert out[1] is None
         elif method == "theta_w0":
@@ -705,7 +818,9 @@ def test_lqr_controllers(data):
         c = call(f"{cls.__name__}()", cls, **args)
         if not ok(c):
             return
-        methods = ["reset", "act", "act", "gains", "predict"] + (["step", "step", "angles", "theta_w0"] if hasattr(c, "step") else [])
+        methods = ["reset", "act", "act", "gains", "predict"] + (
+            ["step", "step", "angles", "theta_w0"] if hasattr(c, "step") else []
+        )
         exercise_controller(data, c, methods)
 
 
@@ -713,7 +828,9 @@ def test_lqr_controllers(data):
 # Batch
 # --------------------------------------------------------------------------------------------
 
-BAD_FLOATS = st.one_of(st.sampled_from([math.nan, math.inf, -math.inf, -1.0, -1e-12, -1e300, 1.0000001e6, 1e7, 1e300]), GARBAGE)
+BAD_FLOATS = st.one_of(
+    st.sampled_from([math.nan, math.inf, -math.inf, -1.0, -1e-12, -1e300, 1.0000001e6, 1e7, 1e300]), GARBAGE
+)
 #: Bad periods stay cheap even on a build without the sub-step bound (a ratio like 0.01/1e-300
 #: would be a whole number of sub-steps there: test_bounds_config has those).
 BAD_PERIODS = st.one_of(st.sampled_from([math.nan, math.inf, -math.inf, -0.01, 0.0, 0.011, 0.0123, 0.02 / 3]), GARBAGE)
@@ -747,7 +864,12 @@ def declared_valid(f: dict) -> st.SearchStrategy:
     if f["type"] == "int":
         return st.one_of(st.just(default), st.sampled_from(closed), st.integers(int(lo), min(int(hi), 2**64 - 1)))
     inside = st.floats(max(lo, -1e6), min(hi, 1e6), exclude_min=lo_open or lo < -1e6, exclude_max=hi_open or hi > 1e6)
-    return st.one_of(st.just(default), st.sampled_from(closed or [default]), inside, inside.map(lambda v: int(v)).filter(lambda v: in_bound(f, v)))
+    return st.one_of(
+        st.just(default),
+        st.sampled_from(closed or [default]),
+        inside,
+        inside.map(lambda v: int(v)).filter(lambda v: in_bound(f, v)),
+    )
 
 
 def declared_bad(f: dict) -> st.SearchStrategy:
@@ -758,10 +880,26 @@ def declared_bad(f: dict) -> st.SearchStrategy:
     if f["type"] == "bool":
         return st.sampled_from([0, 1, 1.0, "true", None, [True], Opaque()])
     if f["names"]:
-        return st.sampled_from([n.upper() + "x" for n in f["names"]] + [3, 1.5, True, np.True_, [f["names"][0]]] + ([] if f["type"].endswith("null") else [None]))
+        return st.sampled_from(
+            [n.upper() + "x" for n in f["names"]]
+            + [3, 1.5, True, np.True_, [f["names"][0]]]
+            + ([] if f["type"].endswith("null") else [None])
+        )
     if f["type"] == "mapping or null":
-        return st.sampled_from([True, np.True_, 1.0, "x", [1.7, 60], {"height": True, "mass": 60}, {"height": [1.7, 1.8]},
-                                {"height": math.nan, "mass": 60}, {"height": 1.7, "mass": 60, "bogus": 1}, {"height": [2.0, 1.0], "mass": 60}])
+        return st.sampled_from(
+            [
+                True,
+                np.True_,
+                1.0,
+                "x",
+                [1.7, 60],
+                {"height": True, "mass": 60},
+                {"height": [1.7, 1.8]},
+                {"height": math.nan, "mass": 60},
+                {"height": 1.7, "mass": 60, "bogus": 1},
+                {"height": [2.0, 1.0], "mass": 60},
+            ]
+        )
     (lo, lo_open), (hi, hi_open) = ends(f)
     outside = []
     if math.isfinite(lo):
@@ -788,7 +926,13 @@ CHEAP_VALID: dict[str, st.SearchStrategy] = {
     "crossing_window": st.one_of(st.sampled_from([0.01, 0.05, 0.5, 1e6]), st.floats(0.01, 10)),
     "mpc_horizon": st.sampled_from([4, 5, 10, 30]),
     "mpc_samples": st.sampled_from([2, 3, 8]),
-    "bodies": st.sampled_from([None, {"height": 1.7, "mass": 60}, {"height": [1.6, 1.7], "mass": [55, 60], "height_step": 0.1, "mass_step": 5}]),
+    "bodies": st.sampled_from(
+        [
+            None,
+            {"height": 1.7, "mass": 60},
+            {"height": [1.6, 1.7], "mass": [55, 60], "height_step": 0.1, "mass_step": 5},
+        ]
+    ),
 }
 
 CONFIG_FIELDS: dict[str, Arg] = {
@@ -846,27 +990,37 @@ def configs(draw, valid: bool) -> Any:
 
 
 #: Parameter sets for batches: a small pool (trims are cached per parameter set) or bad ones.
-BATCH_PARAM_POOL = [{}, {"mbp_force": "paper"}, {"m_b": 40.0},
-                    {"tau_t_max": 60.0, "tau_b_max": 80.0}]
+BATCH_PARAM_POOL = [{}, {"mbp_force": "paper"}, {"m_b": 40.0}, {"tau_t_max": 60.0, "tau_b_max": 80.0}]
 BATCH_PARAMS_ARG = Arg(
     st.one_of(ABSENT, st.none(), st.sampled_from(BATCH_PARAM_POOL)),
     st.one_of(
         st.fixed_dictionaries({"m_b": st.sampled_from([math.nan, math.inf, -1.0, 0.0, -5.0, "heavy", None, [1.0]])}),
-        st.sampled_from([{"bogus": 1.0}, {"pedal_mode": "glue"}, {"pedal_mode": "clip"}, {3: 1.0}, {"R": 0.1}, [], "m_b", Opaque()]),
+        st.sampled_from(
+            [{"bogus": 1.0}, {"pedal_mode": "glue"}, {"pedal_mode": "clip"}, {3: 1.0}, {"R": 0.1}, [], "m_b", Opaque()]
+        ),
     ),
 )
 
 BATCH_ARGS = {
-    "num_envs": Arg(st.one_of(st.integers(1, 8), st.just(np.int64(3))),
-                    st.sampled_from([0, -1, 2**20 + 1, 2**64, 2**70, 1.5, "2", None])),
+    "num_envs": Arg(
+        st.one_of(st.integers(1, 8), st.just(np.int64(3))),
+        st.sampled_from([0, -1, 2**20 + 1, 2**64, 2**70, 1.5, "2", None]),
+    ),
     "task": Arg(st.one_of(ABSENT, st.sampled_from(TIMED_TASKS)), st.sampled_from(["bogus", "Ride", "", None, 3])),
     # Always an int when valid: None (or no seed) draws a fresh seed, and the test must be reproducible.
-    "seed": Arg(st.one_of(st.integers(0, 2**64 - 1), st.just(np.int64(5))),
-                st.sampled_from([2**64, -1, 1.5, "3", [1, 2], np.float64(2.0), Opaque()])),
-    "first_rider": Arg(st.one_of(ABSENT, st.integers(0, 10**6), st.sampled_from([2**63, 2**64 - 8])),
-                       st.sampled_from([2**64 - 1, 2**64, -1, 1.5, "0", None])),
+    "seed": Arg(
+        st.one_of(st.integers(0, 2**64 - 1), st.just(np.int64(5))),
+        st.sampled_from([2**64, -1, 1.5, "3", [1, 2], np.float64(2.0), Opaque()]),
+    ),
+    "first_rider": Arg(
+        st.one_of(ABSENT, st.integers(0, 10**6), st.sampled_from([2**63, 2**64 - 8])),
+        st.sampled_from([2**64 - 1, 2**64, -1, 1.5, "0", None]),
+    ),
     "num_threads": Arg(st.one_of(ABSENT, st.integers(0, 3)), st.sampled_from([257, 1000, -1, 2**64, 1.5, "1", None])),
-    "autoreset": Arg(st.one_of(ABSENT, st.sampled_from(["next_step", "same_step", "disabled"])), st.sampled_from(["bogus", "", None, 3])),
+    "autoreset": Arg(
+        st.one_of(ABSENT, st.sampled_from(["next_step", "same_step", "disabled"])),
+        st.sampled_from(["bogus", "", None, 3]),
+    ),
     "params": BATCH_PARAMS_ARG,
     "config": Arg(st.one_of(ABSENT, st.none(), configs(True)), configs(False)),
 }
@@ -876,7 +1030,9 @@ def batch_actions(n: int) -> st.SearchStrategy:
     values = st.one_of(st.floats(-1.5, 1.5), st.floats(-1.5, 1.5), st.floats(-1.5, 1.5), st.floats(-1e6, 1e6), SPECIAL)
     good = hnp.arrays(np.float64, (n, 3), elements=st.floats(-1.5, 1.5))
     mixed = hnp.arrays(np.float64, (n, 3), elements=values)
-    typed = st.tuples(good, st.sampled_from([np.float32, np.float16, np.int64, np.bool_])).map(lambda t: t[0].astype(t[1]))
+    typed = st.tuples(good, st.sampled_from([np.float32, np.float16, np.int64, np.bool_])).map(
+        lambda t: t[0].astype(t[1])
+    )
     shapes = st.sampled_from([(n,), (3,), (n, 4), (n + 1, 3), (0, 3), (n, 3, 1), (), (3, n) if n != 3 else (2, 3)])
     wrong = shapes.flatmap(lambda s: hnp.arrays(np.float64, s, elements=st.floats(-1, 1)))
     as_list = good.map(lambda a: a.tolist())
@@ -885,7 +1041,9 @@ def batch_actions(n: int) -> st.SearchStrategy:
 
 def reset_args(n: int) -> st.SearchStrategy:
     seeds = Arg(
-        st.one_of(ABSENT, st.none(), st.integers(0, 2**64 - 1), st.lists(st.integers(0, 2**64 - 1), min_size=n, max_size=n)),
+        st.one_of(
+            ABSENT, st.none(), st.integers(0, 2**64 - 1), st.lists(st.integers(0, 2**64 - 1), min_size=n, max_size=n)
+        ),
         st.one_of(
             st.sampled_from([2**64, -1, 1.5, "3", np.float64(2.0), Opaque()]),
             st.lists(st.one_of(st.integers(-2, 2**65), st.floats(0, 9), GARBAGE), min_size=n, max_size=n),
@@ -893,18 +1051,30 @@ def reset_args(n: int) -> st.SearchStrategy:
         ),
     )
     masks = Arg(
-        st.one_of(ABSENT, st.none(), st.lists(st.booleans(), min_size=n, max_size=n).map(np.array),
-                  st.lists(st.booleans(), min_size=n, max_size=n)),
-        st.one_of(st.lists(st.booleans(), max_size=n + 2).filter(lambda s: len(s) != n),
-                  hnp.arrays(np.float64, (n,), elements=st.one_of(st.floats(-1, 1), SPECIAL)), GARBAGE),
+        st.one_of(
+            ABSENT,
+            st.none(),
+            st.lists(st.booleans(), min_size=n, max_size=n).map(np.array),
+            st.lists(st.booleans(), min_size=n, max_size=n),
+        ),
+        st.one_of(
+            st.lists(st.booleans(), max_size=n + 2).filter(lambda s: len(s) != n),
+            hnp.arrays(np.float64, (n,), elements=st.one_of(st.floats(-1, 1), SPECIAL)),
+            GARBAGE,
+        ),
     )
     return arguments({"seed": seeds, "mask": masks})
 
 
 SNAPSHOT_VALUES = st.one_of(
-    st.integers(-(2**70), 2**70), st.sampled_from([0, 1, 2**64 - 1, 2**32, -1]),
-    st.floats(allow_nan=False, allow_infinity=False), st.sampled_from([1e300, -1e300, 1e39, 1e9, 2e9]),
-    st.booleans(), st.none(), st.text(max_size=3), st.lists(st.floats(-10, 10), max_size=21),
+    st.integers(-(2**70), 2**70),
+    st.sampled_from([0, 1, 2**64 - 1, 2**32, -1]),
+    st.floats(allow_nan=False, allow_infinity=False),
+    st.sampled_from([1e300, -1e300, 1e39, 1e9, 2e9]),
+    st.booleans(),
+    st.none(),
+    st.text(max_size=3),
+    st.lists(st.floats(-10, 10), max_size=21),
 )
 
 
@@ -914,8 +1084,13 @@ def mutated_snapshot(draw, snapshot: str) -> Any:
     if kind <= 2:
         return snapshot
     if kind == 3:
-        return draw(st.one_of(st.sampled_from([snapshot[: len(snapshot) // 2], "", "[]", "{}", "null", "[{}]", "[1]"]),
-                              st.text(max_size=20), st.sampled_from([None, 3, b"[]", ["x"]])))
+        return draw(
+            st.one_of(
+                st.sampled_from([snapshot[: len(snapshot) // 2], "", "[]", "{}", "null", "[{}]", "[1]"]),
+                st.text(max_size=20),
+                st.sampled_from([None, 3, b"[]", ["x"]]),
+            )
+        )
     riders = json.loads(snapshot)
     if kind == 4:
         return json.dumps(draw(st.sampled_from([riders[:-1], riders + riders[:1], riders[::-1]])))
@@ -953,8 +1128,20 @@ def test_batch(data):
             elif op == "reset":
                 call("Batch.reset", b.reset, **data.draw(reset_args(n), "reset"))
             elif op == "getters":
-                for name in ("num_envs", "num_threads", "first_rider", "autoreset", "task", "config", "params",
-                             "model", "substeps", "weight", "info_names", "termination_names"):
+                for name in (
+                    "num_envs",
+                    "num_threads",
+                    "first_rider",
+                    "autoreset",
+                    "task",
+                    "config",
+                    "params",
+                    "model",
+                    "substeps",
+                    "weight",
+                    "info_names",
+                    "termination_names",
+                ):
                     call(f"Batch.{name}", getattr, b, name)
                 for name in ("observation_bounds", "states", "omega_refs", "episode_steps", "info_dicts"):
                     call(f"Batch.{name}()", getattr(b, name))
@@ -981,20 +1168,36 @@ def test_batch(data):
 
 ENV_ARGS = {
     "task": Arg(st.one_of(ABSENT, st.sampled_from(TIMED_TASKS)), st.sampled_from(["bogus", None, 3])),
-    "pedal_mode": Arg(st.one_of(ABSENT, st.sampled_from([None, "project", "clip", "free"])), st.sampled_from(["glue", 3])),
-    "controller": Arg(st.one_of(ABSENT, st.sampled_from([None, "trim_lqr", "split_lqr", "none"])), st.sampled_from(["bogus", 3])),
-    "control_period": Arg(st.one_of(ABSENT, st.sampled_from([None, 0.01, 0.02])), st.sampled_from([-1.0, math.nan, "x"])),
-    "physics_dt": Arg(st.one_of(ABSENT, st.sampled_from([None, 0.002, 0.001])), st.sampled_from([0.0, math.nan, 0.003])),
-    "time_limit": Arg(st.one_of(ABSENT, st.sampled_from([None, 0.05, 1.0, 10.0])), st.sampled_from([0.0, -1.0, math.inf])),
-    "params": Arg(st.one_of(ABSENT, st.sampled_from(BATCH_PARAM_POOL)), st.sampled_from([{"bogus": 1.0}, {"m_b": math.nan}, "x", [1]])),
-    "config": Arg(st.one_of(ABSENT, st.sampled_from([None, {}, {"time_limit": 0.1}, {"trim_points": 8}])),
-                  st.sampled_from([{"bogus": 1}, {"trim_points": 3}, [1], {"w_upright": -1.0}])),
+    "pedal_mode": Arg(
+        st.one_of(ABSENT, st.sampled_from([None, "project", "clip", "free"])), st.sampled_from(["glue", 3])
+    ),
+    "controller": Arg(
+        st.one_of(ABSENT, st.sampled_from([None, "trim_lqr", "split_lqr", "none"])), st.sampled_from(["bogus", 3])
+    ),
+    "control_period": Arg(
+        st.one_of(ABSENT, st.sampled_from([None, 0.01, 0.02])), st.sampled_from([-1.0, math.nan, "x"])
+    ),
+    "physics_dt": Arg(
+        st.one_of(ABSENT, st.sampled_from([None, 0.002, 0.001])), st.sampled_from([0.0, math.nan, 0.003])
+    ),
+    "time_limit": Arg(
+        st.one_of(ABSENT, st.sampled_from([None, 0.05, 1.0, 10.0])), st.sampled_from([0.0, -1.0, math.inf])
+    ),
+    "params": Arg(
+        st.one_of(ABSENT, st.sampled_from(BATCH_PARAM_POOL)),
+        st.sampled_from([{"bogus": 1.0}, {"m_b": math.nan}, "x", [1]]),
+    ),
+    "config": Arg(
+        st.one_of(ABSENT, st.sampled_from([None, {}, {"time_limit": 0.1}, {"trim_points": 8}])),
+        st.sampled_from([{"bogus": 1}, {"trim_points": 3}, [1], {"w_upright": -1.0}]),
+    ),
 }
 
 
 def single_actions() -> st.SearchStrategy:
-    good = st.tuples(hnp.arrays(np.float64, (3,), elements=st.floats(-1.5, 1.5)), st.sampled_from([np.float64, np.float32])).map(
-        lambda t: t[0].astype(t[1]))
+    good = st.tuples(
+        hnp.arrays(np.float64, (3,), elements=st.floats(-1.5, 1.5)), st.sampled_from([np.float64, np.float32])
+    ).map(lambda t: t[0].astype(t[1]))
     return st.one_of(good, good, good, good, good.map(list), bad_vectors([0.0, 0.0, 0.0], 1.0))
 
 
@@ -1007,8 +1210,16 @@ ENV_SEEDS = st.one_of(st.integers(0, 2**64 - 1), st.sampled_from([0, 2**64 - 1, 
 @budget(60, shrink=False)
 @given(data=st.data())
 def test_gymnasium_env(data):
-    args = data.draw(arguments({**ENV_ARGS, "render_mode": Arg(st.sampled_from([None, None, "rgb_array"]), st.just("bogus")),
-                                "bogus_argument": Arg(ABSENT, st.just(1))}), "args")
+    args = data.draw(
+        arguments(
+            {
+                **ENV_ARGS,
+                "render_mode": Arg(st.sampled_from([None, None, "rgb_array"]), st.just("bogus")),
+                "bogus_argument": Arg(ABSENT, st.just(1)),
+            }
+        ),
+        "args",
+    )
     with time_limit():
         # gymnasium 1.4's PassiveEnvChecker raises TypeError ("cannot unpack non-iterable
         # NoneType") at the first step after a refused first reset: its bug, not the property's.
@@ -1016,7 +1227,9 @@ def test_gymnasium_env(data):
         if not ok(env):
             return
         try:
-            options = data.draw(st.sampled_from([None, None, None, {}, {"reset_mask": [True]}, {"x": 1}, "opts"]), "options")
+            options = data.draw(
+                st.sampled_from([None, None, None, {}, {"reset_mask": [True]}, {"x": 1}, "opts"]), "options"
+            )
             if not ok(call("env.reset", env.reset, seed=data.draw(ENV_SEEDS, "seed"), options=options)):
                 if not ok(call("env.reset", env.reset, seed=0)):
                     return
@@ -1043,8 +1256,18 @@ def test_env_render_mode_argument(render_mode):
 @budget(50, shrink=False)
 @given(data=st.data())
 def test_vector_env(data):
-    args = data.draw(arguments({**ENV_ARGS, "num_envs": BATCH_ARGS["num_envs"],
-                                "num_threads": Arg(st.one_of(ABSENT, st.none(), st.integers(0, 2)), st.sampled_from([-1, 2**64, 1.5, "1", True]))}), "args")
+    args = data.draw(
+        arguments(
+            {
+                **ENV_ARGS,
+                "num_envs": BATCH_ARGS["num_envs"],
+                "num_threads": Arg(
+                    st.one_of(ABSENT, st.none(), st.integers(0, 2)), st.sampled_from([-1, 2**64, 1.5, "1", True])
+                ),
+            }
+        ),
+        "args",
+    )
     with time_limit():
         env = call("gymnasium.make_vec", gym.make_vec, unirider.ENV_ID, vectorization_mode="vector_entry_point", **args)
         if not ok(env):
@@ -1065,8 +1288,17 @@ def test_vector_env(data):
 @given(data=st.data())
 def test_sb3_vec_env(data):
     sb3 = pytest.importorskip("unirider.sb3")
-    args = data.draw(arguments({**ENV_ARGS, "num_envs": BATCH_ARGS["num_envs"], "full_info": Arg(st.booleans(), ABSENT),
-                                "seed": Arg(st.integers(0, 2**64 - 1), st.sampled_from([2**64, -1, 1.5]))}), "args")
+    args = data.draw(
+        arguments(
+            {
+                **ENV_ARGS,
+                "num_envs": BATCH_ARGS["num_envs"],
+                "full_info": Arg(st.booleans(), ABSENT),
+                "seed": Arg(st.integers(0, 2**64 - 1), st.sampled_from([2**64, -1, 1.5])),
+            }
+        ),
+        "args",
+    )
     with time_limit():
         venv = call("make_vec_env", sb3.make_vec_env, **args)
         if not ok(venv):
@@ -1198,8 +1430,17 @@ def test_bounds_riccati_empty(solver, n, m):
         refused(lambda: getattr(_core, solver)(np.zeros((n, n)), np.zeros((n, m)), np.eye(n), np.eye(m)))
 
 
-@pytest.mark.parametrize("field, value", [("steps", "limit+1"), ("steps", 2**64 - 1), ("grid", 10**6),
-                                          ("obs", [0.0] * 19), ("q", [1e300] * 4), ("prev_action", [5.0, 0.0, 0.0])])
+@pytest.mark.parametrize(
+    "field, value",
+    [
+        ("steps", "limit+1"),
+        ("steps", 2**64 - 1),
+        ("grid", 10**6),
+        ("obs", [0.0] * 19),
+        ("q", [1e300] * 4),
+        ("prev_action", [5.0, 0.0, 0.0]),
+    ],
+)
 def test_bounds_restore_validates(field, value):
     b = Batch(1, seed=0, config={"time_limit": 0.05})
     b.reset()
@@ -1259,8 +1500,13 @@ def test_bounds_isolated(tmp_path, case):
         """
     ).format(body=textwrap.indent(textwrap.dedent(ISOLATED[case]).strip(), "    "))
     try:
-        r = subprocess.run([sys.executable, "-c", code, str(tmp_path)], capture_output=True, text=True, timeout=15,
-                           env={**os.environ, "RUST_BACKTRACE": "0"})
+        r = subprocess.run(
+            [sys.executable, "-c", code, str(tmp_path)],
+            capture_output=True,
+            text=True,
+            timeout=15,
+            env={**os.environ, "RUST_BACKTRACE": "0"},
+        )
     except subprocess.TimeoutExpired:
         pytest.fail(f"{case}: hung (killed after 15 s)")
     out = (r.stdout + r.stderr).strip()
@@ -1282,13 +1528,19 @@ def signal_name(rc: int) -> str:
 
 #: Heights and masses the body model supports are [1.15, 2.10] m and [20, 150] kg.
 FROM_BODY_ARGS = {
-    "height": Arg(st.one_of(ABSENT, st.floats(1.15, 2.10), st.sampled_from([1.15, 2.10, 2, np.float64(1.7)])),
-                  st.one_of(SPECIAL, st.sampled_from([1.1, 2.2, -1.7, True, np.True_, "1.7", [1.7], Opaque()]))),
-    "mass": Arg(st.one_of(ABSENT, st.floats(20, 150), st.sampled_from([20, 150, np.int64(60)])),
-                st.one_of(SPECIAL, st.sampled_from([19.0, 151.0, -60.0, False, np.False_, "60", [60.0], None]))),
+    "height": Arg(
+        st.one_of(ABSENT, st.floats(1.15, 2.10), st.sampled_from([1.15, 2.10, 2, np.float64(1.7)])),
+        st.one_of(SPECIAL, st.sampled_from([1.1, 2.2, -1.7, True, np.True_, "1.7", [1.7], Opaque()])),
+    ),
+    "mass": Arg(
+        st.one_of(ABSENT, st.floats(20, 150), st.sampled_from([20, 150, np.int64(60)])),
+        st.one_of(SPECIAL, st.sampled_from([19.0, 151.0, -60.0, False, np.False_, "60", [60.0], None])),
+    ),
     "r_w": Arg(ABSENT, st.one_of(SPECIAL, st.sampled_from([True, np.True_, "big", None, -0.3, 1e6]))),
     "m_b": Arg(st.one_of(ABSENT, st.floats(30, 50)), st.one_of(SPECIAL, st.sampled_from([True, np.False_, "x", -1.0]))),
-    "mbp_force": Arg(st.one_of(ABSENT, st.sampled_from(["saddle", "paper"])), st.sampled_from(["glue", 1.0, True, None])),
+    "mbp_force": Arg(
+        st.one_of(ABSENT, st.sampled_from(["saddle", "paper"])), st.sampled_from(["glue", 1.0, True, None])
+    ),
 }
 
 
@@ -1304,14 +1556,21 @@ def test_model_from_body(args):
 
 MPC_ARGS = {
     "omega": Arg(st.sampled_from([0.0, 1.0, 4.0, 2.5]), st.one_of(SPECIAL, st.sampled_from(["4", None, True, [4.0]]))),
-    "horizon": Arg(st.one_of(ABSENT, st.sampled_from([4, 5, 10])), st.sampled_from([0, -1, 1001, 2**64, 2**70, 1.5, "8", None, True])),
-    "samples": Arg(st.one_of(ABSENT, st.sampled_from([2, 3, 8])), st.sampled_from([0, 1, 4097, -1, 2**64, 2.5, None, True])),
+    "horizon": Arg(
+        st.one_of(ABSENT, st.sampled_from([4, 5, 10])),
+        st.sampled_from([0, -1, 1001, 2**64, 2**70, 1.5, "8", None, True]),
+    ),
+    "samples": Arg(
+        st.one_of(ABSENT, st.sampled_from([2, 3, 8])), st.sampled_from([0, 1, 4097, -1, 2**64, 2.5, None, True])
+    ),
     "sigma": Arg(st.one_of(ABSENT, st.floats(0, 2)), st.one_of(SPECIAL, st.sampled_from([-0.1, 2.5, "x", None]))),
     "knots": Arg(st.one_of(ABSENT, st.sampled_from([1, 2, 4])), st.sampled_from([0, 11, -1, 1.5, None])),
     "relax": Arg(st.one_of(ABSENT, st.floats(0, 1)), st.one_of(SPECIAL, st.sampled_from([-0.5, 1.5, "x"]))),
     "screen": Arg(st.one_of(ABSENT, st.booleans()), st.sampled_from(["yes", None, 2])),
     "seed": Arg(st.one_of(ABSENT, st.integers(0, 2**64 - 1)), st.sampled_from([-1, 2**64, 1.5, "0", None])),
-    "pedal_mode": Arg(st.one_of(ABSENT, st.sampled_from(["project", "clip", "free"])), st.sampled_from(["glue", None, 3])),
+    "pedal_mode": Arg(
+        st.one_of(ABSENT, st.sampled_from(["project", "clip", "free"])), st.sampled_from(["glue", None, 3])
+    ),
     # (the orbit LQR's nominal is ridden in test_orbit.py: these speeds mostly have no orbit)
     "nominal": Arg(st.one_of(ABSENT, st.just("trim_lqr")), st.sampled_from(["orbit", "TrimLqr", "", None, 3])),
     "model": MODEL_ARG,
@@ -1330,19 +1589,32 @@ def test_mpc(data):
         if ok(call("MPC.reset", mpc.reset, data.draw(q.valid, "q0"))):
             for k in range(data.draw(st.integers(1, 3), "steps")):
                 bad = data.draw(st.integers(0, 4), "bad") == 0
-                call("MPC.act", mpc.act, data.draw(q.bad if bad else q.valid, "q"), data.draw(qd.valid, "qd"),
-                     data.draw(st.one_of(st.just(0.01 * k), SPECIAL) if bad else st.just(0.01 * k), "t"))
+                call(
+                    "MPC.act",
+                    mpc.act,
+                    data.draw(q.bad if bad else q.valid, "q"),
+                    data.draw(qd.valid, "qd"),
+                    data.draw(st.one_of(st.just(0.01 * k), SPECIAL) if bad else st.just(0.01 * k), "t"),
+                )
 
 
 # --------------------------------------------------------------------------------------------
 # Booleans are not numbers (Python's True == 1 notwithstanding)
 # --------------------------------------------------------------------------------------------
 
+
 @pytest.mark.parametrize("true", [True, np.True_], ids=["True", "np.True_"])
 @pytest.mark.parametrize(
     "case",
-    ["Model({m_b})", "Model.from_body(r_w)", "Model.from_body(height)", "Model.from_body(mass)",
-     "Batch(params)", "Batch(config w_effort)", "Batch(config trim_points)"],
+    [
+        "Model({m_b})",
+        "Model.from_body(r_w)",
+        "Model.from_body(height)",
+        "Model.from_body(mass)",
+        "Batch(params)",
+        "Batch(config w_effort)",
+        "Batch(config trim_points)",
+    ],
 )
 def test_booleans_are_refused_where_numbers_are_read(case, true):
     calls = {
@@ -1362,7 +1634,9 @@ def test_booleans_are_refused_where_numbers_are_read(case, true):
 def test_numpy_and_large_ints_are_ints_in_config():
     """An int field takes numpy ints and ints up to 2**64 - 1, as MPC(seed=...) does."""
     with time_limit():
-        b = Batch(1, seed=0, config={"trim_points": np.int64(8), "mpc_seed": np.uint64(2**63), "mpc_horizon": np.int32(8)})
+        b = Batch(
+            1, seed=0, config={"trim_points": np.int64(8), "mpc_seed": np.uint64(2**63), "mpc_horizon": np.int32(8)}
+        )
         assert (b.config["trim_points"], b.config["mpc_seed"], b.config["mpc_horizon"]) == (8, 2**63, 8)
         assert Batch(1, seed=0, config={"mpc_seed": 2**64 - 1}).config["mpc_seed"] == 2**64 - 1
         assert "mpc_seed = " in refused(lambda: Batch(1, seed=0, config={"mpc_seed": 2**64}))
@@ -1375,16 +1649,26 @@ def test_numpy_and_large_ints_are_ints_in_config():
 #: Valid speeds whose orbits the first example solves and the cache keeps (a new speed or new
 #: margins cost up to seconds of solving); every option's valid value is its default, so that
 #: the valid calls hit the cache and the refusals are what is explored.
-ORBIT_OMEGA = Arg(st.sampled_from([5.0, 15.0]), st.one_of(SPECIAL, GARBAGE, st.sampled_from([0.0, 0.5, -15.0, 101.0, 1e9])))
+ORBIT_OMEGA = Arg(
+    st.sampled_from([5.0, 15.0]), st.one_of(SPECIAL, GARBAGE, st.sampled_from([0.0, 0.5, -15.0, 101.0, 1e9]))
+)
 #: Margins no orbit can have (a tiny positive one is valid, and may cost a long solve).
 NO_MARGIN = st.sampled_from([math.nan, math.inf, -math.inf, -1e300, 1e300, 1.7976931348623157e308])
 ORBIT_OPTIONS = {
     "n": Arg(st.one_of(ABSENT, st.just(0)), st.sampled_from([-1, 1, 3, 2**64, 1.5, "8", None, True])),
     "substeps": Arg(st.one_of(ABSENT, st.just(5)), st.sampled_from([0, -1, 10**6, 2**64, 2.5, None, True])),
-    "pedal_min": Arg(st.one_of(ABSENT, st.just(5.0)), st.one_of(NO_MARGIN, st.sampled_from([-1.0, 1e7, "5", None, True]))),
-    "saddle_min": Arg(st.one_of(ABSENT, st.just(150.0)), st.one_of(NO_MARGIN, st.sampled_from([-1.0, 1e7, "x", None, True]))),
-    "cp_max": Arg(st.one_of(ABSENT, st.just(0.05)), st.one_of(NO_MARGIN, st.sampled_from([0.0, -0.05, 1.0, "x", None, True]))),
-    "reach_max": Arg(st.one_of(ABSENT, st.just(0.97)), st.one_of(NO_MARGIN, st.sampled_from([0.0, 1.5, -1.0, None, True]))),
+    "pedal_min": Arg(
+        st.one_of(ABSENT, st.just(5.0)), st.one_of(NO_MARGIN, st.sampled_from([-1.0, 1e7, "5", None, True]))
+    ),
+    "saddle_min": Arg(
+        st.one_of(ABSENT, st.just(150.0)), st.one_of(NO_MARGIN, st.sampled_from([-1.0, 1e7, "x", None, True]))
+    ),
+    "cp_max": Arg(
+        st.one_of(ABSENT, st.just(0.05)), st.one_of(NO_MARGIN, st.sampled_from([0.0, -0.05, 1.0, "x", None, True]))
+    ),
+    "reach_max": Arg(
+        st.one_of(ABSENT, st.just(0.97)), st.one_of(NO_MARGIN, st.sampled_from([0.0, 1.5, -1.0, None, True]))
+    ),
     "cp_weight": Arg(st.one_of(ABSENT, st.just(1.0)), st.one_of(NO_MARGIN, st.sampled_from([-1.0, "x", None, True]))),
     "max_iterations": Arg(st.one_of(ABSENT, st.just(150)), st.sampled_from([0, -1, 2**64, 1.5, None, True])),
 }
@@ -1426,4 +1710,6 @@ COVERED = {
 
 def test_every_public_name_of_the_core_is_thrown_at():
     public = {name for name in dir(_core) if not name.startswith("_") and name != "__version__"}
-    assert public == set(COVERED), f"not covered: {sorted(public - set(COVERED))}; gone: {sorted(set(COVERED) - public)}"
+    assert public == set(COVERED), (
+        f"not covered: {sorted(public - set(COVERED))}; gone: {sorted(set(COVERED) - public)}"
+    )

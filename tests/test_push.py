@@ -7,11 +7,10 @@ import math
 
 import numpy as np
 import pytest
-
 from unirider.env import make_batch
 from unirider.evaluation.__main__ import main
-from unirider.evaluation.push_curve import curve, tolerance
 from unirider.evaluation.policies import baseline
+from unirider.evaluation.push_curve import curve, tolerance
 
 
 def test_the_push_task_reports_its_push_in_the_info_and_refuses_bad_fields():
@@ -49,11 +48,35 @@ def test_a_harder_push_is_recovered_less_and_the_curve_stops_once_nothing_surviv
 
 def test_push_curve_writes_its_files_together(tmp_path, capsys):
     out = tmp_path / "curve"
-    assert main(["push-curve", "--policy", "lqr", "--policy", "zero", "--episodes", "2", "--impulses", "0,20", "--out", str(out)]) == 0
-    assert sorted(p.name for p in out.iterdir()) == ["push_curve.json", "push_curve.md", "push_curve.png", "push_curve_settings.json"]
+    assert (
+        main(
+            [
+                "push-curve",
+                "--policy",
+                "lqr",
+                "--policy",
+                "zero",
+                "--episodes",
+                "2",
+                "--impulses",
+                "0,20",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
+    assert sorted(p.name for p in out.iterdir()) == [
+        "push_curve.json",
+        "push_curve.md",
+        "push_curve.png",
+        "push_curve_settings.json",
+    ]
     result = json.loads((out / "push_curve.json").read_text())
     assert set(result) == {"lqr", "zero"} and "push tolerance" in capsys.readouterr().out
-    assert main(["push-curve", "--policy", "lqr", "--episodes", "1", "--out", str(out)]) == 2  # an earlier curve is kept
+    assert (
+        main(["push-curve", "--policy", "lqr", "--episodes", "1", "--out", str(out)]) == 2
+    )  # an earlier curve is kept
 
 
 @pytest.mark.parametrize("task", ["push", "track"])
@@ -68,4 +91,6 @@ def test_a_pickled_batch_resumes_its_pushes_and_speed_changes_bit_for_bit(task):
     for _ in range(150):
         b.step(np.zeros((2, 3)))
         copy.step(np.zeros((2, 3)))
-        assert np.array_equal(np.asarray(b.obs), np.asarray(copy.obs)) and np.array_equal(np.asarray(b.info), np.asarray(copy.info), equal_nan=True)
+        assert np.array_equal(np.asarray(b.obs), np.asarray(copy.obs)) and np.array_equal(
+            np.asarray(b.info), np.asarray(copy.info), equal_nan=True
+        )

@@ -7,7 +7,6 @@ import pickle
 import gymnasium as gym
 import numpy as np
 import pytest
-
 import unirider
 from unirider import ENV_ID, control
 from unirider._core import Batch, Model

@@ -20,7 +20,6 @@ from contextlib import contextmanager
 
 import numpy as np
 import pytest
-
 from unirider import _core
 from unirider._core import MPC, Batch
 
@@ -115,7 +114,9 @@ INTEGER_ARGUMENTS: list[tuple[str, Callable[[object], object]]] = [
 
 
 @pytest.mark.parametrize("value", [-1, 2**64, 2**70, 1.5, True, "3", None])
-@pytest.mark.parametrize("name, call", INTEGER_ARGUMENTS, ids=[f"{n}-{i}" for i, (n, _) in enumerate(INTEGER_ARGUMENTS)])
+@pytest.mark.parametrize(
+    "name, call", INTEGER_ARGUMENTS, ids=[f"{n}-{i}" for i, (n, _) in enumerate(INTEGER_ARGUMENTS)]
+)
 def test_every_integer_argument_names_itself_when_refused(name, call, value):
     if value is None and name == "seed":
         pytest.skip("seed=None means a fresh seed")

@@ -9,8 +9,8 @@ import os
 import pickle
 import shutil
 import tracemalloc
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 import pytest
@@ -19,13 +19,13 @@ pytest.importorskip("stable_baselines3")
 
 from unirider.evaluation import cli as evaluate
 from unirider.evaluation import figures
+from unirider.evaluation.agents import UntrustedAgentError, load_agent
+from unirider.evaluation.outputs import MANIFEST, replace_folder
+from unirider.evaluation.policies import Policy, baseline
+from unirider.evaluation.rollouts import run_episodes
+
 from training import main, paper
 from training import train as train_cli
-from unirider.evaluation.agents import UntrustedAgentError, load_agent
-from unirider.evaluation.outputs import MANIFEST
-from unirider.evaluation.policies import Policy, baseline
-from unirider.evaluation.outputs import replace_folder
-from unirider.evaluation.rollouts import run_episodes
 from training.train import TrainConfig, train
 
 SHORT = {"time_limit": 0.2}
@@ -194,7 +194,9 @@ def test_a_failing_policy_leaves_earlier_results_untouched(tmp_path):
     assert evaluate.main(evaluate_args(out, "lqr", "zero")) == 0
     before = snapshot(out)
     with pytest.raises(RuntimeError, match="the policy failed"):
-        evaluate.evaluate(["split-lqr", broken()], episodes=2, out=out, config=SHORT, progress=False, quiet=True, overwrite=True)
+        evaluate.evaluate(
+            ["split-lqr", broken()], episodes=2, out=out, config=SHORT, progress=False, quiet=True, overwrite=True
+        )
     assert snapshot(out) == before
     fresh = tmp_path / "fresh"
     with pytest.raises(RuntimeError):
@@ -276,7 +278,9 @@ def test_a_huge_time_limit_takes_memory_for_the_steps_taken(tmp_path):
     # 10⁸ control steps: preallocated, the episodes' arrays would need hundreds of GiB.
     tracemalloc.start()
     try:
-        summary = evaluate.evaluate(["split-lqr"], episodes=2, out=tmp_path / "r", config={"time_limit": 1e6}, progress=False, quiet=True)
+        summary = evaluate.evaluate(
+            ["split-lqr"], episodes=2, out=tmp_path / "r", config={"time_limit": 1e6}, progress=False, quiet=True
+        )
         _, peak = tracemalloc.get_traced_memory()
     finally:
         tracemalloc.stop()
@@ -303,7 +307,9 @@ def test_a_fresh_run_has_a_manifest_and_loads_without_trust(trained, tmp_path):
     for name, digest in files.items():
         assert hashlib.sha256((trained / name).read_bytes()).hexdigest() == digest
     assert load_agent(trained / "model.zip").name == "run"
-    summary = evaluate.evaluate([str(trained / "ckpt_64.zip")], episodes=1, out=None, config=SHORT, progress=False, quiet=True)
+    summary = evaluate.evaluate(
+        [str(trained / "ckpt_64.zip")], episodes=1, out=None, config=SHORT, progress=False, quiet=True
+    )
     assert list(summary) == ["run"]
 
 
@@ -376,7 +382,15 @@ def test_figures_has_trust_too(trained, tmp_path, monkeypatch, capsys):
 def test_paper_has_trust_too(trained, tmp_path, capsys):
     run = copy_run(trained, tmp_path)
     (run / MANIFEST).unlink()
-    args = ["--out", str(tmp_path / "paper"), "--time-limit", "0.05", "--no-figures", "--policy", str(run / "model.zip")]
+    args = [
+        "--out",
+        str(tmp_path / "paper"),
+        "--time-limit",
+        "0.05",
+        "--no-figures",
+        "--policy",
+        str(run / "model.zip"),
+    ]
     code, err = cli(paper.main, args, capsys)
     assert code == 2 and f"no {MANIFEST}" in err and not (tmp_path / "paper").exists()
     assert paper.main([*args, "--trust"]) == 0

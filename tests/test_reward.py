@@ -9,9 +9,9 @@ import pickle
 import gymnasium as gym
 import numpy as np
 import pytest
-
 import unirider
 from unirider.env import VERSIONS, make_batch, version_config
+
 from tools import adversaries
 
 

@@ -27,7 +27,18 @@ from unirider.evaluation.outputs import MANIFEST  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 SHORT = {"time_limit": 0.3}
 #: Sizes that make the README's command a test: small batches, one epoch.
-TEST_SIZES = ["--train-batch-size", "256", "--minibatch-size", "128", "--num-epochs", "1", "--task", "balance", "--checkpoint-every", "1"]
+TEST_SIZES = [
+    "--train-batch-size",
+    "256",
+    "--minibatch-size",
+    "128",
+    "--num-epochs",
+    "1",
+    "--task",
+    "balance",
+    "--checkpoint-every",
+    "1",
+]
 
 
 def test_the_creator_passes_env_config_through():
@@ -35,7 +46,9 @@ def test_the_creator_passes_env_config_through():
     assert isinstance(env, IwaseAstromEnv) and env.task == "balance"
     assert env.batch.config["time_limit"] == 2.0 and env.batch.model.params["m_b"] == 25.0
     venv = rllib.make_env({"task": "ride", "num_envs": 5, "num_threads": 1, "controller": "trim_lqr"})
-    assert isinstance(venv, IwaseAstromVectorEnv) and venv.num_envs == 5 and venv.batch.config["controller"] == "trim_lqr"
+    assert (
+        isinstance(venv, IwaseAstromVectorEnv) and venv.num_envs == 5 and venv.batch.config["controller"] == "trim_lqr"
+    )
     scaled = rllib.make_env({"task": "balance", "num_envs": 2, "action_scale": 0.5})
     plain = rllib.make_env({"task": "balance", "num_envs": 2})
     assert scaled.single_action_space == plain.single_action_space
@@ -105,7 +118,9 @@ def readme_command() -> list[str]:
     lines = [line.split("#", 1)[0].strip() for line in text.splitlines()]
     found = [line for line in lines if line.startswith("unirider-rllib") and "--address auto" in line]
     assert len(found) == 1, f"docs/rllib.md: want one 'unirider-rllib --address auto …' line, got {found}"
-    assert any(re.match(r"ray start --head\b", line) for line in lines) and any(re.match(r"ray start --address\b", line) for line in lines)
+    assert any(re.match(r"ray start --head\b", line) for line in lines) and any(
+        re.match(r"ray start --address\b", line) for line in lines
+    )
     return ["python", "-m", "unirider.evaluation.train_rllib", *shlex.split(found[0])[1:]]
 
 
@@ -129,7 +144,9 @@ def trained(cluster, tmp_path_factory) -> Path:
     assert argv[argv.index("--num-env-runners") + 1] == "2" and argv[argv.index("--iterations") + 1] == "2"
     argv[argv.index("--address") + 1] = cluster
     out = tmp_path_factory.mktemp("rllib") / "run"
-    r = subprocess.run([sys.executable, *argv[1:], *TEST_SIZES, "--out", str(out)], capture_output=True, text=True, timeout=400)
+    r = subprocess.run(
+        [sys.executable, *argv[1:], *TEST_SIZES, "--out", str(out)], capture_output=True, text=True, timeout=400
+    )
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
     assert f"saved {out}/checkpoint: 2 iterations" in r.stdout
     return out
@@ -152,7 +169,15 @@ def test_two_ppo_iterations_with_two_env_runners(trained):
 
 
 def test_the_trained_policy_is_evaluated_like_every_other(trained, tmp_path):
-    summary = evaluate(["lqr", str(trained)], episodes=3, out=tmp_path / "eval", config=SHORT, progress=False, quiet=True, against="lqr")
+    summary = evaluate(
+        ["lqr", str(trained)],
+        episodes=3,
+        out=tmp_path / "eval",
+        config=SHORT,
+        progress=False,
+        quiet=True,
+        against="lqr",
+    )
     assert set(summary) == {"lqr", "run"} and summary["run"]["episodes"] == 3
     assert (tmp_path / "eval" / "episodes_run.csv").is_file() and (tmp_path / "eval" / "comparison.json").is_file()
     policy = load_policy(str(trained))

@@ -10,7 +10,6 @@ pytest.importorskip("stable_baselines3")
 from stable_baselines3 import PPO, SAC  # noqa: E402
 from stable_baselines3.common.monitor import Monitor  # noqa: E402
 from stable_baselines3.common.vec_env import VecEnv, VecMonitor, VecNormalize  # noqa: E402
-
 from unirider import ENV_ID  # noqa: E402
 from unirider.sb3 import IwaseAstromVecEnv, make_vec_env  # noqa: E402
 
@@ -103,7 +102,14 @@ def test_ppo_trains_on_the_vec_env_directly():
 def test_sac_trains_under_vec_monitor_and_vec_normalize():
     venv = VecNormalize(VecMonitor(make_vec_env(4, task="balance", seed=0, num_threads=2)))
     model = SAC(
-        "MlpPolicy", venv, learning_starts=32, batch_size=32, buffer_size=1000, seed=0, device="cpu", policy_kwargs={"net_arch": [32, 32]}
+        "MlpPolicy",
+        venv,
+        learning_starts=32,
+        batch_size=32,
+        buffer_size=1000,
+        seed=0,
+        device="cpu",
+        policy_kwargs={"net_arch": [32, 32]},
     )
     model.learn(200)
     assert model.num_timesteps >= 200
@@ -148,7 +154,11 @@ def test_lazy_step_infos_are_the_eager_dicts():
             if dones[i]:
                 seen_done = True
                 assert list(lazy)[: len(INFO_NAMES)] == list(INFO_NAMES)
-                assert list(lazy)[len(INFO_NAMES) :] == ["terminal_observation", "TimeLimit.truncated", "termination_reason"]
+                assert list(lazy)[len(INFO_NAMES) :] == [
+                    "terminal_observation",
+                    "TimeLimit.truncated",
+                    "termination_reason",
+                ]
                 assert same_info({k: lazy[k] for k in INFO_NAMES}, want)
                 continue
             assert same_info(lazy, want)
@@ -181,7 +191,9 @@ def test_vec_monitor_and_vec_normalize_see_the_episode_end_entries():
         for i in np.flatnonzero(dones):
             info = infos[i]
             assert {"episode", "terminal_observation", "TimeLimit.truncated", "cp"} <= set(info)
-            assert info["episode"]["l"] >= 1 and info["terminal_observation"].shape == (venv.observation_space.shape[0],)
+            assert info["episode"]["l"] >= 1 and info["terminal_observation"].shape == (
+                venv.observation_space.shape[0],
+            )
             ended += 1
         if ended >= 2:
             break

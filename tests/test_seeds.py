@@ -5,7 +5,6 @@ does, and a batch refuses an empty list of seeds instead of reading it as no see
 import gymnasium as gym
 import numpy as np
 import pytest
-
 import unirider
 from unirider._core import Batch
 

@@ -5,16 +5,26 @@ import pickle
 import gymnasium as gym
 import numpy as np
 import pytest
-
 from unirider import ENV_ID, IwaseAstromEnv
 from unirider.env import EnvOptions, make_batch
 
 
 def test_env_options_make_the_batch_make_batch_makes():
-    options = EnvOptions(task="balance", pedal_mode="clip", controller="trim_lqr", time_limit=0.5, config={"w_speed": 0.3})
+    options = EnvOptions(
+        task="balance", pedal_mode="clip", controller="trim_lqr", time_limit=0.5, config={"w_speed": 0.3}
+    )
     a = options.make_batch(3, seed=5, num_threads=1, autoreset="disabled")
-    b = make_batch(3, "balance", seed=5, num_threads=1, autoreset="disabled", pedal_mode="clip", controller="trim_lqr",
-                   time_limit=0.5, config={"w_speed": 0.3})
+    b = make_batch(
+        3,
+        "balance",
+        seed=5,
+        num_threads=1,
+        autoreset="disabled",
+        pedal_mode="clip",
+        controller="trim_lqr",
+        time_limit=0.5,
+        config={"w_speed": 0.3},
+    )
     assert a.config == b.config and a.model.params == b.model.params
     assert a.config["controller"] == "trim_lqr" and a.config["time_limit"] == 0.5 and a.max_steps == 50
     a.reset()
@@ -29,7 +39,9 @@ def rendered(form):
         env.reset(seed=1)
         return env, lambda e: e.render(), lambda e, a: e.step(a[0])[0]
     if form == "VectorEnv":
-        env = gym.make_vec(ENV_ID, num_envs=2, vectorization_mode="vector_entry_point", render_mode="rgb_array", num_threads=1)
+        env = gym.make_vec(
+            ENV_ID, num_envs=2, vectorization_mode="vector_entry_point", render_mode="rgb_array", num_threads=1
+        )
         env.reset(seed=1)
         return env, lambda e: e.render()[0], lambda e, a: e.step(a)[0]
     from unirider.sb3 import make_vec_env

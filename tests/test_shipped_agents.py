@@ -41,7 +41,9 @@ def test_a_shipped_agent_rides_its_test_episodes_as_its_card_says(name):
     rows = {}
     for first, n in runs:
         _, r = evaluate_policy(policy, card["task"], n, card["seed"], 1, progress=False, first=first)
-        rows.update({first + j: (column(r, "survived")[j], column(r, "length_s")[j], column(r, "return")[j]) for j in range(n)})
+        rows.update(
+            {first + j: (column(r, "survived")[j], column(r, "length_s")[j], column(r, "return")[j]) for j in range(n)}
+        )
     for k, i in enumerate(indices):
         survived, length, ret = rows[i]
         assert bool(survived) == check["survived"][k], f"{name}, test episode {i}"
@@ -81,7 +83,10 @@ def test_a_shipped_agent_is_a_hub_folder_with_its_model_card(name):
     assert {m["type"] for m in result["metrics"]} == {"mean_reward", "survival_rate"}
     assert cfg["command"] in text and cfg["command"].startswith("python -m training.train --algo")
     s = agents.results(name)["summary"]
-    assert f"{100 * s['survival_rate']:.1f} % [{100 * s['survival_ci95'][0]:.1f}, {100 * s['survival_ci95'][1]:.1f}]" in text
+    assert (
+        f"{100 * s['survival_rate']:.1f} % [{100 * s['survival_ci95'][0]:.1f}, {100 * s['survival_ci95'][1]:.1f}]"
+        in text
+    )
 
 
 @pytest.fixture
@@ -112,7 +117,22 @@ def test_an_unknown_agent_names_the_shipped_ones():
 
 def test_the_evaluation_takes_agent_names(tmp_path, capsys):
     out = tmp_path / "eval"
-    assert main(["--policy", "agent:ppo-ride-residual-lqr", "--policy", "lqr", "--episodes", "2", "--out", str(out), "--no-progress"]) == 0
+    assert (
+        main(
+            [
+                "--policy",
+                "agent:ppo-ride-residual-lqr",
+                "--policy",
+                "lqr",
+                "--episodes",
+                "2",
+                "--out",
+                str(out),
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     summary = json.loads((out / "summary.json").read_text())
     assert summary["ppo-ride-residual-lqr"]["source"] == "agent:ppo-ride-residual-lqr"
     assert summary["ppo-ride-residual-lqr"]["trained"]["residual"] == "lqr"

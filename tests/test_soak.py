@@ -14,14 +14,19 @@ ROOT = Path(__file__).resolve().parents[1]
 def soak(*args: str, timeout: float = 120.0) -> subprocess.CompletedProcess:
     return subprocess.run(
         [sys.executable, "-m", "tools.soak", *args],
-        cwd=ROOT, capture_output=True, text=True, timeout=timeout,
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
     )
 
 
 def test_soak_quick(tmp_path):
     pytest.importorskip("stable_baselines3")
     out = tmp_path / "soak.json"
-    r = soak("--quick", "--steps", "4000", "--sample-every", "1000", "--cycles", "2", "--cache-sets", "2", "--out", str(out))
+    r = soak(
+        "--quick", "--steps", "4000", "--sample-every", "1000", "--cycles", "2", "--cache-sets", "2", "--out", str(out)
+    )
     assert r.returncode == 0, r.stdout + r.stderr
     report = json.loads(out.read_text())
     assert not report["interrupted"]

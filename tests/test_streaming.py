@@ -11,7 +11,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from unirider.evaluation import bodies, rollouts
 from unirider.evaluation import cli as evaluate
 from unirider.evaluation.compare import from_rows

@@ -22,7 +22,6 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-
 import unirider._core as core
 
 STUB = Path(__file__).resolve().parents[1] / "envs" / "unirider" / "_core.pyi"
@@ -92,12 +91,8 @@ def _literal(node: ast.expr) -> Any:
 
 def _stub_params(args: ast.arguments) -> list[StubParam]:
     P = inspect.Parameter
-    positional = [(a, P.POSITIONAL_ONLY) for a in args.posonlyargs] + [
-        (a, P.POSITIONAL_OR_KEYWORD) for a in args.args
-    ]
-    defaults: list[Any] = [_NO_DEFAULT] * (len(positional) - len(args.defaults)) + [
-        _literal(d) for d in args.defaults
-    ]
+    positional = [(a, P.POSITIONAL_ONLY) for a in args.posonlyargs] + [(a, P.POSITIONAL_OR_KEYWORD) for a in args.args]
+    defaults: list[Any] = [_NO_DEFAULT] * (len(positional) - len(args.defaults)) + [_literal(d) for d in args.defaults]
     out = [StubParam(a.arg, kind, d) for (a, kind), d in zip(positional, defaults)]
     if args.vararg is not None:
         out.append(StubParam(args.vararg.arg, P.VAR_POSITIONAL, _NO_DEFAULT))

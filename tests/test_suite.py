@@ -7,9 +7,8 @@ import math
 
 import numpy as np
 import pytest
-
-from unirider.evaluation.__main__ import main
 from unirider.evaluation import suite as suite_module
+from unirider.evaluation.__main__ import main
 from unirider.evaluation.policies import baseline
 from unirider.evaluation.suite import SUITE_TASKS, cannot_ride, compact, scores, suite, task_config
 
@@ -18,7 +17,12 @@ def test_the_score_is_zero_at_the_floor_one_at_the_ceiling_and_nan_where_they_ti
     n = 20
     floor, ceiling = np.arange(n) < 10, np.ones(n, bool)
     half = np.arange(n) < 15
-    s = scores({"ride": {"lqr": floor, "mpc": ceiling, "x": half}, "balance": {"lqr": ceiling, "mpc": ceiling, "x": half}}, "lqr", "mpc", resamples=200)
+    s = scores(
+        {"ride": {"lqr": floor, "mpc": ceiling, "x": half}, "balance": {"lqr": ceiling, "mpc": ceiling, "x": half}},
+        "lqr",
+        "mpc",
+        resamples=200,
+    )
     ride = s["tasks"]["ride"]
     assert ride["lqr"]["score"] == 0.0 and ride["mpc"]["score"] == 1.0 and ride["x"]["score"] == 0.5
     lo, hi = ride["x"]["score_ci95"]
@@ -70,7 +74,10 @@ def test_the_orbit_lqr_is_n_a_where_it_cannot_ride_and_any_other_error_still_sto
                 tasks=("balance",), bodies=None, quiet=True)  # fmt: skip
     reason = out["summary"]["orbit-lqr"]["balance"]["n/a"]
     assert "ω = 0.000 rad/s" in reason and "1 to 100 rad/s" in reason
-    assert out["scores"]["tasks"]["balance"]["orbit-lqr"]["n/a"] == reason and out["scores"]["iqm"]["orbit-lqr"]["tasks"] == []
+    assert (
+        out["scores"]["tasks"]["balance"]["orbit-lqr"]["n/a"] == reason
+        and out["scores"]["iqm"]["orbit-lqr"]["tasks"] == []
+    )
     assert out["summary"]["lqr"]["balance"]["survival_rate"] == 1.0
     assert "| orbit-lqr | n/a |" in compact(out)
     # A task that does not build at all is an error, not an n/a.

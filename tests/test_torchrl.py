@@ -3,7 +3,6 @@
 
 import gymnasium as gym
 import pytest
-
 import unirider  # noqa: F401 (registers unirider/IwaseAstrom-v1)
 
 

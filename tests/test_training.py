@@ -10,11 +10,12 @@ pytest.importorskip("stable_baselines3")
 import unirider
 from unirider.evaluation import cli as evaluate
 from unirider.evaluation import figures
-from training import main, paper
 from unirider.evaluation.metrics import episode_metrics
 from unirider.evaluation.policies import baseline
 from unirider.evaluation.rollouts import run_episodes
 from unirider.evaluation.streams import TEST_SEED
+
+from training import main, paper
 from training.train import TrainConfig, train
 
 SHORT = {"time_limit": 0.3}
@@ -98,7 +99,9 @@ def test_train_then_evaluate_the_agent(tmp_path, algo):
     saved = json.loads((run / "config.json").read_text())
     assert saved["algo"] == algo and saved["timesteps_done"] >= 128 and "versions" in saved
     assert record["final_eval"]["timesteps"] >= 128
-    summary = evaluate.evaluate([str(run / "model.zip")], episodes=2, out=tmp_path / "eval", config=SHORT, progress=False, quiet=True)
+    summary = evaluate.evaluate(
+        [str(run / "model.zip")], episodes=2, out=tmp_path / "eval", config=SHORT, progress=False, quiet=True
+    )
     (s,) = summary.values()
     assert s["episodes"] == 2 and 0 <= s["survival_rate"] <= 1
 

@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 from gymnasium.vector import AutoresetMode
 from gymnasium.wrappers.vector import NormalizeObservation, NormalizeReward, RecordEpisodeStatistics
-
 from unirider import ENV_ID, INFO_NAMES, IwaseAstromVectorEnv
 from unirider._core import Batch
 

@@ -12,9 +12,8 @@ pytest.importorskip("moviepy")
 pytest.importorskip("imageio_ffmpeg")
 
 import imageio.v3 as iio  # noqa: E402
-from PIL import Image  # noqa: E402
-
 import unirider  # noqa: E402
+from PIL import Image  # noqa: E402
 from unirider.evaluation import figures  # noqa: E402
 
 SHORT = {"time_limit": 0.2}  # 20 control steps

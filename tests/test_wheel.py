@@ -31,7 +31,9 @@ OTHER_PYTHONS = ("3.12", "3.13")
 
 def run(cmd: list[str], timeout: float = 600, **kw) -> subprocess.CompletedProcess:
     r = subprocess.run([str(c) for c in cmd], capture_output=True, text=True, timeout=timeout, **kw)
-    assert r.returncode == 0, f"{' '.join(map(str, cmd))} failed ({r.returncode}):\n{r.stdout[-3000:]}\n{r.stderr[-3000:]}"
+    assert r.returncode == 0, (
+        f"{' '.join(map(str, cmd))} failed ({r.returncode}):\n{r.stdout[-3000:]}\n{r.stderr[-3000:]}"
+    )
     return r
 
 
@@ -66,7 +68,11 @@ def test_the_wheel_is_the_one_abi3_wheel_for_every_cpython_from_3_11(wheel):
     assert "unirider/evaluation/__main__.py" in package and not missing, f"missing from the wheel: {missing}"
     assert not [n for n in names if n.startswith(("training/", "tools/", "tests/"))]
     # The shipped agents travel as package data (unirider.agents loads them from an install).
-    shipped = sorted(p.relative_to(ROOT / "envs").as_posix() for p in (ROOT / "envs" / "unirider" / "agents").rglob("*") if p.is_file() and "__pycache__" not in p.parts)
+    shipped = sorted(
+        p.relative_to(ROOT / "envs").as_posix()
+        for p in (ROOT / "envs" / "unirider" / "agents").rglob("*")
+        if p.is_file() and "__pycache__" not in p.parts
+    )
     assert "unirider/agents/ppo-ride/manifest.json" in shipped
     assert not [m for m in shipped if m not in names], "shipped agents' files missing from the wheel"
 
@@ -117,19 +123,34 @@ def test_the_installed_wheel_evaluates_the_trim_lqr_outside_the_checkout(wheel, 
     run([py, "-c", REQUIREMENTS_MET], env=env)
     work = tmp_path / "elsewhere"
     work.mkdir()
-    where = json.loads(run([py, "-c", "import json, unirider, importlib.util; print(json.dumps("
-                            "[unirider.__file__, importlib.util.find_spec('training') is not None]))"],  # fmt: skip
-                           cwd=work, env=env).stdout)
+    where = json.loads(
+        run(
+            [
+                py,
+                "-c",
+                "import json, unirider, importlib.util; print(json.dumps("
+                "[unirider.__file__, importlib.util.find_spec('training') is not None]))",
+            ],  # fmt: skip
+            cwd=work,
+            env=env,
+        ).stdout
+    )
     assert Path(where[0]).resolve().is_relative_to((tmp_path / "venv").resolve()) and where[1] is False
     out = work / "results"
     config = json.dumps({"time_limit": 0.5})
     argv = ["--policy", "lqr", "--policy", "zero", "--episodes", "3", "--config", config, "--out", out, "--no-progress"]
     run([py, "-m", "unirider.evaluation", *argv], cwd=work, env=env)
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["lqr"]["episodes"] == 3 and summary["lqr"]["survival_rate"] == 1.0 and summary["zero"]["episodes"] == 3
+    assert (
+        summary["lqr"]["episodes"] == 3 and summary["lqr"]["survival_rate"] == 1.0 and summary["zero"]["episodes"] == 3
+    )
     assert (out / "episodes_lqr.csv").is_file() and (out / "summary.md").is_file()
     # The console entry points are installed too.
-    run([tmp_path / "venv" / "bin" / "unirider-compare", out, "--against", "lqr", "--out", work / "cmp", "--quiet"], cwd=work, env=env)
+    run(
+        [tmp_path / "venv" / "bin" / "unirider-compare", out, "--against", "lqr", "--out", work / "cmp", "--quiet"],
+        cwd=work,
+        env=env,
+    )
     assert (work / "cmp" / "comparison.json").is_file()
 
 

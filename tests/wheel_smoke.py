@@ -8,7 +8,6 @@ from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
-
 import unirider
 from unirider._core import Batch
 
@@ -36,4 +35,8 @@ obs, info = venv.reset(seed=2)
 obs, *_ = venv.step(np.zeros((3, 3), np.float32))
 assert obs.shape[0] == 3 and "cp" in info
 
-print(json.dumps({"python": sys.version.split()[0], "unirider": unirider.__version__, "native": native.name, "path": str(native)}))
+print(
+    json.dumps(
+        {"python": sys.version.split()[0], "unirider": unirider.__version__, "native": native.name, "path": str(native)}
+    )
+)

@@ -18,15 +18,14 @@ episodes that both ride to the end (so falling earlier is not what makes them lo
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
-
 from unirider.evaluation.policies import Policy
 from unirider.evaluation.rollouts import Episode, run_episodes
-from unirider.evaluation.streams import TEST_SEED
 from unirider.evaluation.stats import bootstrap_means, percentile_interval
+from unirider.evaluation.streams import TEST_SEED
 
 #: Amplitudes (units of τmax) of the square waves, the random-sign dither and the relay.
 SQUARE_AMPLITUDE = 0.06
@@ -49,7 +48,9 @@ def _stepper(action: Callable[[int, np.ndarray], np.ndarray]) -> Callable[[np.nd
 
 
 def dither(a: float) -> Callable[[], Policy]:
-    return lambda: Policy(f"dither {a:g}", "trim_lqr", _stepper(lambda k, obs: np.full((obs.shape[0], 1), a * (-1.0) ** k)))
+    return lambda: Policy(
+        f"dither {a:g}", "trim_lqr", _stepper(lambda k, obs: np.full((obs.shape[0], 1), a * (-1.0) ** k))
+    )
 
 
 def square(hz: float, control_period: float = 0.01) -> Callable[[], Policy]:

@@ -54,15 +54,15 @@ import os
 import platform
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 if __package__ in (None, ""):  # run as a script (python tools/benchmark.py): the checkout's root on the path
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import numpy as np
-
 import gymnasium as gym
+import numpy as np
 import unirider
 from unirider import ENV_ID
 from unirider._core import Batch
@@ -238,14 +238,17 @@ def bench_sb3_sampling(num_envs: int, repeats: int) -> dict[str, Any]:
         if k:  # the first batch warms up
             rates.append(cfg.n_steps * num_envs / (time.perf_counter() - t0))
     venv.close()
-    return {"api": f"SB3 PPO collect_rollouts, {num_envs} riders", "env_steps_per_s": float(np.median(rates)), "samples": rates}
+    return {
+        "api": f"SB3 PPO collect_rollouts, {num_envs} riders",
+        "env_steps_per_s": float(np.median(rates)),
+        "samples": rates,
+    }
 
 
 def bench_rllib_sampling(num_env_runners: int, repeats: int) -> dict[str, Any]:
     """RLlib's env runners collecting PPO's train batch, as its training step does."""
     import ray
     from ray.rllib.execution.rollout_ops import synchronous_parallel_sample
-
     from unirider import rllib
     from unirider.evaluation import train_rllib
 
@@ -331,7 +334,11 @@ def bodies_raw_ratios(runs: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """A new body every episode over one body, env-steps/s, for every (N, threads) with both."""
     raw = {(r["num_envs"], r["threads"]): r["env_steps_per_s"] for r in runs if r["api"] == "raw"}
     return [
-        {"num_envs": r["num_envs"], "threads": r["threads"], "bodies_over_raw": r["env_steps_per_s"] / raw[(r["num_envs"], r["threads"])]}
+        {
+            "num_envs": r["num_envs"],
+            "threads": r["threads"],
+            "bodies_over_raw": r["env_steps_per_s"] / raw[(r["num_envs"], r["threads"])],
+        }
         for r in runs
         if r["api"] == "raw-bodies" and (r["num_envs"], r["threads"]) in raw
     ]
@@ -341,7 +348,11 @@ def lanes_ratios(runs: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """The raw batch in SIMD lanes over the raw batch one rider at a time, env-steps/s."""
     scalar = {(r["num_envs"], r["threads"]): r["env_steps_per_s"] for r in runs if r["api"] == "raw-scalar"}
     return [
-        {"num_envs": r["num_envs"], "threads": r["threads"], "lanes_over_scalar": r["env_steps_per_s"] / scalar[(r["num_envs"], r["threads"])]}
+        {
+            "num_envs": r["num_envs"],
+            "threads": r["threads"],
+            "lanes_over_scalar": r["env_steps_per_s"] / scalar[(r["num_envs"], r["threads"])],
+        }
         for r in runs
         if r["api"] == "raw" and (r["num_envs"], r["threads"]) in scalar
     ]
@@ -351,14 +362,20 @@ def sb3_raw_ratios(runs: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """SB3 VecEnv env-steps/s over the raw batch's, for every (N, threads) measured with both."""
     raw = {(r["num_envs"], r["threads"]): r["env_steps_per_s"] for r in runs if r["api"] == "raw"}
     return [
-        {"num_envs": r["num_envs"], "threads": r["threads"], "sb3_over_raw": r["env_steps_per_s"] / raw[(r["num_envs"], r["threads"])]}
+        {
+            "num_envs": r["num_envs"],
+            "threads": r["threads"],
+            "sb3_over_raw": r["env_steps_per_s"] / raw[(r["num_envs"], r["threads"])],
+        }
         for r in runs
         if r["api"] == "sb3" and (r["num_envs"], r["threads"]) in raw
     ]
 
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
-    ap = argparse.ArgumentParser(prog="python -m tools.benchmark", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        prog="python -m tools.benchmark", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     ap.add_argument("--sizes", type=int, nargs="+", default=[1, 64, 1024, 16384], help="numbers of riders N")
     ap.add_argument("--threads", type=int, nargs="+", default=[1, 2], help="thread counts")
     ap.add_argument("--apis", nargs="+", default=["raw", "raw-scalar", "raw-bodies", "vector", "sb3"],
@@ -366,12 +383,18 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--body-grids", nargs="*", default=[], metavar="HSTEP,MSTEP",
                     help="body grids (height step m, mass step kg) whose trade-off to measure")  # fmt: skip
     ap.add_argument("--seconds", type=float, default=0.5, help="measuring time per configuration and repeat")
-    ap.add_argument("--repeats", type=int, default=5, help="interleaved measurements per configuration (their median is reported)")
+    ap.add_argument(
+        "--repeats", type=int, default=5, help="interleaved measurements per configuration (their median is reported)"
+    )
     ap.add_argument("--action-scale", type=float, default=0.1, help="actions uniform in [-s, s]^3")
     ap.add_argument("--no-reference", action="store_true", help="skip CartPole / MuJoCo references")
-    ap.add_argument("--sampling", action="store_true", help="also RLlib env runners (1, 2) against SB3 rollout collection")
+    ap.add_argument(
+        "--sampling", action="store_true", help="also RLlib env runners (1, 2) against SB3 rollout collection"
+    )
     ap.add_argument("--sampling-repeats", type=int, default=5, help="batches measured per sampling configuration")
-    ap.add_argument("--c-reference", action="store_true", help="also the batch's RK4 sub-steps/s against the generated C's bare RK4")
+    ap.add_argument(
+        "--c-reference", action="store_true", help="also the batch's RK4 sub-steps/s against the generated C's bare RK4"
+    )
     ap.add_argument("--json", type=Path, default=Path("results/benchmark.json"), help="where to write the results")
     ap.add_argument("--overwrite", action="store_true", help="replace an earlier run's --json file")
     args = ap.parse_args(argv)
@@ -395,7 +418,10 @@ def rate_row(api: str, n: int, threads: int, r: dict[str, float], substeps: int)
 
 def bench_references(seconds: float) -> dict[str, Any]:
     references: dict[str, Any] = {}
-    for name, env_id in (("CartPole-v1 sync x64", "CartPole-v1"), ("InvertedDoublePendulum-v5 x64", "InvertedDoublePendulum-v5")):
+    for name, env_id in (
+        ("CartPole-v1 sync x64", "CartPole-v1"),
+        ("InvertedDoublePendulum-v5 x64", "InvertedDoublePendulum-v5"),
+    ):
         r = bench_reference(env_id, 64, seconds)
         if r is not None:
             references[name] = r
@@ -413,7 +439,9 @@ def print_scaling(runs: list[dict[str, Any]]) -> None:
     print("|---:|---:|---:|---:|---:|")
     for r in ratios:
         n, t = r["num_envs"], r["threads"]
-        print(f"| {n} | {t} | {rate['raw-scalar', n, t]:,.0f} | {rate['raw', n, t]:,.0f} | {r['lanes_over_scalar']:.2f}× |")
+        print(
+            f"| {n} | {t} | {rate['raw-scalar', n, t]:,.0f} | {rate['raw', n, t]:,.0f} | {r['lanes_over_scalar']:.2f}× |"
+        )
 
 
 def print_tables(runs: list[dict[str, Any]], references: dict[str, Any], grids: list[dict[str, Any]]) -> None:
@@ -430,13 +458,19 @@ def print_tables(runs: list[dict[str, Any]], references: dict[str, Any], grids: 
     sb3_64 = [r for r in runs if r["api"] == "sb3" and r["num_envs"] == 64]
     for name, ref in references.items():
         for r in sb3_64:
-            print(f"SB3 VecEnv N=64, {r['threads']} threads / {name}: {r['env_steps_per_s'] / ref['env_steps_per_s']:.2f}×")
+            print(
+                f"SB3 VecEnv N=64, {r['threads']} threads / {name}: {r['env_steps_per_s'] / ref['env_steps_per_s']:.2f}×"
+            )
     for q in sb3_raw_ratios(runs):
         print(f"SB3 VecEnv / raw batch, N={q['num_envs']}, {q['threads']} threads: {q['sb3_over_raw']:.2f}×")
     for q in bodies_raw_ratios(runs):
-        print(f"a new body every episode / one body, N={q['num_envs']}, {q['threads']} threads: {q['bodies_over_raw']:.2f}×")
+        print(
+            f"a new body every episode / one body, N={q['num_envs']}, {q['threads']} threads: {q['bodies_over_raw']:.2f}×"
+        )
     if grids:
-        print("\n| grid (m × kg) | bodies | trim tables | preparation (s, 1 thread) | memory held (MB) | env-steps/s, N = 64 |")
+        print(
+            "\n| grid (m × kg) | bodies | trim tables | preparation (s, 1 thread) | memory held (MB) | env-steps/s, N = 64 |"
+        )
         print("|---|---:|---:|---:|---:|---:|")
         for g in grids:
             print(f"| {g['height_step']} × {g['mass_step']} | {g['bodies']} | {g['trim_tables']} | {g['prepare_s']:.1f} | "
@@ -479,7 +513,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         for api, r in bench_interleaved(args.apis, n, threads, args.seconds, args.repeats).items()
     ]
     runs.append(rate_row("single Env", 1, 1, bench_single(args.seconds), substeps))
-    grids = [bench_body_grid(*(float(v) for v in spec.split(",")), args.seconds * args.repeats) for spec in args.body_grids]
+    grids = [
+        bench_body_grid(*(float(v) for v in spec.split(",")), args.seconds * args.repeats) for spec in args.body_grids
+    ]
     references = {} if args.no_reference else bench_references(args.seconds)
     print_tables(runs, references, grids)
     sampling = bench_sampling(args.sampling_repeats) if args.sampling else []

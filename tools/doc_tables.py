@@ -13,8 +13,8 @@ import os
 import re
 import sys
 import tempfile
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 from unirider import _core
 
@@ -50,8 +50,11 @@ def _value(v: object) -> str:
 def _default(defaults: dict) -> str:
     """The ride preset's default, and where another task's differs."""
     text = _value(defaults["ride"])
-    others = [f"{task}: {_value(v) if not isinstance(v, float) else f'{v:.6g}'}"
-              for task, v in defaults.items() if task != "ride" and v != defaults["ride"]]
+    others = [
+        f"{task}: {_value(v) if not isinstance(v, float) else f'{v:.6g}'}"
+        for task, v in defaults.items()
+        if task != "ride" and v != defaults["ride"]
+    ]
     return text + (f" ({', '.join(others)})" if others else "")
 
 
@@ -78,16 +81,21 @@ def config_doc() -> str:
         kind = f["type"] if not f["names"] else " \\| ".join(f"`{json.dumps(n)}`" for n in f["names"])
         if f["names"] and f["type"].endswith("or null"):
             kind += " \\| null"
-        rows.append(f"| `{f['name']}` | {kind} | {_default(f['default'])} | {f['bound'] or '–'} | {f['unit']} | "
-                    f"{f['doc'].replace('|', chr(92) + '|')} |")
+        rows.append(
+            f"| `{f['name']}` | {kind} | {_default(f['default'])} | {f['bound'] or '–'} | {f['unit']} | "
+            f"{f['doc'].replace('|', chr(92) + '|')} |"
+        )
     return "\n".join(rows) + "\n"
 
 
 def stub_config() -> str:
     """The stub's ``Config`` TypedDict: one key per field, its Python type."""
     types = {"float": "float", "int": "int", "bool": "bool", "mapping or null": "dict[str, Any] | None"}
-    lines = ["class _Config(TypedDict, total=False):",
-             '    """The ``config`` overrides (docs/config.md), generated from ``CONFIG_FIELDS``."""', ""]
+    lines = [
+        "class _Config(TypedDict, total=False):",
+        '    """The ``config`` overrides (docs/config.md), generated from ``CONFIG_FIELDS``."""',
+        "",
+    ]
     for f in _core.CONFIG_FIELDS:
         if f["names"]:
             kind = "Literal[" + ", ".join(json.dumps(n) for n in f["names"]) + "]"
@@ -102,7 +110,8 @@ def render_stub(text: str) -> str:
     pattern = re.compile(r"(# <config:begin>[^\n]*\n)(?:.*?\n)?(# <config:end>)", re.S)
     if not pattern.search(text):
         raise ValueError(f"{STUB}: no # <config:begin/end> markers")
-    return pattern.sub(lambda m: m.group(1) + stub_config() + "\n" + m.group(2), text)
+    # A blank line closes the class body before the end marker, as ruff format writes it.
+    return pattern.sub(lambda m: m.group(1) + stub_config() + "\n\n" + m.group(2), text)
 
 
 def _write(path: Path, new: str) -> None:

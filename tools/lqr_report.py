@@ -10,10 +10,9 @@ from __future__ import annotations
 
 import argparse
 import math
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
-
 import unirider
 from unirider import control
 
@@ -108,7 +107,10 @@ def main(argv: Sequence[str] | None = None) -> None:
         for name in names:
             dq, dqd = (np.array(v, float) for v in PERTURBATIONS[name])
             ok = [trim_run(model, omega, dq, dqd, k * math.pi / 4)["survived"] for k in range(8)]
-            cells.append(f"{sum(ok)}/8" + ("" if all(ok) else " (fails from θw0 = " + ", ".join(f"{k}π/4" for k in range(8) if not ok[k]) + ")"))
+            cells.append(
+                f"{sum(ok)}/8"
+                + ("" if all(ok) else " (fails from θw0 = " + ", ".join(f"{k}π/4" for k in range(8) if not ok[k]) + ")")
+            )
         print(f"| {omega:g} | " + " | ".join(cells) + " |")
 
     print("\n### Trim LQR: speed (runs surviving 10 s from the unperturbed trim, 8 start angles)\n")

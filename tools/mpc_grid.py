@@ -8,13 +8,14 @@ from __future__ import annotations
 
 import argparse
 import time
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
-from unirider.evaluation.streams import int_at_least
-from unirider.evaluation.policies import baseline
 from unirider.evaluation.outputs import write_json
+from unirider.evaluation.policies import baseline
 from unirider.evaluation.rollouts import run_episodes
+from unirider.evaluation.streams import int_at_least
 
 #: (samples, horizon) pairs tried; the default is 32 × 30.
 SETTINGS = ((8, 30), (16, 30), (32, 15), (32, 30), (64, 30))
@@ -36,7 +37,10 @@ def grid(hard: Sequence[int], num_threads: int, settings=SETTINGS) -> list[dict[
             rode += bool(ep.truncated and not ep.terminated)
         wall = time.perf_counter() - start
         rows.append({"samples": samples, "horizon": horizon, "rides": rode, "episodes": len(hard), "wall_s": wall})
-        print(f"{samples:3d} × {horizon:2d}: rides {rode} / {len(hard)} in {wall:.1f} s ({wall / max(len(hard), 1):.2f} s per episode)", flush=True)
+        print(
+            f"{samples:3d} × {horizon:2d}: rides {rode} / {len(hard)} in {wall:.1f} s ({wall / max(len(hard), 1):.2f} s per episode)",
+            flush=True,
+        )
     return rows
 
 

@@ -33,10 +33,11 @@ import platform
 import sys
 import tempfile
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -98,7 +99,9 @@ class Phase:
         return out
 
 
-def make_stepper(api: str, num_envs: int, num_threads: int, seed: int) -> tuple[Callable[[np.ndarray], None], Callable[[], None]]:
+def make_stepper(
+    api: str, num_envs: int, num_threads: int, seed: int
+) -> tuple[Callable[[np.ndarray], None], Callable[[], None]]:
     """(step(actions), close()) for `num_envs` riders through the chosen API, already reset."""
     if api == "sb3":
         from unirider.sb3 import make_vec_env
@@ -108,10 +111,11 @@ def make_stepper(api: str, num_envs: int, num_threads: int, seed: int) -> tuple[
         return venv.step, venv.close
     if api == "vector":
         import gymnasium as gym
-
         import unirider
 
-        env = gym.make_vec(unirider.ENV_ID, num_envs=num_envs, vectorization_mode="vector_entry_point", num_threads=num_threads)
+        env = gym.make_vec(
+            unirider.ENV_ID, num_envs=num_envs, vectorization_mode="vector_entry_point", num_threads=num_threads
+        )
         env.reset(seed=seed)
         return env.step, env.close
     from unirider._core import Batch
@@ -143,7 +147,6 @@ def phase_steps(args: argparse.Namespace, phase: Phase) -> None:
 
 def phase_cycles(args: argparse.Namespace, phase: Phase) -> None:
     import gymnasium as gym
-
     import unirider
     from unirider._core import Batch
 
@@ -168,7 +171,9 @@ def phase_cycles(args: argparse.Namespace, phase: Phase) -> None:
                 venv.step(rng.uniform(-1, 1, (n, 3)).astype(np.float32))
             venv.close()
             del venv
-        env = gym.make_vec(unirider.ENV_ID, num_envs=n, vectorization_mode="vector_entry_point", num_threads=args.num_threads)
+        env = gym.make_vec(
+            unirider.ENV_ID, num_envs=n, vectorization_mode="vector_entry_point", num_threads=args.num_threads
+        )
         env.reset(seed=i)
         for _ in range(3):
             env.step(rng.uniform(-1, 1, (n, 3)))
@@ -185,8 +190,14 @@ def phase_cache(args: argparse.Namespace, phase: Phase) -> None:
     phase.sample(0)
     every = max(1, args.cache_sets // 30)
     for i in range(args.cache_sets):
-        b = Batch(4, "ride", seed=i, num_threads=args.num_threads, params={"m_b": 60.0 + 0.01 * i},
-                  config={"controller": "trim_lqr"})
+        b = Batch(
+            4,
+            "ride",
+            seed=i,
+            num_threads=args.num_threads,
+            params={"m_b": 60.0 + 0.01 * i},
+            config={"controller": "trim_lqr"},
+        )
         b.reset()
         b.step(np.zeros((4, 3)))
         del b
@@ -209,12 +220,19 @@ def table(summaries: dict[str, dict[str, Any]]) -> str:
     header = ["phase", "done", "RSS start", "peak", "end", "growth 2nd half", "last quarter", "seconds", "rate /s"]
     rows = [header]
     for name, s in summaries.items():
-        rows.append([
-            name + (" (interrupted)" if s["interrupted"] else ""),
-            f"{s['done']:,} {s['unit']}",
-            fmt(s["rss_start_mb"]), fmt(s["rss_peak_mb"]), fmt(s["rss_end_mb"]),
-            fmt(s["growth_second_half_mb"]), fmt(s["growth_last_quarter_mb"]), fmt(s["seconds"]), fmt(s["rate_per_s"]),
-        ])
+        rows.append(
+            [
+                name + (" (interrupted)" if s["interrupted"] else ""),
+                f"{s['done']:,} {s['unit']}",
+                fmt(s["rss_start_mb"]),
+                fmt(s["rss_peak_mb"]),
+                fmt(s["rss_end_mb"]),
+                fmt(s["growth_second_half_mb"]),
+                fmt(s["growth_last_quarter_mb"]),
+                fmt(s["seconds"]),
+                fmt(s["rate_per_s"]),
+            ]
+        )
     widths = [max(len(r[i]) for r in rows) for i in range(len(header))]
     lines = ["  ".join(c.ljust(w) if i < 2 else c.rjust(w) for i, (c, w) in enumerate(zip(r, widths))) for r in rows]
     lines.insert(1, "  ".join("-" * w for w in widths))
@@ -249,15 +267,25 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     p.add_argument("--num-envs", type=int, help=f"riders (default {DEFAULTS['num_envs']})")
     p.add_argument("--num-threads", type=int, default=1, help="native threads (default 1; 0 = every core)")
     p.add_argument("--api", choices=["sb3", "vector", "batch"], default="sb3", help="what the steps phase drives")
-    p.add_argument("--sample-every", type=int, help=f"env-steps between RSS samples (default {DEFAULTS['sample_every']:,})")
+    p.add_argument(
+        "--sample-every", type=int, help=f"env-steps between RSS samples (default {DEFAULTS['sample_every']:,})"
+    )
     p.add_argument("--cycles", type=int, help=f"create/destroy cycles (default {DEFAULTS['cycles']})")
-    p.add_argument("--cache-sets", type=int, help=f"parameter sets for the cache phase (default {DEFAULTS['cache_sets']})")
+    p.add_argument(
+        "--cache-sets", type=int, help=f"parameter sets for the cache phase (default {DEFAULTS['cache_sets']})"
+    )
     p.add_argument("--phases", default="steps,cycles,cache", help="comma-separated subset of steps,cycles,cache")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--quick", action="store_true", help="a smoke run of every phase (seconds): " + ", ".join(f"{k}={v}" for k, v in QUICK.items()))
+    p.add_argument(
+        "--quick",
+        action="store_true",
+        help="a smoke run of every phase (seconds): " + ", ".join(f"{k}={v}" for k, v in QUICK.items()),
+    )
     p.add_argument("--out", type=Path, help="JSON of every sample (not written without it)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing --out")
-    p.add_argument("--max-growth-mb", type=float, help="exit 1 if a phase's RSS grows more than this over its last quarter")
+    p.add_argument(
+        "--max-growth-mb", type=float, help="exit 1 if a phase's RSS grows more than this over its last quarter"
+    )
     args = p.parse_args(argv)
     for key, value in (QUICK if args.quick else DEFAULTS).items():
         if getattr(args, key) is None:
@@ -301,7 +329,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             break
     print(table(summaries), flush=True)
     report = {
-        "started": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        "started": datetime.now(UTC).isoformat(timespec="seconds"),
         "wall_s": round(time.perf_counter() - began, 2),
         "interrupted": interrupted,
         "args": {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()},
@@ -322,8 +350,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             return 2
         print(f"wrote {args.out}")
     if args.max_growth_mb is not None:
-        over = {n: s["growth_last_quarter_mb"] for n, s in summaries.items()
-                if s["growth_last_quarter_mb"] is not None and s["growth_last_quarter_mb"] > args.max_growth_mb}
+        over = {
+            n: s["growth_last_quarter_mb"]
+            for n, s in summaries.items()
+            if s["growth_last_quarter_mb"] is not None and s["growth_last_quarter_mb"] > args.max_growth_mb
+        }
         if over:
             print(f"RSS grew more than {args.max_growth_mb} MiB over the last quarter of: {over}", file=sys.stderr)
             return 1

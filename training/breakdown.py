@@ -20,8 +20,9 @@ import json
 import sys
 import tempfile
 import time
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any
 
 from training.train import TrainConfig, build_model, cpu_seconds, make_callbacks, make_vec_env, parse_args, wrap
 
@@ -123,11 +124,25 @@ def table(timers: Timers, total: tuple[float, float], steps: int, cfg: TrainConf
     exclusive["rollout_glue"] = _minus(get("collect"), *(get(k) for k in nested))
     exclusive["other"] = _minus(total, get("collect"), get("sgd"))
     rows = [
-        {"phase": key, "what": what, "wall_s": exclusive[key][0], "cpu_s": exclusive[key][1],
-         "wall_share": exclusive[key][0] / total[0] if total[0] > 0 else 0.0}  # fmt: skip
+        {
+            "phase": key,
+            "what": what,
+            "wall_s": exclusive[key][0],
+            "cpu_s": exclusive[key][1],
+            "wall_share": exclusive[key][0] / total[0] if total[0] > 0 else 0.0,
+        }  # fmt: skip
         for key, what in PHASES
     ]
-    settings = ("num_envs", "n_steps", "batch_size", "n_epochs", "num_threads", "torch_threads", "eval_freq", "eval_episodes")
+    settings = (
+        "num_envs",
+        "n_steps",
+        "batch_size",
+        "n_epochs",
+        "num_threads",
+        "torch_threads",
+        "eval_freq",
+        "eval_episodes",
+    )
     return {
         "timesteps": steps,
         "wall_s": total[0],

@@ -18,12 +18,11 @@ from __future__ import annotations
 import argparse
 import json
 import re
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
-
 from unirider.evaluation.outputs import png_bytes, write_bytes
 from unirider.evaluation.policies import Policy, baseline
 from unirider.evaluation.rollouts import run_episodes
@@ -72,7 +71,9 @@ def read_run(folder: Path) -> Run:
     )
 
 
-def band(runs: Sequence[Run], x: str, y: str, points: int = 200) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def band(
+    runs: Sequence[Run], x: str, y: str, points: int = 200
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(grid, mean, low, high) of ``y`` over the seeds, each seed interpolated on a common grid
     of ``x`` up to the shortest run's end (no seed is extrapolated)."""
     end = min(getattr(r, x)[-1] for r in runs)
@@ -89,7 +90,9 @@ def baseline_levels(runs: Sequence[Run], names: Sequence[str]) -> dict[str, tupl
     out = {}
     for name in names:
         policy: Policy = baseline(name)
-        eps = run_episodes(policy, cfg.get("task", "ride"), episodes, VALIDATION_SEED, 0, 2, cfg.get("env_config") or {})
+        eps = run_episodes(
+            policy, cfg.get("task", "ride"), episodes, VALIDATION_SEED, 0, 2, cfg.get("env_config") or {}
+        )
         out[name] = (float(np.mean([e.truncated for e in eps])), float(np.mean([e.rewards.sum() for e in eps])))
     return out
 
@@ -109,7 +112,9 @@ def draw(runs: Sequence[Run], levels: dict[str, tuple[float, float]], path: Path
     fig, axes = plt.subplots(2, 2, figsize=(11, 7), sharey="row")
     for col, (x, xlabel, scale) in enumerate((("steps", "environment steps (millions)", 1e-6),
                                               ("wall_s", "wall time (minutes)", 1 / 60))):  # fmt: skip
-        for row, (y, ylabel, k) in enumerate((("survival", "validation survival", 0), ("mean_return", "mean return", 1))):
+        for row, (y, ylabel, k) in enumerate(
+            (("survival", "validation survival", 0), ("mean_return", "mean return", 1))
+        ):
             ax = axes[row, col]
             for group, members in groups.items():
                 grid, mean, lo, hi = band(members, x, y)
@@ -145,11 +150,15 @@ def pass_lines(runs: Sequence[Run], level: float) -> list[str]:
             continue
         cpu = r.cpu_s[k] if r.cpu_s is not None else float("nan")
         groups.setdefault(r.group, []).append((r.steps[k], r.wall_s[k], cpu))
-        lines.append(f"{r.name}: above the trim LQR ({level:.3f}) at {r.steps[k]:.0f} steps, {r.wall_s[k]:.0f} s wall, {cpu:.0f} s CPU; {tail}")
+        lines.append(
+            f"{r.name}: above the trim LQR ({level:.3f}) at {r.steps[k]:.0f} steps, {r.wall_s[k]:.0f} s wall, {cpu:.0f} s CPU; {tail}"
+        )
     for group, times in groups.items():
         steps, wall, cpu = np.median(np.array(times), axis=0)
         passing = sum(np.isfinite(t[0]) for t in times)
-        lines.append(f"{group}: median over {len(times)} seed(s) ({passing} passing): {steps:.0f} steps, {wall:.0f} s wall, {cpu:.0f} s CPU")
+        lines.append(
+            f"{group}: median over {len(times)} seed(s) ({passing} passing): {steps:.0f} steps, {wall:.0f} s wall, {cpu:.0f} s CPU"
+        )
     return lines
 
 

@@ -19,8 +19,9 @@ from __future__ import annotations
 
 import argparse
 import time
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 from unirider.evaluation.outputs import write_json
 from unirider.evaluation.streams import int_at_least
@@ -70,8 +71,9 @@ def draw_figures(args: argparse.Namespace, out: Path, policies: list[str], confi
     figures = {}
     for spec in policies[:1] + policies[2:]:
         name = "agent" if spec.endswith(".zip") else spec
-        figures[name] = make_figures(spec, "ride", 0, out / "figures" / name, args.seconds, args.animation, config=config,
-                                     overwrite=True)  # the main job replaces its own previous figures
+        figures[name] = make_figures(
+            spec, "ride", 0, out / "figures" / name, args.seconds, args.animation, config=config, overwrite=True
+        )  # the main job replaces its own previous figures
         print(f"  {out / 'figures' / name}/")
     return figures
 
@@ -81,8 +83,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     import torch
 
     torch.set_num_threads(1)
-    from training.paper import run_paper
     from unirider.evaluation.cli import evaluate
+
+    from training.paper import run_paper
 
     out = Path(args.out)
     config = {"time_limit": args.time_limit} if args.time_limit else None
@@ -97,7 +100,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                        progress=not args.no_progress, overwrite=True)  # the job replaces its own previous evaluation  # fmt: skip
     figures = draw_figures(args, out, policies, config)
     print("[4/4] the paper's scenario (θ̇w(0) = 10π rad/s)")
-    paper = run_paper(out / "paper", time_limit=args.time_limit or 10.0, quiet=False, overwrite=True)  # its own previous one
+    paper = run_paper(
+        out / "paper", time_limit=args.time_limit or 10.0, quiet=False, overwrite=True
+    )  # its own previous one
     wall = time.perf_counter() - t0
     train_record = record and {k: record.get(k) for k in ("wall_s", "timesteps_done", "final_eval", "out")}
     write_json(out / "main.json", {"wall_s": wall, "episodes": args.episodes, "timesteps": args.timesteps,

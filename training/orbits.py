@@ -21,11 +21,11 @@ from __future__ import annotations
 
 import argparse
 import math
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
-
 import unirider
 from unirider import control
 from unirider.evaluation.outputs import png_bytes, write_bytes
@@ -67,6 +67,7 @@ START_PERTURBATION = (np.array([0.0, 0.02, 0.02, -0.03]), np.array([0.4, 0.0, 0.
 def least_limit(lo: float, hi: float, steps: int = 4) -> tuple[float, float]:
     """Bisects [lo, hi] N·m (no orbit at 10π with lo, one with hi) ``steps`` times: the last
     thigh limit without an orbit at 10π and the first with one."""
+
     def found(t: float) -> bool:
         return bool(control.orbit(PAPER_SPEED, unirider.Model({"tau_t_max": t}))["feasible"])
 
@@ -96,7 +97,9 @@ def rides(tau_t_max: float, seconds: float = 10.0) -> None:
     }
     for name, (q0, qd0) in starts.items():
         lqr.reset(q0)
-        run = model.simulate(q0, qd0, t_end=seconds, dt=0.002, controller=lqr, control_period=o["dt_control"], pedal_mode="project")
+        run = model.simulate(
+            q0, qd0, t_end=seconds, dt=0.002, controller=lqr, control_period=o["dt_control"], pedal_mode="project"
+        )
         t, q = np.asarray(run["t"]), np.asarray(run["q"])
         ends = {
             "slid off": np.abs(np.asarray(run["cp"])) > half,
@@ -195,7 +198,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         if at_paper and least_at_paper is None:
             least_at_paper = t
     draw(curves, a.out)
-    print(f"least tau_t_max with an orbit at 10π: {least_at_paper if least_at_paper is not None else 'none of those tried'}")
+    print(
+        f"least tau_t_max with an orbit at 10π: {least_at_paper if least_at_paper is not None else 'none of those tried'}"
+    )
     print(f"wrote {a.out}")
     return 0
 

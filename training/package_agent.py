@@ -22,11 +22,21 @@ import datetime
 import json
 import shutil
 import sys
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import unirider
-from unirider.evaluation.agents import CONFIG, HUB_NORMALIZER, HUB_RESULTS, MODEL, BEST_MODEL, load_agent, hub_model_name, normalizer_path
+from unirider.evaluation.agents import (
+    BEST_MODEL,
+    CONFIG,
+    HUB_NORMALIZER,
+    HUB_RESULTS,
+    MODEL,
+    hub_model_name,
+    load_agent,
+    normalizer_path,
+)
 from unirider.evaluation.cli import evaluate_policy
 from unirider.evaluation.metrics import column
 from unirider.evaluation.outputs import json_text, staged_run
@@ -56,10 +66,16 @@ def card(name: str, cfg: dict[str, Any], results: dict[str, Any]) -> str:
     """The model card: Hugging Face's YAML front matter (as ``huggingface_sb3`` writes it), then
     the environment, the command, the results and how to load the agent."""
     env_id, s = cfg["env_id"], results["summary"]
-    survival = f"{100 * s['survival_rate']:.1f} % [{100 * s['survival_ci95'][0]:.1f}, {100 * s['survival_ci95'][1]:.1f}]"
+    survival = (
+        f"{100 * s['survival_rate']:.1f} % [{100 * s['survival_ci95'][0]:.1f}, {100 * s['survival_ci95'][1]:.1f}]"
+    )
     algo = cfg["algo"].upper()
     residual = cfg.get("residual", "none")
-    what = f"{algo} from scratch" if residual == "none" else f"{algo} residual on the in-batch `{residual}` controller (action scale {cfg['action_scale']})"
+    what = (
+        f"{algo} from scratch"
+        if residual == "none"
+        else f"{algo} residual on the in-batch `{residual}` controller (action scale {cfg['action_scale']})"
+    )
     on_controller = ""
     if residual != "none":
         controller = cfg["env_effective_config"]["controller"]
@@ -80,42 +96,44 @@ model-index:
       type: reinforcement-learning
       name: reinforcement-learning
     dataset:
-      name: {env_id} (task {cfg['task']})
+      name: {env_id} (task {cfg["task"]})
       type: {env_id}
     metrics:
     - type: mean_reward
-      value: {results['mean_reward']:.2f} +/- {results['std_reward']:.2f}
+      value: {results["mean_reward"]:.2f} +/- {results["std_reward"]:.2f}
       name: mean_reward
       verified: false
     - type: survival_rate
-      value: {s['survival_rate']:.3f}
-      name: survival (95 % CI {s['survival_ci95'][0]:.3f}-{s['survival_ci95'][1]:.3f})
+      value: {s["survival_rate"]:.3f}
+      name: survival (95 % CI {s["survival_ci95"][0]:.3f}-{s["survival_ci95"][1]:.3f})
       verified: false
 ---
 """
-    return front + f"""
-# {name}: {what} riding **{env_id}**, task `{cfg['task']}`
+    return (
+        front
+        + f"""
+# {name}: {what} riding **{env_id}**, task `{cfg["task"]}`
 
 A trained agent of unirider (a Gymnasium environment of the Iwase-Åström human-unicycle model), made
 with [stable-baselines3](https://github.com/DLR-RM/stable-baselines3) by the shipped recipe:
 
 ```bash
-{cfg['command']}
+{cfg["command"]}
 ```
 
-({cfg['timesteps_done']} timesteps, {cfg['num_envs']} riders, {cfg['wall_s']:.0f} s of training; every setting in
-`config.json`; the model is the run's `{results['model']}`, chosen on the validation stream of episodes.)
+({cfg["timesteps_done"]} timesteps, {cfg["num_envs"]} riders, {cfg["wall_s"]:.0f} s of training; every setting in
+`config.json`; the model is the run's `{results["model"]}`, chosen on the validation stream of episodes.)
 
 ## Results
 
-{results['episodes_text']}, deterministic actions; survival with its Wilson 95 % interval, the means with
+{results["episodes_text"]}, deterministic actions; survival with its Wilson 95 % interval, the means with
 bootstrap 95 % intervals over the episodes:
 
 | survival | mean length (s) | mean return |
 |---|---|---|
-| {survival} | {interval(s, 'mean_length_s', 'mean_length_s_ci95')} | {interval(s, 'mean_return', 'mean_return_ci95', digits=1)} |
+| {survival} | {interval(s, "mean_length_s", "mean_length_s_ci95")} | {interval(s, "mean_return", "mean_return_ci95", digits=1)} |
 
-Reproduce: `python -m unirider.evaluation --policy agent:{name} --episodes {s['episodes']} --against lqr`.
+Reproduce: `python -m unirider.evaluation --policy agent:{name} --episodes {s["episodes"]} --against lqr`.
 
 ## Usage
 
@@ -127,13 +145,22 @@ policy = agents.load("{name}")        # checks every file against manifest.json
 evaluate([policy, "lqr"], episodes=50, out=None)
 ```
 
-With stable-baselines3 alone: `PPO.load("{hub_model_name(cfg['algo'], env_id)}")`, the observations normalised by the
+With stable-baselines3 alone: `PPO.load("{hub_model_name(cfg["algo"], env_id)}")`, the observations normalised by the
 `VecNormalize` in `{HUB_NORMALIZER}`{on_controller}.
 The files are pickles: load them only from a source you trust (`manifest.json` lists their sha256).
 """
+    )
 
 
-def package(run: Path, name: str, out: Path, model: str = BEST_MODEL, episodes: int = 200, num_threads: int = 2, overwrite: bool = False) -> dict[str, Any]:
+def package(
+    run: Path,
+    name: str,
+    out: Path,
+    model: str = BEST_MODEL,
+    episodes: int = 200,
+    num_threads: int = 2,
+    overwrite: bool = False,
+) -> dict[str, Any]:
     cfg = json.loads((run / CONFIG).read_text())
     cfg["env_id"] = cfg.get("env_id", unirider.ENV_ID)
     if cfg["env_id"] != unirider.ENV_ID:
@@ -147,7 +174,9 @@ def package(run: Path, name: str, out: Path, model: str = BEST_MODEL, episodes: 
     survived = column(rows, "survived")
     # The episodes the test re-runs: the first few, and the first falls (if any) among them.
     falls = [i for i, ok in enumerate(survived) if not ok]
-    check = sorted(set(range(CHECK_EPISODES - 2)) | set(falls[:2]) | set(range(CHECK_EPISODES - 2 + 2 - len(falls[:2]))))
+    check = sorted(
+        set(range(CHECK_EPISODES - 2)) | set(falls[:2]) | set(range(CHECK_EPISODES - 2 + 2 - len(falls[:2])))
+    )
     mean = sum(returns) / len(returns)
     results = {
         # huggingface_sb3's results.json keys
@@ -155,15 +184,26 @@ def package(run: Path, name: str, out: Path, model: str = BEST_MODEL, episodes: 
         "std_reward": (sum((r - mean) ** 2 for r in returns) / len(returns)) ** 0.5,
         "is_deterministic": True,
         "n_eval_episodes": episodes,
-        "eval_datetime": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        "eval_datetime": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
         "env_id": cfg["env_id"],
         "task": cfg["task"],
         "seed": TEST_SEED,
         "first_episode": 0,
         "episodes_text": episode_span(TEST_SEED, 0, episodes),
         "model": model,
-        "summary": {k: summary[k] for k in ("episodes", "survival_rate", "survival_ci95", "mean_length_s", "mean_length_s_ci95",
-                                            "mean_return", "mean_return_ci95", "terminations")},  # fmt: skip
+        "summary": {
+            k: summary[k]
+            for k in (
+                "episodes",
+                "survival_rate",
+                "survival_ci95",
+                "mean_length_s",
+                "mean_length_s_ci95",
+                "mean_return",
+                "mean_return_ci95",
+                "terminations",
+            )
+        },  # fmt: skip
         "check": {
             "episodes": check,
             "survived": [bool(survived[i]) for i in check],
@@ -197,7 +237,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"package_agent: error: {e}", file=sys.stderr)
         return 2
     s = r["summary"]
-    print(f"{out}: survival {s['survival_rate']:.3f} {s['survival_ci95']}, return {r['mean_reward']:.1f} ± {r['std_reward']:.1f}")
+    print(
+        f"{out}: survival {s['survival_rate']:.3f} {s['survival_ci95']}, return {r['mean_reward']:.1f} ± {r['std_reward']:.1f}"
+    )
     return 0
 
 

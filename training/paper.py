@@ -23,18 +23,18 @@ Writes ``paper.json``, ``paper.md`` and, per run, the six figures in a sub-folde
 from __future__ import annotations
 
 import argparse
-import sys
 import math
+import sys
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
-
+from unirider.evaluation.agents import load_policy
 from unirider.evaluation.figures import plot_episode
 from unirider.evaluation.metrics import crossings as count_crossings
-from unirider.evaluation.agents import load_policy
-from unirider.evaluation.policies import Policy
 from unirider.evaluation.outputs import staged_files, write_json
+from unirider.evaluation.policies import Policy
 from unirider.evaluation.rollouts import Episode, run_episodes
 
 #: The paper's start: every angle 0, θ̇w = ω_ref = 10π rad/s (the paper task's speed), no noise.
@@ -93,7 +93,9 @@ def fine_phase(name: str, t_end: float, dt: float = 0.001) -> dict[str, Any]:
 
     omega = 10 * math.pi
     ctrl = {"split-lqr": SplitLQR, "lqr": TrimLQR}[name](omega)
-    r = unirider.Model().simulate([0, 0, 0, 0], [omega, 0, 0, 0], t_end=max(t_end, 2 * dt), dt=dt, controller=ctrl, control_period=0.01)
+    r = unirider.Model().simulate(
+        [0, 0, 0, 0], [omega, 0, 0, 0], t_end=max(t_end, 2 * dt), dt=dt, controller=ctrl, control_period=0.01
+    )
     w, h = np.asarray(r["mbp_w"]), np.asarray(r["mbp_h"])
     ok = np.isfinite(w) & np.isfinite(h) & (np.asarray(r["t"]) <= t_end + 1e-9)
     corr = float(np.corrcoef(w[ok], h[ok])[0, 1]) if ok.sum() >= 3 else float("nan")
@@ -113,7 +115,14 @@ def runs(extra: Sequence[str | Policy] = ()) -> list[tuple[str, str | Policy, di
     # Riding is periodic: the orbit LQR on the 10π orbit, with the least thigh limit that has
     # one (ORBIT_THIGH_LIMIT), from the orbit's own start and from the paper's.
     stronger = {"tau_t_max": ORBIT_THIGH_LIMIT}
-    out.append(("orbit-lqr-from-orbit-project", "orbit-lqr", {**PAPER_START, "start": "orbit", "pedal_mode": "project"}, stronger))
+    out.append(
+        (
+            "orbit-lqr-from-orbit-project",
+            "orbit-lqr",
+            {**PAPER_START, "start": "orbit", "pedal_mode": "project"},
+            stronger,
+        )
+    )
     out.append(("orbit-lqr-project", "orbit-lqr", {**PAPER_START, "pedal_mode": "project"}, stronger))
     return out
 
@@ -210,7 +219,9 @@ def sweep_markdown(speeds: dict[str, Any], time_limit: float) -> str:
     ]
     for pedal, r in speeds.items():
         fall = next((t for t in r["tried"] if not t["held"]), None)
-        fall_text = f"{fall['omega']:.1f}: {fall['length_s']:.2f} s, {fall['termination']}" if fall else "none up to 10π"
+        fall_text = (
+            f"{fall['omega']:.1f}: {fall['length_s']:.2f} s, {fall['termination']}" if fall else "none up to 10π"
+        )
         best = r["highest_held_omega"]
         lines.append(f"| {pedal} | {'none' if best is None else f'{best:.1f}'} | {fall_text} |")
     return "\n".join(lines)
@@ -218,7 +229,9 @@ def sweep_markdown(speeds: dict[str, Any], time_limit: float) -> str:
 
 def markdown(results: dict[str, dict[str, Any]]) -> str:
     yes = lambda b: "yes" if b else "no"  # noqa: E731
-    fine = lambda f: f"; {f['fine_corr_mbp_w_mbp_h']:+.2f} at 1 ms, {f['fine_samples']} samples" if "fine_samples" in f else ""  # noqa: E731
+    fine = lambda f: (
+        f"; {f['fine_corr_mbp_w_mbp_h']:+.2f} at 1 ms, {f['fine_samples']} samples" if "fine_samples" in f else ""
+    )  # noqa: E731
     lines = [
         "| run | start | pedal rule | upright? (time, end) | τt ≥ 0? (min τtL, τtR N·m) | F > 0? (min f_saddle, F eq. 32, N) "
         "| MBP_w vs MBP_h (corr) | MBP/CP crossings (per s) |",
@@ -243,8 +256,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--time-limit", type=float, default=10.0)
     ap.add_argument("--policy", action="append", default=[], help="an extra policy (PATH.zip), repeatable")
     ap.add_argument("--no-figures", action="store_true")
-    ap.add_argument("--sweep", action="store_true", help="also the highest wheel speed the planner holds, per pedal rule")
-    ap.add_argument("--trust", action="store_true", help="load --policy agents whose folder has no matching manifest.json (pickles run code)")
+    ap.add_argument(
+        "--sweep", action="store_true", help="also the highest wheel speed the planner holds, per pedal rule"
+    )
+    ap.add_argument(
+        "--trust",
+        action="store_true",
+        help="load --policy agents whose folder has no matching manifest.json (pickles run code)",
+    )
     ap.add_argument("--overwrite", action="store_true", help="replace an earlier scenario in --out")
     args = ap.parse_args(argv)
     import torch

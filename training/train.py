@@ -39,14 +39,13 @@ import math
 import resource
 import sys
 import time
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
-
 import unirider
-
 from unirider.env import scale_actions
 from unirider.evaluation.agents import CONFIG, normalizer_path, versions
 from unirider.evaluation.metrics import episode_metrics, summarize
@@ -54,6 +53,7 @@ from unirider.evaluation.outputs import staged_run, write_json
 from unirider.evaluation.policies import RESIDUALS, agent_policy, default_action_scale
 from unirider.evaluation.rollouts import episode_batch, run_episodes
 from unirider.evaluation.streams import TRAINING_SEED_LIMIT, VALIDATION_SEED
+
 from training import zoo
 
 #: The policy networks' activation functions by name (torch.nn classes).
@@ -136,9 +136,16 @@ class TrainConfig:
         if self.seed >= TRAINING_SEED_LIMIT:
             found.append(("seed", f"must be < 2**32, got {self.seed}"))
         if self.eval_freq > 0 and self.eval_episodes < 1:
-            found.append(("eval_episodes", f"must be >= 1 when evaluating (eval_freq = {self.eval_freq}), got {self.eval_episodes}"))
+            found.append(
+                (
+                    "eval_episodes",
+                    f"must be >= 1 when evaluating (eval_freq = {self.eval_freq}), got {self.eval_episodes}",
+                )
+            )
         if self.gradient_steps == 0 or self.gradient_steps < -1:
-            found.append(("gradient_steps", f"must be >= 1 (or -1: one per environment step), got {self.gradient_steps}"))
+            found.append(
+                ("gradient_steps", f"must be >= 1 (or -1: one per environment step), got {self.gradient_steps}")
+            )
         positive("learning_rate")
         positive("action_scale")
         if not 0 < self.gamma <= 1:
@@ -157,7 +164,7 @@ class TrainConfig:
             found.append(("residual", f"unknown residual {self.residual!r} (use {', '.join(RESIDUALS)})"))
         return found
 
-    def resolved(self) -> "TrainConfig":
+    def resolved(self) -> TrainConfig:
         """A copy with the defaults that depend on other settings filled in; raises
         ``ValueError`` on a setting out of its range."""
         problems = self.problems()
@@ -285,7 +292,11 @@ def make_callbacks(cfg: TrainConfig, out: Path):
             eps = run_episodes(policy, cfg.task, cfg.eval_episodes, VALIDATION_SEED, 0, cfg.num_threads, cfg.env_config)
             s = summarize([episode_metrics(self.model_info, e) for e in eps], with_ci=False)
             keys = ("survival_rate", "mean_length_s", "mean_return", "crossings_per_s", "action_rate")
-            row = {"timesteps": self.num_timesteps, "wall_s": time.perf_counter() - self.t0, "cpu_s": cpu_seconds() - self.cpu0}
+            row = {
+                "timesteps": self.num_timesteps,
+                "wall_s": time.perf_counter() - self.t0,
+                "cpu_s": cpu_seconds() - self.cpu0,
+            }
             row.update({k: s[k] for k in keys})
             row.update({f"rms_{n}": s[f"rms_{n}"] for n in ("tau_b", "tau_tL", "tau_tR")})
             for k, v in row.items():
@@ -386,8 +397,6 @@ def build_model(cfg: TrainConfig, venv, tensorboard_log: str | None):
     raise ValueError(f"unknown algo {cfg.algo!r} (use ppo or sac)")
 
 
-
-
 def train(cfg: TrainConfig) -> dict[str, Any]:
     """Trains and saves; returns the saved configuration (with wall time and last evaluation).
 
@@ -414,7 +423,12 @@ def train_into(cfg: TrainConfig, work: Path) -> dict[str, Any]:
     raw = make_vec_env(cfg)
     venv = wrap(raw, cfg)
     try:
-        record: dict[str, Any] = {"name": cfg.name, **asdict(cfg), "validation_seed": VALIDATION_SEED, "versions": versions("stable_baselines3")}
+        record: dict[str, Any] = {
+            "name": cfg.name,
+            **asdict(cfg),
+            "validation_seed": VALIDATION_SEED,
+            "versions": versions("stable_baselines3"),
+        }
         record["env_effective_config"] = _effective_config(raw)
         write_json(work / CONFIG, record)
         model = build_model(cfg, venv, tb)
@@ -464,7 +478,9 @@ FLAGS: tuple[tuple[str, str, Any, str], ...] = (
 )
 
 
-def parse_args(argv: Sequence[str] | None = None, prog: str = "python -m training.train", description: str | None = None) -> TrainConfig:
+def parse_args(
+    argv: Sequence[str] | None = None, prog: str = "python -m training.train", description: str | None = None
+) -> TrainConfig:
     d = TrainConfig()
     ap = argparse.ArgumentParser(prog=prog, description=description or __doc__.split("\n\n")[0])
     ap.add_argument("--algo", default=d.algo, choices=["ppo", "sac"])
@@ -472,8 +488,10 @@ def parse_args(argv: Sequence[str] | None = None, prog: str = "python -m trainin
     ap.add_argument("--seed", type=int, default=d.seed)
     ap.add_argument("--residual", default=d.residual, choices=list(RESIDUALS), help="controller under the agent")
     ap.add_argument("--out", default=None, help="run folder (default runs/<algo>-<task>[-residual-<ctrl>]-s<seed>)")
-    ap.add_argument("--overwrite", action="store_true", help="replace an existing run at --out once the new one completes")
-    ap.add_argument("--bare", action="store_true", help="SB3's own PPO(\"MlpPolicy\", env): no shipped settings")
+    ap.add_argument(
+        "--overwrite", action="store_true", help="replace an existing run at --out once the new one completes"
+    )
+    ap.add_argument("--bare", action="store_true", help='SB3\'s own PPO("MlpPolicy", env): no shipped settings')
     ap.add_argument("--no-normalize", action="store_true", help="no VecNormalize of observations and rewards")
     for flag, name, kind, text in FLAGS:
         ap.add_argument(flag, type=kind, default=None, help=f"{text} (default: shipped, else {getattr(d, name)!r})")

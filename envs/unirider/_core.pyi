@@ -1,7 +1,8 @@
 """Type stubs for the native module ``unirider._core``."""
 
+from collections.abc import Sequence
 from os import PathLike
-from typing import Any, Literal, Sequence, TypedDict
+from typing import Any, Literal, TypedDict
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -107,6 +108,7 @@ class _Config(TypedDict, total=False):
     speed_profile: Literal["none", "steps", "ramps", "both"]
     speed_change_interval: float
     speed_ramp_rate: float
+
 # <config:end>
 
 class Model:

@@ -3,14 +3,15 @@
 from __future__ import annotations
 
 import inspect
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, fields
-from typing import Any, Callable, Iterable, Mapping, SupportsFloat
+from typing import Any, SupportsFloat
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from unirider._core import INFO_FIELDS, TASKS, Batch
+from unirider._core import INFO_FIELDS, TASKS, Batch  # noqa: F401  (TASKS: re-exported)
 
 __all__ = [
     "EnvOptions",
@@ -81,14 +82,16 @@ class EnvOptions:
     version: int | None = None
 
     @classmethod
-    def of(cls, task: str = "ride", **options: Any) -> "EnvOptions":
+    def of(cls, task: str = "ride", **options: Any) -> EnvOptions:
         """The options of a constructor's keywords; ``TypeError`` naming any unknown one."""
         unknown = sorted(set(options) - set(OPTION_NAMES))
         if unknown:
             # Python's own wording for an unknown keyword: wrappers that try a keyword and drop
             # it when refused (TorchRL's GymEnv and its ``frameskip``) match on it.
             names = ", ".join(repr(name) for name in unknown)
-            raise TypeError(f"got an unexpected keyword argument {names}: unknown environment option(s) (known: {', '.join(OPTION_NAMES)})")
+            raise TypeError(
+                f"got an unexpected keyword argument {names}: unknown environment option(s) (known: {', '.join(OPTION_NAMES)})"
+            )
         return cls(task=task, **options)
 
     def make_batch(
@@ -434,7 +437,9 @@ class IwaseAstromEnv(gym.Env[np.ndarray, np.ndarray]):
         """The native one-rider batch behind this environment."""
         return self._batch
 
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
         check_options(options)
         if seed is not None:

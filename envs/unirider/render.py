@@ -41,7 +41,9 @@ def display_available() -> bool:
 class Renderer:
     """Draws riders of a :class:`unirider.Model` as (height, width, 3) uint8 frames."""
 
-    def __init__(self, model: Any, width: int = 480, height: int = 480, fps: float = 100.0, supersample: int = 2) -> None:
+    def __init__(
+        self, model: Any, width: int = 480, height: int = 480, fps: float = 100.0, supersample: int = 2
+    ) -> None:
         self.model = model
         self.params = model.params
         self.width, self.height = int(width), int(height)
@@ -111,7 +113,12 @@ class Renderer:
 
         # Legs: pedal → knee → hip joint.
         for side, colour in zip("LR", _LEG):
-            d.line([px(pos[f"pedal_{side}"]), px(pos[f"knee_{side}"]), px(pos["hip_joint"])], fill=colour, width=lw(4), joint="curve")
+            d.line(
+                [px(pos[f"pedal_{side}"]), px(pos[f"knee_{side}"]), px(pos["hip_joint"])],
+                fill=colour,
+                width=lw(4),
+                joint="curve",
+            )
             k = px(pos[f"knee_{side}"])
             d.ellipse([k[0] - 3 * ss, k[1] - 3 * ss, k[0] + 3 * ss, k[1] + 3 * ss], fill=colour)
 

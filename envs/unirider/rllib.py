@@ -23,8 +23,9 @@ cluster is the command ``unirider-rllib`` (``unirider.evaluation.train_rllib``),
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import fields
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 
@@ -51,7 +52,9 @@ DEFAULT_NAME = "unirider"
 
 #: The ``env_config`` keys :func:`make_env` accepts: the environments' keyword arguments, RLlib's
 #: ``num_envs``, ``action_scale`` and ``infos``.
-ENV_KEYS = frozenset({f.name for f in fields(EnvOptions)} | {"render_mode", "num_threads", "num_envs", "action_scale", "infos"})
+ENV_KEYS = frozenset(
+    {f.name for f in fields(EnvOptions)} | {"render_mode", "num_threads", "num_envs", "action_scale", "infos"}
+)
 
 
 # --------------------------------------------------------------------------------------------
@@ -75,7 +78,9 @@ def make_env(env_config: Mapping[str, Any] | None = None) -> Any:
     infos = options.pop("infos", True)
     if not isinstance(infos, bool):
         raise ValueError(f"env_config infos must be True or False, got {infos!r}")
-    if scale is not None and (isinstance(scale, bool) or not (isinstance(scale, (int, float)) and math.isfinite(scale) and scale > 0)):
+    if scale is not None and (
+        isinstance(scale, bool) or not (isinstance(scale, (int, float)) and math.isfinite(scale) and scale > 0)
+    ):
         raise ValueError(f"env_config action_scale must be a positive finite number, got {scale!r}")
     if num_envs is None:
         options.pop("num_threads", None)

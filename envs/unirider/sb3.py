@@ -11,7 +11,8 @@ reads only ``episode``, ``is_success``, ``terminal_observation`` and ``TimeLimit
 
 from __future__ import annotations
 
-from typing import Any, Iterator, Sequence
+from collections.abc import Iterator, Sequence
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -71,7 +72,7 @@ class StepInfo(dict):
     _index: int
 
     @classmethod
-    def of_step(cls, rows: np.ndarray) -> list["StepInfo"]:
+    def of_step(cls, rows: np.ndarray) -> list[StepInfo]:
         """One lazy dict per row of the step's (num_envs, K) info matrix (which it keeps).
 
         Each starts out holding its ``termination`` entry: C code that reads a dict's storage
@@ -200,7 +201,7 @@ class StepInfo(dict):
         self._fill()
         return dict.__ror__(self, other)
 
-    def __ior__(self, other: Any) -> "StepInfo":
+    def __ior__(self, other: Any) -> StepInfo:
         self._fill()
         return dict.__ior__(self, other)
 
@@ -234,7 +235,9 @@ class IwaseAstromVecEnv(VecEnv):
         **options: Any,
     ) -> None:
         check_render_mode(render_mode)
-        self._batch = EnvOptions.of(task, **options).make_batch(num_envs, num_threads=num_threads, autoreset="same_step", seed=seed)
+        self._batch = EnvOptions.of(task, **options).make_batch(
+            num_envs, num_threads=num_threads, autoreset="same_step", seed=seed
+        )
         self.task = task
         self.render_mode = render_mode
         self.full_info = bool(full_info)
@@ -350,7 +353,9 @@ class IwaseAstromVecEnv(VecEnv):
             raise AttributeError(f"{attr_name!r} is a per-rider quantity of the simulation and cannot be set")
         setattr(self, attr_name, value)
 
-    def env_method(self, method_name: str, *method_args: Any, indices: VecEnvIndices = None, **method_kwargs: Any) -> list[Any]:
+    def env_method(
+        self, method_name: str, *method_args: Any, indices: VecEnvIndices = None, **method_kwargs: Any
+    ) -> list[Any]:
         idx = list(self._get_indices(indices))
         if method_name == "render":
             return self._frames.draw(self._batch, idx)

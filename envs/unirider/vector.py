@@ -101,7 +101,9 @@ class IwaseAstromVectorEnv(VectorEnv):
         if mask is not None:
             mask = np.asarray(mask)
             if mask.shape != (self.num_envs,) or mask.dtype != np.bool_:
-                raise ValueError(f"reset_mask must be a bool array of shape ({self.num_envs},), got {mask.dtype} {mask.shape}")
+                raise ValueError(
+                    f"reset_mask must be a bool array of shape ({self.num_envs},), got {mask.dtype} {mask.shape}"
+                )
         # Checked here, not converted: int() would read 1.7 as 1 and True as 1.
         if isinstance(seed, (list, tuple, np.ndarray)):
             seeds = check_seeds(seed, self.num_envs)

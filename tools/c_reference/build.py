@@ -15,8 +15,8 @@ import shutil
 import subprocess
 import tempfile
 import time
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Mapping
 
 import numpy as np
 
@@ -84,7 +84,9 @@ class CReference:
 
     def accelerations(self, p: object, q: object, qd: object, tau: object) -> np.ndarray:
         """q̈ at (q, q̇) under torques τ = (τb, τtL, τtR)."""
-        p, q, qd, tau = (_vector(v, n, name) for v, n, name in ((p, len(PARAMS), "p"), (q, 4, "q"), (qd, 4, "qd"), (tau, 3, "tau")))
+        p, q, qd, tau = (
+            _vector(v, n, name) for v, n, name in ((p, len(PARAMS), "p"), (q, 4, "q"), (qd, 4, "qd"), (tau, 3, "tau"))
+        )
         out = np.empty(4)
         if self._lib.unirider_qdd(_ptr(p), _ptr(q), _ptr(qd), _ptr(tau), _ptr(out)):
             raise ValueError(f"the C reference cannot evaluate q = {q.tolist()}, qd = {qd.tolist()} (out of reach)")
@@ -110,9 +112,13 @@ class CReference:
         t0 = time.perf_counter()
         while done < steps:
             n = min(chunk, steps - done)
-            failed += self._lib.unirider_bench(_ptr(p), _ptr(q0), _ptr(qd0), _ptr(tau), float(dt), n, int(restart), _ptr(q), _ptr(qd))
+            failed += self._lib.unirider_bench(
+                _ptr(p), _ptr(q0), _ptr(qd0), _ptr(tau), float(dt), n, int(restart), _ptr(q), _ptr(qd)
+            )
             done += n
         seconds = time.perf_counter() - t0
         if failed:
-            raise ValueError(f"{failed} of {steps} RK4 steps of the C reference failed: choose a start that stays in reach")
+            raise ValueError(
+                f"{failed} of {steps} RK4 steps of the C reference failed: choose a start that stays in reach"
+            )
         return seconds

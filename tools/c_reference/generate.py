@@ -156,7 +156,9 @@ def emit(params: list[sp.Symbol], q: list[sp.Symbol], qd: list[sp.Symbol], outpu
     inputs.update({sym: sp.Symbol(f"q[{k}]") for k, sym in enumerate(q)})
     inputs.update({sym: sp.Symbol(f"qd[{k}]") for k, sym in enumerate(qd)})
     printer = Printer()
-    body = [f"    const double {printer.doprint(w)} = {printer.doprint(expr.xreplace(inputs))};" for w, expr in replacements]
+    body = [
+        f"    const double {printer.doprint(w)} = {printer.doprint(expr.xreplace(inputs))};" for w, expr in replacements
+    ]
     targets = [f"mq[{k}]" for k in range(10)] + [f"bias[{k}]" for k in range(4)] + [f"act[{k}]" for k in range(12)]
     body += [f"    {name} = {printer.doprint(expr.xreplace(inputs))};" for name, expr in zip(targets, reduced)]
     names = ", ".join(f'"{n}"' for n in PARAMS)

@@ -29,8 +29,9 @@ import importlib.util
 import json
 import pickle
 import platform
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -156,7 +157,9 @@ def sb3_algorithm(algo: str, what: str, source: object) -> type:
     try:
         from stable_baselines3 import PPO, SAC
     except ImportError as e:
-        raise ModuleNotFoundError(f"loading {what} needs stable-baselines3: pip install 'unirider[train]'", name=e.name) from e
+        raise ModuleNotFoundError(
+            f"loading {what} needs stable-baselines3: pip install 'unirider[train]'", name=e.name
+        ) from e
     classes = {"ppo": PPO, "sac": SAC}
     if algo not in classes:
         raise ValueError(f"unknown algo {algo!r} in {source} (use ppo or sac)")
@@ -298,14 +301,18 @@ def load_policy(spec: str, trust: bool = False) -> Policy:
     if spec in BASELINES:
         return baseline(spec)
     if spec.startswith(AGENT_PREFIX):
-        return load_shipped(spec[len(AGENT_PREFIX):], trust)
+        return load_shipped(spec[len(AGENT_PREFIX) :], trust)
     if spec.endswith(".zip") or Path(spec).is_file():
         return load_agent(spec, trust)
     if Path(spec).is_dir():
         if is_rllib_run(spec):
             return load_rllib_agent(spec, trust)
-        raise ValueError(f"{spec} is a folder but no RLlib run (unirider-rllib writes one): use {', '.join(BASELINES)}, PATH.zip or an RLlib run")
-    raise ValueError(f"unknown policy {spec!r}: use {', '.join(BASELINES)}, agent:NAME, PATH.zip or an RLlib run folder")
+        raise ValueError(
+            f"{spec} is a folder but no RLlib run (unirider-rllib writes one): use {', '.join(BASELINES)}, PATH.zip or an RLlib run"
+        )
+    raise ValueError(
+        f"unknown policy {spec!r}: use {', '.join(BASELINES)}, agent:NAME, PATH.zip or an RLlib run folder"
+    )
 
 
 def load_all(policies: Sequence[str | Policy], trust: bool = False) -> list[tuple[str, Policy]]:

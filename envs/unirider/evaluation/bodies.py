@@ -22,8 +22,9 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -264,7 +265,9 @@ def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.eval
     sm = sub.add_parser("summary", help="survival by region of a grid.json, with intervals")
     sm.add_argument("grid", help="the grid.json of `grid`")
     g = sub.add_parser("grid", help="survival of policies over a height × mass grid (heat maps)")
-    g.add_argument("--policy", action="append", help="lqr, split-lqr, mpc, orbit-lqr, zero or PATH.zip (repeatable; default lqr)")
+    g.add_argument(
+        "--policy", action="append", help="lqr, split-lqr, mpc, orbit-lqr, zero or PATH.zip (repeatable; default lqr)"
+    )
     g.add_argument("--task", default="ride", choices=unirider.TASKS)
     g.add_argument("--heights", type=float, nargs=3, default=[1.20, 1.95, 0.05], metavar=("LO", "HI", "STEP"))
     g.add_argument("--masses", type=float, nargs=3, default=[25.0, 110.0, 5.0], metavar=("LO", "HI", "STEP"))

@@ -40,8 +40,9 @@ import csv
 import json
 import sys
 import time
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import unirider
 from unirider.evaluation import datasets
@@ -51,7 +52,15 @@ from unirider.evaluation.metrics import EpisodeRows, episode_metrics, summarize
 from unirider.evaluation.outputs import check_out, json_text, safe_name, staged_files, write_into
 from unirider.evaluation.policies import BASELINES, Policy
 from unirider.evaluation.rollouts import add_progress_arg, episode_chunks, progress_bar
-from unirider.evaluation.streams import TEST_SEED, add_stream_args, check_episodes, chosen_seed, episode_span, int_at_least, stream_name
+from unirider.evaluation.streams import (
+    TEST_SEED,
+    add_stream_args,
+    check_episodes,
+    chosen_seed,
+    episode_span,
+    int_at_least,
+    stream_name,
+)
 from unirider.evaluation.tables import markdown_table
 
 #: What ``evaluate`` writes into ``--out`` (and replaces there with ``overwrite``; a comparison
@@ -167,7 +176,9 @@ def evaluate(
         for source, policy in loaded:
             t0 = time.perf_counter()
             csv_path = None if stage is None else stage / csv_name(policy.name)
-            s, rows[policy.name] = evaluate_policy(policy, task, episodes, seed, num_threads, config, params, progress, first, csv_path)
+            s, rows[policy.name] = evaluate_policy(
+                policy, task, episodes, seed, num_threads, config, params, progress, first, csv_path
+            )
             s["wall_s"] = time.perf_counter() - t0
             s["source"] = source
             if policy.meta:
@@ -211,7 +222,11 @@ def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.eval
     argv = sys.argv[1:] if argv is None else list(argv)
     if argv[:1] == ["dataset"]:  # python -m unirider.evaluation dataset …: a Minari dataset
         return datasets.main(argv[1:], f"{prog} dataset")
-    ap = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n\n")[0], epilog="python -m unirider.evaluation dataset --help: a Minari dataset of a policy's episodes (unirider.evaluation.datasets)")
+    ap = argparse.ArgumentParser(
+        prog=prog,
+        description=__doc__.split("\n\n")[0],
+        epilog="python -m unirider.evaluation dataset --help: a Minari dataset of a policy's episodes (unirider.evaluation.datasets)",
+    )
     ap.add_argument(
         "--policy",
         action="append",
@@ -219,7 +234,13 @@ def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.eval
     )
     ap.add_argument("--task", default="ride", choices=unirider.TASKS)
     ap.add_argument("--episodes", type=int_at_least(1), default=100, help="episodes per policy (>= 1)")
-    ap.add_argument("--first-episode", type=int_at_least(0), default=0, metavar="K", help="evaluate episodes K … K + episodes − 1 (default 0)")
+    ap.add_argument(
+        "--first-episode",
+        type=int_at_least(0),
+        default=0,
+        metavar="K",
+        help="evaluate episodes K … K + episodes − 1 (default 0)",
+    )
     add_stream_args(ap)
     ap.add_argument("--num-threads", type=int_at_least(1), default=2, help="threads stepping the batch")
     ap.add_argument("--out", default="results", help="output folder")

@@ -30,16 +30,17 @@ import csv
 import json
 import re
 import sys
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
 from unirider.evaluation.metrics import column
 from unirider.evaluation.outputs import check_out, json_text, safe_name, write_files
-from unirider.evaluation.streams import episode_span
 from unirider.evaluation.stats import RESAMPLES, iqm_bootstrap, mcnemar_exact, newcombe_paired, paired_counts, wilson
+from unirider.evaluation.streams import episode_span
 
 #: What ``compare`` writes (``evaluate --against`` too).
 COMPARISON_FILES = ("comparison.json", "comparison.md")
@@ -105,7 +106,9 @@ def settings_of(meta: dict[str, Any]) -> dict[str, Any]:
     return {"task": meta.get("task"), "config": meta.get("config") or {}, "params": meta.get("params") or {}}
 
 
-def from_rows(name: str, summary: dict[str, Any], rows: Sequence[dict[str, Any]], meta: dict[str, Any], folder: Path | None = None) -> Evaluated:
+def from_rows(
+    name: str, summary: dict[str, Any], rows: Sequence[dict[str, Any]], meta: dict[str, Any], folder: Path | None = None
+) -> Evaluated:
     """A policy's outcomes from its episode rows (dicts as ``episode_metrics`` makes, or as
     read from its CSV; or ``EpisodeRows``)."""
     trained = summary.get("trained") or {}
@@ -252,8 +255,14 @@ def resolve_group(group: Group, pool: Sequence[Evaluated]) -> list[Evaluated]:
     for member in group.members:
         found = [p for p in pool if matches(member, p)]
         if len(found) != 1:
-            what = "matches no policy" if not found else f"matches {len(found)} policies ({', '.join(p.label for p in found)})"
-            raise ValueError(f"group {group.name!r}: member {member!r} {what}; the policies are {', '.join(p.label for p in pool)}")
+            what = (
+                "matches no policy"
+                if not found
+                else f"matches {len(found)} policies ({', '.join(p.label for p in found)})"
+            )
+            raise ValueError(
+                f"group {group.name!r}: member {member!r} {what}; the policies are {', '.join(p.label for p in pool)}"
+            )
         if found[0] in runs:
             raise ValueError(f"group {group.name!r}: {found[0].label!r} is named twice")
         runs.append(found[0])
@@ -318,7 +327,9 @@ def compare(
     policies = label_all(list(policies))
     refs = [p for p in policies if against in (p.name, p.label)]
     if not refs:
-        raise ValueError(f"no policy named {against!r} to compare against (have {', '.join(p.label for p in policies)}): name one with --against")
+        raise ValueError(
+            f"no policy named {against!r} to compare against (have {', '.join(p.label for p in policies)}): name one with --against"
+        )
     others = [p for p in policies if p not in refs]
     groups = [*groups, *(seed_groups(others) if group_seeds else [])]
     if not others:
@@ -373,7 +384,9 @@ def markdown(result: dict[str, Any]) -> str:
         lines += ["| run | training seed | survival | mean length (s) |", "|---|---|---|---|"]
         for r in g["per_run"]:
             seed = "–" if r["training_seed"] is None else r["training_seed"]
-            lines.append(f"| {r['policy']} | {seed} | {_pct(r['survival_rate'], r['survival_ci95'])} | {r['mean_length_s']:.2f} |")
+            lines.append(
+                f"| {r['policy']} | {seed} | {_pct(r['survival_rate'], r['survival_ci95'])} | {r['mean_length_s']:.2f} |"
+            )
     return "\n".join(lines) + "\n"
 
 
@@ -389,12 +402,21 @@ def write_comparison(out: Path, result: dict[str, Any], overwrite: bool = False)
 
 def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.evaluation.compare") -> int:
     ap = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n\n")[0])
-    ap.add_argument("inputs", nargs="+", metavar="DIR_OR_SUMMARY", help="evaluation folders of unirider.evaluation (or their summary.json)")
+    ap.add_argument(
+        "inputs",
+        nargs="+",
+        metavar="DIR_OR_SUMMARY",
+        help="evaluation folders of unirider.evaluation (or their summary.json)",
+    )
     ap.add_argument("--against", default="lqr", help="the reference policy's name (default lqr)")
     ap.add_argument("--group", type=parse_group, action="append", default=[], metavar="NAME=MEMBER,…",
                     help="runs of one method (policy names, input folders or run folders), aggregated by IQM (repeatable)")  # fmt: skip
-    ap.add_argument("--group-seeds", action="store_true", help="group the agents whose names differ only in a trailing -s<seed>")
-    ap.add_argument("--out", default=None, help="folder for comparison.json and comparison.md (default: the first input's)")
+    ap.add_argument(
+        "--group-seeds", action="store_true", help="group the agents whose names differ only in a trailing -s<seed>"
+    )
+    ap.add_argument(
+        "--out", default=None, help="folder for comparison.json and comparison.md (default: the first input's)"
+    )
     ap.add_argument("--overwrite", action="store_true", help="replace an earlier comparison in --out")
     ap.add_argument("--quiet", action="store_true", help="do not print the comparison")
     args = ap.parse_args(argv)

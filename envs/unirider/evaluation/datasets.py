@@ -37,9 +37,10 @@ import re
 import sys
 import threading
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -253,16 +254,25 @@ def write_dataset(
     check_episodes(seed, 0, episodes)
     info = check_info(info)
     if config and config.get("controller") is not None:
-        raise ValueError(f"config controller={config['controller']!r}: a dataset records the plain environment (pass --policy {config['controller']} instead)")
+        raise ValueError(
+            f"config controller={config['controller']!r}: a dataset records the plain environment (pass --policy {config['controller']} instead)"
+        )
     actor = dataset_actor(policy, trust)
     dataset_id = dataset_id or default_id(task, policy)
     minari.dataset.minari_dataset.parse_dataset_id(dataset_id)  # ValueError on a malformed id
-    env = gym.make(unirider.ENV_ID, task=task, **({"config": config} if config else {}), **({"params": params} if params else {}))
+    env = gym.make(
+        unirider.ENV_ID, task=task, **({"config": config} if config else {}), **({"params": params} if params else {})
+    )
     t0 = time.perf_counter()
     from tqdm.auto import tqdm
 
-    with staged_run(Path(out), overwrite) as work, tqdm(total=episodes, desc=f"{actor.name} dataset", unit="episode", disable=not progress, leave=False) as bar:
-        storage = MinariStorage.new((work / "data").absolute(), env.observation_space, env.action_space, env.spec, data_format=DATA_FORMAT)
+    with (
+        staged_run(Path(out), overwrite) as work,
+        tqdm(total=episodes, desc=f"{actor.name} dataset", unit="episode", disable=not progress, leave=False) as bar,
+    ):
+        storage = MinariStorage.new(
+            (work / "data").absolute(), env.observation_space, env.action_space, env.spec, data_format=DATA_FORMAT
+        )
         storage.update_metadata({
             "dataset_id": dataset_id,
             "algorithm_name": actor.name,
@@ -289,18 +299,34 @@ def write_dataset(
         steps = storage.total_steps
     wall = time.perf_counter() - t0
     size = sum(p.stat().st_size for p in Path(out).rglob("*") if p.is_file())
-    return {"id": dataset_id, "policy": actor.name, "episodes": episodes, "steps": steps, "bytes": size, "wall_s": wall, "out": str(out)}
+    return {
+        "id": dataset_id,
+        "policy": actor.name,
+        "episodes": episodes,
+        "steps": steps,
+        "bytes": size,
+        "wall_s": wall,
+        "out": str(out),
+    }
 
 
 def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.evaluation dataset") -> int:
     ap = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n\n")[0])
-    ap.add_argument("--policy", required=True, help="random, lqr, split-lqr, orbit-lqr, mpc, zero, agent:NAME or PATH.zip (an agent that rides alone)")
+    ap.add_argument(
+        "--policy",
+        required=True,
+        help="random, lqr, split-lqr, orbit-lqr, mpc, zero, agent:NAME or PATH.zip (an agent that rides alone)",
+    )
     ap.add_argument("--episodes", type=int_at_least(1), default=1000)
     ap.add_argument("--task", default="ride", choices=["ride", "balance", "paper"])
-    ap.add_argument("--seed", type=int_at_least(0), default=0, help="episode i is the reset with seed SEED + i (default 0)")
+    ap.add_argument(
+        "--seed", type=int_at_least(0), default=0, help="episode i is the reset with seed SEED + i (default 0)"
+    )
     ap.add_argument("--info", action="append", default=[], metavar="NAME", help="an info field to keep (repeatable)")
     ap.add_argument("--id", dest="dataset_id", help="Minari's dataset id (default unirider/TASK/NAME-v0)")
-    ap.add_argument("--config", type=json.loads, help="environment overrides (a JSON object), kept in the dataset's env spec")
+    ap.add_argument(
+        "--config", type=json.loads, help="environment overrides (a JSON object), kept in the dataset's env spec"
+    )
     ap.add_argument("--out", required=True, help="the dataset folder")
     ap.add_argument("--num-threads", type=int_at_least(1), default=2, help="episodes recorded at a time")
     ap.add_argument("--overwrite", action="store_true", help="replace an earlier dataset at --out")
@@ -316,7 +342,9 @@ def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.eval
     except (ValueError, OSError, ImportError) as e:
         print(f"{prog}: error: {e}", file=sys.stderr)
         return 2
-    print(f"{r['out']}: {r['id']}, {r['episodes']} episodes, {r['steps']} steps, {r['bytes'] / 1e6:.1f} MB in {r['wall_s']:.1f} s")
+    print(
+        f"{r['out']}: {r['id']}, {r['episodes']} episodes, {r['steps']} steps, {r['bytes'] / 1e6:.1f} MB in {r['wall_s']:.1f} s"
+    )
     return 0
 
 

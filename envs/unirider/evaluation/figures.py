@@ -17,13 +17,13 @@ from __future__ import annotations
 import argparse
 import importlib.util
 import sys
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
 from unirider._core import TASKS, Batch
-
 from unirider.evaluation.agents import limit_torch_threads, load_policy
 from unirider.evaluation.outputs import staged_files
 from unirider.evaluation.policies import Policy
@@ -71,7 +71,9 @@ def _robust_limit(*arrays: np.ndarray, floor: float = 5.0) -> float:
 def _clip_axis(ax: Any, lim: float, *arrays: np.ndarray) -> None:
     ax.set_ylim(-lim, lim)
     if any(np.nanmax(np.abs(a)) > lim for a in arrays if np.isfinite(a).any()):
-        ax.text(0.01, 0.02, "y-axis clipped (MBP spikes where F dips)", transform=ax.transAxes, fontsize=7, color="gray")
+        ax.text(
+            0.01, 0.02, "y-axis clipped (MBP spikes where F dips)", transform=ax.transAxes, fontsize=7, color="gray"
+        )
 
 
 def _save(fig: Any, path: Path) -> None:
@@ -197,7 +199,9 @@ def save_arrays(ep: Episode, path: str | Path) -> None:
     )
 
 
-def animate(ep: Episode, path: str | Path, fps: int = 25, seconds: float | None = None, params: dict | None = None) -> Path:
+def animate(
+    ep: Episode, path: str | Path, fps: int = 25, seconds: float | None = None, params: dict | None = None
+) -> Path:
     """An animation of the recorded episode, drawn by the environment's renderer.
 
     GIF through Pillow (a dependency); MP4 (H.264) needs imageio with its ffmpeg plugin
@@ -224,7 +228,9 @@ def animate(ep: Episode, path: str | Path, fps: int = 25, seconds: float | None 
         try:
             import imageio.v3 as iio
         except ImportError as e:
-            raise ImportError("an .mp4 animation needs imageio and its ffmpeg plugin: pip install 'unirider[video]'") from e
+            raise ImportError(
+                "an .mp4 animation needs imageio and its ffmpeg plugin: pip install 'unirider[video]'"
+            ) from e
         if importlib.util.find_spec("imageio_ffmpeg") is None:
             raise ImportError("an .mp4 animation needs imageio's ffmpeg plugin: pip install 'unirider[video]'")
         iio.imwrite(path, np.stack(frames), fps=fps)
@@ -285,15 +291,23 @@ def make_figures(
 
 def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.evaluation.figures") -> int:
     ap = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n\n")[0])
-    ap.add_argument("--policy", default="lqr", help="lqr, split-lqr, mpc, orbit-lqr, zero, PATH.zip (SB3) or an RLlib run folder")
+    ap.add_argument(
+        "--policy", default="lqr", help="lqr, split-lqr, mpc, orbit-lqr, zero, PATH.zip (SB3) or an RLlib run folder"
+    )
     ap.add_argument("--task", default="ride", choices=TASKS)
     ap.add_argument("--episode", type=int_at_least(0), default=0, help="episode index in the stream (or of --seed)")
     add_stream_args(ap)
     ap.add_argument("--out", default="results/figures")
     ap.add_argument("--seconds", type=float, default=None, help="plot and animate only the first seconds")
-    ap.add_argument("--animation", default="gif", choices=list(ANIMATIONS), help="gif, mp4 (needs the video extra), both, or none")
+    ap.add_argument(
+        "--animation", default="gif", choices=list(ANIMATIONS), help="gif, mp4 (needs the video extra), both, or none"
+    )
     ap.add_argument("--fps", type=int, default=25)
-    ap.add_argument("--trust", action="store_true", help="load an agent folder that does not match its manifest.json (its pickles run code)")
+    ap.add_argument(
+        "--trust",
+        action="store_true",
+        help="load an agent folder that does not match its manifest.json (its pickles run code)",
+    )
     ap.add_argument("--overwrite", action="store_true", help="replace earlier figures in --out")
     args = ap.parse_args(argv)
     limit_torch_threads()

@@ -10,7 +10,8 @@ so it would say nothing about the tail.
 from __future__ import annotations
 
 from array import array
-from typing import Any, Iterable, Iterator, Sequence
+from collections.abc import Iterable, Iterator, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -81,7 +82,9 @@ def episode_metrics(model: unirider.Model, ep: Episode) -> dict[str, Any]:
         "crossings_per_s": crossings(ep) / ep.length_s if ep.steps else 0.0,
         "speed_rmse": float(np.sqrt(np.mean(speed_err**2))),
         # NaN where the reference never changes (every task but track).
-        "change_speed_rmse": float(np.sqrt(np.mean(speed_err[after_change] ** 2))) if after_change.any() else float("nan"),
+        "change_speed_rmse": float(np.sqrt(np.mean(speed_err[after_change] ** 2)))
+        if after_change.any()
+        else float("nan"),
         "distance_m": float(distance),
         "work_abs_J": abs_work,
         "work_net_J": net_work,
@@ -157,8 +160,18 @@ def column(rows: Sequence[dict[str, Any]], key: str) -> list[Any]:
 MEANS: dict[str, str] = {
     "mean_length_s": "length_s",
     "mean_return": "return",
-    **{k: k for k in ("mean_abs_theta_s", "mean_abs_theta_s_err", "mean_abs_theta_b", "speed_rmse", "work_per_m",
-                      "action_altered_frac", "action_rate")},  # fmt: skip
+    **{
+        k: k
+        for k in (
+            "mean_abs_theta_s",
+            "mean_abs_theta_s_err",
+            "mean_abs_theta_b",
+            "speed_rmse",
+            "work_per_m",
+            "action_altered_frac",
+            "action_rate",
+        )
+    },  # fmt: skip
     **{f"{kind}_{n}": f"{kind}_{n}" for n in TAU_NAMES for kind in ("mean_abs", "rms", "rate_rms")},
 }
 

@@ -20,8 +20,9 @@ import os
 import re
 import shutil
 import tempfile
+from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
-from typing import Any, Iterator, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -121,7 +122,9 @@ def check_out(out: Path, overwrite: bool, owned: Sequence[str]) -> None:
     found = previous_output(out, owned)
     if found and not overwrite:
         if tuple(owned) == WHOLE:
-            what = "exists and is not empty (an earlier run?): pass --overwrite to replace it once the new run completes"
+            what = (
+                "exists and is not empty (an earlier run?): pass --overwrite to replace it once the new run completes"
+            )
         else:
             names = ", ".join(p.name for p in found[:3]) + (", …" if len(found) > 3 else "")
             what = f"already holds an earlier output ({names}): pass --overwrite to replace it"

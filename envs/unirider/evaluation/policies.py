@@ -9,8 +9,9 @@ name the controllers in one vocabulary (``CONTROLLER_NAMES``; the core's own nam
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 

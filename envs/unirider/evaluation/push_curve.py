@@ -24,8 +24,9 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -35,7 +36,14 @@ from unirider.evaluation.outputs import check_out, json_text, png_bytes, write_f
 from unirider.evaluation.policies import BASELINES, Policy
 from unirider.evaluation.rollouts import add_progress_arg, episode_chunks, progress_bar
 from unirider.evaluation.stats import wilson
-from unirider.evaluation.streams import TEST_SEED, add_stream_args, check_episodes, chosen_seed, episode_span, int_at_least
+from unirider.evaluation.streams import (
+    TEST_SEED,
+    add_stream_args,
+    check_episodes,
+    chosen_seed,
+    episode_span,
+    int_at_least,
+)
 
 #: The impulses of the curve (N·s).
 IMPULSES = tuple(float(j) for j in range(0, 45, 5))
@@ -73,7 +81,9 @@ def survivals(
     """(episodes,) whether each episode survived one push of ``impulse`` (N·s)."""
     out: list[bool] = []
     with progress_bar(f"{policy.name} at {impulse:g} N·s", progress) as bar:
-        for eps in episode_chunks(policy, "push", episodes, seed, 0, num_threads, curve_config(impulse, config), params, bar):
+        for eps in episode_chunks(
+            policy, "push", episodes, seed, 0, num_threads, curve_config(impulse, config), params, bar
+        ):
             out += [bool(ep.truncated and not ep.terminated) for ep in eps]
     return np.array(out, bool)
 
@@ -114,7 +124,11 @@ def curve(
         if j == 0.0:
             ok = unpushed
         else:
-            ok = survivals(policy, j, episodes, seed, num_threads, config, params, progress) if ran else np.zeros(episodes, bool)
+            ok = (
+                survivals(policy, j, episodes, seed, num_threads, config, params, progress)
+                if ran
+                else np.zeros(episodes, bool)
+            )
         k, kept = int(ok.sum()), int((ok & unpushed).sum())
         points.append({
             "impulse": j, "episodes": episodes, "survived": k, "rate": k / episodes, "rate_ci95": list(wilson(k, episodes)),
@@ -133,7 +147,12 @@ def markdown(result: dict[str, dict[str, Any]]) -> str:
     the tolerance."""
     names = list(result)
     impulses = [p["impulse"] for p in result[names[0]]["points"]]
-    head = "| impulse (N·s) | " + " | ".join(f"{n}: survived [95 % CI]; recovered" for n in names) + " |\n|---|" + "---|" * len(names)
+    head = (
+        "| impulse (N·s) | "
+        + " | ".join(f"{n}: survived [95 % CI]; recovered" for n in names)
+        + " |\n|---|"
+        + "---|" * len(names)
+    )
     rows = []
     for i, j in enumerate(impulses):
         cells = []
@@ -141,9 +160,13 @@ def markdown(result: dict[str, dict[str, Any]]) -> str:
             p = result[n]["points"][i]
             lo, hi = p["rate_ci95"]
             rec = "–" if p["recovered"] != p["recovered"] else f"{100 * p['recovered']:.0f} %"
-            cells.append(f"{100 * p['rate']:.0f} % [{100 * lo:.0f}, {100 * hi:.0f}]; {rec}" + ("" if p["run"] else " (not run)"))
+            cells.append(
+                f"{100 * p['rate']:.0f} % [{100 * lo:.0f}, {100 * hi:.0f}]; {rec}" + ("" if p["run"] else " (not run)")
+            )
         rows.append(f"| {j:g} | " + " | ".join(cells) + " |")
-    rows.append("| **push tolerance** | " + " | ".join(f"**{tolerance_text(result[n]['tolerance'])}**" for n in names) + " |")
+    rows.append(
+        "| **push tolerance** | " + " | ".join(f"**{tolerance_text(result[n]['tolerance'])}**" for n in names) + " |"
+    )
     return "\n".join([head, *rows])
 
 
@@ -191,12 +214,28 @@ def push_curve(
     impulses = sorted(float(j) for j in impulses)
     if out is not None:
         check_out(Path(out), overwrite, CURVE_FILES)
-    result = {p.name: curve(p, episodes, seed, num_threads, config, params, impulses, progress) for _, p in load_all(policies, trust)}
+    result = {
+        p.name: curve(p, episodes, seed, num_threads, config, params, impulses, progress)
+        for _, p in load_all(policies, trust)
+    }
     table = markdown(result)
-    settings = {"episodes": episodes, "seed": seed, "impulses": impulses, "push_time_s": PUSH_TIME, "time_limit_s": CURVE_TIME_LIMIT, "config": config or {}, "params": params or {}}
+    settings = {
+        "episodes": episodes,
+        "seed": seed,
+        "impulses": impulses,
+        "push_time_s": PUSH_TIME,
+        "time_limit_s": CURVE_TIME_LIMIT,
+        "config": config or {},
+        "params": params or {},
+    }
     if out is not None:
         text = f"One push at {PUSH_TIME:g} s (0.1 s, forward or backward), episodes end at {CURVE_TIME_LIMIT:g} s; {episode_span(seed, 0, episodes)}.\n\n{table}\n"
-        files = {"push_curve.json": json_text(result), "push_curve.md": text, "push_curve.png": figure(result), "push_curve_settings.json": json_text(settings)}
+        files = {
+            "push_curve.json": json_text(result),
+            "push_curve.md": text,
+            "push_curve.png": figure(result),
+            "push_curve_settings.json": json_text(settings),
+        }
         write_files(Path(out), files, overwrite, CURVE_FILES)
     if not quiet:
         print(table)
@@ -214,12 +253,16 @@ def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.eval
     ap = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n\n")[0])
     ap.add_argument("--policy", action="append", help="as for the evaluation (repeatable; default: lqr)")
     ap.add_argument("--episodes", type=int_at_least(1), default=50, help="episodes per policy and impulse (>= 1)")
-    ap.add_argument("--impulses", type=parse_impulses, default=list(IMPULSES), help="comma-separated N·s (default 0,5,…,40)")
+    ap.add_argument(
+        "--impulses", type=parse_impulses, default=list(IMPULSES), help="comma-separated N·s (default 0,5,…,40)"
+    )
     add_stream_args(ap)
     ap.add_argument("--num-threads", type=int_at_least(1), default=2)
     ap.add_argument("--out", default="results/push", help="output folder")
     ap.add_argument("--overwrite", action="store_true")
-    ap.add_argument("--trust", action="store_true", help="load agent folders whose files do not match their manifest.json")
+    ap.add_argument(
+        "--trust", action="store_true", help="load agent folders whose files do not match their manifest.json"
+    )
     ap.add_argument("--config", type=parse_json, help="environment overrides (JSON object or file)")
     ap.add_argument("--params", type=parse_json, help="model parameter overrides (JSON object or file)")
     add_progress_arg(ap)
@@ -228,7 +271,19 @@ def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.eval
     if any(spec not in BASELINES for spec in specs):
         limit_torch_threads()
     try:
-        push_curve(specs, args.episodes, chosen_seed(args), args.num_threads, args.out, args.config, args.params, args.impulses, args.overwrite, args.trust, args.progress)
+        push_curve(
+            specs,
+            args.episodes,
+            chosen_seed(args),
+            args.num_threads,
+            args.out,
+            args.config,
+            args.params,
+            args.impulses,
+            args.overwrite,
+            args.trust,
+            args.progress,
+        )
     except (ValueError, OSError, ImportError) as e:
         print(f"{prog}: error: {e}", file=sys.stderr)
         return 2

@@ -7,8 +7,9 @@ so every policy sees the same starts.
 from __future__ import annotations
 
 import argparse
+from collections.abc import Iterator
 from dataclasses import dataclass, field
-from typing import Any, Iterator
+from typing import Any
 
 import numpy as np
 
@@ -264,4 +265,6 @@ def episode_chunks(
     starts = range(first, first + episodes, chunk)
     bar = None if progress is None else _ChunkProgress(progress, len(starts))
     for start in starts:
-        yield run_episodes(policy, task, min(chunk, first + episodes - start), seed, start, num_threads, config, params, bar)
+        yield run_episodes(
+            policy, task, min(chunk, first + episodes - start), seed, start, num_threads, config, params, bar
+        )

@@ -26,7 +26,7 @@ training seeds, in numpy alone (no scipy).
 from __future__ import annotations
 
 import math
-from typing import Iterator
+from collections.abc import Iterator
 
 import numpy as np
 
@@ -187,7 +187,10 @@ def iqm_bootstrap(
             diffs.append(stats[-1] - (w @ np.asarray(reference, np.float64)) / n)
         start += k
     point = float(iqm(scores.mean(axis=1)))
-    out: dict[str, float | list[float]] = {"iqm": point, "iqm_ci95": percentile_interval(np.concatenate(stats)).tolist()}
+    out: dict[str, float | list[float]] = {
+        "iqm": point,
+        "iqm_ci95": percentile_interval(np.concatenate(stats)).tolist(),
+    }
     if reference is not None:
         out["iqm_difference"] = point - float(np.mean(reference))
         out["iqm_difference_ci95"] = percentile_interval(np.concatenate(diffs)).tolist()

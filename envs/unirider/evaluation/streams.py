@@ -38,7 +38,7 @@ the evaluation callback then also used.
 from __future__ import annotations
 
 import argparse
-from typing import Callable
+from collections.abc import Callable
 
 from unirider.env import SEED_LIMIT  # reset seeds are below SEED_LIMIT = 2**64
 

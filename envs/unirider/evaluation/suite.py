@@ -44,8 +44,9 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -57,7 +58,14 @@ from unirider.evaluation.push_curve import CURVE_FILES, IMPULSES, curve, figure,
 from unirider.evaluation.push_curve import markdown as curve_markdown
 from unirider.evaluation.rollouts import add_progress_arg, episode_batch
 from unirider.evaluation.stats import BOOTSTRAP_SEED, iqm, percentile_interval, resample_counts
-from unirider.evaluation.streams import TEST_SEED, add_stream_args, check_episodes, chosen_seed, episode_span, int_at_least
+from unirider.evaluation.streams import (
+    TEST_SEED,
+    add_stream_args,
+    check_episodes,
+    chosen_seed,
+    episode_span,
+    int_at_least,
+)
 from unirider.evaluation.tables import interval_text
 
 #: The suite's tasks, in the table's order.
@@ -76,6 +84,8 @@ def task_config(task: str, bodies: dict[str, Any] | None = SUITE_BODIES) -> dict
     default body, for quick runs; building the 36 bodies' trims and controllers takes ~20 s)."""
     held_out = bodies is not None and task not in DEFAULT_BODY_TASKS
     return {**SUITE_CONFIG.get(task, {}), **({"bodies": bodies} if held_out else {})}
+
+
 #: Bootstrap resamples of the scores.
 SCORE_RESAMPLES = 2000
 #: What ``suite`` writes into ``--out``.
@@ -155,7 +165,11 @@ def scores(
         # A resample where a task's floor and ceiling tie gives that task no score: left out.
         ok = np.isfinite(stack).all(axis=1)
         point = float(iqm(np.array([per_task[t][p]["score"] for t in tasks])))
-        aggregate[p] = {"iqm": point, "iqm_ci95": percentile_interval(iqm(stack[ok], axis=1)).tolist() if ok.any() else [math.nan] * 2, "tasks": tasks}
+        aggregate[p] = {
+            "iqm": point,
+            "iqm_ci95": percentile_interval(iqm(stack[ok], axis=1)).tolist() if ok.any() else [math.nan] * 2,
+            "tasks": tasks,
+        }
     return {"tasks": per_task, "iqm": aggregate}
 
 
@@ -190,19 +204,31 @@ def markdown(result: dict[str, Any]) -> str:
     for name in result["summary"]:
         a = result["scores"]["iqm"][name]
         iqm_text = "–" if math.isnan(a["iqm"]) else f"{a['iqm']:.2f} [{a['iqm_ci95'][0]:.2f}, {a['iqm_ci95'][1]:.2f}]"
-        lines.append(f"| {name} | {tolerance_text(result['push_curve'][name]['tolerance'])} | {iqm_text} ({', '.join(a['tasks'])}) |")
+        lines.append(
+            f"| {name} | {tolerance_text(result['push_curve'][name]['tolerance'])} | {iqm_text} ({', '.join(a['tasks'])}) |"
+        )
     return "\n".join(lines)
 
 
 def compact(result: dict[str, Any]) -> str:
     """The headline: one row per policy, its survival per task, push tolerance and IQM."""
     tasks = list(next(iter(result["summary"].values())))
-    lines = ["| policy | " + " | ".join(tasks) + " | push tolerance | IQM of the scores [95 % CI] |", "|" + "---|" * (len(tasks) + 3)]
+    lines = [
+        "| policy | " + " | ".join(tasks) + " | push tolerance | IQM of the scores [95 % CI] |",
+        "|" + "---|" * (len(tasks) + 3),
+    ]
     for name, by_task in result["summary"].items():
-        cells = ["n/a" if "n/a" in s else interval_text(s["survival_rate"], s.get("survival_ci95"), 0, 100, " %") for s in by_task.values()]
+        cells = [
+            "n/a" if "n/a" in s else interval_text(s["survival_rate"], s.get("survival_ci95"), 0, 100, " %")
+            for s in by_task.values()
+        ]
         a = result["scores"]["iqm"][name]
         iqm_text = "–" if math.isnan(a["iqm"]) else f"{a['iqm']:.2f} [{a['iqm_ci95'][0]:.2f}, {a['iqm_ci95'][1]:.2f}]"
-        lines.append(f"| {name} | " + " | ".join(cells) + f" | {tolerance_text(result['push_curve'][name]['tolerance'])} | {iqm_text} |")
+        lines.append(
+            f"| {name} | "
+            + " | ".join(cells)
+            + f" | {tolerance_text(result['push_curve'][name]['tolerance'])} | {iqm_text} |"
+        )
     return "\n".join(lines)
 
 
@@ -232,7 +258,9 @@ def suite(
     if out is not None:
         check_out(Path(out), overwrite, SUITE_FILES)
     specs = list(policies)
-    loaded = load_all(specs + [r for r in (floor, ceiling) if r not in [p if isinstance(p, str) else p.name for p in specs]], trust)
+    loaded = load_all(
+        specs + [r for r in (floor, ceiling) if r not in [p if isinstance(p, str) else p.name for p in specs]], trust
+    )
     names = [p.name for _, p in loaded]
     for ref in (floor, ceiling):
         if ref not in names:
@@ -255,9 +283,22 @@ def suite(
             survived[task][policy.name] = np.array(rows.column("survived"), bool)
     curve_n = curve_episodes or episodes
     curves = {p.name: curve(p, curve_n, seed, num_threads, None, None, impulses, progress) for _, p in loaded}
-    result = {"summary": summary, "scores": scores(survived, floor, ceiling, unavailable=unavailable), "push_curve": curves}
+    result = {
+        "summary": summary,
+        "scores": scores(survived, floor, ceiling, unavailable=unavailable),
+        "push_curve": curves,
+    }
     table = compact(result) + "\n\n" + markdown(result)
-    settings = {"tasks": list(tasks), "episodes": episodes, "curve_episodes": curve_n, "seed": seed, "floor": floor, "ceiling": ceiling, "config": {t: task_config(t, bodies) for t in tasks}, "impulses": list(impulses)}
+    settings = {
+        "tasks": list(tasks),
+        "episodes": episodes,
+        "curve_episodes": curve_n,
+        "seed": seed,
+        "floor": floor,
+        "ceiling": ceiling,
+        "config": {t: task_config(t, bodies) for t in tasks},
+        "impulses": list(impulses),
+    }
     if out is not None:
         where = "bodies from the whole supported range" if bodies is not None else "the default body"
         text = f"Held-out test episodes ({episode_span(seed, 0, episodes)} per task; {where}).\n\n{table}\n"
@@ -274,25 +315,49 @@ def suite(
 
 def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.evaluation suite") -> int:
     ap = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n\n")[0])
-    ap.add_argument("--policy", action="append", help="as for the evaluation (repeatable; the floor and ceiling are added)")
+    ap.add_argument(
+        "--policy", action="append", help="as for the evaluation (repeatable; the floor and ceiling are added)"
+    )
     ap.add_argument("--episodes", type=int_at_least(1), default=50, help="test episodes per policy and task (>= 1)")
-    ap.add_argument("--curve-episodes", type=int_at_least(1), help="episodes per impulse of the recovery curve (default --episodes)")
-    ap.add_argument("--impulses", type=parse_impulses, default=list(IMPULSES), help="the recovery curve's impulses, N·s")
+    ap.add_argument(
+        "--curve-episodes", type=int_at_least(1), help="episodes per impulse of the recovery curve (default --episodes)"
+    )
+    ap.add_argument(
+        "--impulses", type=parse_impulses, default=list(IMPULSES), help="the recovery curve's impulses, N·s"
+    )
     ap.add_argument("--floor", default="lqr", help="the score's 0 (default lqr, the trim LQR)")
     ap.add_argument("--ceiling", default="mpc", help="the score's 1 (default mpc, the planner)")
     add_stream_args(ap)
     ap.add_argument("--num-threads", type=int_at_least(1), default=2)
     ap.add_argument("--out", default="results/suite", help="output folder")
     ap.add_argument("--overwrite", action="store_true")
-    ap.add_argument("--trust", action="store_true", help="load agent folders whose files do not match their manifest.json")
-    ap.add_argument("--default-body", action="store_true", help="ride the default body instead of the held-out bodies (quick runs)")
+    ap.add_argument(
+        "--trust", action="store_true", help="load agent folders whose files do not match their manifest.json"
+    )
+    ap.add_argument(
+        "--default-body", action="store_true", help="ride the default body instead of the held-out bodies (quick runs)"
+    )
     add_progress_arg(ap)
     args = ap.parse_args(argv)
     specs = args.policy or []
     if any(spec not in BASELINES for spec in specs):
         limit_torch_threads()
     try:
-        suite(specs, args.episodes, chosen_seed(args), args.num_threads, args.out, args.floor, args.ceiling, args.curve_episodes, args.impulses, bodies=None if args.default_body else SUITE_BODIES, overwrite=args.overwrite, trust=args.trust, progress=args.progress)
+        suite(
+            specs,
+            args.episodes,
+            chosen_seed(args),
+            args.num_threads,
+            args.out,
+            args.floor,
+            args.ceiling,
+            args.curve_episodes,
+            args.impulses,
+            bodies=None if args.default_body else SUITE_BODIES,
+            overwrite=args.overwrite,
+            trust=args.trust,
+            progress=args.progress,
+        )
     except (ValueError, OSError, ImportError) as e:
         print(f"{prog}: error: {e}", file=sys.stderr)
         return 2

@@ -35,9 +35,10 @@ import json
 import math
 import sys
 import time
+from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 import unirider
 from unirider.evaluation.agents import CONFIG, RLLIB, RLLIB_CHECKPOINT, versions
@@ -101,7 +102,9 @@ class RLlibConfig:
         if not 0 <= self.seed < TRAINING_SEED_LIMIT:
             found.append(("seed", f"must be in 0 … 2**32 - 1, got {self.seed}"))
         if self.minibatch_size > self.train_batch_size:
-            found.append(("minibatch_size", f"must be <= train_batch_size ({self.train_batch_size}), got {self.minibatch_size}"))
+            found.append(
+                ("minibatch_size", f"must be <= train_batch_size ({self.train_batch_size}), got {self.minibatch_size}")
+            )
         for name in ("lr", "action_scale"):
             value = getattr(self, name)
             if value is not None and not (math.isfinite(value) and value > 0):
@@ -116,7 +119,7 @@ class RLlibConfig:
             found.append(("address", "must not be empty (use auto for the cluster of this machine)"))
         return found
 
-    def resolved(self) -> "RLlibConfig":
+    def resolved(self) -> RLlibConfig:
         """A copy with the defaults that depend on other settings filled in; ``ValueError`` on
         a setting out of its range."""
         problems = self.problems()
@@ -178,8 +181,6 @@ def ppo_config(cfg: RLlibConfig, env_name: str = DEFAULT_NAME) -> Any:
 # --------------------------------------------------------------------------------------------
 # Training
 # --------------------------------------------------------------------------------------------
-
-
 
 
 def iteration_record(result: Mapping[str, Any]) -> dict[str, Any]:
@@ -255,8 +256,11 @@ def train_into(cfg: RLlibConfig, work: Path, effective: dict[str, Any], progress
             **asdict(cfg),
             "env_config_rllib": cfg.env_config_for_rllib(),
             "env_effective_config": effective,
-            "cluster": {"address": cfg.address or "local", "cpus": ray.cluster_resources().get("CPU"),
-                        "nodes": len([n for n in ray.nodes() if n.get("Alive")])},  # fmt: skip
+            "cluster": {
+                "address": cfg.address or "local",
+                "cpus": ray.cluster_resources().get("CPU"),
+                "nodes": len([n for n in ray.nodes() if n.get("Alive")]),
+            },  # fmt: skip
             "versions": versions("ray"),
         }
         write_json(work / CONFIG, record)
@@ -276,7 +280,11 @@ def train_into(cfg: RLlibConfig, work: Path, effective: dict[str, Any], progress
                 algo.save_to_path(str((work / "checkpoints" / f"iteration_{k:04d}").resolve()))
         wall = time.perf_counter() - t0
         algo.save_to_path(str((work / RLLIB_CHECKPOINT).resolve()))
-        record.update(wall_s=wall, iterations_done=len(results), env_steps_sampled=sum(r["env_steps_sampled"] or 0 for r in results))
+        record.update(
+            wall_s=wall,
+            iterations_done=len(results),
+            env_steps_sampled=sum(r["env_steps_sampled"] or 0 for r in results),
+        )
         write_json(work / CONFIG, record)
         write_json(work / "results.json", {"iterations": results})
         record["results"] = results
@@ -310,28 +318,62 @@ def parse_json_object(text: str) -> dict:
 def parse_args(argv: Sequence[str] | None, prog: str) -> tuple[RLlibConfig, bool]:
     d = RLlibConfig()
     ap = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n\n")[0])
-    ap.add_argument("--num-env-runners", type=int_at_least(1), default=d.num_env_runners, help="env-runner processes (one CPU each)")
-    ap.add_argument("--envs-per-runner", type=int_at_least(1), default=d.envs_per_runner, help="riders in each runner's native VectorEnv")
-    ap.add_argument("--address", default=None, help="an existing Ray cluster: auto, HOST:PORT or ray://HOST:PORT (default: start a local one)")
-    ap.add_argument("--iterations", type=int_at_least(1), default=d.iterations, help="PPO iterations (Algorithm.train calls)")
+    ap.add_argument(
+        "--num-env-runners", type=int_at_least(1), default=d.num_env_runners, help="env-runner processes (one CPU each)"
+    )
+    ap.add_argument(
+        "--envs-per-runner",
+        type=int_at_least(1),
+        default=d.envs_per_runner,
+        help="riders in each runner's native VectorEnv",
+    )
+    ap.add_argument(
+        "--address",
+        default=None,
+        help="an existing Ray cluster: auto, HOST:PORT or ray://HOST:PORT (default: start a local one)",
+    )
+    ap.add_argument(
+        "--iterations", type=int_at_least(1), default=d.iterations, help="PPO iterations (Algorithm.train calls)"
+    )
     ap.add_argument("--task", default=d.task, choices=unirider.TASKS)
     ap.add_argument("--residual", default=d.residual, choices=list(RESIDUALS), help="controller under the agent")
-    ap.add_argument("--action-scale", type=float, default=None, help="env action = scale · agent action (default 1, residual 0.1)")
+    ap.add_argument(
+        "--action-scale", type=float, default=None, help="env action = scale · agent action (default 1, residual 0.1)"
+    )
     ap.add_argument("--num-threads", type=int_at_least(1), default=d.num_threads, help="threads of each runner's batch")
-    ap.add_argument("--infos", action="store_true", help="keep the per-step info dicts in RLlib's episodes (slower; PPO needs none)")
-    ap.add_argument("--num-cpus", type=int_at_least(1), default=None, help="CPUs of the local cluster (default: every core)")
+    ap.add_argument(
+        "--infos", action="store_true", help="keep the per-step info dicts in RLlib's episodes (slower; PPO needs none)"
+    )
+    ap.add_argument(
+        "--num-cpus", type=int_at_least(1), default=None, help="CPUs of the local cluster (default: every core)"
+    )
     ap.add_argument("--seed", type=int_at_least(0), default=d.seed)
-    ap.add_argument("--train-batch-size", type=int_at_least(1), default=d.train_batch_size, help="env steps per iteration")
+    ap.add_argument(
+        "--train-batch-size", type=int_at_least(1), default=d.train_batch_size, help="env steps per iteration"
+    )
     ap.add_argument("--minibatch-size", type=int_at_least(1), default=d.minibatch_size)
     ap.add_argument("--num-epochs", type=int_at_least(1), default=d.num_epochs)
     ap.add_argument("--lr", type=float, default=d.lr)
     ap.add_argument("--gamma", type=float, default=d.gamma)
-    ap.add_argument("--hidden", type=int_at_least(1), nargs="+", default=list(d.hidden), help="hidden layer sizes of policy and value nets")
-    ap.add_argument("--checkpoint-every", type=int_at_least(0), default=0, help="iterations between checkpoints (0: only the final one)")
+    ap.add_argument(
+        "--hidden",
+        type=int_at_least(1),
+        nargs="+",
+        default=list(d.hidden),
+        help="hidden layer sizes of policy and value nets",
+    )
+    ap.add_argument(
+        "--checkpoint-every",
+        type=int_at_least(0),
+        default=0,
+        help="iterations between checkpoints (0: only the final one)",
+    )
     ap.add_argument("--env-config", type=parse_json_object, default={}, help="environment overrides, a JSON object")
     ap.add_argument("--params", type=parse_json_object, default={}, help="model parameter overrides, a JSON object")
     ap.add_argument("--out", default=None, help="run folder (default runs/rllib-ppo-<task>[-residual-<ctrl>]-s<seed>)")
-    ap.add_argument("--overwrite", action="store_true", help="replace an existing run at --out once the new one completes")
+    ap.add_argument(
+        "--overwrite", action="store_true", help="replace an existing run at --out once the new one completes"
+    )
     ap.add_argument("--quiet", action="store_true")
     a = ap.parse_args(argv)
     cfg = RLlibConfig(
@@ -350,7 +392,11 @@ def main(argv: Sequence[str] | None = None, prog: str = "unirider-rllib") -> int
     cfg, progress = parse_args(argv, prog)
     try:
         record = train(cfg, progress)
-    except (ValueError, FileExistsError, ModuleNotFoundError) as e:  # an occupied --out, a bad option, a cluster too small, no Ray
+    except (
+        ValueError,
+        FileExistsError,
+        ModuleNotFoundError,
+    ) as e:  # an occupied --out, a bad option, a cluster too small, no Ray
         print(f"{prog}: error: {e}", file=sys.stderr)
         return 2
     last = record["results"][-1]
