@@ -744,7 +744,9 @@ def observations(draw, valid: bool):
 
 
 OBS_ARG = Arg(observations(True), observations(False))
-KIND_ARG = Arg(st.sampled_from(["trim_lqr", "split_lqr"]), st.one_of(st.sampled_from(["lqr", "", "TRIM_LQR"]), GARBAGE))
+#: The baselines' names and the older names that alias them (the orbit LQR's solve is too slow here).
+FAST_KINDS = ["trim_lqr", "split_lqr"] + [a for a, k in _core.CONTROLLER_ALIASES.items() if k in ("trim_lqr", "split_lqr")]
+KIND_ARG = Arg(st.sampled_from(FAST_KINDS), st.one_of(st.sampled_from(["trim-lqr", "", "TRIM_LQR"]), GARBAGE))
 
 
 @budget(150)
@@ -754,9 +756,13 @@ def test_baseline_actions(args):
         actions = call("baseline_actions", _core.baseline_actions, **args)
         if ok(actions):
             assert actions.dtype == np.float32 and (np.abs(actions) <= 1.0).all()
-        if args.get("kind") in ("trim_lqr", "split_lqr") and "obs" in args:
+        kind = args.get("kind")
+        kind = _core.CONTROLLER_ALIASES.get(kind, kind) if isinstance(kind, str) else kind
+        if ok(actions) and kind != args["kind"]:  # an alias acts as the baseline it names
+            assert np.array_equal(actions, _core.baseline_actions(**{**args, "kind": kind}))
+        if kind in ("trim_lqr", "split_lqr") and "obs" in args:
             model = args.get("model")
-            cls = unirider.control.TrimLQRPolicy if args["kind"] == "trim_lqr" else unirider.control.SplitLQRPolicy
+            cls = unirider.control.TrimLQRPolicy if kind == "trim_lqr" else unirider.control.SplitLQRPolicy
             policy = cls(model if isinstance(model, Model) else None)
             call("Policy.predict", policy.predict, args["obs"])
 
@@ -1703,6 +1709,7 @@ COVERED = {
     "care": test_riccati, "dare": test_riccati, "linearize": test_linearize, "orbit": test_orbit, "trim": test_trim,
     "trim_table": test_trim_table, "zoh": test_zoh,
     "CONFIG_FIELDS": test_every_declared_field_is_thrown_at, "CONTROLLERS": test_batch, "EPISODE_FIELDS": test_batch,
+    "CONTROLLER_ALIASES": test_baseline_actions,
     "INFO_FIELDS": test_batch, "OBSERVATION_FIELDS": test_batch, "TERMINATION_NAMES": test_batch,
     "TASKS": test_gymnasium_env,
 }  # fmt: skip

@@ -200,6 +200,11 @@ def _describe(params: list[tuple[str, Any, bool, Any]]) -> str:
     return "(" + ", ".join(parts) + ")"
 
 
+#: Defaults the binding reads from the core, where the runtime signature can only show ``...``:
+#: the planner's settings (``MpcSettings::DEFAULT``), read back from a default planner.
+CORE_DEFAULTS: dict[str, Any] = {"MPC.__init__": lambda: core.MPC(1.0).settings}
+
+
 def _compare_params(
     where: str, runtime: inspect.Signature, stub: list[StubParam], drop_runtime_self: bool, drop_stub_self: bool
 ) -> None:
@@ -217,6 +222,9 @@ def _compare_params(
         f"{where}: parameters differ\n  runtime: {_describe(rt_view)}\n  stub:    {_describe(st_view)}"
     )
     for (name, _, has_default, rt_default), (_, _, _, st_default) in zip(rt_view, st_view):
+        if rt_default is Ellipsis and where in CORE_DEFAULTS:
+            # A default the binding takes from the core (a Rust expression, shown as ...).
+            rt_default = CORE_DEFAULTS[where]()[name]
         if has_default and st_default is not _ANY_DEFAULT:
             assert rt_default == st_default and type(rt_default) is type(st_default), (
                 f"{where}: default of {name!r} is {rt_default!r} at runtime, {st_default!r} in the stub"

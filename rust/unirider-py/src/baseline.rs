@@ -1,17 +1,19 @@
-//! The methods the three LQR baselines (`TrimLQR`, `SplitLQR`, `OrbitLQR`) share, written once:
-//! each class's `act`, `predict` and gain table call these with its own native controller.
+//! What the controller classes (`TrimLQR`, `SplitLQR`, `OrbitLQR`, `MPC`) share, written once:
+//! [`controller_class!`] declares each class with the methods every controller has, and their
+//! `act`, `predict` and gain tables call the functions here with the class's native controller.
 
 use numpy::{PyArray1, PyArray3, PyArrayMethods};
 use pyo3::prelude::*;
 use unirider::control::{torques_at_own_reference, Controller};
-use unirider::observation::Decoded;
+use unirider::physics::observation::Decoded;
 use unirider::Model;
 
 use crate::convert::{scalar, vector};
-use crate::guard::guarded;
+use crate::guard::native;
 use crate::predict::predict_with;
 
-/// `act(q, qd, t)`: the controller's torques (τb, τtL, τtR) in N·m at time t since `reset`.
+/// `act(q, qd, t)`: the controller's torques (τb, τtL, τtR) in N·m at time t since `reset`,
+/// with the GIL released (a planning step can take milliseconds, and polls for Ctrl-C).
 pub fn act<'py>(
     py: Python<'py>,
     controller: &mut dyn Controller,
@@ -21,7 +23,7 @@ pub fn act<'py>(
     t: f64,
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
     let (q, qd, t) = (vector::<4>(q, "q")?, vector::<4>(qd, "qd")?, scalar(t, "t")?);
-    let tau = guarded(|| controller.act(model, q, qd, t))?;
+    let tau = native(py, || controller.act(model, q, qd, t))?;
     Ok(PyArray1::from_slice(py, &tau))
 }
 
@@ -46,3 +48,103 @@ pub fn gains<'py>(py: Python<'py>, k: &[unirider::control::trim_lqr::Gain]) -> P
         .collect();
     PyArray1::from_vec(py, flat).reshape([k.len(), 3, 8])
 }
+
+/// Declares a controller's Python class: the struct (its native controller and the model it acts
+/// on) and the methods every controller has — `omega` and `theta_w0` (read-only), `reset(q0)`,
+/// `act(q, qd, t)` (GIL released, Ctrl-C polled) — beside the class's own methods.
+///
+/// `Name("PyName"): Native, new = Native::new;` adds what the LQR baselines share on top:
+/// `new(omega, model=None)`, `predict(obs)` on observations of its own reference speed (the
+/// native `act_observed`) and `__repr__`; `Name("PyName"): Native, custom;` leaves those to the
+/// class (the planner: its settings, its plan kept from call to call).
+macro_rules! controller_class {
+    (
+        $(#[$doc:meta])*
+        $py:ident ($name:literal): $native:ty, new = $new:path;
+        $($items:tt)*
+    ) => {
+        controller_class! {
+            $(#[$doc])*
+            $py ($name): $native, custom;
+
+            #[new]
+            #[pyo3(signature = (omega, model=None))]
+            fn new(py: Python<'_>, omega: f64, model: Option<&Bound<'_, PyModel>>) -> PyResult<Self> {
+                let omega = $crate::convert::scalar(omega, "omega")?;
+                let model = $crate::params::model_of(model)?;
+                let inner = $crate::guard::native(py, || $new(&model, omega))?;
+                Ok(Self { inner, model })
+            }
+
+            #[pyo3(signature = (obs, state=None, episode_start=None, deterministic=true))]
+            fn predict<'py>(
+                &self,
+                py: Python<'py>,
+                obs: &Bound<'py, PyAny>,
+                state: Option<&Bound<'py, PyAny>>,
+                episode_start: Option<&Bound<'py, PyAny>>,
+                deterministic: bool,
+            ) -> PyResult<(Bound<'py, PyAny>, Option<Py<PyAny>>)> {
+                let _ = (state, episode_start, deterministic);
+                let (c, model) = (&self.inner, &self.model);
+                let omega = unirider::Controller::omega(c);
+                $crate::baseline::predict(py, model, omega, obs, |d| c.act_observed(model, d))
+            }
+
+            fn __repr__(&self) -> String {
+                format!("unirider.control.{}(omega={})", $name, unirider::Controller::omega(&self.inner))
+            }
+
+            $($items)*
+        }
+    };
+    (
+        $(#[$doc:meta])*
+        $py:ident ($name:literal): $native:ty, custom;
+        $($items:tt)*
+    ) => {
+        $(#[$doc])*
+        #[pyclass(name = $name, module = "unirider._core")]
+        pub struct $py {
+            pub inner: $native,
+            model: unirider::Model,
+        }
+
+        #[pymethods]
+        impl $py {
+            /// The reference speed ω (rad/s of the wheel).
+            #[getter]
+            fn omega(&self) -> f64 {
+                unirider::Controller::omega(&self.inner)
+            }
+
+            /// θw0 of the wheel-angle reference θw0 + ω t (set by `reset`).
+            #[getter]
+            fn theta_w0(&self) -> f64 {
+                unirider::Controller::theta_w0(&self.inner)
+            }
+
+            /// Starts an episode at q0 (θw0 = q0[0] starts the wheel-angle reference).
+            fn reset(&mut self, q0: &Bound<'_, PyAny>) -> PyResult<()> {
+                let q0 = $crate::convert::vector::<4>(q0, "q0")?;
+                unirider::Controller::reset(&mut self.inner, q0);
+                Ok(())
+            }
+
+            /// The torques (τb, τtL, τtR) in N·m at time t since `reset`.
+            fn act<'py>(
+                &mut self,
+                py: Python<'py>,
+                q: &Bound<'py, PyAny>,
+                qd: &Bound<'py, PyAny>,
+                t: f64,
+            ) -> PyResult<Bound<'py, numpy::PyArray1<f64>>> {
+                $crate::baseline::act(py, &mut self.inner, &self.model, q, qd, t)
+            }
+
+            $($items)*
+        }
+    };
+}
+
+pub(crate) use controller_class;

@@ -12,9 +12,9 @@ use unirider::control::split_lqr::SplitLqr;
 use unirider::control::trim::{solve_trim, Trim, TrimTable};
 use unirider::control::trim_lqr::TrimLqr;
 use unirider::control::{riccati, torques_from_observations, Controller, ControllerKind};
-use unirider::Model;
 
 use crate::baseline;
+use crate::baseline::controller_class;
 use crate::convert::{arg, float_array, scalar, value_error, vector};
 use crate::guard::{guarded, native};
 use crate::params::{model_of, PyModel};
@@ -107,53 +107,14 @@ fn trim_table<'py>(
     Ok(list)
 }
 
-/// The trim-scheduled LQR with push-only allocation (spec §8.2) at reference speed ω.
-///
-/// `act(q, qd, t)` returns the push-only torques (τb, τtL, τtR) in N·m at time t since
-/// `reset(q0)` (θw0 = q0[0] starts the wheel-angle reference θw0 + ω t). `predict(obs)` is
-/// this controller (its gains at ω) on the environment's observation: rows of another
-/// reference speed are refused (`TrimLQRPolicy` follows each row's own ω_ref).
-#[pyclass(name = "TrimLQR", module = "unirider._core")]
-pub struct PyTrimLqr {
-    inner: TrimLqr,
-    model: Model,
-}
-
-#[pymethods]
-impl PyTrimLqr {
-    #[new]
-    #[pyo3(signature = (omega, model=None))]
-    fn new(py: Python<'_>, omega: f64, model: Option<&Bound<'_, PyModel>>) -> PyResult<Self> {
-        let omega = scalar(omega, "omega")?;
-        let model = model_of(model)?;
-        let inner = native(py, || TrimLqr::new(&model, omega))?;
-        Ok(PyTrimLqr { inner, model })
-    }
-
-    #[getter]
-    fn omega(&self) -> f64 {
-        self.inner.omega()
-    }
-
-    #[getter]
-    fn theta_w0(&self) -> f64 {
-        self.inner.theta_w0()
-    }
-
-    fn reset(&mut self, q0: &Bound<'_, PyAny>) -> PyResult<()> {
-        self.inner.reset(vector::<4>(q0, "q0")?);
-        Ok(())
-    }
-
-    fn act<'py>(
-        &mut self,
-        py: Python<'py>,
-        q: &Bound<'py, PyAny>,
-        qd: &Bound<'py, PyAny>,
-        t: f64,
-    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        baseline::act(py, &mut self.inner, &self.model, q, qd, t)
-    }
+controller_class! {
+    /// The trim-scheduled LQR with push-only allocation (spec §8.2) at reference speed ω.
+    ///
+    /// `act(q, qd, t)` returns the push-only torques (τb, τtL, τtR) in N·m at time t since
+    /// `reset(q0)` (θw0 = q0[0] starts the wheel-angle reference θw0 + ω t). `predict(obs)` is
+    /// this controller (its gains at ω) on the environment's observation: rows of another
+    /// reference speed are refused (`TrimLQRPolicy` follows each row's own ω_ref).
+    PyTrimLqr("TrimLQR"): TrimLqr, new = TrimLqr::new;
 
     /// One step with diagnostics: the command before allocation and the allocation's result.
     fn step<'py>(
@@ -185,65 +146,13 @@ impl PyTrimLqr {
         let a: Vec<f64> = (0..table.trims.len()).map(|i| table.angle(i)).collect();
         PyArray1::from_vec(py, a)
     }
-
-    #[pyo3(signature = (obs, state=None, episode_start=None, deterministic=true))]
-    fn predict<'py>(
-        &self,
-        py: Python<'py>,
-        obs: &Bound<'py, PyAny>,
-        state: Option<&Bound<'py, PyAny>>,
-        episode_start: Option<&Bound<'py, PyAny>>,
-        deterministic: bool,
-    ) -> PyResult<(Bound<'py, PyAny>, Option<Py<PyAny>>)> {
-        let _ = (state, episode_start, deterministic);
-        let (c, model) = (&self.inner, &self.model);
-        baseline::predict(py, model, c.omega(), obs, |d| c.act_observed(model, d))
-    }
-
-    fn __repr__(&self) -> String {
-        format!("unirider.control.TrimLQR(omega={})", self.inner.omega())
-    }
 }
 
-/// The paper's split LQR (spec §8.1) at reference speed ω: `act` returns (τb, τtL, τtR) in
-/// N·m by the leg rule (no pedal-force enforcement: that is the paper's controller).
-/// `predict(obs)` is this controller on observations of its own reference speed ω.
-#[pyclass(name = "SplitLQR", module = "unirider._core")]
-pub struct PySplitLqr {
-    inner: SplitLqr,
-    model: Model,
-}
-
-#[pymethods]
-impl PySplitLqr {
-    #[new]
-    #[pyo3(signature = (omega, model=None))]
-    fn new(py: Python<'_>, omega: f64, model: Option<&Bound<'_, PyModel>>) -> PyResult<Self> {
-        let omega = scalar(omega, "omega")?;
-        let model = model_of(model)?;
-        let inner = native(py, || SplitLqr::new(&model, omega))?;
-        Ok(PySplitLqr { inner, model })
-    }
-
-    #[getter]
-    fn omega(&self) -> f64 {
-        self.inner.omega()
-    }
-
-    fn reset(&mut self, q0: &Bound<'_, PyAny>) -> PyResult<()> {
-        self.inner.reset(vector::<4>(q0, "q0")?);
-        Ok(())
-    }
-
-    fn act<'py>(
-        &mut self,
-        py: Python<'py>,
-        q: &Bound<'py, PyAny>,
-        qd: &Bound<'py, PyAny>,
-        t: f64,
-    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        baseline::act(py, &mut self.inner, &self.model, q, qd, t)
-    }
+controller_class! {
+    /// The paper's split LQR (spec §8.1) at reference speed ω: `act` returns (τb, τtL, τtR) in
+    /// N·m by the leg rule (no pedal-force enforcement: that is the paper's controller).
+    /// `predict(obs)` is this controller on observations of its own reference speed ω.
+    PySplitLqr("SplitLQR"): SplitLqr, new = SplitLqr::new;
 
     /// The two gains and their linear models: `k_ws` (4,) on [θw − θw_ref, θs, θ̇w − ω, θ̇s],
     /// `k_b` (2,) on [θb, θ̇b], with `a_ws` (4, 4), `b_ws` (4,), `a_b` (2, 2), `b_b` (2,).
@@ -257,24 +166,6 @@ impl PySplitLqr {
         d.set_item("a_b", PyArray2::from_vec2(py, &g.a_b.map(|r| r.to_vec()))?)?;
         d.set_item("b_b", PyArray1::from_slice(py, &g.b_b))?;
         Ok(d)
-    }
-
-    #[pyo3(signature = (obs, state=None, episode_start=None, deterministic=true))]
-    fn predict<'py>(
-        &self,
-        py: Python<'py>,
-        obs: &Bound<'py, PyAny>,
-        state: Option<&Bound<'py, PyAny>>,
-        episode_start: Option<&Bound<'py, PyAny>>,
-        deterministic: bool,
-    ) -> PyResult<(Bound<'py, PyAny>, Option<Py<PyAny>>)> {
-        let _ = (state, episode_start, deterministic);
-        let (c, model) = (&self.inner, &self.model);
-        baseline::predict(py, model, c.omega(), obs, |d| c.act_observed(model, d))
-    }
-
-    fn __repr__(&self) -> String {
-        format!("unirider.control.SplitLQR(omega={})", self.inner.omega())
     }
 }
 
@@ -398,6 +289,11 @@ fn py_zoh<'py>(py: Python<'py>, a: &Bound<'py, PyAny>, b: &Bound<'py, PyAny>, ts
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("CONTROLLERS", PyTuple::new(m.py(), ControllerKind::NAMES)?)?;
+    let aliases = PyDict::new(m.py());
+    for (alias, kind) in ControllerKind::ALIASES {
+        aliases.set_item(alias, kind.name())?;
+    }
+    m.add("CONTROLLER_ALIASES", aliases)?;
     m.add_class::<PyTrimLqr>()?;
     m.add_class::<PySplitLqr>()?;
     m.add_function(wrap_pyfunction!(trim, m)?)?;

@@ -5,7 +5,7 @@ use numpy::{PyArray1, PyArray2};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
-use unirider::kinematics::V2;
+use unirider::physics::kinematics::V2;
 use unirider::simulate::{simulate, Torques};
 use unirider::{Model, Params, PedalMode};
 
@@ -13,6 +13,9 @@ use crate::control::controller_from;
 use crate::convert::{number, rows, scalar, value_error, vector};
 use crate::guard::{guarded, native};
 use crate::params::{overrides_json, params_from_dict, params_to_dict, PyModel};
+
+/// `(P0 (2,), G (2, 3))` of `P = P0 + G τ`.
+type PedalAffinePair<'py> = (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray2<f64>>);
 
 fn point<'py>(py: Python<'py>, v: V2<f64>) -> Bound<'py, PyArray1<f64>> {
     PyArray1::from_slice(py, &v.re())
@@ -114,7 +117,7 @@ impl PyModel {
         py: Python<'py>,
         q: &Bound<'py, PyAny>,
         qd: &Bound<'py, PyAny>,
-    ) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray2<f64>>)> {
+    ) -> PyResult<PedalAffinePair<'py>> {
         let (q, qd) = (vector::<4>(q, "q")?, vector::<4>(qd, "qd")?);
         let a = guarded(|| self.inner.pedal_affine(q, qd))?;
         let g = PyArray2::from_vec2(py, &a.g.map(|r| r.to_vec())).expect("2×3 rows");
@@ -261,7 +264,7 @@ const SADDLE_NAMES: [&str; 10] = [
     "mbp_q",
 ];
 
-fn saddle_fields(s: &unirider::saddle::Saddle) -> [(&'static str, f64); 10] {
+fn saddle_fields(s: &unirider::physics::saddle::Saddle) -> [(&'static str, f64); 10] {
     let v = [
         s.cp,
         s.tau_s,

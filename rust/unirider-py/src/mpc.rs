@@ -1,34 +1,42 @@
 //! `unirider._core.MPC`: the planner of `control/mpc.rs` as a controller for `Model.simulate`
 //! and as a policy on consecutive observations of one rider.
 
-use numpy::PyArray1;
 use pyo3::prelude::*;
+use pyo3::types::PyDict;
 use unirider::control::mpc::{Mpc, MpcNominal, MpcSettings};
-use unirider::control::pedal_rule::PedalMode;
 use unirider::control::{torques_at_own_reference, Controller};
-use unirider::Model;
+use unirider::physics::pedal_rule::PedalMode;
 
-use crate::convert::{arg, scalar, value_error, vector};
+use crate::baseline::controller_class;
+use crate::convert::{arg, scalar, value_error};
 use crate::guard::native;
 use crate::params::{model_of, PyModel};
 use crate::predict::predict_with;
 
-/// Predictive sampling around the trim LQR or the orbit LQR at reference speed ω (control/mpc.rs).
-///
-/// `MPC(omega, horizon=30, samples=32, sigma=0.3, knots=4, relax=0.9, screen=True, seed=0,
-/// pedal_mode="project", model=None, nominal="trim_lqr")`: `act(q, qd, t)` after `reset(q0)` plans and returns the
-/// torques (τb, τtL, τtR) in N·m; `predict(obs)` plans from one observation of a rider whose
-/// consecutive observations it is given (it keeps its plan from call to call: one MPC a rider).
-#[pyclass(name = "MPC", module = "unirider._core")]
-pub struct PyMpc {
-    pub inner: Mpc,
-    model: Model,
-}
+controller_class! {
+    /// Predictive sampling around the trim LQR or the orbit LQR at reference speed ω (control/mpc.rs).
+    ///
+    /// `MPC(omega, horizon, samples, sigma, knots, relax, screen, seed, pedal_mode="project",
+    /// model=None, nominal)`, each setting's default the core's (`MpcSettings::DEFAULT`: 30, 32,
+    /// 0.3, 4, 0.9, True, 0, "trim_lqr"): `act(q, qd, t)` after `reset(q0)` plans and returns the
+    /// torques (τb, τtL, τtR) in N·m; `predict(obs)` plans from one observation of a rider whose
+    /// consecutive observations it is given (it keeps its plan from call to call: one MPC a rider).
+    PyMpc("MPC"): Mpc, custom;
 
-#[pymethods]
-impl PyMpc {
     #[new]
-    #[pyo3(signature = (omega, horizon=30, samples=32, sigma=0.3, knots=4, relax=0.9, screen=true, seed=0, pedal_mode="project", model=None, nominal="trim_lqr"))]
+    #[pyo3(signature = (
+        omega,
+        horizon = MpcSettings::DEFAULT.horizon,
+        samples = MpcSettings::DEFAULT.samples,
+        sigma = MpcSettings::DEFAULT.sigma,
+        knots = MpcSettings::DEFAULT.knots,
+        relax = MpcSettings::DEFAULT.relax,
+        screen = MpcSettings::DEFAULT.screen,
+        seed = MpcSettings::DEFAULT.seed,
+        pedal_mode = MpcSettings::DEFAULT.pedal_mode.name(),
+        model = None,
+        nominal = MpcSettings::DEFAULT.nominal.name(),
+    ))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -62,28 +70,22 @@ impl PyMpc {
         Ok(PyMpc { inner, model })
     }
 
+    /// The planner's settings, by the constructor's argument names (their defaults are the
+    /// core's `MpcSettings::DEFAULT`).
     #[getter]
-    fn omega(&self) -> f64 {
-        self.inner.omega()
-    }
-
-    /// Starts an episode at q0: the wheel-angle reference θw0 + ω t from q0[0], an empty plan.
-    fn reset(&mut self, q0: &Bound<'_, PyAny>) -> PyResult<()> {
-        self.inner.reset(vector::<4>(q0, "q0")?);
-        Ok(())
-    }
-
-    fn act<'py>(
-        &mut self,
-        py: Python<'py>,
-        q: &Bound<'py, PyAny>,
-        qd: &Bound<'py, PyAny>,
-        t: f64,
-    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let (q, qd, t) = (vector::<4>(q, "q")?, vector::<4>(qd, "qd")?, scalar(t, "t")?);
-        let (inner, model) = (&mut self.inner, &self.model);
-        let tau = native(py, || inner.act(model, q, qd, t))?;
-        Ok(PyArray1::from_slice(py, &tau))
+    fn settings<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let s = self.inner.settings();
+        let d = PyDict::new(py);
+        d.set_item("horizon", s.horizon)?;
+        d.set_item("samples", s.samples)?;
+        d.set_item("sigma", s.sigma)?;
+        d.set_item("knots", s.knots)?;
+        d.set_item("relax", s.relax)?;
+        d.set_item("screen", s.screen)?;
+        d.set_item("seed", s.seed)?;
+        d.set_item("pedal_mode", s.pedal_mode.name())?;
+        d.set_item("nominal", s.nominal.name())?;
+        Ok(d)
     }
 
     /// Actions τ/τmax for one observation (20,) of this rider, or consecutive rows (n, 20) of it.

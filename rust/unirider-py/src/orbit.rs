@@ -7,11 +7,10 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use unirider::control::orbit::{orbit as solve_orbit, Orbit, OrbitOptions};
 use unirider::control::orbit_lqr::OrbitLqr;
-use unirider::control::Controller;
-use unirider::Model;
 
 use crate::baseline;
-use crate::convert::{scalar, vector};
+use crate::baseline::controller_class;
+use crate::convert::scalar;
 use crate::guard::native;
 use crate::params::{model_of, PyModel};
 
@@ -84,50 +83,11 @@ fn orbit<'py>(
     orbit_dict(py, &o)
 }
 
-/// The periodic LQR around the orbit at reference speed ω (spec §8.3), with the trim LQR's
-/// push-only allocation every control step. `act(q, qd, t)` returns (τb, τtL, τtR) in N·m at
-/// time t since `reset(q0)`; `predict(obs)` is this controller on observations of its own ω.
-#[pyclass(name = "OrbitLQR", module = "unirider._core")]
-pub struct PyOrbitLqr {
-    pub inner: OrbitLqr,
-    model: Model,
-}
-
-#[pymethods]
-impl PyOrbitLqr {
-    #[new]
-    #[pyo3(signature = (omega, model=None))]
-    fn new(py: Python<'_>, omega: f64, model: Option<&Bound<'_, PyModel>>) -> PyResult<Self> {
-        let omega = scalar(omega, "omega")?;
-        let model = model_of(model)?;
-        let inner = native(py, || OrbitLqr::new(&model, omega))?;
-        Ok(PyOrbitLqr { inner, model })
-    }
-
-    #[getter]
-    fn omega(&self) -> f64 {
-        self.inner.omega()
-    }
-
-    #[getter]
-    fn theta_w0(&self) -> f64 {
-        self.inner.theta_w0()
-    }
-
-    fn reset(&mut self, q0: &Bound<'_, PyAny>) -> PyResult<()> {
-        self.inner.reset(vector::<4>(q0, "q0")?);
-        Ok(())
-    }
-
-    fn act<'py>(
-        &mut self,
-        py: Python<'py>,
-        q: &Bound<'py, PyAny>,
-        qd: &Bound<'py, PyAny>,
-        t: f64,
-    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        baseline::act(py, &mut self.inner, &self.model, q, qd, t)
-    }
+controller_class! {
+    /// The periodic LQR around the orbit at reference speed ω (spec §8.3), with the trim LQR's
+    /// push-only allocation every control step. `act(q, qd, t)` returns (τb, τtL, τtR) in N·m at
+    /// time t since `reset(q0)`; `predict(obs)` is this controller on observations of its own ω.
+    PyOrbitLqr("OrbitLQR"): OrbitLqr, new = OrbitLqr::new;
 
     /// The orbit it tracks (the dict of `control.orbit`).
     fn orbit<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
@@ -137,24 +97,6 @@ impl PyOrbitLqr {
     /// The periodic gains K, shape (n, 3, 8), one per orbit step: u = τ̄ − K (x − x̄).
     fn gains<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray3<f64>>> {
         baseline::gains(py, &self.inner.gains().k)
-    }
-
-    #[pyo3(signature = (obs, state=None, episode_start=None, deterministic=true))]
-    fn predict<'py>(
-        &self,
-        py: Python<'py>,
-        obs: &Bound<'py, PyAny>,
-        state: Option<&Bound<'py, PyAny>>,
-        episode_start: Option<&Bound<'py, PyAny>>,
-        deterministic: bool,
-    ) -> PyResult<(Bound<'py, PyAny>, Option<Py<PyAny>>)> {
-        let _ = (state, episode_start, deterministic);
-        let (c, model) = (&self.inner, &self.model);
-        baseline::predict(py, model, c.omega(), obs, |d| c.act_observed(model, d))
-    }
-
-    fn __repr__(&self) -> String {
-        format!("unirider.control.OrbitLQR(omega={})", self.inner.omega())
     }
 }
 

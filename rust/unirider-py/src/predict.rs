@@ -4,7 +4,7 @@ use numpy::{PyArray1, PyArrayMethods};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use unirider::control::actions_from_torques;
-use unirider::observation::{Layout, BASE_SIZE, MAX_SIZE};
+use unirider::physics::observation::{Layout, BASE_SIZE, MAX_SIZE};
 use unirider::Model;
 
 use crate::convert::float_array;

@@ -27,9 +27,12 @@ fn table<'py>(py: Python<'py>, fields: &[Field]) -> PyResult<Bound<'py, PyTuple>
 /// Every observation entry, each with the block it belongs to ("base": always present).
 fn observation_table<'py>(py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
     let blocks = [
-        ("base", unirider::observation::FIELDS),
-        ("activation", unirider::observation::activation::ACTIVATION_FIELDS),
-        ("body", unirider::observation::body::BODY_FIELDS),
+        ("base", unirider::physics::observation::FIELDS),
+        (
+            "activation",
+            unirider::physics::observation::activation::ACTIVATION_FIELDS,
+        ),
+        ("body", unirider::physics::observation::body::BODY_FIELDS),
     ];
     let mut rows = Vec::new();
     for (block, fields) in blocks {

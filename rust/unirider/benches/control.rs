@@ -4,12 +4,12 @@
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use std::hint::black_box;
-use unirider::control::allocation::push_only;
 use unirider::control::mpc::{Mpc, MpcSettings};
 use unirider::control::orbit::{orbit, orbit_continued, orbit_from_trims, OrbitOptions};
 use unirider::control::split_lqr::SplitLqr;
 use unirider::control::trim_lqr::TrimLqr;
 use unirider::control::Controller;
+use unirider::physics::push_only::push_only;
 use unirider::{Model, Params};
 
 /// What a new orbit speed costs (issue 19's budget: 10 s on 2 cores): 25 rad/s continued from
@@ -48,7 +48,7 @@ fn bench_control(c: &mut Criterion) {
     c.bench_function("push_only, pedal rows active", |b| {
         b.iter(|| push_only(black_box(&hessian), black_box(&lifting), &pedals, 0.0, &limit))
     });
-    let infeasible = unirider::pedals::PedalAffine {
+    let infeasible = unirider::physics::pedals::PedalAffine {
         p0: [10.0, -190.0],
         g: [[0.0, 1.0, 0.0], [0.0, -1.0, 0.0]],
     };

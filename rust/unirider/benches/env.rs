@@ -13,7 +13,7 @@ fn batch(n: usize, threads: usize, lanes: bool) -> (Batch, Buffers) {
     let cfg = EnvConfig::preset(Task::Ride, &p);
     let mut b = Batch::new(Model::new(p).unwrap(), cfg, n, 0, 0, threads, Autoreset::NextStep).unwrap();
     b.set_lanes(lanes);
-    let mut buf = Buffers::new(n, unirider::observation::BASE_SIZE);
+    let mut buf = Buffers::new(n, unirider::physics::observation::BASE_SIZE);
     b.reset(Seeds::Keep, None, &mut buf.outputs()).unwrap();
     (b, buf)
 }

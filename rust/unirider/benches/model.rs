@@ -37,7 +37,7 @@ fn bench_model(c: &mut Criterion) {
     });
     c.bench_function("accelerations (q̈) x4, lanes", |b| {
         b.iter(|| {
-            unirider::lanes::accelerations_x4(&model, black_box(states), black_box([qd; 4]), black_box([tau; 4]))
+            unirider::simd::lanes::accelerations_x4(&model, black_box(states), black_box([qd; 4]), black_box([tau; 4]))
                 .unwrap()
         })
     });

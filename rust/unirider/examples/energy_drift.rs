@@ -15,11 +15,11 @@ fn main() {
     println!("| dt | steps | max abs(E − E0) [J] | relative | ratio to previous |");
     println!("|---|---|---|---|---|");
     let mut previous: Option<f64> = None;
-    for dt in [0.008, 0.004, 0.002, 0.001, 0.0005, 0.00025] {
+    for dt in [0.008f64, 0.004, 0.002, 0.001, 0.0005, 0.00025] {
         let mut s = State::new([0.3, -0.05, -0.05, 0.0], [2.0, 0.3, -0.2, 0.1]);
         let (t0, v0) = model.energy(s.q, s.qd).expect("valid start");
         let e0 = t0 + v0;
-        let steps = (horizon / dt as f64).round() as usize;
+        let steps = (horizon / dt).round() as usize;
         let mut worst: f64 = 0.0;
         for _ in 0..steps {
             s = model

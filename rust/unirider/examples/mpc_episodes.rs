@@ -1,13 +1,13 @@
 //! The planner's cost on real episodes: `episodes` 10-s episodes of the in-batch planner
 //! (zero actions, the task's test-like starts) in one batch, with the wall time per episode and
-//! the control steps its rollouts simulated (what pruning saves).
+//! the control steps its rollouts simulated (what pruning saves), read off each episode's own
+//! planner as its episode ends.
 //!
 //!     cargo run -p unirider --release --example mpc_episodes -- ride 8 2
 //!     cargo run -p unirider --release --example mpc_episodes -- push 8 2
 
 use std::time::Instant;
 
-use unirider::control::mpc::rollout_steps;
 use unirider::env::{Autoreset, Batch, Buffers, EnvConfig, Seeds, Task};
 use unirider::{Model, Params};
 
@@ -37,19 +37,20 @@ fn main() {
     let mut buf = Buffers::new(episodes, batch.obs_size());
     batch.reset(Seeds::One(1), None, &mut buf.outputs()).unwrap();
     let zero = vec![0.0; 3 * episodes];
-    let (mut alive, mut rode) = (vec![true; episodes], 0);
-    let (start, simulated) = (Instant::now(), rollout_steps());
+    let (mut alive, mut rode, mut simulated) = (vec![true; episodes], 0, 0);
+    let start = Instant::now();
     for _ in 0..steps {
         batch.step(&zero, &mut buf.outputs()).unwrap();
         for i in 0..episodes {
             if alive[i] && (buf.terminated[i] || buf.truncated[i]) {
                 alive[i] = false;
                 rode += buf.truncated[i] as usize;
+                // Next-step autoreset: the rider keeps its episode's planner until the next step.
+                simulated += batch.riders()[i].controller().map_or(0, |c| c.rollout_steps());
             }
         }
     }
     let wall = start.elapsed().as_secs_f64();
-    let simulated = rollout_steps() - simulated;
     println!(
         "{} × {episodes} episodes of {steps} control steps, {threads} threads: rode {rode}, {wall:.2} s \
          ({:.3} s per episode), rollout control steps {simulated} ({:.0} per episode)",

@@ -23,7 +23,7 @@ fn main() {
     )
     .expect("a valid batch");
     b.set_lanes(lanes);
-    let mut buf = Buffers::new(n, unirider::observation::BASE_SIZE);
+    let mut buf = Buffers::new(n, unirider::physics::observation::BASE_SIZE);
     b.reset(Seeds::Keep, None, &mut buf.outputs()).expect("reset");
     let mut z = 1u64;
     let mut actions = vec![0.0; 3 * n];

@@ -3,15 +3,15 @@
 
 pub mod metrics;
 
-use crate::control::pedal_rule::{PedalMode, PedalRule};
 use crate::control::Controller;
-use crate::dynamics::NU;
 use crate::error::{Error, Result};
-use crate::integrate::{rk4_step_from, State};
 use crate::interrupt;
-use crate::kinematics::NQ;
-use crate::model::Model;
-use crate::saddle::Saddle;
+use crate::physics::dynamics::NU;
+use crate::physics::integrate::{rk4_step_from, State};
+use crate::physics::kinematics::NQ;
+use crate::physics::model::Model;
+use crate::physics::pedal_rule::{PedalMode, PedalRule};
+use crate::physics::saddle::Saddle;
 
 /// The longest trajectory `simulate` records (≈ 1.5 GB of samples).
 pub const MAX_SAMPLES: f64 = 1e7;
@@ -171,7 +171,7 @@ pub fn simulate(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::params::Params;
+    use crate::physics::params::Params;
 
     /// Deterministic uniform numbers in [lo, hi) (xorshift64*).
     struct Draw(u64);

@@ -7,7 +7,7 @@
 use rand::{Rng, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
 use unirider::env::{Autoreset, Batch, Buffers, EnvConfig, Seeds, Task};
-use unirider::lanes::{accelerations_x4, avx2};
+use unirider::simd::lanes::{accelerations_x4, avx2};
 use unirider::{Model, Params};
 
 fn uniform(rng: &mut Xoshiro256PlusPlus, lo: f64, hi: f64) -> f64 {

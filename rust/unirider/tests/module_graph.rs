@@ -547,6 +547,55 @@ fn the_core_has_no_module_cycles() {
     assert_acyclic(&Path::new(env!("CARGO_MANIFEST_DIR")).join("src"));
 }
 
+/// The core's groups, bottom first: a module may name its own group and those below it, never
+/// one above (`src/lib.rs`). The crate root is the face and re-exports from every group.
+const LAYERS: [&[&str]; 6] = [
+    &["error", "named", "schema", "interrupt"],
+    &["physics"],
+    &["simd"],
+    &["control"],
+    &["simulate"],
+    &["env"],
+];
+
+fn layer(m: &Module) -> Option<usize> {
+    let top = m.first()?;
+    LAYERS.iter().position(|group| group.contains(&top.as_str()))
+}
+
+/// The references that run back up the layers, as "from -> to (line)".
+fn arrows_up(g: &Graph) -> Vec<String> {
+    g.edges
+        .iter()
+        .filter(|((from, to), _)| !from.is_empty() && layer(to) > layer(from))
+        .map(|((from, to), (_, line))| format!("{} -> {} (line {line})", name(from), name(to)))
+        .collect()
+}
+
+#[test]
+fn the_cores_arrows_point_down_only() {
+    let sources = sources_of(&Path::new(env!("CARGO_MANIFEST_DIR")).join("src"));
+    let unplaced: Vec<String> = sources
+        .iter()
+        .filter(|(m, _)| !m.is_empty() && layer(m).is_none())
+        .map(|(m, _)| name(m))
+        .collect();
+    assert!(unplaced.is_empty(), "modules in no layer of LAYERS: {unplaced:?}");
+    let up = arrows_up(&graph(&sources));
+    assert!(up.is_empty(), "references back up the layers:\n  {}", up.join("\n  "));
+}
+
+#[test]
+fn checker_finds_an_arrow_back_up() {
+    let g = synthetic(&[
+        ("", "pub mod physics; pub mod control; pub use control::C;"),
+        ("physics", "pub mod pedals;"),
+        ("physics::pedals", "use crate::control::C;"),
+        ("control", "use crate::physics::pedals; pub struct C;"),
+    ]);
+    assert_eq!(arrows_up(&g), ["physics::pedals -> control (line 1)"]);
+}
+
 #[test]
 fn the_binding_has_no_module_cycles() {
     assert_acyclic(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../unirider-py/src"));
@@ -651,7 +700,7 @@ fn checker_reads_this_crate() {
         g.edges.contains_key(&(m(a), m(b)))
     };
     // A sample of references the sources are known to make, one of each form.
-    assert!(edge("model", "dynamics"), "use crate::…");
+    assert!(edge("physics::model", "physics::dynamics"), "use crate::…");
     assert!(edge("control::split_lqr", "control"), "use super::…");
     assert!(edge("control::trim_lqr", "control::riccati"), "use super::child");
     assert!(edge("env::task", "control::trim_lqr"), "an inline crate:: path");

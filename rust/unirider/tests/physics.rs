@@ -3,9 +3,9 @@
 //! formulation, force balance and left/right mirror symmetry.
 
 use nalgebra::{DMatrix, DVector};
-use unirider::constraints::{jacobian, residual, NC};
-use unirider::jet::{Jet, Real};
-use unirider::kinematics::{coordinates, idx, kinematics, NQ, NX};
+use unirider::physics::constraints::{jacobian, residual, NC};
+use unirider::physics::jet::{Jet, Real};
+use unirider::physics::kinematics::{coordinates, idx, kinematics, NQ, NX};
 use unirider::{Model, Params, State};
 
 /// A small deterministic generator of test states (no test should depend on luck).
@@ -121,7 +121,7 @@ fn constraint_reaction_matches_the_papers_eq_31() {
         let c = jacobian(p, &k.x);
         let c = DMatrix::from_fn(NC, NX, |r, i| c[r][i]);
         let m_inv = DMatrix::from_diagonal(&mass.map(|m| 1.0 / m));
-        let h = DVector::from_row_slice(&unirider::dynamics::applied_forces(p, model.mass(), &qd, &tau));
+        let h = DVector::from_row_slice(&unirider::physics::dynamics::applied_forces(p, model.mass(), &qd, &tau));
         let dd_qd = DVector::from_row_slice(&k.dd_qd);
         // eq. 31: Cᵀλ = Cᵀ (C M⁻¹ Cᵀ)⁻¹ C (Ḋq̇ − M⁻¹h)
         let lambda = (&c * &m_inv * c.transpose())

@@ -4,8 +4,8 @@
 
 use unirider::env::step_info::info;
 use unirider::env::{Autoreset, Batch, Buffers, EnvConfig, Seeds, Task, INFO_SIZE};
-use unirider::integrate::rk4_step;
-use unirider::kinematics::{idx, NQ};
+use unirider::physics::integrate::rk4_step;
+use unirider::physics::kinematics::{idx, NQ};
 use unirider::{Model, Params, State};
 
 const STATES: [([f64; NQ], [f64; NQ]); 3] = [
@@ -39,7 +39,7 @@ fn the_generalized_push_force_is_the_body_centres_jacobian_times_f() {
         // q̈ follows: Mq (q̈_pushed − q̈) = Jᵀ F; the RK4 stages' path (Model::pushed) agrees.
         let tau = [5.0, 20.0, 10.0];
         let (a0, a1) = (plain.qdd(&tau), pushed.qdd(&tau));
-        let stages = unirider::integrate::Accelerations::qdd(&model.pushed(force), q, qd, tau).unwrap();
+        let stages = unirider::physics::integrate::Accelerations::qdd(&model.pushed(force), q, qd, tau).unwrap();
         for r in 0..NQ {
             let lhs: f64 = (0..NQ).map(|c| plain.mq[r][c] * (a1[c] - a0[c])).sum();
             assert!((lhs - (pushed.bias[r] - plain.bias[r])).abs() < 1e-9);
@@ -134,7 +134,7 @@ fn the_track_task_changes_the_reference_and_keeps_the_wheel_reference_continuous
     );
     let width = obs[0].len() / 2;
     let omega = unirider::schema::index_of(unirider::env::INFO_FIELDS, "omega_ref");
-    let wheel_error = unirider::observation::WHEEL_ERROR;
+    let wheel_error = unirider::physics::observation::WHEEL_ERROR;
     let mut changes = 0;
     for k in 1..infos.len() {
         for i in 0..2 {

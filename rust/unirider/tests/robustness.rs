@@ -89,7 +89,7 @@ fn thread_counts_and_rider_indices_are_bounded() {
 #[test]
 fn a_snapshot_must_fit_its_batch() {
     let mut b = batch(serde_json::Value::Null, 2, 0, 1).unwrap();
-    let mut buf = Buffers::new(2, unirider::observation::BASE_SIZE);
+    let mut buf = Buffers::new(2, unirider::physics::observation::BASE_SIZE);
     b.reset(Seeds::One(5), None, &mut buf.outputs()).unwrap();
     b.step(&[0.0; 6], &mut buf.outputs()).unwrap();
     let good = b.snapshot();

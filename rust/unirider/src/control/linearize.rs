@@ -7,11 +7,11 @@
 
 use nalgebra::{SMatrix, SVector};
 
-use crate::dynamics::{Dynamics, NU};
 use crate::error::{check_finite, Error, Result};
-use crate::jet::Jet;
-use crate::kinematics::NQ;
-use crate::model::Model;
+use crate::physics::dynamics::{Dynamics, NU};
+use crate::physics::jet::Jet;
+use crate::physics::kinematics::NQ;
+use crate::physics::model::Model;
 
 /// Number of states `[q, q̇]`.
 pub const NS: usize = 2 * NQ;
@@ -95,7 +95,7 @@ pub fn zoh<const N: usize, const M: usize>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::params::Params;
+    use crate::physics::params::Params;
 
     #[test]
     fn jacobians_match_central_differences() {

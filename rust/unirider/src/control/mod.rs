@@ -6,13 +6,13 @@
 //! This file holds the [`Controller`] trait only: the controllers and everything built on them
 //! ([`kind`], [`policy`]) are children, so that a child's `super::Controller` is no cycle.
 
-pub mod allocation;
+pub(crate) mod cache;
 pub mod kind;
 pub mod linearize;
 pub mod mpc;
+pub mod nominal;
 pub mod orbit;
 pub mod orbit_lqr;
-pub mod pedal_rule;
 pub mod policy;
 pub mod riccati;
 pub mod split_lqr;
@@ -23,8 +23,8 @@ pub use kind::ControllerKind;
 pub use policy::{actions_from_torques, torques_at_own_reference, torques_from_observations};
 
 use crate::error::Result;
-use crate::kinematics::NQ;
-use crate::model::Model;
+use crate::physics::kinematics::NQ;
+use crate::physics::model::Model;
 
 /// A feedback controller stepped inside the batch: no Python per step.
 pub trait Controller: Send + Sync {
@@ -37,4 +37,14 @@ pub trait Controller: Send + Sync {
     /// A copy in its current state: the batch keeps one controller per body and speed, never
     /// reset, and starts each episode with a copy of it (no rebuild, no cache lookup).
     fn boxed_clone(&self) -> Box<dyn Controller>;
+    /// The reference speed ω it was built for (rad/s of the wheel).
+    fn omega(&self) -> f64;
+    /// The wheel-angle reference's start: the reference is θw0 + ω t (θw0 = q0\[0\] at reset).
+    fn theta_w0(&self) -> f64;
+    /// Control steps its own look-ahead has simulated since it was made (a planner's rollouts,
+    /// summed over threads; 0 for a feedback law). Per controller: a copy starts from the count
+    /// of what it was copied from.
+    fn rollout_steps(&self) -> u64 {
+        0
+    }
 }

@@ -28,101 +28,25 @@ use rand_xoshiro::Xoshiro256PlusPlus;
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicU64, Ordering};
 
-use super::orbit_lqr::OrbitLqr;
-use super::pedal_rule::{PedalMode, PedalRule};
-use super::trim_lqr::{AllocationTerms, TrimLqr};
+pub use super::nominal::MpcNominal;
+use super::nominal::Nominal;
+use super::trim_lqr::AllocationTerms;
 use super::Controller;
-use crate::dynamics::{Dynamics, NU};
-use crate::episode_end::{leg_reach, termination, Limits, Termination};
 use crate::error::{Error, Result};
-use crate::integrate::{rk4_step_from, State};
 use crate::interrupt;
-use crate::kinematics::{idx, NQ};
-use crate::lanes::LANES;
-use crate::model::Model;
-use crate::observation::Decoded;
+use crate::physics::dynamics::{Dynamics, NU};
+use crate::physics::episode_end::{leg_reach, termination, Limits, Termination};
+use crate::physics::integrate::{rk4_step_from, State};
+use crate::physics::kinematics::{idx, NQ};
+use crate::physics::model::Model;
+use crate::physics::observation::Decoded;
+use crate::physics::pedal_rule::{PedalMode, PedalRule};
+use crate::simd::lanes::LANES;
 
-use crate::saddle::Saddle;
+use crate::physics::saddle::Saddle;
 
 #[path = "mpc_lanes.rs"]
 mod lanes;
-
-crate::named_enum! {
-    /// The feedback the planner's residual plans sit on. Serialised as its name.
-    pub enum MpcNominal ("mpc_nominal") {
-        /// The trim LQR (`trim_lqr.rs`): still postures, rides up to about 6 rad/s.
-        TrimLqr = "trim_lqr",
-        /// The orbit LQR (`orbit_lqr.rs`): the periodic orbit of the speed, human cadences.
-        OrbitLqr = "orbit_lqr",
-    }
-}
-
-/// The nominal feedback, with the posture a plan's cost measures deviations from.
-#[derive(Clone, Debug)]
-enum Nominal {
-    Trim(TrimLqr),
-    Orbit(OrbitLqr),
-}
-
-impl Nominal {
-    fn new(model: &Model, omega: f64, kind: MpcNominal) -> Result<Nominal> {
-        Ok(match kind {
-            MpcNominal::TrimLqr => Nominal::Trim(TrimLqr::new(model, omega)?),
-            MpcNominal::OrbitLqr => Nominal::Orbit(OrbitLqr::new(model, omega)?),
-        })
-    }
-
-    fn controller(&mut self) -> &mut dyn Controller {
-        match self {
-            Nominal::Trim(c) => c,
-            Nominal::Orbit(c) => c,
-        }
-    }
-
-    fn omega(&self) -> f64 {
-        match self {
-            Nominal::Trim(c) => c.omega(),
-            Nominal::Orbit(c) => c.omega(),
-        }
-    }
-
-    fn theta_w0(&self) -> f64 {
-        match self {
-            Nominal::Trim(c) => c.theta_w0(),
-            Nominal::Orbit(c) => c.theta_w0(),
-        }
-    }
-
-    fn torque(&self, model: &Model, q: &[f64; NQ], qd: &[f64; NQ], wheel_error: f64) -> [f64; NU] {
-        match self {
-            Nominal::Trim(c) => c.torque(model, q, qd, wheel_error),
-            Nominal::Orbit(c) => c.torque(model, q, qd, wheel_error),
-        }
-    }
-
-    /// [`Nominal::torque`] with what its allocation reads of the dynamics at (q, q̇) evaluated.
-    fn torque_with(
-        &self,
-        model: &Model,
-        terms: &AllocationTerms,
-        q: &[f64; NQ],
-        qd: &[f64; NQ],
-        wheel_error: f64,
-    ) -> [f64; NU] {
-        match self {
-            Nominal::Trim(c) => c.torque_with(model, terms, q, qd, wheel_error),
-            Nominal::Orbit(c) => c.torque_with(model, terms, q, qd, wheel_error),
-        }
-    }
-
-    /// The trim's posture, or the orbit's, at crank angle θw.
-    fn posture(&self, theta_w: f64) -> [f64; NQ] {
-        match self {
-            Nominal::Trim(c) => c.gains().table.posture_at(theta_w),
-            Nominal::Orbit(c) => c.gains().orbit.posture_at(theta_w),
-        }
-    }
-}
 
 /// The planner's settings; the defaults ride a 10-s episode in well under 30 s on 2 cores.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -252,24 +176,33 @@ impl Run {
         }
     }
 
-    /// Adds the rollout's simulated control steps to [`rollout_steps`].
-    fn counted(self) -> Run {
-        count(self.steps);
+    /// Adds the rollout's simulated control steps to its planner's count.
+    fn counted(self, count: &StepCount) -> Run {
+        count.add(self.steps);
         self
     }
 }
 
-/// Control steps simulated by every planner's rollouts so far (pruning is measured by it:
-/// `examples/mpc_episodes.rs`). Summed over threads, so a total does not depend on their count.
-static ROLLOUT_STEPS: AtomicU64 = AtomicU64::new(0);
+/// Control steps simulated by one planner's rollouts since it was made (pruning is measured by
+/// it: `examples/mpc_episodes.rs`). Summed over threads, so a total does not depend on their
+/// count; a copy of the planner starts from its original's count.
+#[derive(Debug, Default)]
+struct StepCount(AtomicU64);
 
-fn count(steps: u64) {
-    ROLLOUT_STEPS.fetch_add(steps, Ordering::Relaxed);
+impl StepCount {
+    fn add(&self, steps: u64) {
+        self.0.fetch_add(steps, Ordering::Relaxed);
+    }
+
+    fn get(&self) -> u64 {
+        self.0.load(Ordering::Relaxed)
+    }
 }
 
-/// Control steps simulated by the rollouts of every planner of this process so far.
-pub fn rollout_steps() -> u64 {
-    ROLLOUT_STEPS.load(Ordering::Relaxed)
+impl Clone for StepCount {
+    fn clone(&self) -> Self {
+        StepCount(AtomicU64::new(self.get()))
+    }
 }
 
 /// Cost of a fall at planned step k: more than any surviving plan can cost, and less the
@@ -278,24 +211,26 @@ const FALL_COST: f64 = 1e6;
 
 #[derive(Clone, Debug)]
 pub struct Mpc {
-    lqr: Nominal,
+    lqr: Box<dyn Nominal>,
     rule: PedalRule,
     settings: MpcSettings,
     tau_max: [f64; NU],
     plan: Plan,
     rng: Xoshiro256PlusPlus,
+    rollout_steps: StepCount,
 }
 
 impl Mpc {
     pub fn new(model: &Model, omega: f64, settings: MpcSettings) -> Result<Mpc> {
         settings.validate()?;
         Ok(Mpc {
-            lqr: Nominal::new(model, omega, settings.nominal)?,
+            lqr: settings.nominal.build(model, omega)?,
             rule: PedalRule::new(settings.pedal_mode, &model.params),
             tau_max: model.params.tau_max(),
             plan: vec![[0.0; NU]; settings.horizon],
             rng: Xoshiro256PlusPlus::seed_from_u64(settings.seed),
             settings,
+            rollout_steps: StepCount::default(),
         })
     }
 
@@ -303,16 +238,12 @@ impl Mpc {
         &self.settings
     }
 
-    pub fn omega(&self) -> f64 {
-        self.lqr.omega()
-    }
-
     /// The next command from an observation of consecutive steps (`unirider.control.MPC.predict`):
     /// the wheel-angle reference is taken from the observation's wheel error, the plan is kept.
     pub fn act_observed(&mut self, model: &Model, d: &Decoded) -> Result<[f64; NU]> {
         let mut q0 = d.q;
         q0[idx::TH_W] -= d.wheel_error;
-        self.lqr.controller().reset(q0);
+        self.lqr.reset(q0);
         self.act(model, d.q, d.qd, 0.0)
     }
 
@@ -387,7 +318,7 @@ impl Mpc {
         // sub-step's being the start of the next (and the step's end, where the rule is judged).
         let Ok(dy) = model.dynamics(s.q, s.qd) else {
             run.fell = Some(0);
-            return Ok(run.counted());
+            return Ok(run.counted(&self.rollout_steps));
         };
         self.simulate_from(model, s, dy, t0, plan, 0, run, bound, mark)
     }
@@ -413,7 +344,7 @@ impl Mpc {
                 run.marked = Some(run.cost);
             }
             if run.cost >= bound {
-                return Ok(run.counted());
+                return Ok(run.counted(&self.rollout_steps));
             }
             interrupt::poll()?;
             run.steps += 1;
@@ -425,7 +356,7 @@ impl Mpc {
                     Ok(next) if next.is_finite() => next,
                     _ => {
                         run.fell = Some(k);
-                        return Ok(run.counted());
+                        return Ok(run.counted(&self.rollout_steps));
                     }
                 };
                 s = next;
@@ -433,13 +364,13 @@ impl Mpc {
                     Ok(next) => next,
                     Err(_) => {
                         run.fell = Some(k);
-                        return Ok(run.counted());
+                        return Ok(run.counted(&self.rollout_steps));
                     }
                 };
             }
             if self.ends(model, &dy, &s, &cmd) {
                 run.fell = Some(k);
-                return Ok(run.counted());
+                return Ok(run.counted(&self.rollout_steps));
             }
             let posture = self.lqr.posture(s.q[idx::TH_W]);
             let zs = (s.q[idx::TH_S] - posture[idx::TH_S]) / 0.05;
@@ -451,7 +382,7 @@ impl Mpc {
         if plan.len() == mark {
             run.marked = Some(run.cost);
         }
-        Ok(run.counted())
+        Ok(run.counted(&self.rollout_steps))
     }
 
     /// The candidates of this step: the warm start, the plain LQR, the warm start plus noise
@@ -498,7 +429,7 @@ fn normal(rng: &mut Xoshiro256PlusPlus) -> f64 {
 
 impl Controller for Mpc {
     fn reset(&mut self, q0: [f64; NQ]) {
-        self.lqr.controller().reset(q0);
+        self.lqr.reset(q0);
         self.plan = vec![[0.0; NU]; self.settings.horizon];
         // A fresh stream per start: an episode's plans depend on its seed and start alone.
         let start = q0
@@ -571,6 +502,18 @@ impl Controller for Mpc {
     fn boxed_clone(&self) -> Box<dyn Controller> {
         Box::new(self.clone())
     }
+
+    fn omega(&self) -> f64 {
+        self.lqr.omega()
+    }
+
+    fn theta_w0(&self) -> f64 {
+        self.lqr.theta_w0()
+    }
+
+    fn rollout_steps(&self) -> u64 {
+        self.rollout_steps.get()
+    }
 }
 
 impl Mpc {
@@ -589,7 +532,7 @@ impl Mpc {
 mod tests {
     use super::*;
     use crate::control::trim::TrimTable;
-    use crate::params::Params;
+    use crate::physics::params::Params;
 
     fn rider() -> (Model, f64, State) {
         let model = Model::new(Params::default()).unwrap();

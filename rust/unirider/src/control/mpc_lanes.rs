@@ -5,25 +5,25 @@
 //! that rule's QP, falls, episode ends, the cost, pruning) are taken per lane after each
 //! vector evaluation.
 //!
-//! Lanes give every lane the numbers of the scalar code bit for bit (`crate::lanes`), so a
+//! Lanes give every lane the numbers of the scalar code bit for bit (`crate::simd::lanes`), so a
 //! candidate costs what [`Mpc::simulate`] makes it cost: wherever a lane evaluation fails (a leg
 //! out of reach, a non-finite stage), that sub-step is done again lane by lane by the scalar
 //! code, which then decides. A lane whose candidate has ended carries a copy of a live one.
 
 use super::{Mpc, Run, FALL_COST};
 use crate::control::trim_lqr::AllocationTerms;
-use crate::dynamics::{Dynamics, NU};
-use crate::episode_end::{leg_reaches, most_reach, termination, Termination};
 use crate::error::Result;
-use crate::integrate::{rk4_step_from, State};
 use crate::interrupt;
-use crate::kinematics::{idx, Angles, NQ, NX};
-use crate::lanes::{avx2, F64x4, LANES};
-use crate::lanes_rk4::{all_finite, apply_in, gather, inputs_ok, pedal_affine_lane, rk4_in};
-use crate::model::Model;
-use crate::params::Params;
-use crate::pedals::pedal_affine_with;
-use crate::saddle::SaddleTerms;
+use crate::physics::dynamics::{Dynamics, NU};
+use crate::physics::episode_end::{leg_reaches, most_reach, termination, Termination};
+use crate::physics::integrate::{rk4_step_from, State};
+use crate::physics::kinematics::{idx, Angles, NQ, NX};
+use crate::physics::model::Model;
+use crate::physics::params::Params;
+use crate::physics::pedals::pedal_affine_with;
+use crate::physics::saddle::SaddleTerms;
+use crate::simd::lanes::{avx2, F64x4, LANES};
+use crate::simd::rk4::{all_finite, apply_in, gather, inputs_ok, pedal_affine_lane, rk4_in};
 
 impl Mpc {
     /// The costs of up to four plans from one start ([`Mpc::simulate`] of each, with `bound`),
@@ -176,7 +176,7 @@ impl Mpc {
             }
             start_lanes = ends.map(|end| end.dy);
         }
-        super::count(steps);
+        self.rollout_steps.add(steps);
         Ok(std::array::from_fn(|j| out[j].unwrap_or(cost[j])))
     }
 

@@ -32,15 +32,15 @@ use rayon::prelude::*;
 use super::linearize::{InputMatrix, StateMatrix, NS};
 use super::trim::TrimTable;
 use super::trim_lqr::CONTROL_PERIOD;
-use crate::cache::{self, Cache, Footprint};
-use crate::dynamics::{Dynamics, NU};
+use crate::control::cache::{self, Cache, Footprint};
 use crate::error::{check_finite, Error, Result};
 use crate::interrupt;
-use crate::jet::{Jet, Real};
-use crate::kinematics::{idx, NQ};
-use crate::model::Model;
-use crate::pedals::pedal_forces;
-use crate::saddle::saddle_contact;
+use crate::physics::dynamics::{Dynamics, NU};
+use crate::physics::jet::{Jet, Real};
+use crate::physics::kinematics::{idx, NQ};
+use crate::physics::model::Model;
+use crate::physics::pedals::pedal_forces;
+use crate::physics::saddle::saddle_contact;
 
 /// Seeds of a step's jets: the state (8) and the held torques (3).
 const NZ: usize = NS + NU;
@@ -103,7 +103,7 @@ impl Default for OrbitOptions {
 impl OrbitOptions {
     pub fn validate(&self, model: &Model) -> Result<()> {
         let bad = |what: String| Err(Error::Input(what));
-        if self.n != 0 && (self.n < 8 || self.n % 2 != 0 || self.n > 2000) {
+        if self.n != 0 && (self.n < 8 || !self.n.is_multiple_of(2) || self.n > 2000) {
             return bad(format!(
                 "n = {} must be 0 (automatic) or an even number of steps in 8..=2000",
                 self.n
@@ -707,7 +707,7 @@ fn assemble(
         .into_par_iter()
         .map(|k| {
             let (q, qd) = split(&xs[k]);
-            let mut s = crate::integrate::State::new(q, qd);
+            let mut s = crate::physics::integrate::State::new(q, qd);
             let mut samples = Vec::with_capacity(o.substeps);
             for _ in 0..o.substeps {
                 let e = model.evaluate(s.q, s.qd, taus[k])?;

@@ -16,18 +16,18 @@ use std::sync::{Arc, LazyLock};
 
 use nalgebra::{SMatrix, SVector};
 
-use super::allocation::Allocation;
 use super::linearize::{InputMatrix, StateMatrix, NS};
 use super::orbit::{orbit, Orbit, OrbitOptions};
 use super::trim_lqr::{allocate_at, allocate_with, posture_map, AllocationTerms, CONTROL_PERIOD, U_MAX, Z_MAX};
 use super::Controller;
-use crate::cache::{self, Cache, Footprint};
-use crate::dynamics::NU;
+use crate::control::cache::{self, Cache, Footprint};
 use crate::error::{check_finite, Error, Result};
 use crate::interrupt;
-use crate::kinematics::NQ;
-use crate::model::Model;
-use crate::observation::Decoded;
+use crate::physics::dynamics::NU;
+use crate::physics::kinematics::NQ;
+use crate::physics::model::Model;
+use crate::physics::observation::Decoded;
+use crate::physics::push_only::Allocation;
 
 pub type Gain = SMatrix<f64, NU, NS>;
 
@@ -244,16 +244,8 @@ impl OrbitLqr {
         SCHEDULES.get_or_build(cache::key(model, &key), || OrbitLqrGains::build(model, omega, options))
     }
 
-    pub fn omega(&self) -> f64 {
-        self.gains.omega
-    }
-
     pub fn gains(&self) -> &OrbitLqrGains {
         &self.gains
-    }
-
-    pub fn theta_w0(&self) -> f64 {
-        self.theta_w0
     }
 
     /// `τ̄ − K (x − x̄)` for the state and the environment's wheel-angle error θw − (θw0 + ω t).
@@ -321,37 +313,20 @@ impl Controller for OrbitLqr {
     fn boxed_clone(&self) -> Box<dyn Controller> {
         Box::new(self.clone())
     }
+
+    fn omega(&self) -> f64 {
+        self.gains.omega
+    }
+
+    fn theta_w0(&self) -> f64 {
+        self.theta_w0
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::control::pedal_rule::PedalMode;
-    use crate::params::Params;
-    use crate::simulate::metrics::RunSummary;
-    use crate::simulate::{simulate, Torques};
-
-    /// A closed-loop run from the orbit's start plus (dq, dq̇): RK4 2 ms, control 10 ms, the
-    /// environment's default pedal rule ("project") at every sub-step.
-    fn ride(model: &Model, omega: f64, dq: [f64; NQ], dqd: [f64; NQ], t_end: f64) -> RunSummary {
-        let mut c = OrbitLqr::new(model, omega).unwrap();
-        let o = c.gains().orbit.clone();
-        let q0 = std::array::from_fn(|i| o.q[0][i] + dq[i]);
-        let qd0 = std::array::from_fn(|i| o.qd[0][i] + dqd[i]);
-        let torques = Torques::Controller {
-            controller: &mut c,
-            period: CONTROL_PERIOD,
-        };
-        let traj = simulate(model, q0, qd0, torques, t_end, 0.002, Some(PedalMode::Project)).unwrap();
-        RunSummary::new(
-            &traj,
-            t_end,
-            0.002,
-            CONTROL_PERIOD,
-            model.params.saddle_half_length,
-            0.002,
-        )
-    }
+    use crate::physics::params::Params;
 
     #[test]
     fn periodic_lqr_of_a_constant_system_is_the_dare_gain() {
@@ -371,22 +346,6 @@ mod tests {
         .unwrap();
         for g in &k {
             assert!((g - Gain::from_column_slice(kd.as_slice())).abs().max() < 1e-6 * kd.abs().max());
-        }
-    }
-
-    #[test]
-    fn rides_ten_seconds_at_15_and_18_5_rad_s_from_perturbed_orbit_starts() {
-        let model = Model::new(Params::default()).unwrap();
-        for omega in [15.0, 18.5] {
-            // The perturbation, and a corner of the ride task's start noise.
-            for (dq, dqd) in [
-                ([0.0, 0.02, 0.02, -0.03], [0.4, 0.0, 0.0, 0.0]),
-                ([0.0, 0.02, 0.12, 0.05], [0.5, 0.1, 0.3, 0.2]),
-            ] {
-                let s = ride(&model, omega, dq, dqd, 10.0);
-                assert!(s.survived, "ω = {omega}, {dq:?} {dqd:?}: {s:?}");
-                assert!(s.min_f_saddle > 0.0 && s.min_pedal_force >= -1e-6, "ω = {omega}: {s:?}");
-            }
         }
     }
 }

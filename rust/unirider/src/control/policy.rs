@@ -1,13 +1,13 @@
 //! The baselines as policies on the environment's observation (what `predict` returns): the
-//! same information an agent gets, read back through [`crate::observation::decode`].
+//! same information an agent gets, read back through [`crate::physics::observation::decode`].
 
 use super::kind::ControllerKind;
 use super::orbit_lqr::OrbitLqr;
 use super::split_lqr::SplitLqr;
 use super::trim_lqr::TrimLqr;
 use crate::error::{Error, Result};
-use crate::model::Model;
-use crate::observation::{decode, Decoded, Layout, BASE_SIZE};
+use crate::physics::model::Model;
+use crate::physics::observation::{decode, Decoded, Layout, BASE_SIZE};
 
 /// Checks that `obs` is whole finite rows of `width` entries, an observation layout's width
 /// (the controllers read the base entries, which every layout starts with).
@@ -27,7 +27,7 @@ pub fn check_observations(obs: &[f32], width: usize) -> Result<()> {
     Ok(())
 }
 
-/// The baseline's torques (N·m) for each observation row (layout [`crate::observation`]),
+/// The baseline's torques (N·m) for each observation row (layout [`crate::physics::observation`]),
 /// with the reference speed read from the row. Rows with the same ω_ref share one controller;
 /// a new ω_ref builds (or fetches) its gains.
 pub fn torques_from_observations(
@@ -121,8 +121,8 @@ pub fn actions_from_torques(model: &Model, tau: &[f64; 3]) -> [f32; 3] {
 mod tests {
     use super::*;
     use crate::control::trim_lqr::TrimLqr;
-    use crate::observation::{OMEGA_REF, WHEEL_ERROR};
-    use crate::params::Params;
+    use crate::physics::observation::{OMEGA_REF, WHEEL_ERROR};
+    use crate::physics::params::Params;
 
     fn row(omega_ref: f32, wheel_error: f32) -> Vec<f32> {
         let mut o = vec![0.0f32; BASE_SIZE];

@@ -20,11 +20,11 @@ use nalgebra::DMatrix;
 
 use super::riccati::care;
 use super::Controller;
-use crate::cache::{self, Cache, Footprint};
+use crate::control::cache::{self, Cache, Footprint};
 use crate::error::{check_finite, Result};
-use crate::kinematics::{idx, kinematics, NQ, V2};
-use crate::model::Model;
-use crate::observation::Decoded;
+use crate::physics::kinematics::{idx, kinematics, NQ, V2};
+use crate::physics::model::Model;
+use crate::physics::observation::Decoded;
 
 /// Q_ws, R_ws, Q_b, R_b of the paper's §V.
 pub const Q_WS: [f64; 4] = [1e-5, 1e4, 1e-11, 1.0];
@@ -170,10 +170,6 @@ impl SplitLqr {
         })
     }
 
-    pub fn omega(&self) -> f64 {
-        self.omega
-    }
-
     pub fn gains(&self) -> &SplitLqrGains {
         &self.gains
     }
@@ -212,7 +208,7 @@ impl SplitLqr {
         tau
     }
 
-    /// The torques from an observation read back by [`crate::observation::decode`].
+    /// The torques from an observation read back by [`crate::physics::observation::decode`].
     pub fn act_observed(&self, model: &Model, obs: &Decoded) -> [f64; 3] {
         self.torque(model, &obs.q, &obs.qd, obs.wheel_error)
     }
@@ -231,30 +227,20 @@ impl Controller for SplitLqr {
     fn boxed_clone(&self) -> Box<dyn Controller> {
         Box::new(self.clone())
     }
+
+    fn omega(&self) -> f64 {
+        self.omega
+    }
+
+    fn theta_w0(&self) -> f64 {
+        self.theta_w0
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::params::Params;
-    use crate::simulate::metrics::RunSummary;
-    use crate::simulate::{simulate, Torques};
-
-    #[test]
-    fn the_papers_controller_falls_within_a_fraction_of_a_second() {
-        let model = Model::new(Params::default()).unwrap();
-        for omega in [10.0 * std::f64::consts::PI, 4.0] {
-            let mut c = SplitLqr::new(&model, omega).unwrap();
-            let torques = Torques::Controller {
-                controller: &mut c,
-                period: 0.01,
-            };
-            let traj = simulate(&model, [0.0; NQ], [omega, 0.0, 0.0, 0.0], torques, 1.0, 0.001, None).unwrap();
-            let s = RunSummary::new(&traj, 1.0, 0.001, 0.01, model.params.saddle_half_length, 0.002);
-            let fell = s.fell_at.expect("the split LQR falls");
-            assert!(fell < 0.2, "ω = {omega}: fell at {fell} s");
-        }
-    }
+    use crate::physics::params::Params;
 
     #[test]
     fn gains_stabilise_their_own_linear_models_and_the_leg_rule_pushes() {

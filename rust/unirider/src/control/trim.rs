@@ -12,15 +12,15 @@
 use std::f64::consts::TAU;
 use std::sync::{Arc, LazyLock};
 
-use crate::cache::{self, Cache, Footprint};
+use crate::control::cache::{self, Cache, Footprint};
 
-use crate::dynamics::{Dynamics, NU};
 use crate::error::{check_finite, Error, Result};
 use crate::interrupt;
-use crate::jet::{Jet, Real};
-use crate::kinematics::NQ;
-use crate::model::Model;
-use crate::pedals::pedal_forces;
+use crate::physics::dynamics::{Dynamics, NU};
+use crate::physics::jet::{Jet, Real};
+use crate::physics::kinematics::NQ;
+use crate::physics::model::Model;
+use crate::physics::pedals::pedal_forces;
 
 /// Least pedal force of a trim [N] (spec §8.2 step 1).
 pub const TRIM_PEDAL_MARGIN: f64 = 20.0;
@@ -415,7 +415,7 @@ impl TrimTable {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::params::Params;
+    use crate::physics::params::Params;
 
     fn model() -> Model {
         Model::new(Params::default()).unwrap()

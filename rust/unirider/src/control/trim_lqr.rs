@@ -12,20 +12,20 @@ use std::sync::{Arc, LazyLock};
 
 use nalgebra::{DMatrix, SMatrix, SVector};
 
-use super::allocation::{push_only, Allocation};
 use super::linearize::{linearize, zoh, NS};
 use super::riccati::dare;
 use super::trim::{PeriodicCubic, TrimTable};
 use super::Controller;
-use crate::cache::{self, Cache, Footprint};
-use crate::dynamics::{Dynamics, NU};
+use crate::control::cache::{self, Cache, Footprint};
 use crate::error::{check_finite, Error, Result};
 use crate::interrupt;
-use crate::kinematics::NQ;
-use crate::model::Model;
-use crate::observation::Decoded;
-use crate::params::Params;
-use crate::pedals::{pedal_affine_with, PedalAffine};
+use crate::physics::dynamics::{Dynamics, NU};
+use crate::physics::kinematics::NQ;
+use crate::physics::model::Model;
+use crate::physics::observation::Decoded;
+use crate::physics::params::Params;
+use crate::physics::pedals::{pedal_affine_with, PedalAffine};
+use crate::physics::push_only::{push_only, Allocation};
 
 /// Control period the gains are designed for [s] (spec §8.2 step 3).
 pub const CONTROL_PERIOD: f64 = 0.01;
@@ -155,17 +155,8 @@ impl TrimLqr {
         SCHEDULES.get_or_build(cache::key(model, &[omega]), || TrimLqrGains::build(model, omega))
     }
 
-    pub fn omega(&self) -> f64 {
-        self.gains.omega
-    }
-
     pub fn gains(&self) -> &TrimLqrGains {
         &self.gains
-    }
-
-    /// θw0 of the wheel-angle reference θw0 + ω t.
-    pub fn theta_w0(&self) -> f64 {
-        self.theta_w0
     }
 
     /// `τ* − K (x − x_ref)` (spec §8.2 step 4) for the state and the wheel-angle error
@@ -210,7 +201,7 @@ impl TrimLqr {
         allocate_with(model, terms, &self.command(q, qd, wheel_error)).tau
     }
 
-    /// The torques from an observation read back by [`crate::observation::decode`]; the
+    /// The torques from an observation read back by [`crate::physics::observation::decode`]; the
     /// schedule is this controller's (build it with the observation's ω_ref).
     pub fn act_observed(&self, model: &Model, obs: &Decoded) -> [f64; NU] {
         self.torque(model, &obs.q, &obs.qd, obs.wheel_error)
@@ -295,85 +286,20 @@ impl Controller for TrimLqr {
     fn boxed_clone(&self) -> Box<dyn Controller> {
         Box::new(self.clone())
     }
-}
 
-#[cfg(test)]
-mod tests_support {
-    use super::*;
-    use crate::simulate::metrics::RunSummary;
-    use crate::simulate::{simulate, Torques};
-
-    /// A closed-loop run from the trim at θw = 0 plus (dq, dq̇), RK4 1 ms, control 10 ms.
-    pub fn run(model: &Model, omega: f64, dq: [f64; NQ], dqd: [f64; NQ], t_end: f64) -> RunSummary {
-        run_from(model, omega, 0.0, dq, dqd, t_end)
+    fn omega(&self) -> f64 {
+        self.gains.omega
     }
 
-    /// The same from the trim at crank angle θw0.
-    pub fn run_from(model: &Model, omega: f64, theta_w0: f64, dq: [f64; NQ], dqd: [f64; NQ], t_end: f64) -> RunSummary {
-        let mut c = TrimLqr::new(model, omega).unwrap();
-        let trim = c.gains().table.at(theta_w0);
-        let q0 = std::array::from_fn(|i| trim.q[i] + dq[i]);
-        let qd0 = std::array::from_fn(|i| trim.qd[i] + dqd[i]);
-        let torques = Torques::Controller {
-            controller: &mut c,
-            period: CONTROL_PERIOD,
-        };
-        let traj = simulate(model, q0, qd0, torques, t_end, 0.001, None).unwrap();
-        RunSummary::new(
-            &traj,
-            t_end,
-            0.001,
-            CONTROL_PERIOD,
-            model.params.saddle_half_length,
-            0.002,
-        )
+    fn theta_w0(&self) -> f64 {
+        self.theta_w0
     }
 }
 
 #[cfg(test)]
 mod tests {
-    use super::tests_support::run;
     use super::*;
-    use crate::params::Params;
-
-    #[test]
-    fn rides_ten_seconds_at_4_rad_s_with_the_feet_pushing_and_the_rider_seated() {
-        let model = Model::new(Params::default()).unwrap();
-        let s = run(&model, 4.0, [0.0, 0.02, 0.02, 0.0], [0.0; NQ], 10.0);
-        assert!(s.survived, "{s:?}");
-        assert!(s.min_pedal_force >= 0.0, "{s:?}");
-        assert!(s.min_f_saddle > 0.0, "{s:?}");
-        assert!(s.max_abs_theta_s < 0.1 && s.max_abs_cp < 0.01, "{s:?}");
-    }
-
-    #[test]
-    fn rides_a_child_and_a_heavy_adult_ten_seconds_from_their_trims_at_4_rad_s() {
-        // Each rider's own trims and gains (Params::from_body), from two crank angles.
-        for (height, mass) in [(1.30, 30.0), (1.90, 100.0)] {
-            let model = Model::new(Params::from_body(height, mass).unwrap()).unwrap();
-            for theta_w0 in [0.0, std::f64::consts::FRAC_PI_2] {
-                let s = super::tests_support::run_from(&model, 4.0, theta_w0, [0.0; NQ], [0.0; NQ], 10.0);
-                assert!(s.survived, "{height} m, {mass} kg from θw = {theta_w0}: {s:?}");
-                assert!(
-                    s.min_f_saddle > 0.0 && s.max_abs_theta_s < 0.1,
-                    "{height} m, {mass} kg: {s:?}"
-                );
-            }
-        }
-    }
-
-    #[test]
-    fn holds_still_from_hip_body_and_wheel_perturbations() {
-        let model = Model::new(Params::default()).unwrap();
-        for (dq, dqd) in [
-            ([0.0, 0.0, 0.2, 0.0], [0.0; NQ]),
-            ([0.0, 0.0, 0.0, 0.1], [0.0; NQ]),
-            ([0.0; NQ], [1.0, 0.0, 0.0, 0.0]),
-        ] {
-            let s = run(&model, 0.0, dq, dqd, 3.0);
-            assert!(s.survived && s.min_f_saddle > 0.0, "{dq:?} {dqd:?}: {s:?}");
-        }
-    }
+    use crate::physics::params::Params;
 
     #[test]
     fn gains_command_and_allocation_are_consistent() {

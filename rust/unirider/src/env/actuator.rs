@@ -24,7 +24,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::dynamics::NU;
+use crate::physics::dynamics::NU;
 
 crate::named_enum! {
     /// The `actuator` option. Serialised as its name.
@@ -162,7 +162,7 @@ mod tests {
     fn the_sub_step_mean_is_exact_and_does_not_depend_on_the_sub_step() {
         // Over 10 ms from rest at u = 1, the mean activation is 1 − T/t (1 − e^{−t/T}).
         let (t, tc): (f64, f64) = (0.010, 0.015);
-        let exact: f64 = 1.0 - tc / t * (1.0 - (-t / tc as f64).exp());
+        let exact: f64 = 1.0 - tc / t * (1.0 - (-t / tc).exp());
         for n in [1, 5, 50] {
             let m = MuscleDynamics::new(tc, 0.05, t / n as f64);
             let mut muscles = Muscles::default();

@@ -11,8 +11,8 @@
 
 use serde::{Deserialize, Deserializer, Serialize};
 
-use crate::body::{Body, HEIGHT_RANGE, MASS_RANGE};
 use crate::error::{Error, Result};
+use crate::physics::body::{Body, HEIGHT_RANGE, MASS_RANGE};
 
 /// Default grid steps: 5 cm and 5 kg (README, "Riders as data", for the measured trade-off).
 pub const HEIGHT_STEP: f64 = 0.05;

@@ -6,25 +6,25 @@
 //! pulling, its `P = P0 + Gτ` and the evaluation of its answer are lane work as well; only
 //! the QP itself is each rider's alone.
 //!
-//! Lanes give every rider the numbers of its scalar sub-step bit for bit (`crate::lanes`), so
+//! Lanes give every rider the numbers of its scalar sub-step bit for bit (`crate::simd::lanes`), so
 //! the batch may group riders as it likes: wherever a lane evaluation fails (a rider out of
 //! its legs' reach, a non-finite state), the sub-step is done again rider by rider by the scalar
 //! code, which then decides, and a rider that fails stops as it would alone.
 
-use crate::control::pedal_rule::{Applied, PedalRule};
-use crate::dynamics::{Dynamics, NU};
 use crate::env::actuator::Muscles;
 use crate::env::rider::{EndEval, Readout, Rider, SubStepRun, SubSteps};
 use crate::env::shared::Shared;
 use crate::env::step_info::actuator_angles;
-use crate::episode_end::{leg_reaches, most_reach};
 use crate::error::Result;
-use crate::integrate::{rk4_step_from, State};
-use crate::kinematics::{Angles, NQ, NX};
-use crate::lanes::{avx2, F64x4, LANES};
-use crate::lanes_rk4::{all_finite, apply_in, gather, inputs_ok, rk4_in};
-use crate::params::Params;
-use crate::saddle::SaddleTerms;
+use crate::physics::dynamics::{Dynamics, NU};
+use crate::physics::episode_end::{leg_reaches, most_reach};
+use crate::physics::integrate::{rk4_step_from, State};
+use crate::physics::kinematics::{Angles, NQ, NX};
+use crate::physics::params::Params;
+use crate::physics::pedal_rule::{Applied, PedalRule};
+use crate::physics::saddle::SaddleTerms;
+use crate::simd::lanes::{avx2, F64x4, LANES};
+use crate::simd::rk4::{all_finite, apply_in, gather, inputs_ok, rk4_in};
 
 /// One rider's sub-step, evaluated and not yet committed.
 struct Planned {
@@ -199,9 +199,9 @@ fn evaluate_end_in(
     let applied = apply_in(rule, dy, params, body);
     let tau = gather(|j, u| applied[j].tau[u]);
     let qdd = gather(|j, i| applied[j].qdd[i]);
-    let saddle = SaddleTerms::new(&dy, params, mass, &qdd, &tau);
-    let reaches = leg_reaches(params, &dy);
-    let psi = actuator_angles(&dy);
+    let saddle = SaddleTerms::new(dy, params, mass, &qdd, &tau);
+    let reaches = leg_reaches(params, dy);
+    let psi = actuator_angles(dy);
     Some(std::array::from_fn(|j| EndEval {
         psi: psi.map(|v| v.0[j]),
         readout: Readout {
@@ -295,11 +295,11 @@ fn lane_dynamics(p: &Params, mass: &[f64; NX], q: [F64x4; NQ], qd: [F64x4; NQ]) 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::control::pedal_rule::PedalMode;
-    use crate::episode_end::leg_reach;
-    use crate::model::Model;
-    use crate::pedals::pedal_forces;
-    use crate::saddle::Saddle;
+    use crate::physics::episode_end::leg_reach;
+    use crate::physics::model::Model;
+    use crate::physics::pedal_rule::PedalMode;
+    use crate::physics::pedals::pedal_forces;
+    use crate::physics::saddle::Saddle;
     use rand::{Rng, SeedableRng};
     use rand_xoshiro::Xoshiro256PlusPlus;
 
@@ -308,7 +308,10 @@ mod tests {
     }
 
     /// Random groups of four states and commands, large enough that feet pull.
-    fn groups(seed: u64) -> impl Iterator<Item = ([[f64; NQ]; LANES], [[f64; NQ]; LANES], [[f64; NU]; LANES])> {
+    /// Four riders' (q, q̇, τ).
+    type Group = ([[f64; NQ]; LANES], [[f64; NQ]; LANES], [[f64; NU]; LANES]);
+
+    fn groups(seed: u64) -> impl Iterator<Item = Group> {
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
         (0..600).map(move |_| {
             let q = std::array::from_fn(|_| {

@@ -1,6 +1,6 @@
 //! Pushes (task `push`): pulses of a constant horizontal force on the upper body's centre of
 //! mass, at times, directions and impulses drawn per rider from its own random stream. The
-//! force enters the dynamics as `Dᵀ f` on the generalized forces ([`crate::dynamics::Dynamics::push`]).
+//! force enters the dynamics as `Dᵀ f` on the generalized forces ([`crate::physics::dynamics::Dynamics::push`]).
 //!
 //! One push is drawn at a time, when the previous one ends (three uniforms each: its start, its
 //! impulse, its direction), so that a rider's draws depend only on its seed and its episode's
@@ -9,6 +9,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::env::task::{EnvConfig, PushDirection};
+use crate::error::{Error, Result};
 
 /// One push: a constant force for `steps` control steps from control step `start` (the step
 /// that takes the clock from `start` to `start + 1` is the first pushed).
@@ -21,14 +22,15 @@ pub struct Push {
 }
 
 impl Push {
-    /// The push after control step `after` (0 at reset: the episode's first push), from three
-    /// uniforms in [0, 1): the start's jitter, the impulse's and the direction's. None when the
-    /// configuration gives no further push (no pushes, or the one push of `push_interval = 0`
-    /// has been).
-    pub fn draw(cfg: &EnvConfig, previous: Option<&Push>, u: [f64; 3]) -> Option<Push> {
+    /// The push after `previous` (None at reset: the episode's first push), from three draws of
+    /// `uniform` in [0, 1): the start's jitter, the impulse's and the direction's. None when the
+    /// configuration gives no further push (no pushes: then nothing is drawn; or the one push of
+    /// `push_interval = 0` has been).
+    pub fn draw(cfg: &EnvConfig, previous: Option<&Push>, mut uniform: impl FnMut() -> f64) -> Option<Push> {
         if !cfg.pushes() {
             return None;
         }
+        let u = [0; 3].map(|_| uniform());
         let t = match previous {
             None if cfg.push_interval == 0.0 => cfg.push_start,
             None => cfg.push_start + u[0] * cfg.push_interval,
@@ -77,11 +79,59 @@ impl Push {
     }
 }
 
+/// The push fields' rules: whether there are pushes, how long one is, and how the fields tie
+/// together (checked by `EnvConfig::validate`).
+impl EnvConfig {
+    /// Whether episodes have pushes.
+    pub fn pushes(&self) -> bool {
+        self.push_impulse_max > 0.0
+    }
+
+    /// Control steps of one push.
+    pub fn push_steps(&self) -> u64 {
+        (self.push_duration / self.control_period).round().max(1.0) as u64
+    }
+
+    /// The push fields' rules among themselves and with the control period.
+    pub(crate) fn check_pushes(&self) -> Result<()> {
+        let bad = |msg: String| Err(Error::Input(msg));
+        if self.push_impulse_min > self.push_impulse_max {
+            return bad(format!(
+                "push_impulse_min = {} must be <= push_impulse_max = {}",
+                self.push_impulse_min, self.push_impulse_max
+            ));
+        }
+        let ratio = self.push_duration / self.control_period;
+        if ratio < 1.0 - 1e-9 || (ratio - ratio.round()).abs() > 1e-6 {
+            return bad(format!(
+                "push_duration = {} s must be a whole multiple of control_period = {} s (a push is held for \
+                 whole control steps)",
+                self.push_duration, self.control_period
+            ));
+        }
+        if self.push_interval > 0.0 && self.push_interval < 2.0 * self.push_duration {
+            return bad(format!(
+                "push_interval = {} s must be 0 (one push) or at least 2 · push_duration = {} s (pushes \
+                 (½ + u) · push_interval apart must not overlap)",
+                self.push_interval,
+                2.0 * self.push_duration
+            ));
+        }
+        Ok(())
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::env::task::Task;
-    use crate::params::Params;
+    use crate::physics::params::Params;
+
+    /// The uniforms of a draw, in order.
+    fn draws(u: [f64; 3]) -> impl FnMut() -> f64 {
+        let mut next = u.into_iter();
+        move || next.next().expect("three draws")
+    }
 
     fn config(overrides: serde_json::Value) -> EnvConfig {
         EnvConfig::with_overrides(Task::Push, &Params::default(), &overrides).unwrap()
@@ -91,7 +141,7 @@ mod tests {
     fn a_push_holds_its_impulse_over_whole_control_steps() {
         let cfg =
             config(serde_json::json!({"push_impulse_min": 10, "push_impulse_max": 10, "push_direction": "backward"}));
-        let p = Push::draw(&cfg, None, [0.0, 0.3, 0.9]).unwrap();
+        let p = Push::draw(&cfg, None, draws([0.0, 0.3, 0.9])).unwrap();
         assert_eq!((p.start, p.steps), (100, 10));
         let impulse: f64 = (0..1000).map(|k| p.force_at(k) * cfg.control_period).sum();
         assert!((impulse + 10.0).abs() < 1e-12, "{impulse}");
@@ -101,18 +151,22 @@ mod tests {
     #[test]
     fn pushes_follow_at_the_mean_interval_and_never_overlap() {
         let cfg = config(serde_json::json!({}));
-        let first = Push::draw(&cfg, None, [0.999, 0.5, 0.2]).unwrap();
+        let first = Push::draw(&cfg, None, draws([0.999, 0.5, 0.2])).unwrap();
         assert_eq!(first.start, 300);
         assert!(first.force > 0.0);
-        let next = Push::draw(&cfg, Some(&first), [0.0, 0.5, 0.7]).unwrap();
+        let next = Push::draw(&cfg, Some(&first), draws([0.0, 0.5, 0.7])).unwrap();
         assert_eq!(next.start, 400);
         assert!(next.force < 0.0);
         let one = config(serde_json::json!({"push_interval": 0, "push_start": 2.0}));
-        let only = Push::draw(&one, None, [0.7, 0.0, 0.0]).unwrap();
+        let only = Push::draw(&one, None, draws([0.7, 0.0, 0.0])).unwrap();
         assert_eq!(only.start, 200);
-        assert_eq!(Push::draw(&one, Some(&only), [0.0; 3]), None);
+        assert_eq!(Push::draw(&one, Some(&only), draws([0.0; 3])), None);
         assert_eq!(
-            Push::draw(&EnvConfig::preset(Task::Ride, &Params::default()), None, [0.0; 3]),
+            Push::draw(
+                &EnvConfig::preset(Task::Ride, &Params::default()),
+                None,
+                draws([0.0; 3])
+            ),
             None
         );
     }

@@ -25,7 +25,7 @@ use serde::{Deserialize, Serialize};
 
 pub use crate::env::task::CrossingPay;
 use crate::env::task::EnvConfig;
-use crate::saddle::CrossingSide;
+use crate::physics::saddle::CrossingSide;
 
 /// Counts MBP/CP crossings with hysteresis (spec §5) and decides which earn the bonus.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -162,7 +162,7 @@ impl RewardTerms {
 mod tests {
     use super::*;
     use crate::env::task::Task;
-    use crate::params::Params;
+    use crate::physics::params::Params;
 
     #[test]
     fn crossings_need_the_whole_band_and_the_bucket_caps_them() {

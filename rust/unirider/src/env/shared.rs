@@ -8,21 +8,21 @@ use std::sync::Arc;
 
 use rayon::prelude::*;
 
-use crate::body::{Body, HEIGHT_RANGE, MASS_RANGE, SPEC_ADULT};
 use crate::control::kind::ControllerKind;
 use crate::control::orbit::{orbit, Orbit, OrbitOptions};
-use crate::control::pedal_rule::PedalRule;
 use crate::control::trim::TrimTable;
 use crate::control::Controller;
-use crate::dynamics::NU;
 use crate::env::actuator::{Actuator, MuscleDynamics};
 use crate::env::bodies::MAX_TABLES;
 use crate::env::task::{EnvConfig, Start};
 use crate::error::{Error, Result};
 use crate::interrupt;
-use crate::model::Model;
-use crate::observation as ob;
-use crate::params::Params;
+use crate::physics::body::{Body, HEIGHT_RANGE, MASS_RANGE, SPEC_ADULT};
+use crate::physics::dynamics::NU;
+use crate::physics::model::Model;
+use crate::physics::observation as ob;
+use crate::physics::params::Params;
+use crate::physics::pedal_rule::PedalRule;
 
 /// The reference wheel speeds of the task (rad/s), the trim table of each, and with the
 /// "orbit" start the periodic orbit of each.

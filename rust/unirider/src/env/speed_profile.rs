@@ -67,7 +67,7 @@ impl SpeedChange {
 mod tests {
     use super::*;
     use crate::env::task::Task;
-    use crate::params::Params;
+    use crate::physics::params::Params;
 
     fn config(overrides: serde_json::Value) -> EnvConfig {
         EnvConfig::with_overrides(Task::Track, &Params::default(), &overrides).unwrap()

@@ -6,10 +6,10 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::dynamics::{Dynamics, NU};
-pub use crate::episode_end::{Termination, TERMINATION_NAMES};
-use crate::jet::Real;
-use crate::kinematics::{idx, NQ};
+use crate::physics::dynamics::{Dynamics, NU};
+pub use crate::physics::episode_end::{Termination, TERMINATION_NAMES};
+use crate::physics::jet::Real;
+use crate::physics::kinematics::{idx, NQ};
 use crate::record;
 use crate::schema::{Dtype, RecordValue};
 

@@ -5,12 +5,12 @@ use serde::{Deserialize, Deserializer, Serialize};
 
 use crate::control::kind::ControllerKind;
 use crate::control::mpc::{MpcNominal, MpcSettings};
-use crate::control::pedal_rule::PedalMode;
 use crate::env::actuator::Actuator;
 use crate::env::bodies::{optional_ranges, BodyRanges};
-use crate::episode_end::Limits;
 use crate::error::{Error, Result};
-use crate::params::Params;
+use crate::physics::episode_end::Limits;
+use crate::physics::params::Params;
+use crate::physics::pedal_rule::PedalMode;
 use crate::schema::{Bound, Kind, Setting, SettingValue};
 
 crate::named_enum! {
@@ -296,82 +296,44 @@ env_config! {
         /// parameter set; {"height": [lo, hi], "mass": [lo, hi]} (m, kg; optional height_step,
         /// mass_step) draws each episode's body uniformly on that grid, its parameters from
         /// Params::from_body with the batch's own overrides kept.
-        #[serde(default, deserialize_with = "optional_ranges")]
+        #[serde(deserialize_with = "optional_ranges")]
         bodies: Option<BodyRanges> ["–", None] = None,
         /// Put each rider's height and mass in the observation (a block after the base entries
         /// and any activations; needs bodies). Off by default: a policy that must infer the
         /// body is the harder benchmark.
-        #[serde(default)]
         observe_body: bool ["–", None] = false,
 
         /// Smallest impulse of a push (`env/push.rs`), drawn uniformly in [push_impulse_min,
         /// push_impulse_max] per push.
-        #[serde(default)]
         push_impulse_min: f64 ["N·s", Some(Bound::closed(0.0, MAX_PUSH_IMPULSE))] = 0.0,
         /// Largest impulse of a push; 0 (the default but for task "push") means no pushes.
-        #[serde(default)]
         push_impulse_max: f64 ["N·s", Some(Bound::closed(0.0, MAX_PUSH_IMPULSE))] = 0.0,
         /// Length of a push: a constant horizontal force on the upper body's centre of mass for
         /// this long (a whole number of control periods), impulse / push_duration newtons.
-        #[serde(default = "default_push_duration")]
         push_duration: f64 ["s", Some(Bound::above(0.0, 10.0))] = 0.1,
         /// Earliest start of the first push.
-        #[serde(default = "default_push_start")]
         push_start: f64 ["s", Some(Bound::closed(0.0, MAX_TIME_LIMIT))] = 1.0,
         /// Mean time between push starts: the first starts push_start + u · push_interval, each
         /// next (½ + u) · push_interval after it, u uniform in [0, 1) per push; 0 gives one push,
         /// exactly at push_start. Starts fall on the control steps.
-        #[serde(default = "default_push_interval")]
         push_interval: f64 ["s", Some(Bound::closed(0.0, MAX_TIME_LIMIT))] = 2.0,
         /// Which way pushes act: "both" (forward or backward, even odds per push), "forward"
         /// (from behind, along the travel) or "backward".
-        #[serde(default = "default_push_direction")]
         push_direction: PushDirection ["–", None] = PushDirection::Both,
 
         /// How the reference speed changes during an episode (`env/speed_profile.rs`): "none"
         /// (the default but for task "track"), "steps" (jumps to another grid speed), "ramps"
         /// (there at speed_ramp_rate) or "both" (even odds per change). The observation's
         /// omega_ref, speed and wheel errors follow the changed reference; no preview.
-        #[serde(default = "default_speed_profile")]
         speed_profile: SpeedProfile ["–", None] = SpeedProfile::None,
         /// Mean time between speed changes: each starts (½ + u) · speed_change_interval after the
         /// previous one is complete (after reset for the first), u uniform in [0, 1); the target is
         /// uniform over the grid's other speeds.
-        #[serde(default = "default_speed_change_interval")]
         speed_change_interval: f64 ["s", Some(Bound::above(0.0, MAX_TIME_LIMIT))] = 3.0,
         /// Acceleration of a ramp: one grid step (speed_step) every speed_step / speed_ramp_rate
         /// seconds (whole control steps, at least one).
-        #[serde(default = "default_speed_ramp_rate")]
         speed_ramp_rate: f64 ["m/s²", Some(Bound::above(0.0, 100.0))] = 0.25,
     }
-}
-
-fn default_speed_profile() -> SpeedProfile {
-    EnvConfig::ride().speed_profile
-}
-
-fn default_speed_change_interval() -> f64 {
-    EnvConfig::ride().speed_change_interval
-}
-
-fn default_speed_ramp_rate() -> f64 {
-    EnvConfig::ride().speed_ramp_rate
-}
-
-fn default_push_duration() -> f64 {
-    EnvConfig::ride().push_duration
-}
-
-fn default_push_start() -> f64 {
-    EnvConfig::ride().push_start
-}
-
-fn default_push_interval() -> f64 {
-    EnvConfig::ride().push_interval
-}
-
-fn default_push_direction() -> PushDirection {
-    EnvConfig::ride().push_direction
 }
 
 impl EnvConfig {
@@ -506,49 +468,11 @@ impl EnvConfig {
         (0..=n).map(|i| self.speed_min + i as f64 * self.speed_step).collect()
     }
 
-    /// Whether episodes have pushes (`env/push.rs`).
-    pub fn pushes(&self) -> bool {
-        self.push_impulse_max > 0.0
-    }
-
     /// Control steps between the grid moves of a ramp.
     pub fn ramp_steps(&self) -> u64 {
         (self.speed_step / self.speed_ramp_rate / self.control_period)
             .round()
             .max(1.0) as u64
-    }
-
-    /// Control steps of one push.
-    pub fn push_steps(&self) -> u64 {
-        (self.push_duration / self.control_period).round().max(1.0) as u64
-    }
-
-    /// The push fields' rules among themselves and with the control period.
-    fn check_pushes(&self) -> Result<()> {
-        let bad = |msg: String| Err(Error::Input(msg));
-        if self.push_impulse_min > self.push_impulse_max {
-            return bad(format!(
-                "push_impulse_min = {} must be <= push_impulse_max = {}",
-                self.push_impulse_min, self.push_impulse_max
-            ));
-        }
-        let ratio = self.push_duration / self.control_period;
-        if ratio < 1.0 - 1e-9 || (ratio - ratio.round()).abs() > 1e-6 {
-            return bad(format!(
-                "push_duration = {} s must be a whole multiple of control_period = {} s (a push is held for \
-                 whole control steps)",
-                self.push_duration, self.control_period
-            ));
-        }
-        if self.push_interval > 0.0 && self.push_interval < 2.0 * self.push_duration {
-            return bad(format!(
-                "push_interval = {} s must be 0 (one push) or at least 2 · push_duration = {} s (pushes \
-                 (½ + u) · push_interval apart must not overlap)",
-                self.push_interval,
-                2.0 * self.push_duration
-            ));
-        }
-        Ok(())
     }
 
     /// Every field against its declaration, then the rules that tie fields together.

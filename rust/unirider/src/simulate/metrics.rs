@@ -1,7 +1,7 @@
 //! The measures of spec §8 item 6 for one closed-loop run, from a recorded [`Trajectory`].
 
 use super::Trajectory;
-use crate::saddle::CrossingSide;
+use crate::physics::saddle::CrossingSide;
 
 /// Survival and the saddle, pedal and torque figures of one run.
 #[derive(Clone, Copy, Debug, PartialEq)]

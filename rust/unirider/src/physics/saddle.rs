@@ -1,11 +1,11 @@
 //! Saddle quantities (spec §5, paper §IV): CP (eq. 30), the saddle moment τs (eq. 29), the
 //! paper's force F (eq. 32), the physical saddle contact force, and the MBP (eq. 3).
 
-use crate::dynamics::{Dynamics, NU};
-use crate::jet::Real;
-use crate::kinematics::{idx, NQ, NX, V2};
-use crate::params::{MbpForce, Params};
-use crate::pedals::{inertial_load, pin_forces};
+use crate::physics::dynamics::{Dynamics, NU};
+use crate::physics::jet::Real;
+use crate::physics::kinematics::{idx, NQ, NX, V2};
+use crate::physics::params::{MbpForce, Params};
+use crate::physics::pedals::{inertial_load, pin_forces};
 
 /// The saddle quantities at one instant. MBP terms are NaN where the chosen F ≤ 0.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]

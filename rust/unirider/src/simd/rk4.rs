@@ -4,13 +4,13 @@
 //! pedal rule in lanes ([`apply_in`]), each lane's `PedalRule::apply`. The batch
 //! (`env/lanes.rs`) and the planner's rollouts (`control/mpc_lanes.rs`) step through both.
 
-use crate::control::pedal_rule::{Applied, PedalRule};
-use crate::dynamics::{accelerations, Dynamics, NU};
-use crate::kinematics::{NQ, NX};
-use crate::lanes::{F64x4, LANES};
-use crate::model::MAX_ANGLE;
-use crate::params::Params;
-use crate::pedals::{pedal_affine, pedal_forces, PedalAffine};
+use crate::physics::dynamics::{accelerations, Dynamics, NU};
+use crate::physics::kinematics::{NQ, NX};
+use crate::physics::model::MAX_ANGLE;
+use crate::physics::params::Params;
+use crate::physics::pedal_rule::{Applied, PedalRule};
+use crate::physics::pedals::{pedal_affine, pedal_forces, PedalAffine};
+use crate::simd::lanes::{F64x4, LANES};
 
 /// Every lane of every entry is finite.
 #[inline(always)]

@@ -16,7 +16,7 @@
 //! QP distance to the target with both rows relaxed by `s`: the lexicographic choice that
 //! spec §6 asks for ("minimise the violation, then closeness").
 
-use crate::pedals::PedalAffine;
+use crate::physics::pedals::PedalAffine;
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Allocation {

@@ -1,10 +1,10 @@
 //! Pedal forces (spec §6): the force λ_p of each crank pin on its pedal+foot body from the
 //! Newton–Euler balance of the leg, and the pedal effort `P = e(θc)·λ_p`, affine in τ.
 
-use crate::dynamics::{Dynamics, NU};
-use crate::jet::Real;
-use crate::kinematics::{idx, NQ, V2};
-use crate::params::Params;
+use crate::physics::dynamics::{Dynamics, NU};
+use crate::physics::jet::Real;
+use crate::physics::kinematics::{idx, NQ, V2};
+use crate::physics::params::Params;
 
 /// Clockwise moment of force `f` applied at offset `r` (angles are clockwise positive).
 #[inline(always)]

@@ -2,9 +2,9 @@
 //! `Mq q̈ = Dᵀh − DᵀMḊq̇` with `Mq = DᵀMD`, and the constraint reaction `Cᵀλ`.
 
 use crate::error::Result;
-use crate::jet::{Jet, Real};
-use crate::kinematics::{coordinates, idx, jet_frame, Angles, Kinematics, NQ, NX};
-use crate::params::Params;
+use crate::physics::jet::{Jet, Real};
+use crate::physics::kinematics::{coordinates, idx, jet_frame, Angles, Kinematics, NQ, NX};
+use crate::physics::params::Params;
 
 /// Number of actuators: τ = (τb, τtL, τtR).
 pub const NU: usize = 3;
@@ -311,7 +311,7 @@ fn cholesky<S: Real>(m: &[[S; NQ]; NQ]) -> [[S; NQ]; NQ] {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::kinematics::mass_diag;
+    use crate::physics::kinematics::mass_diag;
 
     #[test]
     fn heights_are_the_y_coordinates() {

@@ -14,11 +14,11 @@
 
 use std::ops::{Add, Div, Mul, Neg, Sub};
 
-use crate::dynamics::{accelerations, NU};
 use crate::error::Result;
-use crate::jet::Real;
-use crate::kinematics::NQ;
-use crate::model::Model;
+use crate::physics::dynamics::{accelerations, NU};
+use crate::physics::jet::Real;
+use crate::physics::kinematics::NQ;
+use crate::physics::model::Model;
 
 /// Riders per lane group.
 pub const LANES: usize = 4;

@@ -15,7 +15,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
-use crate::params::{MbpForce, Params};
+use crate::physics::params::{MbpForce, Params};
 
 /// A rider's height [m] and mass [kg].
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]

@@ -7,11 +7,11 @@
 //! `simulate`'s; it is no model parameter: the model computes q̈ and the pedal forces for
 //! whatever torque it is given.
 
-use super::allocation::push_only;
-use crate::dynamics::{Dynamics, NU};
-use crate::kinematics::NQ;
-use crate::params::Params;
-use crate::pedals::{pedal_forces, PedalAffine};
+use super::push_only::push_only;
+use crate::physics::dynamics::{Dynamics, NU};
+use crate::physics::kinematics::NQ;
+use crate::physics::params::Params;
+use crate::physics::pedals::{pedal_forces, PedalAffine};
 
 crate::named_enum! {
     /// How the "feet only push" rule (spec §6) is enforced. Serialised as its name.

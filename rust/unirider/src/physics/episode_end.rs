@@ -1,13 +1,13 @@
 //! When an episode ends: the rule the environment applies after every control step and the
 //! planner applies inside its rollouts, written once so that both judge a fall alike.
 
-use crate::dynamics::Dynamics;
-use crate::integrate::State;
-use crate::jet::Real;
-use crate::kinematics::idx;
-use crate::model::Model;
-use crate::params::Params;
-use crate::saddle::Saddle;
+use crate::physics::dynamics::Dynamics;
+use crate::physics::integrate::State;
+use crate::physics::jet::Real;
+use crate::physics::kinematics::idx;
+use crate::physics::model::Model;
+use crate::physics::params::Params;
+use crate::physics::saddle::Saddle;
 
 /// Why an episode ended (the `termination` info entry).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]

@@ -8,7 +8,7 @@
 //! configuration asks for it ([`Layout`]): the muscle activations when `actuator = "muscle"`,
 //! then the rider's height and mass when `observe_body` is set.
 
-use crate::kinematics::NQ;
+use crate::physics::kinematics::NQ;
 use crate::schema::{Dtype, Field};
 
 /// Declares the layout once: an index constant per entry and the table of [`Field`]s.

@@ -6,7 +6,7 @@
 //! 1 ms keeps it far below the energy the actuators exchange.
 
 use crate::error::Result;
-use crate::kinematics::NQ;
+use crate::physics::kinematics::NQ;
 
 /// What RK4 integrates: q̈ at a state under constant torques (τb, τtL, τtR). The rider model
 /// implements it (`model.rs`); the integrator needs nothing else of it, so data flows one way.

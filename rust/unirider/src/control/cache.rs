@@ -8,7 +8,7 @@ use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
 
 use crate::error::Result;
-use crate::model::Model;
+use crate::physics::model::Model;
 
 /// The memory an entry holds (heap included), in bytes.
 pub trait Footprint {
@@ -98,6 +98,7 @@ impl<V: Footprint> Cache<V> {
     }
 
     /// (entries, bytes) held now.
+    #[cfg(test)]
     pub fn usage(&self) -> (usize, usize) {
         let e = self.lock();
         (e.map.len(), e.bytes)

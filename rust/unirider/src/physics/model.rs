@@ -1,14 +1,14 @@
 //! The rider model: parameters plus everything evaluated from a state, behind one type.
 
-use crate::dynamics::HEIGHTS;
-use crate::dynamics::{accelerations, accelerations_pushed, Dynamics, NU};
 use crate::error::{check_finite, Error, Result};
-use crate::integrate::{rk4_step, Accelerations, State};
-use crate::kinematics::V2;
-use crate::kinematics::{frame, idx, mass_diag, Frame, NQ, NX};
-use crate::params::Params;
-use crate::pedals::{pedal_forces, pin_forces, PedalAffine};
-use crate::saddle::Saddle;
+use crate::physics::dynamics::HEIGHTS;
+use crate::physics::dynamics::{accelerations, accelerations_pushed, Dynamics, NU};
+use crate::physics::integrate::{rk4_step, Accelerations, State};
+use crate::physics::kinematics::V2;
+use crate::physics::kinematics::{frame, idx, mass_diag, Frame, NQ, NX};
+use crate::physics::params::Params;
+use crate::physics::pedals::{pedal_forces, pin_forces, PedalAffine};
+use crate::physics::saddle::Saddle;
 
 /// Largest |angle| accepted (rad): beyond it f64 no longer resolves the crank angle to a
 /// micro-radian (θw grows by 2π a wheel turn: 10⁹ rad are 1.6·10⁸ turns).

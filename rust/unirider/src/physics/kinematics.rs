@@ -4,8 +4,8 @@
 use std::ops::{Add, Mul, Sub};
 
 use crate::error::{Error, Result};
-use crate::jet::{Jet, Real};
-use crate::params::Params;
+use crate::physics::jet::{Jet, Real};
+use crate::physics::params::Params;
 
 /// Number of unconstrained coordinates x (paper §III-B).
 pub const NX: usize = 30;

@@ -190,6 +190,8 @@ impl<const N: usize, S: Real> Mul for Jet<N, S> {
 impl<const N: usize, S: Real> Div for Jet<N, S> {
     type Output = Self;
     #[inline(always)]
+    // x / y as x · (1/y): the quotient's derivatives are the product rule's on the reciprocal.
+    #[allow(clippy::suspicious_arithmetic_impl)]
     fn div(self, o: Self) -> Self {
         self * o.recip()
     }

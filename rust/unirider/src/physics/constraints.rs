@@ -2,9 +2,9 @@
 //! Jacobian C = ∂Φ/∂x (§III-D). The dynamics never need them — D comes from x(q) directly —
 //! but they define the model, so the tests check Φ(x(q)) = 0 and C·D = 0.
 
-use crate::jet::{Jet, Real};
-use crate::kinematics::{idx, NX};
-use crate::params::Params;
+use crate::physics::jet::{Jet, Real};
+use crate::physics::kinematics::{idx, NX};
+use crate::physics::params::Params;
 
 pub const NC: usize = 26;
 
