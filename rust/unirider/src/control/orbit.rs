@@ -20,7 +20,10 @@
 //! gradients are exact: the RK4 sub-steps run on [`Jet`]s seeded on the step's 11 inputs (the
 //! model's nested jets already differentiate q̈). The objective is exactly quadratic, so each
 //! subproblem is a convex QP (Gauss–Newton: no constraint curvature), solved by Clarabel, an
-//! interior-point conic solver; elastic slacks keep every subproblem feasible.
+//! interior-point conic solver; elastic slacks make every subproblem feasible (a zero step with
+//! slacks equal to the violations is a point of it). In floating point the solver can still
+//! fail on badly scaled ones, so the contact margins are bounded by the rider's weight
+//! ([`OrbitOptions::validate`]) and a failed subproblem is reported with the margins it had.
 
 use std::f64::consts::{PI, TAU};
 use std::sync::{Arc, LazyLock};
@@ -135,6 +138,16 @@ impl OrbitOptions {
                 self.saddle_min
             ));
         }
+        let p = &model.params;
+        let weight = (p.m_w + p.m_s + p.m_h + p.m_b + 2.0 * (p.m_t + p.m_c + p.m_p)) * p.g;
+        for (name, v) in [("pedal_min", self.pedal_min), ("saddle_min", self.saddle_min)] {
+            if v >= weight {
+                return bad(format!(
+                    "{name} = {v} N must be below the weight of rider and unicycle, W = {weight:.1} N (a \
+                     contact force held at every instant of the revolution)"
+                ));
+            }
+        }
         let half = model.params.saddle_half_length;
         if !(self.cp_max > 0.0 && self.cp_max < half) {
             return bad(format!(
@@ -201,6 +214,9 @@ pub struct Orbit {
     pub max_defect: f64,
     /// Closed within [`DEFECT_TOLERANCE`] with every constraint met (to 1e-6 of its unit).
     pub feasible: bool,
+    /// Every constraint and torque limit met (to 1e-6 of its unit), however closely the orbit
+    /// closes: `feasible` but for `max_defect`.
+    pub margins_met: bool,
     /// SQP iterations spent on this speed (0 for a cached copy's source).
     pub iterations: usize,
     /// Each step's exact sensitivity: `x_{k+1} ≈ x̄_{k+1} + a_k (x_k − x̄_k) + b_k (τ_k − τ̄_k)`.
@@ -739,6 +755,7 @@ fn assemble(
         cp: Vec::with_capacity(n * o.substeps),
         max_defect: 0.0,
         feasible: true,
+        margins_met: true,
         iterations,
         a: Vec::with_capacity(n),
         b: Vec::with_capacity(n),
@@ -751,15 +768,15 @@ fn assemble(
             orbit.cp.push(cp);
         }
         orbit.max_defect = orbit.max_defect.max(defect);
-        orbit.feasible &= min_c >= -1e-6;
+        orbit.margins_met &= min_c >= -1e-6;
         orbit.a.push(a);
         orbit.b.push(b);
     }
-    orbit.feasible &= orbit.max_defect <= DEFECT_TOLERANCE
-        && orbit
-            .tau
-            .iter()
-            .all(|t| (0..NU).all(|u| t[u].abs() <= tau_max[u] + 1e-9));
+    orbit.margins_met &= orbit
+        .tau
+        .iter()
+        .all(|t| (0..NU).all(|u| t[u].abs() <= tau_max[u] + 1e-9));
+    orbit.feasible = orbit.margins_met && orbit.max_defect <= DEFECT_TOLERANCE;
     Ok(orbit)
 }
 
@@ -784,7 +801,14 @@ fn solve_from(
         m,
         tau_max: model.params.tau_max(),
     };
-    let (pt, iterations) = problem.solve(start(m, n)?)?;
+    let (pt, iterations) = problem.solve(start(m, n)?).map_err(|e| match e {
+        Error::State(msg) if msg.starts_with("orbit QP") => Error::Input(format!(
+            "no orbit at ω = {omega:?} rad/s: its subproblem failed ({msg}) with the margins pedal_min = {} N, \
+             saddle_min = {} N, cp_max = {} m, reach_max = {}: lower them",
+            o.pedal_min, o.saddle_min, o.cp_max, o.reach_max
+        )),
+        e => e,
+    })?;
     assemble(model, o, omega, n, dt, &pt, iterations)
 }
 

@@ -231,7 +231,7 @@ pub fn solve_trim(model: &Model, omega: f64, theta_w: f64) -> Result<Trim> {
         .max_by(|a, b| a.1.unwrap().least_pedal().total_cmp(&b.1.unwrap().least_pedal()))
     else {
         return Err(Error::State(format!(
-            "no trim posture at ω = {omega} rad/s, θw = {theta_w:.4} rad: the legs cannot reach the pedals for any θs in [{}, {}]",
+            "no trim posture at ω = {omega:?} rad/s, θw = {theta_w:.4} rad: the legs cannot reach the pedals for any θs in [{}, {}]",
             SEARCH.0, SEARCH.1
         )));
     };

@@ -112,19 +112,52 @@ impl BodyCell {
     }
 }
 
+/// How closely a start orbit must close [rad, rad/s]. Its states are where episodes start,
+/// under a start noise of θ̇w ± 0.5 rad/s by default: an orbit that meets every margin and that
+/// the solver left within this of closing at its iteration cap starts an episode as well as one
+/// closed to the orbit LQR's `DEFECT_TOLERANCE` (1e-9).
+pub const START_DEFECT_TOLERANCE: f64 = 1e-6;
+
 /// The orbit an episode at ω starts on: the default margins' (the ones the orbit LQR rides).
 fn start_orbit(model: &Model, omega: f64) -> Result<Arc<Orbit>> {
     interrupt::poll()?;
     let o = orbit(model, omega, &OrbitOptions::default())?;
-    if !o.feasible {
+    if !(o.margins_met && o.max_defect <= START_DEFECT_TOLERANCE) {
+        let why = if o.margins_met {
+            format!("it does not close (max defect {:.1e})", o.max_defect)
+        } else {
+            "the default margins cannot be met within these limits".to_string()
+        };
         return Err(Error::Input(format!(
-            "start = \"orbit\": no feasible orbit at ω = {omega:.3} rad/s (ground speed {:.3} m/s) with the \
-             default margins and these limits (max defect {:.1e}); lower speed_max or raise the torque limits",
+            "start = \"orbit\": no feasible orbit at ω = {omega:.3} rad/s (ground speed {:.3} m/s): {why}; \
+             lower speed_max or raise the torque limits",
             omega * model.params.r_w,
-            o.max_defect
         )));
     }
     Ok(o)
+}
+
+/// `f` of every body, on `pool` when given (a body per thread at a time, the calling thread's
+/// interrupt hook seen by the workers through `interrupt::install`), in order; the first error
+/// stops it.
+fn per_body<T: Send>(
+    bodies: &[Body],
+    pool: Option<&rayon::ThreadPool>,
+    f: impl Fn(&Body) -> Result<T> + Sync,
+) -> Result<Vec<T>> {
+    let chunk = pool.map_or(1, |p| p.current_num_threads());
+    let mut out = Vec::with_capacity(bodies.len());
+    for part in bodies.chunks(chunk) {
+        interrupt::poll()?;
+        let done: Vec<Result<T>> = match pool {
+            Some(pool) => interrupt::install(Some(pool), |c| part.par_iter().map(|b| c.run(|| f(b))).collect()),
+            None => part.iter().map(&f).collect(),
+        };
+        for value in done {
+            out.push(value?);
+        }
+    }
+    Ok(out)
 }
 
 /// Total weight W of rider and unicycle (N).
@@ -184,28 +217,32 @@ impl Shared {
                     )));
                 }
                 let given = given_parameters(&model.params);
-                let build = |b: &Body| -> Result<BodyCell> {
-                    let at = |e: Error| e.within(format_args!("body {} m, {} kg", b.height, b.mass));
-                    let params = Params::from_body_with(b.height, b.mass, &given).map_err(at)?;
-                    BodyCell::new(Some(*b), Model::new(params).map_err(at)?, &cfg, kind).map_err(at)
+                let at = |b: &Body| {
+                    let (height, mass) = (b.height, b.mass);
+                    move |e: Error| e.within(format_args!("body {height} m, {mass} kg"))
                 };
+                let body_model = |b: &Body| -> Result<Model> {
+                    Model::new(Params::from_body_with(b.height, b.mass, &given).map_err(at(b))?).map_err(at(b))
+                };
+                if cfg.start == Start::Orbit {
+                    // Every body's fastest speed first: where an orbit start fails (the small
+                    // riders' fast cadences), it fails there, and the refusal names the body
+                    // before the other speeds' orbits of every body are solved (they continue
+                    // from the same cached rungs).
+                    let top = cfg
+                        .speed_grid()
+                        .into_iter()
+                        .fold(0.0, |a: f64, v| if v.abs() > a.abs() { v } else { a });
+                    per_body(&bodies, pool, |b| {
+                        let m = body_model(b)?;
+                        start_orbit(&m, top / m.params.r_w).map(drop).map_err(at(b))
+                    })?;
+                }
                 // One body per thread at a time (a body's tables take ~0.15 s of one core); the
                 // trim solves poll, on the pool's threads too (`interrupt::install`).
-                let chunk = pool.map_or(1, |p| p.current_num_threads());
-                let mut cells = Vec::with_capacity(bodies.len());
-                for part in bodies.chunks(chunk) {
-                    interrupt::poll()?;
-                    let built: Vec<Result<BodyCell>> = match pool {
-                        Some(pool) => {
-                            interrupt::install(Some(pool), |c| part.par_iter().map(|b| c.run(|| build(b))).collect())
-                        }
-                        None => part.iter().map(build).collect(),
-                    };
-                    for cell in built {
-                        cells.push(cell?);
-                    }
-                }
-                cells
+                per_body(&bodies, pool, |b| {
+                    BodyCell::new(Some(*b), body_model(b)?, &cfg, kind).map_err(at(b))
+                })?
             }
         };
         let layout = ob::Layout::new(cfg.actuator == Actuator::Muscle, cfg.observe_body);

@@ -118,6 +118,9 @@ pub const MAX_TIME_LIMIT: f64 = 1e6;
 pub const MAX_WEIGHT: f64 = 1e6;
 /// Largest push impulse (N·s): 1000 N·s moves the whole rider at ~10 m/s, far past any recovery.
 pub const MAX_PUSH_IMPULSE: f64 = 1000.0;
+/// Largest reference ground speed either way (m/s): 89 rad/s of the default wheel, inside the
+/// observation's clip of θ̇w (100 rad/s) and the orbits' range (1–100 rad/s).
+pub const MAX_SPEED: f64 = 20.0;
 /// The push task's impulse range (N·s), drawn uniformly per push.
 pub const PUSH_IMPULSE: [f64; 2] = [0.0, 20.0];
 /// Coarsest RK4 step (s) that integrates this model.
@@ -191,10 +194,11 @@ env_config! {
 
         /// Slowest reference ground speed r_w ω_ref, drawn per episode uniformly on the grid
         /// [speed_min, speed_max] of step speed_step (trims and controllers are cached per grid speed).
-        speed_min: f64 ["m/s", Some(Bound::FINITE)] = 0.5,
+        speed_min: f64 ["m/s", Some(Bound::closed(-MAX_SPEED, MAX_SPEED))] = 0.5,
         /// Fastest reference ground speed (>= speed_min).
-        speed_max: f64 ["m/s", Some(Bound::FINITE)] = 1.5,
-        /// Step of the speed grid (> 0 when speed_min < speed_max; at most 1000 steps).
+        speed_max: f64 ["m/s", Some(Bound::closed(-MAX_SPEED, MAX_SPEED))] = 1.5,
+        /// Step of the speed grid (> 0 when speed_min < speed_max, a whole fraction of their
+        /// difference; at most 1000 steps).
         speed_step: f64 ["m/s", NON_NEGATIVE] = 0.05,
 
         /// Where an episode starts: "trim" (the trim posture at a random crank angle),
@@ -523,13 +527,25 @@ impl EnvConfig {
         (self.push_duration / self.control_period).round().max(1.0) as u64
     }
 
-    /// The push fields' rules among themselves and with the control period.
+    /// The push fields' rules among themselves and with the control period and the episode's
+    /// length: all but the impulses' order only when there are pushes (`pushes`), so that a
+    /// config without pushes is never refused for a push field it does not use.
     fn check_pushes(&self) -> Result<()> {
         let bad = |msg: String| Err(Error::Input(msg));
         if self.push_impulse_min > self.push_impulse_max {
             return bad(format!(
                 "push_impulse_min = {} must be <= push_impulse_max = {}",
                 self.push_impulse_min, self.push_impulse_max
+            ));
+        }
+        if !self.pushes() {
+            return Ok(());
+        }
+        if self.push_start >= self.time_limit {
+            return bad(format!(
+                "push_start = {} s must be before time_limit = {} s: no episode would be pushed (lower \
+                 push_start, or set push_impulse_max = 0 for no pushes)",
+                self.push_start, self.time_limit
             ));
         }
         let ratio = self.push_duration / self.control_period;
@@ -600,6 +616,29 @@ impl EnvConfig {
                     self.speed_step
                 ));
             }
+            // The grid is speed_min + k · speed_step: a step that does not divide the range
+            // would never draw speed_max.
+            if (n - n.round()).abs() > 1e-6 * n.max(1.0) {
+                let last = ((self.speed_min + n.floor() * self.speed_step) * 1e6).round() / 1e6;
+                return bad(format!(
+                    "speed_step = {} must divide speed_max − speed_min = {}: the grid would end at {last} m/s, \
+                     never reaching speed_max = {} (use a step of ({} − {}) / k)",
+                    self.speed_step,
+                    self.speed_max - self.speed_min,
+                    self.speed_max,
+                    self.speed_max,
+                    self.speed_min
+                ));
+            }
+        }
+        // A changing reference changes to another grid speed: a grid of one speed never changes.
+        if self.speed_profile != SpeedProfile::None && self.speed_max == self.speed_min {
+            return bad(format!(
+                "speed_profile = {:?} changes the reference to another speed of the grid, but the grid has \
+                 one speed (speed_min = speed_max = {} m/s): widen it or set speed_profile \"none\"",
+                self.speed_profile.name(),
+                self.speed_min
+            ));
         }
         // The trim LQR's gains are a discrete design for its own hold period: at another control
         // period they would be wrong, not just detuned. The MPC plans around the trim LQR. The
@@ -615,8 +654,11 @@ impl EnvConfig {
                 ));
             }
         }
-        // The planner's knots must fit its horizon.
-        self.mpc_settings().validate()?;
+        // The planner's knots must fit its horizon (checked where the planner runs, so that a
+        // config without it is never refused for a planner field it does not use).
+        if self.controller == Some(ControllerKind::Mpc) {
+            self.mpc_settings().validate()?;
+        }
         self.check_pushes()?;
         if self.observe_body && self.bodies.is_none() {
             return bad(
