@@ -15,7 +15,7 @@ use unirider::control::{riccati, torques_from_observations, Controller, Controll
 use unirider::Model;
 
 use crate::baseline;
-use crate::convert::{arg, float_array, scalar, value_error, vector};
+use crate::convert::{arg, float_array, real, scalar, value_error, vector};
 use crate::guard::{guarded, native};
 use crate::params::{model_of, PyModel};
 use crate::predict::predict_with;
@@ -73,8 +73,8 @@ fn trim_dict<'py>(py: Python<'py>, omega: f64, t: &Trim) -> PyResult<Bound<'py, 
 #[pyo3(signature = (omega, theta_w, model=None))]
 fn trim<'py>(
     py: Python<'py>,
-    omega: f64,
-    theta_w: f64,
+    #[pyo3(from_py_with = real::omega)] omega: f64,
+    #[pyo3(from_py_with = real::theta_w)] theta_w: f64,
     model: Option<&Bound<'py, PyModel>>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let (omega, theta_w) = (scalar(omega, "omega")?, scalar(theta_w, "theta_w")?);
@@ -88,7 +88,7 @@ fn trim<'py>(
 #[pyo3(signature = (omega, n=72, model=None))]
 fn trim_table<'py>(
     py: Python<'py>,
-    omega: f64,
+    #[pyo3(from_py_with = real::omega)] omega: f64,
     #[pyo3(from_py_with = arg::n)] n: usize,
     model: Option<&Bound<'py, PyModel>>,
 ) -> PyResult<Bound<'py, PyList>> {
@@ -123,7 +123,11 @@ pub struct PyTrimLqr {
 impl PyTrimLqr {
     #[new]
     #[pyo3(signature = (omega, model=None))]
-    fn new(py: Python<'_>, omega: f64, model: Option<&Bound<'_, PyModel>>) -> PyResult<Self> {
+    fn new(
+        py: Python<'_>,
+        #[pyo3(from_py_with = real::omega)] omega: f64,
+        model: Option<&Bound<'_, PyModel>>,
+    ) -> PyResult<Self> {
         let omega = scalar(omega, "omega")?;
         let model = model_of(model)?;
         let inner = native(py, || TrimLqr::new(&model, omega))?;
@@ -218,7 +222,11 @@ pub struct PySplitLqr {
 impl PySplitLqr {
     #[new]
     #[pyo3(signature = (omega, model=None))]
-    fn new(py: Python<'_>, omega: f64, model: Option<&Bound<'_, PyModel>>) -> PyResult<Self> {
+    fn new(
+        py: Python<'_>,
+        #[pyo3(from_py_with = real::omega)] omega: f64,
+        model: Option<&Bound<'_, PyModel>>,
+    ) -> PyResult<Self> {
         let omega = scalar(omega, "omega")?;
         let model = model_of(model)?;
         let inner = native(py, || SplitLqr::new(&model, omega))?;

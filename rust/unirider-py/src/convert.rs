@@ -156,5 +156,26 @@ pub mod arg {
         samples: usize,
         knots: usize,
         seed: u64,
+        substeps: usize,
+        max_iterations: usize,
     );
+}
+
+/// `#[pyo3(from_py_with = real::NAME)]` extractors of the binding's real-number arguments, one
+/// per argument name: each is [`number`] with its name, so that a boolean is refused as it is
+/// in the parameters and the configuration (`orbit(True)` is not ω = 1).
+pub mod real {
+    use pyo3::prelude::*;
+
+    macro_rules! real_arguments {
+        ($($name:ident),* $(,)?) => {
+            $(
+                pub fn $name(obj: &Bound<'_, PyAny>) -> PyResult<f64> {
+                    super::number(obj, stringify!($name))
+                }
+            )*
+        };
+    }
+
+    real_arguments!(omega, theta_w, sigma, relax, pedal_min, saddle_min, cp_max, reach_max, cp_weight);
 }

@@ -8,7 +8,7 @@ use unirider::control::pedal_rule::PedalMode;
 use unirider::control::{torques_at_own_reference, Controller};
 use unirider::Model;
 
-use crate::convert::{arg, scalar, value_error, vector};
+use crate::convert::{arg, real, scalar, value_error, vector};
 use crate::guard::native;
 use crate::params::{model_of, PyModel};
 use crate::predict::predict_with;
@@ -32,12 +32,12 @@ impl PyMpc {
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
-        omega: f64,
+        #[pyo3(from_py_with = real::omega)] omega: f64,
         #[pyo3(from_py_with = arg::horizon)] horizon: usize,
         #[pyo3(from_py_with = arg::samples)] samples: usize,
-        sigma: f64,
+        #[pyo3(from_py_with = real::sigma)] sigma: f64,
         #[pyo3(from_py_with = arg::knots)] knots: usize,
-        relax: f64,
+        #[pyo3(from_py_with = real::relax)] relax: f64,
         screen: bool,
         #[pyo3(from_py_with = arg::seed)] seed: u64,
         pedal_mode: &str,

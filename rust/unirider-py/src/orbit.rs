@@ -11,14 +11,14 @@ use unirider::control::Controller;
 use unirider::Model;
 
 use crate::baseline;
-use crate::convert::{scalar, vector};
+use crate::convert::{arg, real, scalar, vector};
 use crate::guard::native;
 use crate::params::{model_of, PyModel};
 
 /// An integer option in `lo..=hi`, named in the error.
-fn count(value: i64, name: &str, lo: i64, hi: i64) -> PyResult<usize> {
+fn count(value: usize, name: &str, lo: usize, hi: usize) -> PyResult<usize> {
     if (lo..=hi).contains(&value) {
-        Ok(value as usize)
+        Ok(value)
     } else {
         Err(PyValueError::new_err(format!(
             "{name} = {value} must be an integer in {lo}..={hi}"
@@ -46,6 +46,7 @@ pub fn orbit_dict<'py>(py: Python<'py>, o: &Orbit) -> PyResult<Bound<'py, PyDict
     d.set_item("cp", PyArray1::from_slice(py, &o.cp))?;
     d.set_item("max_defect", o.max_defect)?;
     d.set_item("feasible", o.feasible)?;
+    d.set_item("margins_met", o.margins_met)?;
     d.set_item("iterations", o.iterations)?;
     Ok(d)
 }
@@ -57,16 +58,16 @@ pub fn orbit_dict<'py>(py: Python<'py>, o: &Orbit) -> PyResult<Bound<'py, PyDict
                     cp_max=0.05, reach_max=0.97, cp_weight=1.0, max_iterations=150))]
 fn orbit<'py>(
     py: Python<'py>,
-    omega: f64,
+    #[pyo3(from_py_with = real::omega)] omega: f64,
     model: Option<&Bound<'py, PyModel>>,
-    n: i64,
-    substeps: i64,
-    pedal_min: f64,
-    saddle_min: f64,
-    cp_max: f64,
-    reach_max: f64,
-    cp_weight: f64,
-    max_iterations: i64,
+    #[pyo3(from_py_with = arg::n)] n: usize,
+    #[pyo3(from_py_with = arg::substeps)] substeps: usize,
+    #[pyo3(from_py_with = real::pedal_min)] pedal_min: f64,
+    #[pyo3(from_py_with = real::saddle_min)] saddle_min: f64,
+    #[pyo3(from_py_with = real::cp_max)] cp_max: f64,
+    #[pyo3(from_py_with = real::reach_max)] reach_max: f64,
+    #[pyo3(from_py_with = real::cp_weight)] cp_weight: f64,
+    #[pyo3(from_py_with = arg::max_iterations)] max_iterations: usize,
 ) -> PyResult<Bound<'py, PyDict>> {
     let omega = scalar(omega, "omega")?;
     let options = OrbitOptions {
@@ -97,7 +98,11 @@ pub struct PyOrbitLqr {
 impl PyOrbitLqr {
     #[new]
     #[pyo3(signature = (omega, model=None))]
-    fn new(py: Python<'_>, omega: f64, model: Option<&Bound<'_, PyModel>>) -> PyResult<Self> {
+    fn new(
+        py: Python<'_>,
+        #[pyo3(from_py_with = real::omega)] omega: f64,
+        model: Option<&Bound<'_, PyModel>>,
+    ) -> PyResult<Self> {
         let omega = scalar(omega, "omega")?;
         let model = model_of(model)?;
         let inner = native(py, || OrbitLqr::new(&model, omega))?;
