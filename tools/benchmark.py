@@ -496,6 +496,17 @@ def bench_sampling(repeats: int) -> list[dict[str, Any]]:
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     args = parse_args(argv)
+    from unirider.evaluation.outputs import OutInUseError, locked
+
+    try:
+        with locked(args.json):  # held for the run: a second benchmark into the same --json is refused
+            return run(args)
+    except OutInUseError as e:
+        raise SystemExit(f"error: {e}") from None
+
+
+def run(args: argparse.Namespace) -> dict[str, Any]:
+    """The benchmark of ``main``'s arguments, its --json held."""
     global ACTION_SCALE
     ACTION_SCALE = args.action_scale
 

@@ -7,12 +7,14 @@ episodes that the trim LQR loses (the hard ones), with the wall time it took.
 from __future__ import annotations
 
 import argparse
+import contextlib
+import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from unirider.evaluation.outputs import write_json
+from unirider.evaluation.outputs import OutInUseError, locked, write_json
 from unirider.evaluation.policies import baseline
 from unirider.evaluation.rollouts import run_episodes
 from unirider.evaluation.streams import int_at_least
@@ -50,11 +52,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--num-threads", type=int_at_least(1), default=2)
     ap.add_argument("--out", default=None, help="JSON of the rows (optional)")
     args = ap.parse_args(argv)
-    hard = hard_episodes(args.episodes, args.num_threads)
-    print(f"the trim LQR loses {len(hard)} of the first {args.episodes} test episodes: {hard}")
-    rows = grid(hard, args.num_threads)
-    if args.out:
-        write_json(Path(args.out), {"hard_episodes": hard, "rows": rows})
+    try:
+        # --out is held for the run: a second grid into it meanwhile is refused.
+        with locked(Path(args.out)) if args.out else contextlib.nullcontext():
+            hard = hard_episodes(args.episodes, args.num_threads)
+            print(f"the trim LQR loses {len(hard)} of the first {args.episodes} test episodes: {hard}")
+            rows = grid(hard, args.num_threads)
+            if args.out:
+                write_json(Path(args.out), {"hard_episodes": hard, "rows": rows})
+    except OutInUseError as e:
+        print(f"python -m tools.mpc_grid: error: {e}", file=sys.stderr)
+        return 2
     return 0
 
 

@@ -26,12 +26,13 @@ reports (and writes) what was measured, marked ``"interrupted": true``.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import gc
 import json
 import os
 import platform
+import secrets
 import sys
-import tempfile
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -243,7 +244,9 @@ def write_json(path: Path, obj: Any, overwrite: bool) -> None:
     """Writes through a temporary file beside `path`: a rename (``os.replace``) with
     `overwrite`, else a hard link, which fails rather than replace a file that appeared since."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    # Created as open() creates a file, under the umask (mkstemp's are 0600: nobody else could read it).
+    tmp = str(path.with_name(f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp"))
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
     try:
         with os.fdopen(fd, "w", encoding="utf-8") as f:
             json.dump(obj, f, indent=1)
@@ -309,7 +312,19 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
 def main(argv: Sequence[str] | None = None) -> int:
     args = parse_args(argv)
     import unirider
+    from unirider.evaluation.outputs import OutInUseError, locked
 
+    # --out is held for the run: a second soak into it meanwhile is refused.
+    try:
+        with locked(args.out) if args.out is not None else contextlib.nullcontext():
+            return run_phases(args, unirider)
+    except OutInUseError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+
+
+def run_phases(args: argparse.Namespace, unirider: Any) -> int:
+    """``main``'s phases, the report and its checks."""
     began = time.perf_counter()
     summaries: dict[str, dict[str, Any]] = {}
     interrupted = False

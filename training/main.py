@@ -18,12 +18,13 @@ once the new one is trained) and the evaluation files, so the job can be run aga
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from unirider.evaluation.outputs import write_json
+from unirider.evaluation.outputs import OutInUseError, locked, write_json
 from unirider.evaluation.streams import int_at_least
 
 
@@ -83,11 +84,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     import torch
 
     torch.set_num_threads(1)
+    out = Path(args.out)
+    try:
+        with locked(out):  # held for the whole job: a second main job into --out meanwhile is refused
+            return run_job(args, out)
+    except OutInUseError as e:
+        print(f"python -m training.main: error: {e}", file=sys.stderr)
+        return 2
+
+
+def run_job(args: argparse.Namespace, out: Path) -> int:
+    """``main``'s four steps into ``out`` (held)."""
     from unirider.evaluation.cli import evaluate
 
     from training.paper import run_paper
 
-    out = Path(args.out)
     config = {"time_limit": args.time_limit} if args.time_limit else None
     t0 = time.perf_counter()
     policies: list[str] = ["lqr", "split-lqr"]

@@ -38,7 +38,7 @@ from typing import Any
 import numpy as np
 
 from unirider.evaluation.metrics import column
-from unirider.evaluation.outputs import check_out, json_text, safe_name, write_files
+from unirider.evaluation.outputs import claim_out, json_text, safe_name, write_files
 from unirider.evaluation.stats import RESAMPLES, iqm_bootstrap, mcnemar_exact, newcombe_paired, paired_counts, wilson
 from unirider.evaluation.streams import episode_span
 
@@ -423,10 +423,10 @@ def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.eval
     first = Path(args.inputs[0])
     out = Path(args.out) if args.out else (first.parent if first.name == "summary.json" else first)
     try:
-        check_out(out, args.overwrite, COMPARISON_FILES)
-        policies = [p for path in args.inputs for p in load_evaluation(path)]
-        result = compare(policies, args.against, args.group, args.group_seeds)
-        write_comparison(out, result, args.overwrite)
+        with claim_out(out, args.overwrite, COMPARISON_FILES):  # held to the end: a second comparison is refused
+            policies = [p for path in args.inputs for p in load_evaluation(path)]
+            result = compare(policies, args.against, args.group, args.group_seeds)
+            write_comparison(out, result, args.overwrite)
     except (ValueError, OSError) as e:
         print(f"{prog}: error: {e}", file=sys.stderr)
         return 2

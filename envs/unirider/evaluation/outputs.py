@@ -7,6 +7,13 @@ refused unless ``overwrite``; the new files are written into a folder beside it 
 in only once complete (``write_files``, ``staged_run``), so a failed or interrupted command leaves
 the earlier output as it was; with ``overwrite`` what the earlier output wrote is replaced, and
 anything else in ``--out`` is left alone.
+
+A destination is held for the whole run (``claim_out``, ``locked``): a second command on the
+same ``--out`` while the first runs is refused (``OutInUseError``) instead of both reporting
+success and one's files being moved aside by the other. The lock is ``flock`` on a file beside
+the destination (``lock_path``), released when the run ends or its process dies, and removed
+by the run that held it. Folders moved into place are created with the user's umask, as
+``mkdir`` would create them.
 """
 
 from __future__ import annotations
@@ -18,8 +25,11 @@ import json
 import math
 import os
 import re
+import secrets
 import shutil
-import tempfile
+import socket
+import threading
+import time
 from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -31,6 +41,12 @@ WHOLE = ("*",)
 
 #: The file a run folder is closed with: the sha256 of every other file in it.
 MANIFEST = "manifest.json"
+
+try:
+    import fcntl
+except ImportError:  # Windows: a byte-range lock on the lock file instead of flock
+    fcntl = None  # type: ignore[assignment]
+    import msvcrt
 
 
 def safe_name(name: str) -> str:
@@ -97,10 +113,132 @@ def write_json(path: Path, obj: Any) -> None:
 # --------------------------------------------------------------------------------------------
 
 
+def new_folder(parent: Path, prefix: str) -> Path:
+    """A new empty folder ``parent/<prefix><random>``, with the permissions ``mkdir`` gives
+    under the user's umask (``tempfile.mkdtemp``'s are 0700, and a folder renamed into place
+    keeps them: nobody else could read the results)."""
+    parent.mkdir(parents=True, exist_ok=True)
+    while True:
+        path = parent / f"{prefix}{secrets.token_hex(4)}"
+        try:
+            path.mkdir()
+        except FileExistsError:
+            continue
+        return path
+
+
 def staging_folder(out: Path) -> Path:
     """A new empty folder beside ``out`` (same file system, so it can be renamed onto it)."""
+    return new_folder(out.parent, f"{out.name}.tmp-")
+
+
+# --------------------------------------------------------------------------------------------
+# Holding a destination for a run
+# --------------------------------------------------------------------------------------------
+
+
+class OutInUseError(FileExistsError):
+    """Another run holds the destination (``locked``)."""
+
+
+def lock_path(out: Path) -> Path:
+    """The lock file of the destination ``out``: beside it (``.<name>.lock``), so that moving a
+    folder onto ``out`` never moves the lock."""
+    return out.parent / f".{out.name}.lock"
+
+
+#: The locks this process holds: (lock file, thread) → depth, so that a command's steps (a
+#: claim, then ``write_files`` on the same ``out``) nest. Another thread takes its own
+#: ``flock``, which the first one's refuses as another process's would.
+_HELD: dict[tuple[str, int], int] = {}
+
+
+def _holder(path: Path) -> str:
+    with contextlib.suppress(OSError, UnicodeDecodeError):
+        text = path.read_text().strip()
+        if text:
+            return text
+    return "another process"
+
+
+def _try_lock(fd: int) -> bool:
+    try:
+        if fcntl is not None:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        else:
+            msvcrt.locking(fd, msvcrt.LK_NBLCK, 1)
+    except OSError:  # BlockingIOError (flock), PermissionError (msvcrt)
+        return False
+    return True
+
+
+def _acquire(path: Path, out: Path) -> int:
+    """An open descriptor of ``path`` holding its lock; ``OutInUseError`` if another holds it."""
+    while True:
+        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
+        if not _try_lock(fd):
+            os.close(fd)
+            raise OutInUseError(
+                f"--out {out} is in use by another run ({_holder(path)}, lock {path}): wait for it to end "
+                "or choose another --out"
+            )
+        # Its last holder removes the file as it ends: if that happened between the open and
+        # the lock, this lock is on a file nobody else will open; take the new one.
+        try:
+            current = os.stat(path)
+        except FileNotFoundError:
+            current = None
+        if current is not None and os.path.samestat(os.fstat(fd), current):
+            break
+        os.close(fd)
+    os.ftruncate(fd, 0)
+    stamp = time.strftime("%Y-%m-%d %H:%M:%S")
+    os.write(fd, f"pid {os.getpid()} on {socket.gethostname()} since {stamp}\n".encode())
+    return fd
+
+
+def _release(path: Path, fd: int) -> None:
+    if fcntl is not None:  # removed while still held, so that no one locks a file being removed
+        with contextlib.suppress(OSError):
+            os.unlink(path)
+    os.close(fd)
+
+
+@contextlib.contextmanager
+def locked(out: Path) -> Iterator[None]:
+    """Holds the destination ``out`` (a folder or a file) for the block: a second run on it
+    meanwhile, in this process or another, gets ``OutInUseError`` naming the holder. The lock
+    goes with the process if it dies (``flock``), so a killed run never leaves ``out`` locked;
+    a run's steps that take it again on the same thread nest."""
+    out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    return Path(tempfile.mkdtemp(dir=out.parent, prefix=f"{out.name}.tmp-"))
+    path = lock_path(out.parent.resolve() / out.name)
+    key = (str(path), threading.get_ident())
+    if key in _HELD:
+        _HELD[key] += 1
+        try:
+            yield
+        finally:
+            _HELD[key] -= 1
+        return
+    fd = _acquire(path, out)
+    _HELD[key] = 1
+    try:
+        yield
+    finally:
+        del _HELD[key]
+        _release(path, fd)
+
+
+@contextlib.contextmanager
+def claim_out(out: Path, overwrite: bool, owned: Sequence[str]) -> Iterator[Path]:
+    """Holds ``out`` for the block (``locked``) and applies the rule of every ``--out``
+    (``check_out``) once it is held: what a command wraps its whole run in, so that the second
+    of two runs on one ``--out`` is refused before it does any work."""
+    out = Path(out)
+    with locked(out):
+        check_out(out, overwrite, owned)
+        yield out
 
 
 def previous_output(out: Path, owned: Sequence[str]) -> list[Path]:
@@ -135,15 +273,17 @@ def check_out(out: Path, overwrite: bool, owned: Sequence[str]) -> None:
 def staged_files(out: Path, overwrite: bool, owned: Sequence[str]) -> Iterator[Path]:
     """Yields an empty folder beside ``out`` to write a command's files into; when the block
     completes, they are moved into ``out`` together (``move_in``). Nothing in ``out`` changes
-    if the block fails; an earlier output (``owned``) is refused unless ``overwrite``."""
+    if the block fails; an earlier output (``owned``) is refused unless ``overwrite``; ``out``
+    is held for the block (``locked``)."""
     out = Path(out)
-    check_out(out, overwrite, owned)
-    stage = staging_folder(out)
-    try:
-        yield stage
-        move_in(stage, out, owned)
-    finally:
-        shutil.rmtree(stage, ignore_errors=True)
+    with locked(out):
+        check_out(out, overwrite, owned)
+        stage = staging_folder(out)
+        try:
+            yield stage
+            move_in(stage, out, owned)
+        finally:
+            shutil.rmtree(stage, ignore_errors=True)
 
 
 def write_files(out: Path, files: Mapping[str, str | bytes], overwrite: bool, owned: Sequence[str]) -> None:
@@ -219,7 +359,7 @@ def replace_folder(new: Path, out: Path) -> None:
     if not out.exists():
         os.replace(new, out)
         return
-    aside = Path(tempfile.mkdtemp(dir=out.parent, prefix=f"{out.name}.old-"))
+    aside = new_folder(out.parent, f"{out.name}.old-")
     kept = aside / out.name
     try:
         os.replace(out, kept)
@@ -239,23 +379,25 @@ def staged_run(out: Path, overwrite: bool) -> Iterator[Path]:
     into; when the block completes, closes it with ``manifest.json`` and puts it at ``out``
     (``replace_folder``). On any failure or interrupt the new folder is removed and an earlier
     run at ``out`` is left as it was. ``out`` holding a run is refused unless ``overwrite``,
-    before the block and again at the end (another run may have appeared meanwhile)."""
+    before the block and again at the end (a run of an older version, which took no lock, may
+    have appeared meanwhile); ``out`` is held for the block (``locked``)."""
     out = Path(out)
-    check_out(out, overwrite, WHOLE)
-    work = staging_folder(out)
-    keep = False
-    try:
-        yield work
-        write_manifest(work)
+    with locked(out):
+        check_out(out, overwrite, WHOLE)
+        work = staging_folder(out)
+        keep = False
         try:
-            check_out(out, overwrite, WHOLE)
-        except FileExistsError as e:
-            keep = True
-            raise FileExistsError(f"{e} (another run appeared there meanwhile; this run is in {work})") from None
-        replace_folder(work, out)
-    finally:
-        if not keep and work.exists():
-            shutil.rmtree(work, ignore_errors=True)
+            yield work
+            write_manifest(work)
+            try:
+                check_out(out, overwrite, WHOLE)
+            except FileExistsError as e:
+                keep = True
+                raise FileExistsError(f"{e} (another run appeared there meanwhile; this run is in {work})") from None
+            replace_folder(work, out)
+        finally:
+            if not keep and work.exists():
+                shutil.rmtree(work, ignore_errors=True)
 
 
 # --------------------------------------------------------------------------------------------
