@@ -8,7 +8,8 @@ A run folder (written by a training recipe through ``outputs.staged_run``):
   ``residual`` (a ``policies.RESIDUALS`` name), ``action_scale``, ``name``, ``env_config``
   (the environment overrides, e.g. its ``bodies``) and ``versions`` (``versions()``);
 - SB3: ``model.zip`` (final), ``best_model.zip``, ``ckpt_<steps>.zip``, each with its
-  observation normalisation ``<name>.vecnormalize.pkl`` (``normalizer_path``);
+  observation normalisation ``<name>.vecnormalize.pkl`` (``normalizer_path``; ``config.json``'s
+  ``normalize`` and ``bare`` say whether the run had one: ``uses_normalizer``);
 - RLlib: ``checkpoint/`` (final) and ``checkpoints/iteration_NNNN/``;
 - ``manifest.json`` last (``outputs.MANIFEST``): the sha256 of every other file.
 
@@ -20,6 +21,11 @@ policy) is a folder in the layout ``huggingface_sb3`` pushes to a hub: the model
 ``<algo>-<env id with / as ->.zip`` (``hub_model_name``), ``vec_normalize.pkl``, ``config.json``
 (the run's), ``results.json`` (its test episodes), the model card ``README.md`` and
 ``manifest.json``, against which every file of the folder is checked on load.
+
+One rule finds a model's normaliser, whichever way the agent is named (``agent:<name>``, the
+hub folder's ``.zip``, a run's ``.zip``): ``normalizer_path``. A model whose run trained with a
+normaliser is refused when it is missing, never run on raw observations; and every failure to
+load an agent is one ``AgentLoadError`` line naming the file.
 """
 
 from __future__ import annotations
@@ -58,13 +64,52 @@ TRUST_HINT = (
 )
 
 
+#: A hub folder's normaliser (the name ``huggingface_sb3`` uses; a shipped agent's).
+HUB_NORMALIZER = "vec_normalize.pkl"
+
+
 class UntrustedAgentError(ValueError):
     """An agent whose files are not those listed in its folder's ``manifest.json``."""
 
 
+class AgentLoadError(ValueError):
+    """An agent's file that cannot be read as what it should hold (a truncated zip, a pickle
+    that is no normaliser, a missing normaliser): one line naming the file."""
+
+
 def normalizer_path(model_path: Path) -> Path:
-    """Where a run stores the observation normalisation of a saved SB3 model."""
-    return model_path.with_name(model_path.stem + ".vecnormalize.pkl")
+    """The observation normaliser of a saved SB3 model, one rule for every layout: the model's
+    own ``<stem>.vecnormalize.pkl`` beside it (a training run saves one per model), else the
+    folder's ``vec_normalize.pkl`` (a hub folder: one model and its normaliser). The first that
+    exists; the model's own name where neither does."""
+    own = model_path.with_name(model_path.stem + ".vecnormalize.pkl")
+    hub = model_path.with_name(HUB_NORMALIZER)
+    return hub if hub.is_file() and not own.is_file() else own
+
+
+def uses_normalizer(meta: dict) -> bool | None:
+    """Whether the SB3 run of ``config.json`` ``meta`` trained with a VecNormalize (its
+    ``normalize``, on by default, and not ``bare``); None when there is no run config to say."""
+    if not meta:
+        return None
+    return bool(meta.get("normalize", True)) and not meta.get("bare", False)
+
+
+def error_line(e: BaseException) -> str:
+    """An exception as one line: its type and the first line of its message."""
+    text = str(e).strip().splitlines()
+    return f"{type(e).__name__}: {text[0]}" if text else type(e).__name__
+
+
+def read_json(path: Path) -> dict:
+    """A JSON object file (a run's ``config.json``); ``AgentLoadError`` naming it otherwise."""
+    try:
+        value = json.loads(path.read_text())
+    except (OSError, ValueError) as e:
+        raise AgentLoadError(f"cannot read {path}: {error_line(e)}") from None
+    if not isinstance(value, dict):
+        raise AgentLoadError(f"cannot read {path}: not a JSON object")
+    return value
 
 
 def run_config_path(model_path: Path) -> Path | None:
@@ -144,11 +189,12 @@ def load_agent(path: str | Path, trust: bool = False) -> Policy:
     if not path.is_file():
         raise FileNotFoundError(f"no model at {path}")
     cfg_path = run_config_path(path)
+    norm_path = normalizer_path(path)
     if not trust:
-        verify_agent_files(path, [path, normalizer_path(path)] + ([cfg_path] if cfg_path else []))
-    meta = json.loads(cfg_path.read_text()) if cfg_path else {}
+        verify_agent_files(path, [path, norm_path] + ([cfg_path] if cfg_path else []))
+    meta = read_json(cfg_path) if cfg_path else {}
     algorithm = sb3_algorithm(meta.get("algo", "ppo"), f"the SB3 agent {path}", cfg_path)
-    return sb3_policy(algorithm, path, normalizer_path(path), meta, meta.get("name") or path.parent.name)
+    return sb3_policy(algorithm, path, norm_path, meta, meta.get("name") or path.parent.name)
 
 
 def sb3_algorithm(algo: str, what: str, source: object) -> type:
@@ -167,18 +213,47 @@ def sb3_algorithm(algo: str, what: str, source: object) -> type:
 
 
 def sb3_policy(cls: Any, model_path: Path, norm_path: Path, meta: dict, name: str) -> Policy:
-    """The SB3 model of class ``cls`` at ``model_path`` with its normaliser (if ``norm_path``
-    exists) as the evaluation steps it, on the residual controller and action scale of ``meta``
-    (files already verified)."""
-    model = cls.load(model_path, device="cpu")
+    """The SB3 model of class ``cls`` at ``model_path`` with its normaliser ``norm_path`` as the
+    evaluation steps it, on the residual controller and action scale of ``meta`` (files
+    already verified). A run that trained with a normaliser (``uses_normalizer``) and has none
+    at ``norm_path`` is refused; the policy's ``meta["normalizer"]`` names the file read (None:
+    raw observations)."""
+    trained_with = uses_normalizer(meta)
+    if trained_with and not norm_path.is_file():
+        raise AgentLoadError(
+            f"refusing to run {model_path} without its observation normaliser: its run trained with one "
+            f"(config.json normalize = true) but {norm_path} is missing (a hub folder has {HUB_NORMALIZER}, "
+            "a run folder <model>.vecnormalize.pkl)"
+        )
+    try:
+        model = cls.load(model_path, device="cpu")
+    except Exception as e:  # SB3 raises what its zip reader, torch or a pickle raises: one line
+        raise AgentLoadError(f"cannot load the SB3 model {model_path}: {error_line(e)}") from None
     normalizer = None
     if norm_path.is_file():
-        with open(norm_path, "rb") as f:
-            normalizer = pickle.load(f)
-        normalizer.training = False
+        normalizer = load_normalizer(norm_path, model)
     controller = RESIDUALS.get(meta.get("residual", "none"))
     scale = float(meta.get("action_scale") or 1.0)
+    meta = {**meta, "normalizer": str(norm_path) if normalizer is not None else None}
     return agent_policy(model, normalizer, controller, name, scale, meta)
+
+
+def load_normalizer(path: Path, model: Any) -> Any:
+    """The VecNormalize pickled at ``path`` (verified), for ``model``'s observations."""
+    try:
+        with open(path, "rb") as f:
+            normalizer = pickle.load(f)
+    except Exception as e:  # a truncated or foreign pickle: whatever unpickling raises
+        raise AgentLoadError(f"cannot load the observation normaliser {path}: {error_line(e)}") from None
+    shape = getattr(getattr(normalizer, "observation_space", None), "shape", None)
+    if not callable(getattr(normalizer, "normalize_obs", None)) or shape is None:
+        raise AgentLoadError(f"{path} holds a {type(normalizer).__name__}, not an SB3 VecNormalize")
+    if shape != model.observation_space.shape:
+        raise AgentLoadError(
+            f"{path} normalises observations of shape {shape}, the model takes {model.observation_space.shape}"
+        )
+    normalizer.training = False
+    return normalizer
 
 
 # --------------------------------------------------------------------------------------------
@@ -223,7 +298,7 @@ def load_rllib_agent(path: str | Path, trust: bool = False) -> Policy:
         raise FileNotFoundError(f"no RLlib checkpoint at {checkpoint} ({RLLIB_CHECKPOINT_FILE} is missing)")
     if not trust:
         verify_folder_files(folder, [folder / CONFIG, *sorted(p for p in checkpoint.rglob("*") if p.is_file())], path)
-    meta = json.loads((folder / CONFIG).read_text())
+    meta = read_json(folder / CONFIG)
     require_ray(f"loading the RLlib agent {path}")
     import torch
     from ray.rllib.core import COMPONENT_LEARNER, COMPONENT_LEARNER_GROUP, COMPONENT_RL_MODULE, DEFAULT_MODULE_ID
@@ -231,7 +306,10 @@ def load_rllib_agent(path: str | Path, trust: bool = False) -> Policy:
     from ray.rllib.core.rl_module.rl_module import RLModule
 
     module_path = checkpoint / COMPONENT_LEARNER_GROUP / COMPONENT_LEARNER / COMPONENT_RL_MODULE / DEFAULT_MODULE_ID
-    module = RLModule.from_checkpoint(str(module_path.resolve()))
+    try:
+        module = RLModule.from_checkpoint(str(module_path.resolve()))
+    except Exception as e:  # a damaged checkpoint: whatever RLlib's loaders raise, as one line
+        raise AgentLoadError(f"cannot load the RLlib checkpoint {module_path}: {error_line(e)}") from None
     module.eval()
     dist_cls = module.get_inference_action_dist_cls()
     scale = float(meta.get("action_scale") or 1.0)
@@ -254,8 +332,7 @@ def load_rllib_agent(path: str | Path, trust: bool = False) -> Policy:
 SHIPPED = Path(__file__).resolve().parents[1] / "agents"
 #: A shipped agent's policy spec: ``agent:<name>``.
 AGENT_PREFIX = "agent:"
-#: A shipped agent's normaliser and test results (the names ``huggingface_sb3`` uses).
-HUB_NORMALIZER = "vec_normalize.pkl"
+#: A shipped agent's test results (the name ``huggingface_sb3`` uses).
 HUB_RESULTS = "results.json"
 
 
@@ -282,11 +359,14 @@ def load_shipped(name: str, trust: bool = False) -> Policy:
     folder = shipped_folder(name)
     if not trust:
         verify_folder_files(folder, sorted(p for p in folder.rglob("*") if p.is_file() and p.name != MANIFEST), folder)
-    meta = json.loads((folder / CONFIG).read_text())
+    meta = read_json(folder / CONFIG)
     algo = meta.get("algo", "ppo")
     env_id = meta.get("env_id", "unirider/IwaseAstrom-v1")
     algorithm = sb3_algorithm(algo, f"the agent {name}", folder / CONFIG)
-    return sb3_policy(algorithm, folder / hub_model_name(algo, env_id), folder / HUB_NORMALIZER, meta, name)
+    model = folder / hub_model_name(algo, env_id)
+    if not model.is_file():
+        raise AgentLoadError(f"the shipped agent {name} has no model {model}")
+    return sb3_policy(algorithm, model, normalizer_path(model), meta, name)
 
 
 # --------------------------------------------------------------------------------------------
@@ -298,6 +378,10 @@ def load_policy(spec: str, trust: bool = False) -> Policy:
     """``lqr``, ``split-lqr``, ``mpc``, ``zero``, ``agent:<name>`` (a shipped agent,
     ``load_shipped``), the path of a trained SB3 model (``.zip``; see ``load_agent``) or an
     RLlib run folder or checkpoint (``load_rllib_agent``)."""
+    if not spec.strip():
+        raise ValueError(
+            f"an empty policy {spec!r} (--policy): use {', '.join(BASELINES)}, agent:NAME, PATH.zip or an RLlib run"
+        )
     if spec in BASELINES:
         return baseline(spec)
     if spec.startswith(AGENT_PREFIX):
