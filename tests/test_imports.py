@@ -34,9 +34,9 @@ TOOLKIT = (
     "unirider.evaluation.bodies",
     "unirider.evaluation.figures",
     "unirider.evaluation.datasets",
-    "unirider.evaluation.cli",
     "unirider.evaluation.push_curve",
     "unirider.evaluation.suite",
+    "unirider.evaluation.cli",
     "unirider.evaluation.__main__",
 )
 

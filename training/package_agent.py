@@ -37,9 +37,8 @@ from unirider.evaluation.agents import (
     load_agent,
     normalizer_path,
 )
-from unirider.evaluation.cli import evaluate_policy
-from unirider.evaluation.metrics import column
-from unirider.evaluation.outputs import json_text, staged_run
+from unirider.evaluation.metrics import column, evaluate_policy
+from unirider.evaluation.outputs import WHOLE, claim_out, json_text, staged_run
 from unirider.evaluation.streams import TEST_SEED, episode_span
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -161,6 +160,17 @@ def package(
     num_threads: int = 2,
     overwrite: bool = False,
 ) -> dict[str, Any]:
+    """Packages the run as the agent ``name`` in ``out``; ``out`` is held from the start (a
+    second packaging into it meanwhile is refused) and an earlier agent there is refused before
+    the test episodes run unless ``overwrite``."""
+    with claim_out(out, overwrite, WHOLE):
+        return package_held(run, name, out, model, episodes, num_threads, overwrite)
+
+
+def package_held(
+    run: Path, name: str, out: Path, model: str, episodes: int, num_threads: int, overwrite: bool
+) -> dict[str, Any]:
+    """``package`` once ``out`` is held."""
     cfg = json.loads((run / CONFIG).read_text())
     cfg["env_id"] = cfg.get("env_id", unirider.ENV_ID)
     if cfg["env_id"] != unirider.ENV_ID:

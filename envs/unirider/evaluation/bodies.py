@@ -30,7 +30,7 @@ import numpy as np
 
 import unirider
 from unirider.evaluation.agents import limit_torch_threads, load_all
-from unirider.evaluation.outputs import check_out, json_text, png_bytes, safe_name, write_files
+from unirider.evaluation.outputs import claim_out, json_text, png_bytes, safe_name, write_files
 from unirider.evaluation.policies import BASELINES, Policy
 from unirider.evaluation.rollouts import TERMINATIONS, add_progress_arg, episode_chunks
 from unirider.evaluation.stats import bootstrap_means, percentile_interval, wilson
@@ -76,10 +76,49 @@ def table_text() -> str:
     return "\n".join(lines)
 
 
-def axis(lo: float, hi: float, step: float) -> list[float]:
-    """lo, lo + step, … up to hi (rounded to the grid's own precision)."""
+#: Most values along one axis of a grid (each cell is a body's trims and episodes).
+MAX_AXIS = 1000
+
+
+def axis(lo: float, hi: float, step: float, name: str = "axis") -> list[float]:
+    """lo, lo + step, … up to hi (rounded to the grid's own precision); ``ValueError`` naming
+    ``name`` (the flag, ``--heights``) unless lo <= hi are finite and step > 0 gives at most
+    ``MAX_AXIS`` values (step 0 with lo = hi: the one value)."""
+    for what, v in (("LO", lo), ("HI", hi), ("STEP", step)):
+        if not np.isfinite(v):
+            raise ValueError(f"{name}: {what} = {v} must be a finite number")
+    if lo > hi:
+        raise ValueError(f"{name}: LO = {lo:g} must be <= HI = {hi:g}")
+    if step < 0 or (step == 0 and hi > lo):
+        raise ValueError(f"{name}: STEP = {step:g} must be > 0 (or 0 with LO = HI, one value)")
+    if hi == lo:
+        return [round(lo, 6)]
     n = int(np.floor((hi - lo) / step + 1e-9))
+    if n + 1 > MAX_AXIS:
+        raise ValueError(f"{name}: {lo:g} to {hi:g} in steps of {step:g} is {n + 1} values, at most {MAX_AXIS}")
     return [round(lo + i * step, 6) for i in range(n + 1)]
+
+
+class AxisAction(argparse.Action):
+    """``--heights LO HI STEP``: the values of ``axis``, refused by argparse (naming the flag)
+    before any work."""
+
+    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace, values: Any, option=None):
+        try:
+            setattr(namespace, self.dest, axis(*values, name=self.option_strings[0]))
+        except ValueError as e:
+            raise argparse.ArgumentError(self, str(e).removeprefix(f"{self.option_strings[0]}: ")) from None
+
+
+def check_bodies(heights: Sequence[float], masses: Sequence[float]) -> None:
+    """Refuses (``ValueError``, before any episode) a grid with a body the body model does not
+    support (``Model.from_body``'s ranges)."""
+    for h in (min(heights), max(heights)):
+        for m in (min(masses), max(masses)):
+            try:
+                unirider.Model.from_body(h, m)
+            except ValueError as e:
+                raise ValueError(f"the body {h:g} m, {m:g} kg of --heights and --masses: {e}") from None
 
 
 def survived(episodes: Sequence[Any]) -> np.ndarray:
@@ -99,6 +138,8 @@ def evaluate_grid(
 ) -> dict[str, Any]:
     """Every policy on episodes 0 … episodes − 1 of ``seed`` for every body (module doc)."""
     check_episodes(seed, 0, episodes)
+    if not len(heights) or not len(masses):
+        raise ValueError(f"a grid needs at least one height and one mass (got {len(heights)} and {len(masses)})")
     result: dict[str, Any] = {
         "task": task,
         "episodes": episodes,
@@ -258,7 +299,8 @@ def _span(value: Any) -> tuple[float, float]:
 GRID_FILES = ("grid.json", "survival_*.png")
 
 
-def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.evaluation.bodies") -> int:
+def parser(prog: str = "python -m unirider.evaluation.bodies") -> argparse.ArgumentParser:
+    """The command's arguments."""
     ap = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n\n")[0])
     sub = ap.add_subparsers(dest="command", required=True)
     sub.add_parser("table", help="print the tables of bodies and their parameters (docs/bodies.md)")
@@ -269,8 +311,10 @@ def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.eval
         "--policy", action="append", help="lqr, split-lqr, mpc, orbit-lqr, zero or PATH.zip (repeatable; default lqr)"
     )
     g.add_argument("--task", default="ride", choices=unirider.TASKS)
-    g.add_argument("--heights", type=float, nargs=3, default=[1.20, 1.95, 0.05], metavar=("LO", "HI", "STEP"))
-    g.add_argument("--masses", type=float, nargs=3, default=[25.0, 110.0, 5.0], metavar=("LO", "HI", "STEP"))
+    g.add_argument("--heights", type=float, nargs=3, action=AxisAction, default=axis(1.20, 1.95, 0.05),
+                   metavar=("LO", "HI", "STEP"), help="m (default 1.20 1.95 0.05)")  # fmt: skip
+    g.add_argument("--masses", type=float, nargs=3, action=AxisAction, default=axis(25.0, 110.0, 5.0),
+                   metavar=("LO", "HI", "STEP"), help="kg (default 25 110 5)")  # fmt: skip
     g.add_argument("--episodes", type=int_at_least(1), default=20, help="episodes per body and policy")
     add_stream_args(g)
     g.add_argument("--num-threads", type=int_at_least(1), default=2)
@@ -278,6 +322,11 @@ def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.eval
     g.add_argument("--overwrite", action="store_true")
     g.add_argument("--trust", action="store_true", help="load agent folders that do not match their manifest")
     add_progress_arg(g)
+    return ap
+
+
+def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.evaluation.bodies") -> int:
+    ap = parser(prog)
     args = ap.parse_args(argv)
     if args.command == "table":
         print(table_text())
@@ -292,21 +341,22 @@ def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.eval
             return 2
         return 0
     try:
+        heights, masses = args.heights, args.masses
+        check_bodies(heights, masses)
         out = Path(args.out)
-        check_out(out, args.overwrite, GRID_FILES)
         specs = args.policy or ["lqr"]
         if any(spec not in BASELINES for spec in specs):  # the baselines need no torch
             limit_torch_threads()
-        policies = [p for _, p in load_all(specs, args.trust)]
-        heights, masses = axis(*args.heights), axis(*args.masses)
-        t0 = time.perf_counter()
-        result = evaluate_grid(policies, heights, masses, args.task, args.episodes, chosen_seed(args),
-                               args.num_threads, progress=args.progress)  # fmt: skip
-        result["wall_s"] = time.perf_counter() - t0
-        files: dict[str, str | bytes] = {"grid.json": json_text(result)}
-        for p in policies:
-            files[f"survival_{safe_name(p.name)}.png"] = heat_map(result, p.name, training_range(p))
-        write_files(out, files, args.overwrite, GRID_FILES)
+        with claim_out(out, args.overwrite, GRID_FILES):  # held to the end: a second grid into it is refused
+            policies = [p for _, p in load_all(specs, args.trust)]
+            t0 = time.perf_counter()
+            result = evaluate_grid(policies, heights, masses, args.task, args.episodes, chosen_seed(args),
+                                   args.num_threads, progress=args.progress)  # fmt: skip
+            result["wall_s"] = time.perf_counter() - t0
+            files: dict[str, str | bytes] = {"grid.json": json_text(result)}
+            for p in policies:
+                files[f"survival_{safe_name(p.name)}.png"] = heat_map(result, p.name, training_range(p))
+            write_files(out, files, args.overwrite, GRID_FILES)
     except (ValueError, OSError, ImportError) as e:
         print(f"{prog}: error: {e}", file=sys.stderr)
         return 2

@@ -36,22 +36,20 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import csv
-import json
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
 import unirider
-from unirider.evaluation import datasets
+from unirider.evaluation import datasets, push_curve, suite
 from unirider.evaluation.agents import limit_torch_threads, load_all
 from unirider.evaluation.compare import COMPARISON_FILES, compare, comparison_files, from_rows, markdown
-from unirider.evaluation.metrics import EpisodeRows, episode_metrics, summarize
-from unirider.evaluation.outputs import check_out, json_text, safe_name, staged_files, write_into
+from unirider.evaluation.metrics import EpisodeRows, evaluate_policy
+from unirider.evaluation.outputs import claim_out, json_text, safe_name, staged_files, write_into
 from unirider.evaluation.policies import BASELINES, Policy
-from unirider.evaluation.rollouts import add_progress_arg, episode_chunks, progress_bar
+from unirider.evaluation.rollouts import add_progress_arg, check_config, parse_json
 from unirider.evaluation.streams import (
     TEST_SEED,
     add_stream_args,
@@ -66,41 +64,6 @@ from unirider.evaluation.tables import markdown_table
 #: What ``evaluate`` writes into ``--out`` (and replaces there with ``overwrite``; a comparison
 #: of an earlier evaluation goes with it).
 RESULT_FILES = ("summary.json", "evaluation.json", "summary.md", *COMPARISON_FILES, "episodes_*.csv")
-
-
-def evaluate_policy(
-    policy: Policy,
-    task: str = "ride",
-    episodes: int = 100,
-    seed: int = TEST_SEED,
-    num_threads: int = 2,
-    config: dict | None = None,
-    params: dict | None = None,
-    progress: bool = True,
-    first: int = 0,
-    csv_path: Path | None = None,
-) -> tuple[dict[str, Any], EpisodeRows]:
-    """(summary, per-episode rows) of one policy on episodes first … first + episodes − 1 of
-    ``seed``, run in chunks of riders (``rollouts.episode_chunks``). Each chunk's rows are
-    written to ``csv_path`` (if given; the text ``tables.csv_text`` makes of all the rows)
-    as the chunk ends; its trajectories are dropped before the next chunk runs."""
-    model = unirider.Model(params)
-    rows = EpisodeRows()
-    with contextlib.ExitStack() as files:
-        f = files.enter_context(open(csv_path, "w", newline="")) if csv_path is not None else None
-        writer: csv.DictWriter | None = None
-        bar = files.enter_context(progress_bar(f"{policy.name} ({episodes} episodes)", progress))
-        for eps in episode_chunks(policy, task, episodes, seed, first, num_threads, config, params, bar):
-            chunk = [episode_metrics(model, ep) for ep in eps]
-            del eps  # before the next chunk's trajectories are recorded
-            if f is not None:
-                if writer is None:
-                    writer = csv.DictWriter(f, fieldnames=list(chunk[0]))
-                    writer.writeheader()
-                writer.writerows(chunk)
-                f.flush()  # on disk as the chunk ends (the file is in the staging folder until the end)
-            rows.extend(chunk)
-    return summarize(rows), rows
 
 
 def episodes_text(meta: dict[str, Any]) -> str:
@@ -163,11 +126,39 @@ def evaluate(
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1 (got {episodes})")
     check_episodes(seed, first, episodes)
-    if out is not None:
-        check_out(Path(out), overwrite, RESULT_FILES)
-    loaded = load_all(policies, trust)
-    if against is not None:
-        check_against(against, [p.name for _, p in loaded])
+    # ``out`` is held from here to the end: a second evaluation into it meanwhile is refused.
+    with claim_out(Path(out), overwrite, RESULT_FILES) if out is not None else contextlib.nullcontext():
+        loaded = load_all(policies, trust)
+        if against is not None:
+            check_against(against, [p.name for _, p in loaded])
+        for _, policy in loaded:  # every policy's batch builds before any episode runs
+            check_config(task, config, params, policy.controller)
+        summary, table, meta, comparison = evaluate_loaded(
+            loaded, task, episodes, seed, num_threads, out, config, params, progress, overwrite, first, against
+        )
+    if not quiet:
+        print(f"\nTask {task}, {episodes_text(meta)}\n")
+        print(table)
+        if comparison is not None:
+            print("\n" + markdown(comparison))
+    return summary
+
+
+def evaluate_loaded(
+    loaded: Sequence[tuple[str, Policy]],
+    task: str,
+    episodes: int,
+    seed: int,
+    num_threads: int,
+    out: str | Path | None,
+    config: dict | None,
+    params: dict | None,
+    progress: bool,
+    overwrite: bool,
+    first: int,
+    against: str | None,
+) -> tuple[dict[str, dict[str, Any]], str, dict[str, Any], dict[str, Any] | None]:
+    """``evaluate``'s work on its loaded policies: (summary, table, settings, comparison)."""
     summary: dict[str, dict[str, Any]] = {}
     rows: dict[str, EpisodeRows] = {}
     # The CSVs go into the staging folder as the episodes end, the rest once every policy is
@@ -182,7 +173,9 @@ def evaluate(
             s["wall_s"] = time.perf_counter() - t0
             s["source"] = source
             if policy.meta:
-                s["trained"] = {k: policy.meta.get(k) for k in ("algo", "residual", "timesteps", "seed", "wall_s")}
+                s["trained"] = {
+                    k: policy.meta.get(k) for k in ("algo", "residual", "timesteps", "seed", "wall_s", "normalizer")
+                }
             summary[policy.name] = s
         table = markdown_table(summary)
         meta = {
@@ -199,33 +192,43 @@ def evaluate(
             comparison = compare([from_rows(name, summary[name], r, meta) for name, r in rows.items()], against)
         if stage is not None:
             write_into(stage, result_files(summary, meta, table, comparison))
-    if not quiet:
-        print(f"\nTask {task}, {episodes_text(meta)}\n")
-        print(table)
-        if comparison is not None:
-            print("\n" + markdown(comparison))
-    return summary
+    return summary, table, meta, comparison
 
 
-def parse_json(text: str | None) -> dict | None:
-    if not text:
-        return None
-    if Path(text).is_file():
-        text = Path(text).read_text()
-    value = json.loads(text)
-    if not isinstance(value, dict):
-        raise argparse.ArgumentTypeError("expected a JSON object")
-    return value
+#: ``unirider-evaluate NAME …`` (``python -m unirider.evaluation NAME …``) → the command's main;
+#: without a name, the evaluation itself (``evaluation_main``). One table for both forms.
+SUBCOMMANDS: dict[str, Callable[..., int]] = {
+    "suite": suite.main,
+    "push-curve": push_curve.main,
+    "dataset": datasets.main,
+}
+#: The module behind each subcommand (its doc's first line is its line in ``--help``).
+SUBCOMMAND_MODULES = {"suite": suite, "push-curve": push_curve, "dataset": datasets}
 
 
-def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.evaluation") -> int:
-    argv = sys.argv[1:] if argv is None else list(argv)
-    if argv[:1] == ["dataset"]:  # python -m unirider.evaluation dataset …: a Minari dataset
-        return datasets.main(argv[1:], f"{prog} dataset")
+def default_prog() -> str:
+    """How the command was called: ``unirider-evaluate`` (the console script) or ``python -m
+    unirider.evaluation``."""
+    return "unirider-evaluate" if Path(sys.argv[0]).name == "unirider-evaluate" else "python -m unirider.evaluation"
+
+
+def subcommands_text(prog: str) -> str:
+    """The subcommands' lines of ``--help``."""
+    width = max(map(len, SUBCOMMANDS))
+    lines = [
+        f"  {name:<{width}}  {(SUBCOMMAND_MODULES[name].__doc__ or '').strip().splitlines()[0]}" for name in SUBCOMMANDS
+    ]
+    return "subcommands (" + prog + " NAME --help for each):\n" + "\n".join(lines)
+
+
+def parser(prog: str = "python -m unirider.evaluation") -> argparse.ArgumentParser:
+    """The evaluation's arguments (without a subcommand)."""
     ap = argparse.ArgumentParser(
         prog=prog,
+        usage=f"%(prog)s [{' | '.join(SUBCOMMANDS)}] [options]",
         description=__doc__.split("\n\n")[0],
-        epilog="python -m unirider.evaluation dataset --help: a Minari dataset of a policy's episodes (unirider.evaluation.datasets)",
+        epilog=subcommands_text(prog),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     ap.add_argument(
         "--policy",
@@ -254,7 +257,22 @@ def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.eval
     ap.add_argument("--config", type=parse_json, help="environment overrides (JSON object or file)")
     ap.add_argument("--params", type=parse_json, help="model parameter overrides (JSON object or file)")
     add_progress_arg(ap)
-    args = ap.parse_args(argv)
+    return ap
+
+
+def main(argv: Sequence[str] | None = None, prog: str | None = None) -> int:
+    """``unirider-evaluate [NAME] …``: the subcommand ``NAME`` (``SUBCOMMANDS``) or, without
+    one, the evaluation."""
+    argv = sys.argv[1:] if argv is None else list(argv)
+    prog = prog or default_prog()
+    if argv[:1] and argv[0] in SUBCOMMANDS:
+        return SUBCOMMANDS[argv[0]](argv[1:], f"{prog} {argv[0]}")
+    return evaluation_main(argv, prog)
+
+
+def evaluation_main(argv: Sequence[str], prog: str = "python -m unirider.evaluation") -> int:
+    """The evaluation's command line (``main`` without a subcommand)."""
+    args = parser(prog).parse_args(argv)
     specs = args.policy or ["lqr", "split-lqr"]
     if any(spec not in BASELINES for spec in specs):  # the baselines need no torch (importing it takes ~0.7 GB)
         limit_torch_threads()

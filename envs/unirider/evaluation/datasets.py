@@ -32,7 +32,6 @@ from __future__ import annotations
 import argparse
 import concurrent.futures
 import importlib.util
-import json
 import re
 import sys
 import threading
@@ -51,7 +50,7 @@ from unirider.control import MPC, OrbitLQR, SplitLQR, TrimLQR
 from unirider.evaluation.agents import limit_torch_threads, load_policy
 from unirider.evaluation.outputs import staged_run
 from unirider.evaluation.policies import BASELINES, Policy
-from unirider.evaluation.rollouts import add_progress_arg
+from unirider.evaluation.rollouts import add_progress_arg, parse_json
 from unirider.evaluation.streams import check_episodes, int_at_least
 
 #: The standard datasets: name → policy.
@@ -259,7 +258,10 @@ def write_dataset(
         )
     actor = dataset_actor(policy, trust)
     dataset_id = dataset_id or default_id(task, policy)
-    minari.dataset.minari_dataset.parse_dataset_id(dataset_id)  # ValueError on a malformed id
+    try:
+        minari.dataset.minari_dataset.parse_dataset_id(dataset_id)
+    except (ValueError, TypeError) as e:  # Minari 0.5 raises TypeError for some malformed ids
+        raise ValueError(f"dataset id {dataset_id!r} (--id) is not a Minari id, NAMESPACE/NAME-vVERSION: {e}") from None
     env = gym.make(
         unirider.ENV_ID, task=task, **({"config": config} if config else {}), **({"params": params} if params else {})
     )
@@ -310,7 +312,8 @@ def write_dataset(
     }
 
 
-def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.evaluation dataset") -> int:
+def parser(prog: str = "python -m unirider.evaluation dataset") -> argparse.ArgumentParser:
+    """The command's arguments."""
     ap = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n\n")[0])
     ap.add_argument(
         "--policy",
@@ -325,13 +328,20 @@ def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.eval
     ap.add_argument("--info", action="append", default=[], metavar="NAME", help="an info field to keep (repeatable)")
     ap.add_argument("--id", dest="dataset_id", help="Minari's dataset id (default unirider/TASK/NAME-v0)")
     ap.add_argument(
-        "--config", type=json.loads, help="environment overrides (a JSON object), kept in the dataset's env spec"
+        "--config",
+        type=parse_json,
+        help="environment overrides (a JSON object or file), kept in the dataset's env spec",
     )
     ap.add_argument("--out", required=True, help="the dataset folder")
     ap.add_argument("--num-threads", type=int_at_least(1), default=2, help="episodes recorded at a time")
     ap.add_argument("--overwrite", action="store_true", help="replace an earlier dataset at --out")
     ap.add_argument("--trust", action="store_true", help="load an agent folder that does not match its manifest.json")
     add_progress_arg(ap)
+    return ap
+
+
+def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.evaluation dataset") -> int:
+    ap = parser(prog)
     args = ap.parse_args(argv)
     if args.policy not in BASELINES and args.policy != "random":
         limit_torch_threads()

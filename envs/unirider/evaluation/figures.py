@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
+import math
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -28,7 +29,7 @@ from unirider.evaluation.agents import limit_torch_threads, load_policy
 from unirider.evaluation.outputs import staged_files
 from unirider.evaluation.policies import Policy
 from unirider.evaluation.rollouts import Episode, run_episodes
-from unirider.evaluation.streams import TEST_SEED, add_stream_args, chosen_seed, int_at_least
+from unirider.evaluation.streams import TEST_SEED, add_stream_args, chosen_seed, int_at_least, int_in, positive_float
 
 FIGURES = (
     "fig11_angles.png",
@@ -237,6 +238,24 @@ def animate(
     return path
 
 
+#: The most frames per second: a GIF stores each frame's duration in hundredths of a second,
+#: and the episode is recorded every control period (10 ms by default).
+MAX_FPS = 100
+
+
+def check_window(seconds: float | None, fps: int) -> None:
+    """``ValueError`` unless ``seconds`` is None or finite and > 0, and ``fps`` an int in
+    [1, ``MAX_FPS``]: checked before the episode is recorded."""
+    if seconds is not None and (
+        isinstance(seconds, bool)
+        or not isinstance(seconds, (int, float))
+        or not (math.isfinite(seconds) and seconds > 0)
+    ):
+        raise ValueError(f"seconds = {seconds!r} must be a finite number > 0 (or None: the whole episode)")
+    if isinstance(fps, bool) or not isinstance(fps, (int, np.integer)) or not 1 <= fps <= MAX_FPS:
+        raise ValueError(f"fps = {fps!r} must be an integer in [1, {MAX_FPS}]")
+
+
 #: ``--animation`` → the animation files' suffixes.
 ANIMATIONS: dict[str, tuple[str, ...]] = {"gif": ("gif",), "mp4": ("mp4",), "both": ("gif", "mp4"), "none": ()}
 
@@ -272,9 +291,10 @@ def make_figures(
     """Records the episode, draws the figures and the animation into ``out`` together
     (``unirider.evaluation.outputs``' rule: earlier figures there are refused unless
     ``overwrite``); returns what it wrote."""
+    check_window(seconds, fps)
+    formats = animation_formats(animation)
     policy = load_policy(policy) if isinstance(policy, str) else policy
     out = Path(out)
-    formats = animation_formats(animation)
     with staged_files(out, overwrite, FIGURE_FILES) as stage:
         ep = record(policy, task, episode, seed, config, params)
         plot_episode(ep, stage, seconds)
@@ -289,7 +309,8 @@ def make_figures(
     return written
 
 
-def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.evaluation.figures") -> int:
+def parser(prog: str = "python -m unirider.evaluation.figures") -> argparse.ArgumentParser:
+    """The command's arguments."""
     ap = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n\n")[0])
     ap.add_argument(
         "--policy", default="lqr", help="lqr, split-lqr, mpc, orbit-lqr, zero, PATH.zip (SB3) or an RLlib run folder"
@@ -298,17 +319,29 @@ def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.eval
     ap.add_argument("--episode", type=int_at_least(0), default=0, help="episode index in the stream (or of --seed)")
     add_stream_args(ap)
     ap.add_argument("--out", default="results/figures")
-    ap.add_argument("--seconds", type=float, default=None, help="plot and animate only the first seconds")
+    ap.add_argument(
+        "--seconds", type=positive_float, default=None, help="plot and animate only the first seconds (> 0)"
+    )
     ap.add_argument(
         "--animation", default="gif", choices=list(ANIMATIONS), help="gif, mp4 (needs the video extra), both, or none"
     )
-    ap.add_argument("--fps", type=int, default=25)
+    ap.add_argument(
+        "--fps",
+        type=int_in(1, MAX_FPS),
+        default=25,
+        help=f"frames per second of the animation, 1 to {MAX_FPS} (a GIF holds hundredths of a second)",
+    )
     ap.add_argument(
         "--trust",
         action="store_true",
         help="load an agent folder that does not match its manifest.json (its pickles run code)",
     )
     ap.add_argument("--overwrite", action="store_true", help="replace earlier figures in --out")
+    return ap
+
+
+def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.evaluation.figures") -> int:
+    ap = parser(prog)
     args = ap.parse_args(argv)
     limit_torch_threads()
     try:

@@ -1,4 +1,5 @@
-"""The measures of an episode (one CSV row) and their summary over a policy's episodes.
+"""The measures of an episode (one CSV row), their summary over a policy's episodes, and a
+policy's episodes measured (``evaluate_policy``: what every evaluation command runs).
 
 Every rate and mean of the summary comes with its 95 % interval (``<key>_ci95`` = [lo, hi],
 right after the key): the survival rate's is Wilson's, the means' (and the crossing rate's, a
@@ -9,16 +10,21 @@ so it would say nothing about the tail.
 
 from __future__ import annotations
 
+import contextlib
+import csv
 from array import array
 from collections.abc import Iterable, Iterator, Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 import unirider
 from unirider._core import OBSERVATION_FIELDS
-from unirider.evaluation.rollouts import TAU_NAMES, Episode
+from unirider.evaluation.policies import Policy
+from unirider.evaluation.rollouts import TAU_NAMES, Episode, episode_chunks, progress_bar
 from unirider.evaluation.stats import bootstrap_means, percentile_interval, wilson
+from unirider.evaluation.streams import TEST_SEED
 
 #: The speed error θ̇w − ω_ref in the observation (a base entry: the same in every layout).
 OBS_SPEED_ERROR = [f["name"] for f in OBSERVATION_FIELDS if f["block"] == "base"].index("speed_error")
@@ -250,3 +256,38 @@ def summarize(rows: Sequence[dict[str, Any]], with_ci: bool = True) -> dict[str,
         s[f"rms_{name}"] = mean(f"rms_{name}")
         s[f"rate_rms_{name}"] = mean(f"rate_rms_{name}")
     return with_intervals(s, intervals(rows)) if with_ci else s
+
+
+def evaluate_policy(
+    policy: Policy,
+    task: str = "ride",
+    episodes: int = 100,
+    seed: int = TEST_SEED,
+    num_threads: int = 2,
+    config: dict | None = None,
+    params: dict | None = None,
+    progress: bool = True,
+    first: int = 0,
+    csv_path: Path | None = None,
+) -> tuple[dict[str, Any], EpisodeRows]:
+    """(summary, per-episode rows) of one policy on episodes first … first + episodes − 1 of
+    ``seed``, run in chunks of riders (``rollouts.episode_chunks``). Each chunk's rows are
+    written to ``csv_path`` (if given; the text ``tables.csv_text`` makes of all the rows)
+    as the chunk ends; its trajectories are dropped before the next chunk runs."""
+    model = unirider.Model(params)
+    rows = EpisodeRows()
+    with contextlib.ExitStack() as files:
+        f = files.enter_context(open(csv_path, "w", newline="")) if csv_path is not None else None
+        writer: csv.DictWriter | None = None
+        bar = files.enter_context(progress_bar(f"{policy.name} ({episodes} episodes)", progress))
+        for eps in episode_chunks(policy, task, episodes, seed, first, num_threads, config, params, bar):
+            chunk = [episode_metrics(model, ep) for ep in eps]
+            del eps  # before the next chunk's trajectories are recorded
+            if f is not None:
+                if writer is None:
+                    writer = csv.DictWriter(f, fieldnames=list(chunk[0]))
+                    writer.writeheader()
+                writer.writerows(chunk)
+                f.flush()  # on disk as the chunk ends (the file is in the staging folder until the end)
+            rows.extend(chunk)
+    return summarize(rows), rows

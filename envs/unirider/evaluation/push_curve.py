@@ -23,6 +23,7 @@ tolerance), ``push_curve.md`` (the table, also printed), ``push_curve.png`` (the
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -30,11 +31,11 @@ from typing import Any
 
 import numpy as np
 
+from unirider._core import CONFIG_FIELDS
 from unirider.evaluation.agents import limit_torch_threads, load_all
-from unirider.evaluation.cli import parse_json
-from unirider.evaluation.outputs import check_out, json_text, png_bytes, write_files
+from unirider.evaluation.outputs import claim_out, json_text, png_bytes, write_files
 from unirider.evaluation.policies import BASELINES, Policy
-from unirider.evaluation.rollouts import add_progress_arg, episode_chunks, progress_bar
+from unirider.evaluation.rollouts import add_progress_arg, check_config, episode_chunks, parse_json, progress_bar
 from unirider.evaluation.stats import wilson
 from unirider.evaluation.streams import (
     TEST_SEED,
@@ -54,6 +55,32 @@ CURVE_TIME_LIMIT = 5.0
 TOLERANCE_RATE = 0.9
 #: What ``push-curve`` writes into ``--out`` (and replaces there with ``--overwrite``).
 CURVE_FILES = ("push_curve.json", "push_curve.md", "push_curve.png", "push_curve_settings.json")
+#: The largest impulse a push may have (N·s): the declared bound of ``push_impulse_max``.
+MAX_IMPULSE = next(f for f in CONFIG_FIELDS if f["name"] == "push_impulse_max")["high"][0]
+
+
+def check_impulses(impulses: Sequence[float]) -> list[float]:
+    """The impulses of a curve, ascending; ``ValueError`` unless each is a number in
+    [0, ``MAX_IMPULSE``] N·s (and there is one)."""
+    values = list(impulses)
+    if not values:
+        raise ValueError("impulses: give at least one impulse (N·s)")
+    for j in values:
+        if isinstance(j, (bool, np.bool_)) or not isinstance(j, (int, float, np.integer, np.floating)):
+            raise ValueError(f"impulses: {j!r} is not a number of N·s")
+        if not (np.isfinite(j) and 0.0 <= j <= MAX_IMPULSE):
+            raise ValueError(f"impulses: {j:g} N·s must lie in [0, {MAX_IMPULSE:g}] N·s (push_impulse_max's bound)")
+    return sorted(float(j) for j in values)
+
+
+def check_curve(impulses: Sequence[float], config: dict | None = None, params: dict | None = None) -> None:
+    """Refuses, before any episode runs, a curve whose episodes at some impulse cannot be built
+    (``rollouts.check_config`` on each impulse's configuration), naming the impulse."""
+    for j in sorted({0.0, *impulses}):
+        try:
+            check_config("push", curve_config(j, config), params)
+        except ValueError as e:
+            raise ValueError(f"the push curve at {j:g} N·s: {e}") from None
 
 
 def curve_config(impulse: float, config: dict | None = None) -> dict[str, Any]:
@@ -209,47 +236,63 @@ def push_curve(
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1 (got {episodes})")
     check_episodes(seed, 0, episodes)
-    if not impulses or any(not (np.isfinite(j) and j >= 0) for j in impulses):
-        raise ValueError(f"impulses must be finite numbers >= 0 N·s (got {list(impulses)})")
-    impulses = sorted(float(j) for j in impulses)
-    if out is not None:
-        check_out(Path(out), overwrite, CURVE_FILES)
-    result = {
-        p.name: curve(p, episodes, seed, num_threads, config, params, impulses, progress)
-        for _, p in load_all(policies, trust)
-    }
-    table = markdown(result)
-    settings = {
-        "episodes": episodes,
-        "seed": seed,
-        "impulses": impulses,
-        "push_time_s": PUSH_TIME,
-        "time_limit_s": CURVE_TIME_LIMIT,
-        "config": config or {},
-        "params": params or {},
-    }
-    if out is not None:
-        text = f"One push at {PUSH_TIME:g} s (0.1 s, forward or backward), episodes end at {CURVE_TIME_LIMIT:g} s; {episode_span(seed, 0, episodes)}.\n\n{table}\n"
-        files = {
-            "push_curve.json": json_text(result),
-            "push_curve.md": text,
-            "push_curve.png": figure(result),
-            "push_curve_settings.json": json_text(settings),
-        }
-        write_files(Path(out), files, overwrite, CURVE_FILES)
+    impulses = check_impulses(impulses)
+    # ``out`` is held from here to the end: a second run into it meanwhile is refused.
+    with claim_out(Path(out), overwrite, CURVE_FILES) if out is not None else contextlib.nullcontext():
+        check_curve(impulses, config, params)
+        loaded = load_all(policies, trust)
+        for _, policy in loaded:  # every policy's batch builds before any episode runs
+            check_config("push", curve_config(0.0, config), params, policy.controller)
+        result = {p.name: curve(p, episodes, seed, num_threads, config, params, impulses, progress) for _, p in loaded}
+        table = markdown(result)
+        if out is not None:
+            write_files(
+                Path(out), curve_files(result, table, episodes, seed, impulses, config, params), overwrite, CURVE_FILES
+            )
     if not quiet:
         print(table)
     return result
 
 
+def curve_files(
+    result: dict[str, dict[str, Any]],
+    table: str,
+    episodes: int,
+    seed: int,
+    impulses: Sequence[float],
+    config: dict | None,
+    params: dict | None,
+) -> dict[str, str | bytes]:
+    """What ``push_curve`` writes: name → text or bytes."""
+    settings = {
+        "episodes": episodes,
+        "seed": seed,
+        "impulses": list(impulses),
+        "push_time_s": PUSH_TIME,
+        "time_limit_s": CURVE_TIME_LIMIT,
+        "config": config or {},
+        "params": params or {},
+    }
+    text = f"One push at {PUSH_TIME:g} s (0.1 s, forward or backward), episodes end at {CURVE_TIME_LIMIT:g} s; {episode_span(seed, 0, episodes)}.\n\n{table}\n"
+    return {
+        "push_curve.json": json_text(result),
+        "push_curve.md": text,
+        "push_curve.png": figure(result),
+        "push_curve_settings.json": json_text(settings),
+    }
+
+
 def parse_impulses(text: str) -> list[float]:
+    """An argparse type: comma-separated impulses in N·s, each in [0, ``MAX_IMPULSE``]."""
     try:
-        return [float(v) for v in text.split(",") if v.strip()]
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected comma-separated impulses in N·s, got {text!r}") from None
+        return check_impulses([float(v) for v in text.split(",") if v.strip()])
+    except ValueError as e:
+        message = str(e) if "impulses:" in str(e) else f"expected comma-separated impulses in N·s, got {text!r}"
+        raise argparse.ArgumentTypeError(message.removeprefix("impulses: ")) from None
 
 
-def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.evaluation push-curve") -> int:
+def parser(prog: str = "python -m unirider.evaluation push-curve") -> argparse.ArgumentParser:
+    """The command's arguments."""
     ap = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n\n")[0])
     ap.add_argument("--policy", action="append", help="as for the evaluation (repeatable; default: lqr)")
     ap.add_argument("--episodes", type=int_at_least(1), default=50, help="episodes per policy and impulse (>= 1)")
@@ -266,6 +309,11 @@ def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.eval
     ap.add_argument("--config", type=parse_json, help="environment overrides (JSON object or file)")
     ap.add_argument("--params", type=parse_json, help="model parameter overrides (JSON object or file)")
     add_progress_arg(ap)
+    return ap
+
+
+def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.evaluation push-curve") -> int:
+    ap = parser(prog)
     args = ap.parse_args(argv)
     specs = args.policy or ["lqr"]
     if any(spec not in BASELINES for spec in specs):

@@ -7,8 +7,10 @@ so every policy sees the same starts.
 from __future__ import annotations
 
 import argparse
+import json
 from collections.abc import Iterator
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -82,6 +84,21 @@ def add_progress_arg(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True, help="progress bars on stderr")
 
 
+def parse_json(text: str | None) -> dict | None:
+    """An argparse type of ``--config`` and ``--params``: a JSON object, or a file holding one."""
+    if not text:
+        return None
+    try:
+        if Path(text).is_file():
+            text = Path(text).read_text()
+        value = json.loads(text)
+    except (OSError, ValueError) as e:
+        raise argparse.ArgumentTypeError(f"expected a JSON object or a file holding one ({e})") from None
+    if not isinstance(value, dict):
+        raise argparse.ArgumentTypeError("expected a JSON object")
+    return value
+
+
 def progress_bar(desc: str, enabled: bool = True) -> Any:
     """A bar of control steps; ``run_episodes`` sets its total (the batch's ``max_steps``)."""
     from tqdm.auto import tqdm
@@ -112,6 +129,16 @@ def episode_batch(
         params=params,
         config=config,
     )
+
+
+def check_config(
+    task: str, config: dict | None = None, params: dict | None = None, controller: str | None = None
+) -> None:
+    """Refuses (``ValueError``) the episodes of ``task`` under ``config`` and ``params`` (with
+    the in-batch ``controller`` of a policy) before any is run: builds the one-rider batch they
+    would be run in (its trims, gains, and orbits for an orbit start, are cached per process,
+    so the episodes that follow reuse them)."""
+    episode_batch(1, task, controller, 0, 0, 1, config, params)
 
 
 def run_episodes(

@@ -38,6 +38,7 @@ the evaluation callback then also used.
 from __future__ import annotations
 
 import argparse
+import math
 from collections.abc import Callable
 
 from unirider.env import SEED_LIMIT  # reset seeds are below SEED_LIMIT = 2**64
@@ -104,6 +105,33 @@ def int_at_least(bound: int) -> Callable[[str], int]:
 
     parse.__name__ = f"integer >= {bound}"
     return parse
+
+
+def int_in(lo: int, hi: int) -> Callable[[str], int]:
+    """An argparse type: an integer in [lo, hi], with a message naming the value and the bounds."""
+
+    def parse(text: str) -> int:
+        value = int_at_least(lo)(text)
+        if value > hi:
+            raise argparse.ArgumentTypeError(f"must be <= {hi}, got {value}")
+        return value
+
+    parse.__name__ = f"integer in [{lo}, {hi}]"
+    return parse
+
+
+def positive_float(text: str) -> float:
+    """An argparse type: a finite number > 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text}")
+    return value
+
+
+positive_float.__name__ = "number > 0"
 
 
 def seed_type(text: str) -> int:

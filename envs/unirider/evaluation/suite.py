@@ -42,6 +42,7 @@ rule of every ``--out`` (``unirider.evaluation.outputs``).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import sys
 from collections.abc import Sequence
@@ -51,10 +52,19 @@ from typing import Any
 import numpy as np
 
 from unirider.evaluation.agents import limit_torch_threads, load_all
-from unirider.evaluation.cli import evaluate_policy
-from unirider.evaluation.outputs import check_out, json_text, write_files
+from unirider.evaluation.metrics import evaluate_policy
+from unirider.evaluation.outputs import claim_out, json_text, write_files
 from unirider.evaluation.policies import BASELINES, Policy
-from unirider.evaluation.push_curve import CURVE_FILES, IMPULSES, curve, figure, parse_impulses, tolerance_text
+from unirider.evaluation.push_curve import (
+    CURVE_FILES,
+    IMPULSES,
+    check_curve,
+    check_impulses,
+    curve,
+    figure,
+    parse_impulses,
+    tolerance_text,
+)
 from unirider.evaluation.push_curve import markdown as curve_markdown
 from unirider.evaluation.rollouts import add_progress_arg, episode_batch
 from unirider.evaluation.stats import BOOTSTRAP_SEED, iqm, percentile_interval, resample_counts
@@ -255,8 +265,39 @@ def suite(
     check_episodes(seed, 0, episodes)
     if floor == ceiling:
         raise ValueError(f"--floor and --ceiling are both {floor!r}: the score needs two references")
-    if out is not None:
-        check_out(Path(out), overwrite, SUITE_FILES)
+    unknown = [t for t in tasks if t not in SUITE_TASKS]
+    if unknown or not tasks:
+        raise ValueError(f"tasks {list(tasks)}: the suite's tasks are {', '.join(SUITE_TASKS)}")
+    impulses = check_impulses(impulses)
+    # ``out`` is held from here to the end: a second suite into it meanwhile is refused.
+    with claim_out(Path(out), overwrite, SUITE_FILES) if out is not None else contextlib.nullcontext():
+        check_curve(impulses)
+        result, table = run_suite(
+            policies, episodes, seed, num_threads, out, floor, ceiling, curve_episodes, impulses, tasks, bodies,
+            overwrite, trust, progress,
+        )  # fmt: skip
+    if not quiet:
+        print(table)
+    return result
+
+
+def run_suite(
+    policies: Sequence[str | Policy],
+    episodes: int,
+    seed: int,
+    num_threads: int,
+    out: str | Path | None,
+    floor: str,
+    ceiling: str,
+    curve_episodes: int | None,
+    impulses: Sequence[float],
+    tasks: Sequence[str],
+    bodies: dict[str, Any] | None,
+    overwrite: bool,
+    trust: bool,
+    progress: bool,
+) -> tuple[dict[str, Any], str]:
+    """``suite``'s work once its arguments are checked: (result, table)."""
     specs = list(policies)
     loaded = load_all(
         specs + [r for r in (floor, ceiling) if r not in [p if isinstance(p, str) else p.name for p in specs]], trust
@@ -308,12 +349,11 @@ def suite(
             "push_curve_settings.json": json_text({"episodes": curve_n, "seed": seed, "impulses": list(impulses)}),
         }  # fmt: skip
         write_files(Path(out), files, overwrite, SUITE_FILES)
-    if not quiet:
-        print(table)
-    return result
+    return result, table
 
 
-def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.evaluation suite") -> int:
+def parser(prog: str = "python -m unirider.evaluation suite") -> argparse.ArgumentParser:
+    """The command's arguments."""
     ap = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n\n")[0])
     ap.add_argument(
         "--policy", action="append", help="as for the evaluation (repeatable; the floor and ceiling are added)"
@@ -337,7 +377,18 @@ def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.eval
     ap.add_argument(
         "--default-body", action="store_true", help="ride the default body instead of the held-out bodies (quick runs)"
     )
+    ap.add_argument(
+        "--task",
+        action="append",
+        choices=SUITE_TASKS,
+        help="only this task (repeatable; default every task of the suite: quick runs score fewer tasks)",
+    )
     add_progress_arg(ap)
+    return ap
+
+
+def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.evaluation suite") -> int:
+    ap = parser(prog)
     args = ap.parse_args(argv)
     specs = args.policy or []
     if any(spec not in BASELINES for spec in specs):
@@ -353,6 +404,7 @@ def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.eval
             args.ceiling,
             args.curve_episodes,
             args.impulses,
+            tasks=tuple(args.task) if args.task else SUITE_TASKS,
             bodies=None if args.default_body else SUITE_BODIES,
             overwrite=args.overwrite,
             trust=args.trust,
