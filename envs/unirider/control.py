@@ -81,14 +81,17 @@ def orbit(omega: float, model: Model | None = None, **options: Any) -> dict[str,
     at ``q[k+1]``, ``qd[k+1]`` (within ``max_defect``). Returns a dict with ``q``, ``qd``
     (n+1, 4; the last row is the first with θw + 2π), ``tau`` (n, 3) [N·m], at the start of
     every sub-step ``pedal_forces`` (n·substeps, 2) [N], ``f_saddle`` [N] and ``cp`` [m], and
-    ``max_defect``, ``feasible``, ``iterations``.
+    ``max_defect``, ``feasible``, ``margins_met``, ``iterations``.
 
     Options (keywords) and their defaults: ``n=0`` (automatic), ``substeps=5``, and the margins
     met at every sub-step, ``pedal_min=5`` N (both feet push), ``saddle_min=150`` N (seated),
     ``cp_max=0.05`` m (|cp|, inside the 0.12 m half saddle), ``reach_max=0.97`` (leg span over
     leg length); ``cp_weight=1`` weighs cp² against torque² in the objective;
-    ``max_iterations=150``. |τ| stays within the model's limits. ``feasible`` is False when the
-    margins cannot be met at this speed (then the orbit is the least-violating one found).
+    ``max_iterations=150``; ``pedal_min`` and ``saddle_min`` below the weight of rider and
+    unicycle. |τ| stays within the model's limits. ``feasible`` is False when the margins cannot
+    be met at this speed (then the orbit is the least-violating one found) or the orbit does not
+    close within 1e-9; ``margins_met`` is True when every margin and torque limit is met,
+    however closely it closes. Every number argument refuses booleans.
     Orbits are cached per parameters, options and ω; speeds above 8 rad/s continue from the
     orbit at the multiple of 5 rad/s below (solved and cached the same way).
     """

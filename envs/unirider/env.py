@@ -260,7 +260,7 @@ def check_render_mode(render_mode: str | None) -> None:
 
 def render_fps(batch: Batch) -> int:
     """The frame rate of real time: one frame per control step."""
-    return round(1.0 / batch.config["control_period"])
+    return max(1, round(1.0 / batch.config["control_period"]))
 
 
 class Frames:

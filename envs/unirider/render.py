@@ -38,17 +38,35 @@ def display_available() -> bool:
     return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
 
 
+#: The largest frame side and supersampling the renderer takes (a frame is drawn at their product).
+MAX_SIZE = 8192
+MAX_SUPERSAMPLE = 8
+
+
+def _count(name: str, value: Any, hi: int) -> int:
+    """An integer argument in [1, hi], refused (``ValueError``) naming it otherwise."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)) or not 1 <= value <= hi:
+        raise ValueError(f"{name} = {value!r} must be an integer from 1 to {hi}")
+    return int(value)
+
+
 class Renderer:
-    """Draws riders of a :class:`unirider.Model` as (height, width, 3) uint8 frames."""
+    """Draws riders of a :class:`unirider.Model` as (height, width, 3) uint8 frames: ``width``
+    and ``height`` in pixels (1 to ``MAX_SIZE``), drawn ``supersample`` times larger (1 to
+    ``MAX_SUPERSAMPLE``) and scaled down; ``fps`` (> 0) is the window's frame rate."""
 
     def __init__(
         self, model: Any, width: int = 480, height: int = 480, fps: float = 100.0, supersample: int = 2
     ) -> None:
+        self.width, self.height = _count("width", width, MAX_SIZE), _count("height", height, MAX_SIZE)
+        self.ss = _count("supersample", supersample, MAX_SUPERSAMPLE)
+        if isinstance(fps, (bool, np.bool_)) or not isinstance(fps, (int, float, np.integer, np.floating)):
+            raise ValueError(f"fps = {fps!r} must be a number > 0")
+        if not (math.isfinite(fps) and fps > 0):
+            raise ValueError(f"fps = {fps!r} must be a finite number > 0")
         self.model = model
         self.params = model.params
-        self.width, self.height = int(width), int(height)
         self.fps = fps
-        self.ss = max(1, int(supersample))
         # 1.9 m of height in view: the head of a 1.70 m rider on the saddle is near 1.75 m.
         self.scale = self.height * self.ss / 1.9
         self.ground_px = self.height * self.ss * 0.93
