@@ -357,3 +357,21 @@ def test_the_tables_the_core_declares_are_generated_from_its_schema() -> None:
     from tools import doc_tables
 
     assert doc_tables.main(["--check"]) == 0, "run python -m tools.doc_tables"
+
+
+def _cross_field_rules() -> list:
+    from tools.doc_tables import CROSS_FIELD_RULES
+
+    return list(CROSS_FIELD_RULES)
+
+
+@pytest.mark.parametrize(("rule", "task", "config", "words"), _cross_field_rules(), ids=lambda v: str(v)[:40])
+def test_every_cross_field_rule_of_docs_config_is_enforced(rule, task, config, words):
+    """Each rule docs/config.md lists (``tools.doc_tables.CROSS_FIELD_RULES``) is refused on its
+    example with a message naming its fields, and is in the page."""
+    from unirider._core import Batch
+
+    with pytest.raises(ValueError) as e:
+        Batch(1, task, seed=0, config=config)
+    assert all(w in str(e.value) for w in words), str(e.value)
+    assert f"- {rule}" in (ROOT / "docs" / "config.md").read_text(encoding="utf-8")
