@@ -1713,3 +1713,240 @@ def test_every_public_name_of_the_core_is_thrown_at():
     assert public == set(COVERED), (
         f"not covered: {sorted(public - set(COVERED))}; gone: {sorted(set(COVERED) - public)}"
     )
+
+
+# --------------------------------------------------------------------------------------------
+# The command lines: every argument of the evaluation's commands and subcommands
+# --------------------------------------------------------------------------------------------
+#
+# The property, for every command line drawn from the declared arguments (argparse's actions:
+# a new flag is thrown at without a new line here, unless its type is a plain string): the
+# command either gets past every check to its work (stubbed: ``ReachedCommandWork``), or it
+# refuses with exit code 2 and one message, before any work; never a traceback. And every
+# argument's bad values are refused by name (``test_every_command_argument_refuses_...``).
+
+import argparse  # noqa: E402
+import importlib.util  # noqa: E402
+import io  # noqa: E402
+from unittest import mock  # noqa: E402
+
+from unirider.evaluation import bodies as bodies_cli  # noqa: E402
+from unirider.evaluation import cli as evaluation_cli  # noqa: E402
+from unirider.evaluation import datasets as datasets_cli  # noqa: E402
+from unirider.evaluation import figures as figures_cli  # noqa: E402
+from unirider.evaluation import push_curve as push_curve_cli  # noqa: E402
+from unirider.evaluation import suite as suite_cli  # noqa: E402
+from unirider.evaluation.rollouts import parse_json  # noqa: E402
+
+HAS_MINARI = importlib.util.find_spec("minari") is not None
+
+
+class ReachedCommandWork(Exception):
+    """Raised by the stand-in of a command's work: every check came before it and passed."""
+
+
+def _reached(*args: Any, **kwargs: Any) -> Any:
+    raise ReachedCommandWork
+
+
+def _grid_parser() -> argparse.ArgumentParser:
+    subparsers = next(a for a in bodies_cli.parser()._actions if isinstance(a, argparse._SubParsersAction))
+    return subparsers.choices["grid"]
+
+
+#: Command → (its main, the argv before its own arguments, its parser, the work its checks
+#: must come before, as (object, attribute) to stub).
+CLI_COMMANDS: dict[str, tuple[Callable[..., int], list[str], argparse.ArgumentParser, list[tuple[Any, str]]]] = {
+    "evaluation": (evaluation_cli.main, [], evaluation_cli.parser(), [(evaluation_cli, "evaluate_policy")]),
+    "suite": (evaluation_cli.main, ["suite"], suite_cli.parser(),
+              [(suite_cli, "evaluate_policy"), (suite_cli, "curve")]),
+    "push-curve": (evaluation_cli.main, ["push-curve"], push_curve_cli.parser(), [(push_curve_cli, "survivals")]),
+    "dataset": (evaluation_cli.main, ["dataset"], datasets_cli.parser(), [(datasets_cli.Recorder, "record")]),
+    "bodies grid": (bodies_cli.main, ["grid"], _grid_parser(), [(bodies_cli, "evaluate_grid")]),
+    "figures": (figures_cli.main, [], figures_cli.parser(), [(figures_cli, "record")]),
+}  # fmt: skip
+
+#: The policies drawn as valid: the baselines that build in milliseconds (the planner and the
+#: orbit LQR build per grid speed, for seconds; they are ridden in their own tests).
+CHEAP_POLICIES = ["zero", "lqr", "split-lqr"]
+#: An existing regular file: not an --out folder.
+NOT_A_FOLDER = "<a file>"
+
+#: The arguments of a plain string type, which the declaration does not describe: dest →
+#: (valid values, bad values) as strings ("<out>": a fresh folder, NOT_A_FOLDER: a file).
+STRING_ARGS: dict[str, tuple[list[str], list[str]]] = {
+    "policy": (CHEAP_POLICIES, ["bogus", "agent:nope", "/nonexistent/model.zip", ""]),
+    "out": (["<out>"], [NOT_A_FOLDER]),
+    "against": (["zero"], ["nope"]),
+    "floor": (["zero", "lqr"], ["bogus"]),
+    "ceiling": (["lqr", "split-lqr"], ["bogus"]),
+    "info": (["cp", "termination"], ["bogus"]),
+    "dataset_id": (["unirider/ride/test-v0"], ["no version", "x-v0-"]),
+}
+
+
+def _type_name(action: argparse.Action) -> str:
+    t = action.type
+    return getattr(t, "__name__", "") if t is not None else ""
+
+
+def _bounds(name: str) -> tuple[int, int | None]:
+    """(lo, hi) of an ``integer >= lo`` or ``integer in [lo, hi]`` type."""
+    if name.startswith("integer >= "):
+        return int(name.removeprefix("integer >= ")), None
+    lo, hi = name.removeprefix("integer in [").rstrip("]").split(", ")
+    return int(lo), int(hi)
+
+
+def _axis_values(action: argparse.Action) -> tuple[list[str], list[str]]:
+    """--heights and --masses: LO HI STEP triples (a few bodies) and bad ones."""
+    lo, hi = (1.7, 1.8) if action.dest == "heights" else (60.0, 65.0)
+    step = hi - lo
+    valid = [f"{lo} {lo} 0", f"{lo} {hi} {step}"]
+    bad = [
+        f"{hi} {lo} {step}",
+        f"{lo} {hi} 0",
+        f"nan {hi} {step}",
+        f"{lo} inf {step}",
+        f"{lo} {hi} -{step}",
+        "0.1 0.2 0.05",
+    ]
+    return valid, bad
+
+
+def argument_values(action: argparse.Action) -> tuple[list[list[str]], list[list[str]]]:
+    """(valid, bad) ways to give one argument, each as the argv words ([] leaves it out)."""
+    flag = action.option_strings[0]
+    as_words = lambda values: [[flag, *v.split(" ")] if action.nargs == 3 else [flag, v] for v in values]  # noqa: E731
+    absent = [] if action.required else [[]]
+    if isinstance(action, argparse.BooleanOptionalAction):
+        return [[], [flag], [action.option_strings[1]]], [[f"{flag}=yes"]]
+    if action.nargs == 0:  # store_true
+        return [[], [flag]], [[f"{flag}=1"]]
+    if action.choices is not None:
+        names = [c for c in action.choices if c != "cruise"]  # cruise solves seven orbits when built
+        return absent + as_words(names), as_words(["bogus", ""])
+    name = _type_name(action)
+    if name.startswith("integer"):
+        lo, hi = _bounds(name)
+        valid = [lo, lo + 1] if hi is None else [lo, hi, (lo + hi) // 2]
+        bad = [lo - 1, "x", "1.5", "nan", ""] + ([] if hi is None else [hi + 1])
+        return absent + as_words([str(v) for v in valid]), as_words([str(v) for v in bad])
+    if name == "seed":
+        return absent + as_words(["0", "7"]), as_words(["-1", str(2**64), "x", "1e3"])
+    if name == "number > 0":
+        return absent + as_words(["0.5", "2"]), as_words(["0", "-1", "nan", "inf", "x"])
+    if action.type is push_curve_cli.parse_impulses:
+        return absent + as_words(["0", "0,5", "10,0"]), as_words(["5000", "-1", "nan", "x,1", ""])
+    if action.type is parse_json:
+        return absent + as_words(['{"time_limit": 0.3}', "{}"]), as_words(["[]", "{", "3", '"ride"'])
+    if isinstance(action, bodies_cli.AxisAction):
+        valid, bad = _axis_values(action)
+        return absent + as_words(valid), as_words(bad)
+    if action.type is None and action.dest in STRING_ARGS:
+        valid, bad = STRING_ARGS[action.dest]
+        return absent + as_words(valid), as_words(bad)
+    raise KeyError(f"{flag}: no values to throw at it (type {name or action.type!r}): add them to STRING_ARGS")
+
+
+def command_arguments(command: str) -> dict[str, tuple[list[list[str]], list[list[str]]]]:
+    """Every argument of ``command`` (but --help) → its (valid, bad) words."""
+    parser = CLI_COMMANDS[command][2]
+    return {a.option_strings[0]: argument_values(a) for a in parser._actions if not isinstance(a, argparse._HelpAction)}
+
+
+def test_every_command_argument_is_thrown_at():
+    """Each argument of each command has values to throw at it, from its declaration where the
+    type says what it takes; and the commands are the console script's (``cli.SUBCOMMANDS``)."""
+    assert set(evaluation_cli.SUBCOMMANDS) <= set(CLI_COMMANDS)
+    for command in CLI_COMMANDS:
+        for flag, (valid, bad) in command_arguments(command).items():
+            assert valid and bad, f"{command} {flag}"
+
+
+def _command_argv(words: list[list[str]], folder: Any) -> list[str]:
+    """The argv of the drawn words, with "<out>" a fresh folder and NOT_A_FOLDER a file."""
+    argv = [w for group in words for w in group]
+    fresh = folder / f"out{len(list(folder.iterdir()))}"
+    afile = folder / "a-file"
+    afile.touch()
+    return [str(fresh) if w == "<out>" else str(afile) if w == NOT_A_FOLDER else w for w in argv]
+
+
+def run_command(command: str, argv: list[str]) -> tuple[Any, str]:
+    """(exit code or "work", stderr) of the command on ``argv``, its work stubbed."""
+    main, prefix, _, work = CLI_COMMANDS[command]
+    err = io.StringIO()
+    with contextlib.ExitStack() as stack:
+        for owner, name in work:
+            stack.enter_context(mock.patch.object(owner, name, _reached))
+        stack.enter_context(contextlib.redirect_stderr(err))
+        stack.enter_context(contextlib.redirect_stdout(io.StringIO()))
+        try:
+            code: Any = main([*prefix, *argv])
+        except SystemExit as e:
+            code = e.code
+        except ReachedCommandWork:
+            code = "work"
+    return code, err.getvalue()
+
+
+def check_refusal(command: str, argv: list[str], code: Any, err: str) -> None:
+    assert code in ("work", 0, 2), f"{command} {argv}: exit {code!r}: {err[-600:]}"
+    assert "Traceback" not in err, f"{command} {argv}: {err[-1500:]}"
+    if code == 2:
+        assert err.strip().splitlines()[-1].split(": error: ", 1)[-1].strip(), f"{command} {argv}: no message"
+
+
+def _commands_here() -> list[str]:
+    return [c for c in CLI_COMMANDS if c != "dataset" or HAS_MINARI]
+
+
+@pytest.mark.parametrize("command", _commands_here())
+@budget(25, shrink=False)
+@given(data=st.data())
+def test_command_lines(tmp_path_factory, command, data):
+    folder = tmp_path_factory.mktemp("cli")
+    arguments = command_arguments(command)
+    flags = sorted(arguments)
+    mode = data.draw(st.integers(0, 3), "mode")
+    bad = {data.draw(st.sampled_from(flags), "bad flag")} if mode == 0 else set()
+    words = []
+    for flag in flags:
+        valid, wrong = arguments[flag]
+        words.append(data.draw(st.sampled_from(wrong if flag in bad else valid), flag))
+    argv = _command_argv(words, folder)
+    with time_limit(30.0):  # the first batch of a task builds its trims (cached after)
+        code, err = run_command(command, argv)
+    check_refusal(command, argv, code, err)
+    note(f"{command}: {code}")
+
+
+def _bad_argument_cases() -> list[tuple[str, str, list[str]]]:
+    return [
+        (command, flag, bad)
+        for command in _commands_here()
+        for flag, (_, wrong) in command_arguments(command).items()
+        for bad in wrong
+    ]
+
+
+#: The arguments every command needs, besides the one under test (a valid run otherwise).
+REQUIRED = {"dataset": ["--policy", "lqr", "--out", "<out>"]}
+
+
+@pytest.mark.parametrize(
+    ("command", "flag", "bad"), _bad_argument_cases(), ids=lambda v: " ".join(v) if isinstance(v, list) else str(v)
+)
+def test_every_command_argument_refuses_its_bad_values_by_name_before_any_work(tmp_path, command, flag, bad):
+    """A bad value of one argument (the rest valid) is refused with exit code 2 and a message
+    naming the argument or the value, before the command's work."""
+    given = [] if flag in ("--policy", "--out") else REQUIRED.get(command, [])
+    out = [] if flag == "--out" or "--out" in given else ["--out", "<out>"]
+    argv = _command_argv([bad, given, out], tmp_path)
+    with time_limit(30.0):
+        code, err = run_command(command, argv)
+    check_refusal(command, argv, code, err)
+    value = (bad[-1] if len(bad) > 1 else bad[0]).removeprefix("agent:")  # a shipped agent is named without it
+    assert code == 2, f"{command} {argv}: accepted ({code})"
+    assert flag in err or (value and value in err), f"{command} {argv}: the message names neither: {err[-400:]}"
