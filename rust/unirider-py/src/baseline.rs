@@ -69,7 +69,11 @@ macro_rules! controller_class {
 
             #[new]
             #[pyo3(signature = (omega, model=None))]
-            fn new(py: Python<'_>, omega: f64, model: Option<&Bound<'_, PyModel>>) -> PyResult<Self> {
+            fn new(
+                py: Python<'_>,
+                #[pyo3(from_py_with = $crate::convert::real::omega)] omega: f64,
+                model: Option<&Bound<'_, PyModel>>,
+            ) -> PyResult<Self> {
                 let omega = $crate::convert::scalar(omega, "omega")?;
                 let model = $crate::params::model_of(model)?;
                 let inner = $crate::guard::native(py, || $new(&model, omega))?;

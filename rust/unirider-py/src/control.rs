@@ -15,7 +15,7 @@ use unirider::control::{riccati, torques_from_observations, Controller, Controll
 
 use crate::baseline;
 use crate::baseline::controller_class;
-use crate::convert::{arg, float_array, scalar, value_error, vector};
+use crate::convert::{arg, float_array, real, scalar, value_error, vector};
 use crate::guard::{guarded, native};
 use crate::params::{model_of, PyModel};
 use crate::predict::predict_with;
@@ -73,8 +73,8 @@ fn trim_dict<'py>(py: Python<'py>, omega: f64, t: &Trim) -> PyResult<Bound<'py, 
 #[pyo3(signature = (omega, theta_w, model=None))]
 fn trim<'py>(
     py: Python<'py>,
-    omega: f64,
-    theta_w: f64,
+    #[pyo3(from_py_with = real::omega)] omega: f64,
+    #[pyo3(from_py_with = real::theta_w)] theta_w: f64,
     model: Option<&Bound<'py, PyModel>>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let (omega, theta_w) = (scalar(omega, "omega")?, scalar(theta_w, "theta_w")?);
@@ -88,7 +88,7 @@ fn trim<'py>(
 #[pyo3(signature = (omega, n=72, model=None))]
 fn trim_table<'py>(
     py: Python<'py>,
-    omega: f64,
+    #[pyo3(from_py_with = real::omega)] omega: f64,
     #[pyo3(from_py_with = arg::n)] n: usize,
     model: Option<&Bound<'py, PyModel>>,
 ) -> PyResult<Bound<'py, PyList>> {

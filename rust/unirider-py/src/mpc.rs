@@ -8,7 +8,7 @@ use unirider::control::{torques_at_own_reference, Controller};
 use unirider::physics::pedal_rule::PedalMode;
 
 use crate::baseline::controller_class;
-use crate::convert::{arg, scalar, value_error};
+use crate::convert::{arg, real, scalar, value_error};
 use crate::guard::native;
 use crate::params::{model_of, PyModel};
 use crate::predict::predict_with;
@@ -40,12 +40,12 @@ controller_class! {
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
-        omega: f64,
+        #[pyo3(from_py_with = real::omega)] omega: f64,
         #[pyo3(from_py_with = arg::horizon)] horizon: usize,
         #[pyo3(from_py_with = arg::samples)] samples: usize,
-        sigma: f64,
+        #[pyo3(from_py_with = real::sigma)] sigma: f64,
         #[pyo3(from_py_with = arg::knots)] knots: usize,
-        relax: f64,
+        #[pyo3(from_py_with = real::relax)] relax: f64,
         screen: bool,
         #[pyo3(from_py_with = arg::seed)] seed: u64,
         pedal_mode: &str,

@@ -92,13 +92,25 @@ impl EnvConfig {
         (self.push_duration / self.control_period).round().max(1.0) as u64
     }
 
-    /// The push fields' rules among themselves and with the control period.
+    /// The push fields' rules among themselves and with the control period and the episode's
+    /// length: all but the impulses' order only when there are pushes (`pushes`), so that a
+    /// config without pushes is never refused for a push field it does not use.
     pub(crate) fn check_pushes(&self) -> Result<()> {
         let bad = |msg: String| Err(Error::Input(msg));
         if self.push_impulse_min > self.push_impulse_max {
             return bad(format!(
                 "push_impulse_min = {} must be <= push_impulse_max = {}",
                 self.push_impulse_min, self.push_impulse_max
+            ));
+        }
+        if !self.pushes() {
+            return Ok(());
+        }
+        if self.push_start >= self.time_limit {
+            return bad(format!(
+                "push_start = {} s must be before time_limit = {} s: no episode would be pushed (lower \
+                 push_start, or set push_impulse_max = 0 for no pushes)",
+                self.push_start, self.time_limit
             ));
         }
         let ratio = self.push_duration / self.control_period;
