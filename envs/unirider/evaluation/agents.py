@@ -27,6 +27,7 @@ from __future__ import annotations
 import importlib
 import importlib.util
 import json
+import os
 import pickle
 import platform
 from collections.abc import Sequence
@@ -145,10 +146,17 @@ def load_agent(path: str | Path, trust: bool = False) -> Policy:
         raise FileNotFoundError(f"no model at {path}")
     cfg_path = run_config_path(path)
     if not trust:
-        verify_agent_files(path, [path, normalizer_path(path)] + ([cfg_path] if cfg_path else []))
+        verify_agent_files(path, sb3_files(path))
     meta = json.loads(cfg_path.read_text()) if cfg_path else {}
     algorithm = sb3_algorithm(meta.get("algo", "ppo"), f"the SB3 agent {path}", cfg_path)
     return sb3_policy(algorithm, path, normalizer_path(path), meta, meta.get("name") or path.parent.name)
+
+
+def sb3_files(model_path: Path) -> list[Path]:
+    """The files ``load_agent`` reads for the SB3 model at ``model_path`` (present or not): the
+    model, its normaliser and the run's ``config.json``."""
+    cfg_path = run_config_path(model_path)
+    return [model_path, normalizer_path(model_path)] + ([cfg_path] if cfg_path else [])
 
 
 def sb3_algorithm(algo: str, what: str, source: object) -> type:
@@ -206,6 +214,22 @@ def is_rllib_run(path: str | Path) -> bool:
     return path.is_dir() and rllib_run_folder(path) is not None
 
 
+def rllib_checkpoint(path: Path) -> tuple[Path, Path]:
+    """(run folder, checkpoint folder) of an RLlib run folder or one of its checkpoints."""
+    folder = rllib_run_folder(path) if path.is_dir() else None
+    if folder is None:
+        raise FileNotFoundError(f"no RLlib run at {path} (a folder written by unirider-rllib, or its checkpoint)")
+    checkpoint = folder / RLLIB_CHECKPOINT if path.resolve() == folder.resolve() else path
+    if not (checkpoint / RLLIB_CHECKPOINT_FILE).is_file():
+        raise FileNotFoundError(f"no RLlib checkpoint at {checkpoint} ({RLLIB_CHECKPOINT_FILE} is missing)")
+    return folder, checkpoint
+
+
+def rllib_files(folder: Path, checkpoint: Path) -> list[Path]:
+    """The files ``load_rllib_agent`` reads: the run's ``config.json`` and every file of the checkpoint."""
+    return [folder / CONFIG, *sorted(p for p in checkpoint.rglob("*") if p.is_file())]
+
+
 def load_rllib_agent(path: str | Path, trust: bool = False) -> Policy:
     """The trained policy of an RLlib run folder (its final ``checkpoint/``) or of one of its
     checkpoints, as the evaluation steps it: the mean action of RLlib's module on the raw
@@ -215,14 +239,9 @@ def load_rllib_agent(path: str | Path, trust: bool = False) -> Policy:
     Unless ``trust``, every file of the checkpoint and ``config.json`` must match the run's
     ``manifest.json`` (a checkpoint holds pickles: loading it runs code)."""
     path = Path(path)
-    folder = rllib_run_folder(path) if path.is_dir() else None
-    if folder is None:
-        raise FileNotFoundError(f"no RLlib run at {path} (a folder written by unirider-rllib, or its checkpoint)")
-    checkpoint = folder / RLLIB_CHECKPOINT if path.resolve() == folder.resolve() else path
-    if not (checkpoint / RLLIB_CHECKPOINT_FILE).is_file():
-        raise FileNotFoundError(f"no RLlib checkpoint at {checkpoint} ({RLLIB_CHECKPOINT_FILE} is missing)")
+    folder, checkpoint = rllib_checkpoint(path)
     if not trust:
-        verify_folder_files(folder, [folder / CONFIG, *sorted(p for p in checkpoint.rglob("*") if p.is_file())], path)
+        verify_folder_files(folder, rllib_files(folder, checkpoint), path)
     meta = json.loads((folder / CONFIG).read_text())
     require_ray(f"loading the RLlib agent {path}")
     import torch
@@ -301,18 +320,41 @@ def load_policy(spec: str, trust: bool = False) -> Policy:
     if spec in BASELINES:
         return baseline(spec)
     if spec.startswith(AGENT_PREFIX):
-        return load_shipped(spec[len(AGENT_PREFIX) :], trust)
-    if spec.endswith(".zip") or Path(spec).is_file():
-        return load_agent(spec, trust)
-    if Path(spec).is_dir():
-        if is_rllib_run(spec):
-            return load_rllib_agent(spec, trust)
+        policy = load_shipped(spec[len(AGENT_PREFIX) :], trust)
+    elif spec.endswith(".zip") or Path(spec).is_file():
+        policy = load_agent(spec, trust)
+    elif Path(spec).is_dir():
+        if not is_rllib_run(spec):
+            raise ValueError(
+                f"{spec} is a folder but no RLlib run (unirider-rllib writes one): "
+                f"use {', '.join(BASELINES)}, PATH.zip or an RLlib run"
+            )
+        policy = load_rllib_agent(spec, trust)
+    else:
         raise ValueError(
-            f"{spec} is a folder but no RLlib run (unirider-rllib writes one): use {', '.join(BASELINES)}, PATH.zip or an RLlib run"
+            f"unknown policy {spec!r}: use {', '.join(BASELINES)}, agent:NAME, PATH.zip or an RLlib run folder"
         )
-    raise ValueError(
-        f"unknown policy {spec!r}: use {', '.join(BASELINES)}, agent:NAME, PATH.zip or an RLlib run folder"
-    )
+    policy.spec, policy.trust = spec, trust
+    return policy
+
+
+def agent_files(spec: str) -> tuple[Path, list[Path]] | None:
+    """The folder holding the agent that ``spec`` names and the files in it that
+    ``load_policy(spec)`` reads, with the manifest that vouches for them: what another machine
+    needs to load the same agent through the same checks (``unirider.evaluation.cluster``).
+    None where the spec needs no files: a baseline, a shipped agent (every installation has
+    those)."""
+    if spec in BASELINES or spec.startswith(AGENT_PREFIX):
+        return None
+    path = Path(spec).absolute()
+    if path.is_dir():
+        folder, checkpoint = rllib_checkpoint(path)
+        files = [*rllib_files(folder, checkpoint), folder / MANIFEST]
+    else:
+        files = sb3_files(path)
+        files += [f / MANIFEST for f in (path.parent, path.parent.parent) if (f / MANIFEST).is_file()][:1]
+    files = sorted({p for p in files if p.is_file()})
+    return Path(os.path.commonpath([p.parent for p in files])), files
 
 
 def load_all(policies: Sequence[str | Policy], trust: bool = False) -> list[tuple[str, Policy]]:

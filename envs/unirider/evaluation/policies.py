@@ -48,6 +48,11 @@ class Policy:
     act: Callable[[np.ndarray], np.ndarray]
     #: The configuration the policy was trained with (for agents), shown in the summary.
     meta: dict[str, Any] = field(default_factory=dict)
+    #: What it was loaded from (``agents.load_policy``'s spec, and whether it was loaded
+    #: trusted), so that another process can load it again (``unirider.evaluation.cluster``);
+    #: None: made in code.
+    spec: str | None = None
+    trust: bool = False
 
 
 def zero_action(obs: np.ndarray) -> np.ndarray:
@@ -57,7 +62,7 @@ def zero_action(obs: np.ndarray) -> np.ndarray:
 def baseline(name: str) -> Policy:
     if name not in BASELINES:
         raise ValueError(f"unknown baseline {name!r} (use one of {', '.join(BASELINES)} or a .zip path)")
-    return Policy(name, BASELINES[name], zero_action)
+    return Policy(name, BASELINES[name], zero_action, spec=name)
 
 
 def agent_policy(
