@@ -30,6 +30,7 @@ TOOLKIT = (
     "unirider.evaluation.compare",
     "unirider.evaluation.agents",
     "unirider.agents",
+    "unirider.evaluation.cluster",
     "unirider.evaluation.train_rllib",
     "unirider.evaluation.bodies",
     "unirider.evaluation.figures",

@@ -13,6 +13,7 @@ Its modules, bottom first; each imports only the front and the modules above it 
 - ``compare``: paired comparisons and the aggregate over training seeds (``unirider-compare``);
 - ``agents``: the run folder's schema, loading SB3, RLlib and shipped agents safely (then
   ``unirider.agents``, the shipped agents' front door, in the toolkit's layers too);
+- ``cluster``: a command's chunks of episodes as tasks on a Ray cluster (``--ray``);
 - ``train_rllib``: PPO with Ray RLlib (``unirider-rllib``);
 - ``bodies``: survival over a grid of bodies (``unirider-bodies``);
 - ``figures``: the paper's figures for one episode, with its GIF or MP4 (``unirider-figures``);

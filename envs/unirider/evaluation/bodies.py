@@ -29,10 +29,11 @@ from typing import Any
 import numpy as np
 
 import unirider
+from unirider.evaluation import cluster
 from unirider.evaluation.agents import limit_torch_threads, load_all
 from unirider.evaluation.outputs import check_out, json_text, png_bytes, safe_name, write_files
 from unirider.evaluation.policies import BASELINES, Policy
-from unirider.evaluation.rollouts import TERMINATIONS, add_progress_arg, episode_chunks
+from unirider.evaluation.rollouts import TERMINATIONS, ChunkExecutor, add_progress_arg, chunk_results
 from unirider.evaluation.stats import bootstrap_means, percentile_interval, wilson
 from unirider.evaluation.streams import add_stream_args, check_episodes, chosen_seed, int_at_least
 
@@ -86,6 +87,16 @@ def survived(episodes: Sequence[Any]) -> np.ndarray:
     return np.array([ep.truncated and not ep.terminated for ep in episodes], bool)
 
 
+def outcomes(episodes: Sequence[Any]) -> tuple[np.ndarray, list[float], list[str]]:
+    """What a cell keeps of a chunk of episodes: who survived, the lengths (s), the ends of the falls."""
+    alive = survived(episodes)
+    return (
+        alive,
+        [ep.length_s for ep in episodes],
+        [ep.termination for ep, up in zip(episodes, alive, strict=True) if not up],
+    )
+
+
 def evaluate_grid(
     policies: Sequence[Policy],
     heights: Sequence[float],
@@ -96,8 +107,11 @@ def evaluate_grid(
     num_threads: int = 2,
     config: dict | None = None,
     progress: bool = True,
+    executor: ChunkExecutor | None = None,
 ) -> dict[str, Any]:
-    """Every policy on episodes 0 … episodes − 1 of ``seed`` for every body (module doc)."""
+    """Every policy on episodes 0 … episodes − 1 of ``seed`` for every body (module doc);
+    ``executor``: run the chunks there (``cluster.RayExecutor``), every cell's at once, recorded
+    in the result."""
     check_episodes(seed, 0, episodes)
     result: dict[str, Any] = {
         "task": task,
@@ -111,45 +125,54 @@ def evaluate_grid(
     for p in policies:
         result["policies"][p.name] = {"controller": p.controller, "cells": [], "wall_s": 0.0}
     total, done = len(heights) * len(masses), 0
-    for h in heights:
-        for m in masses:
-            cfg = {**(config or {}), "bodies": {"height": h, "mass": m}}
-            # Body by body, every policy: the body's trims and gains are then built once.
-            for p in policies:
-                t0 = time.perf_counter()
-                # Chunk by chunk, keeping each episode's outcome, length and end only.
-                outcomes: list[np.ndarray] = []
-                lengths: list[float] = []
-                ends: list[str] = []
-                for eps in episode_chunks(p, task, episodes, seed, 0, num_threads, cfg):
-                    alive = survived(eps)
-                    outcomes.append(alive)
-                    lengths += [ep.length_s for ep in eps]
-                    ends += [ep.termination for ep, up in zip(eps, alive) if not up]
-                    del eps
-                ok = np.concatenate(outcomes)
-                lo, hi = wilson(int(ok.sum()), len(ok))
-                cell = {
-                    "height": h,
-                    "mass": m,
-                    "survived": int(ok.sum()),
-                    "episodes": len(ok),
-                    "survival": float(ok.mean()),
-                    "survival_ci95": [lo, hi],
-                    "mean_length_s": float(np.mean(lengths)),
-                    "terminations": {name: ends.count(name) for name in TERMINATIONS if ends.count(name)},
-                    # Episode by episode (episode k is the same start in every cell), for the
-                    # intervals of `summary`, which resample episodes, not cells.
-                    "outcomes": ok.astype(int).tolist(),
-                }
-                entry = result["policies"][p.name]
-                entry["cells"].append(cell)
-                entry["wall_s"] += time.perf_counter() - t0
-            done += 1
-            if progress:
-                print(f"\r{done}/{total} bodies", end="", file=sys.stderr, flush=True)
+    # Body by body, every policy: the body's trims and gains are then built once. Here the
+    # cells run one after another as they are taken; an executor starts every cell's tasks now.
+    cells = {
+        (h, m, p.name): chunk_results(outcomes, p, task, episodes, seed, 0, num_threads,
+                                      {**(config or {}), "bodies": {"height": h, "mass": m}}, executor=executor)
+        for h in heights for m in masses for p in policies
+    }  # fmt: skip
+    try:
+        for h in heights:
+            for m in masses:
+                for p in policies:
+                    t0 = time.perf_counter()
+                    # Chunk by chunk, keeping each episode's outcome, length and end only.
+                    alive: list[np.ndarray] = []
+                    lengths: list[float] = []
+                    ends: list[str] = []
+                    for ok, lengths_, ends_ in cells.pop((h, m, p.name)):
+                        alive.append(ok)
+                        lengths += lengths_
+                        ends += ends_
+                    ok = np.concatenate(alive)
+                    lo, hi = wilson(int(ok.sum()), len(ok))
+                    cell = {
+                        "height": h,
+                        "mass": m,
+                        "survived": int(ok.sum()),
+                        "episodes": len(ok),
+                        "survival": float(ok.mean()),
+                        "survival_ci95": [lo, hi],
+                        "mean_length_s": float(np.mean(lengths)),
+                        "terminations": {name: ends.count(name) for name in TERMINATIONS if ends.count(name)},
+                        # Episode by episode (episode k is the same start in every cell), for the
+                        # intervals of `summary`, which resample episodes, not cells.
+                        "outcomes": ok.astype(int).tolist(),
+                    }
+                    entry = result["policies"][p.name]
+                    entry["cells"].append(cell)
+                    entry["wall_s"] += time.perf_counter() - t0
+                done += 1
+                if progress:
+                    print(f"\r{done}/{total} bodies", end="", file=sys.stderr, flush=True)
+    finally:
+        for rest in cells.values():  # an error or Ctrl-C: the cells not taken stop (their tasks cancelled)
+            rest.close()
     if progress:
         print(file=sys.stderr)
+    if executor is not None:
+        result["ray"] = executor.record()
     return result
 
 
@@ -277,6 +300,7 @@ def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.eval
     g.add_argument("--out", default="results/bodies")
     g.add_argument("--overwrite", action="store_true")
     g.add_argument("--trust", action="store_true", help="load agent folders that do not match their manifest")
+    cluster.add_ray_args(g)
     add_progress_arg(g)
     args = ap.parse_args(argv)
     if args.command == "table":
@@ -301,7 +325,7 @@ def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.eval
         heights, masses = axis(*args.heights), axis(*args.masses)
         t0 = time.perf_counter()
         result = evaluate_grid(policies, heights, masses, args.task, args.episodes, chosen_seed(args),
-                               args.num_threads, progress=args.progress)  # fmt: skip
+                               args.num_threads, progress=args.progress, executor=cluster.from_args(args))  # fmt: skip
         result["wall_s"] = time.perf_counter() - t0
         files: dict[str, str | bytes] = {"grid.json": json_text(result)}
         for p in policies:

@@ -37,6 +37,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import csv
+import functools
 import json
 import sys
 import time
@@ -45,13 +46,13 @@ from pathlib import Path
 from typing import Any
 
 import unirider
-from unirider.evaluation import datasets
+from unirider.evaluation import cluster, datasets
 from unirider.evaluation.agents import limit_torch_threads, load_all
 from unirider.evaluation.compare import COMPARISON_FILES, compare, comparison_files, from_rows, markdown
-from unirider.evaluation.metrics import EpisodeRows, episode_metrics, summarize
+from unirider.evaluation.metrics import EpisodeRows, chunk_metrics, summarize
 from unirider.evaluation.outputs import check_out, json_text, safe_name, staged_files, write_into
 from unirider.evaluation.policies import BASELINES, Policy
-from unirider.evaluation.rollouts import add_progress_arg, episode_chunks, progress_bar
+from unirider.evaluation.rollouts import ChunkExecutor, add_progress_arg, chunk_results, progress_bar
 from unirider.evaluation.streams import (
     TEST_SEED,
     add_stream_args,
@@ -79,20 +80,23 @@ def evaluate_policy(
     progress: bool = True,
     first: int = 0,
     csv_path: Path | None = None,
+    executor: ChunkExecutor | None = None,
 ) -> tuple[dict[str, Any], EpisodeRows]:
     """(summary, per-episode rows) of one policy on episodes first … first + episodes − 1 of
-    ``seed``, run in chunks of riders (``rollouts.episode_chunks``). Each chunk's rows are
-    written to ``csv_path`` (if given; the text ``tables.csv_text`` makes of all the rows)
-    as the chunk ends; its trajectories are dropped before the next chunk runs."""
-    model = unirider.Model(params)
+    ``seed``, run in chunks of riders (``rollouts.chunk_results``, here or on ``executor``).
+    Each chunk's rows are written to ``csv_path`` (if given; the text ``tables.csv_text``
+    makes of all the rows) as the chunk ends; its trajectories are dropped before the next
+    chunk runs."""
     rows = EpisodeRows()
     with contextlib.ExitStack() as files:
         f = files.enter_context(open(csv_path, "w", newline="")) if csv_path is not None else None
         writer: csv.DictWriter | None = None
         bar = files.enter_context(progress_bar(f"{policy.name} ({episodes} episodes)", progress))
-        for eps in episode_chunks(policy, task, episodes, seed, first, num_threads, config, params, bar):
-            chunk = [episode_metrics(model, ep) for ep in eps]
-            del eps  # before the next chunk's trajectories are recorded
+        reduce = functools.partial(chunk_metrics, params)
+        chunks = chunk_results(
+            reduce, policy, task, episodes, seed, first, num_threads, config, params, bar, None, executor
+        )
+        for chunk in chunks:
             if f is not None:
                 if writer is None:
                     writer = csv.DictWriter(f, fieldnames=list(chunk[0]))
@@ -154,12 +158,14 @@ def evaluate(
     trust: bool = False,
     first: int = 0,
     against: str | None = None,
+    executor: ChunkExecutor | None = None,
 ) -> dict[str, dict[str, Any]]:
     """Evaluates every policy on episodes ``first … first + episodes − 1`` of ``seed``; then
     writes the files under ``out`` (if given) together. ``overwrite``: replace an earlier
     evaluation in ``out``; ``trust``: load agents whose folder does not match its manifest (see
     ``load_agent``); ``against``: also pair every policy against the one of that name
-    (``comparison.json``)."""
+    (``comparison.json``); ``executor``: run the chunks there (``cluster.RayExecutor``: a Ray
+    cluster), the nodes that ran them recorded in ``evaluation.json``."""
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1 (got {episodes})")
     check_episodes(seed, first, episodes)
@@ -177,7 +183,7 @@ def evaluate(
             t0 = time.perf_counter()
             csv_path = None if stage is None else stage / csv_name(policy.name)
             s, rows[policy.name] = evaluate_policy(
-                policy, task, episodes, seed, num_threads, config, params, progress, first, csv_path
+                policy, task, episodes, seed, num_threads, config, params, progress, first, csv_path, executor
             )
             s["wall_s"] = time.perf_counter() - t0
             s["source"] = source
@@ -193,6 +199,7 @@ def evaluate(
             "stream": stream_name(seed),
             "config": config or {},
             "params": params or {},
+            **({"ray": executor.record()} if executor is not None else {}),
         }
         comparison = None
         if against is not None:
@@ -253,6 +260,7 @@ def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.eval
     )
     ap.add_argument("--config", type=parse_json, help="environment overrides (JSON object or file)")
     ap.add_argument("--params", type=parse_json, help="model parameter overrides (JSON object or file)")
+    cluster.add_ray_args(ap)
     add_progress_arg(ap)
     args = ap.parse_args(argv)
     specs = args.policy or ["lqr", "split-lqr"]
@@ -273,6 +281,7 @@ def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.eval
             trust=args.trust,
             first=args.first_episode,
             against=args.against,
+            executor=cluster.from_args(args),
         )
     except (ValueError, OSError, ImportError) as e:  # bad paths, parameters, configurations; untrusted agents
         print(f"{prog}: error: {e}", file=sys.stderr)

@@ -48,8 +48,9 @@ import numpy as np
 import unirider
 from unirider._core import INFO_FIELDS
 from unirider.control import MPC, OrbitLQR, SplitLQR, TrimLQR
+from unirider.evaluation import cluster
 from unirider.evaluation.agents import limit_torch_threads, load_policy
-from unirider.evaluation.outputs import staged_run
+from unirider.evaluation.outputs import staged_run, write_json
 from unirider.evaluation.policies import BASELINES, Policy
 from unirider.evaluation.rollouts import add_progress_arg
 from unirider.evaluation.streams import check_episodes, int_at_least
@@ -86,6 +87,8 @@ class Actor:
 
     name: str
     start: Callable[[Any, int], Callable[[np.ndarray], np.ndarray]]
+    #: The agent that acts (None: a baseline controller, random actions).
+    policy: Policy | None = None
 
 
 def controller_actor(name: str, kind: str) -> Actor:
@@ -132,16 +135,18 @@ def policy_actor(policy: Policy) -> Actor:
             f"{policy.name} acts on the in-batch controller {policy.controller!r}: a dataset holds the plain "
             "environment's actions (the whole command), so use a baseline name or an agent that rides alone"
         )
-    return Actor(policy.name, lambda env, seed: lambda obs: np.asarray(policy.act(obs[None]), np.float32).reshape(3))
+    act = lambda env, seed: lambda obs: np.asarray(policy.act(obs[None]), np.float32).reshape(3)  # noqa: E731
+    return Actor(policy.name, act, policy)
 
 
-def dataset_actor(spec: str, trust: bool = False) -> Actor:
-    """The actor of ``--policy``: ``random``, a baseline name, ``agent:NAME`` or a run's model."""
+def dataset_actor(spec: str, trust: bool = False, policy: Policy | None = None) -> Actor:
+    """The actor of ``--policy``: ``random``, a baseline name, ``agent:NAME`` or a run's model
+    (``policy``: that agent, loaded already)."""
     if spec == "random":
         return random_actor()
     if spec in BASELINES and BASELINES[spec] is not None:
         return controller_actor(spec, BASELINES[spec])
-    return policy_actor(load_policy(spec, trust))
+    return policy_actor(policy or load_policy(spec, trust))
 
 
 # --------------------------------------------------------------------------------------------
@@ -222,6 +227,23 @@ class Recorder:
             self.pool.shutdown(cancel_futures=True)
 
 
+def record_chunk(
+    policy: Policy | None,
+    spec: str,
+    env_spec: Any,
+    num_threads: int,
+    seeds: Sequence[int],
+    first: int,
+    info: Sequence[str],
+) -> list[Any]:
+    """One chunk of a dataset's episodes on a node of a Ray cluster (``cluster.RayExecutor.map``)."""
+    recorder = Recorder(env_spec, num_threads)
+    try:
+        return recorder.record(dataset_actor(spec, policy=policy), seeds, first, info)
+    finally:
+        recorder.close()
+
+
 def default_id(task: str, policy: str) -> str:
     """``unirider/<task>/<name>-v0``: ``expert``, ``medium``, ``random`` for the standard
     policies, else the policy's name."""
@@ -243,9 +265,12 @@ def write_dataset(
     overwrite: bool = False,
     trust: bool = False,
     progress: bool = True,
+    executor: cluster.RayExecutor | None = None,
 ) -> dict[str, Any]:
     """Writes the Minari dataset of ``episodes`` episodes of ``policy`` into ``out`` (see the
-    module doc); returns its id, episodes, steps, size in bytes and write time."""
+    module doc); returns its id, episodes, steps, size in bytes and write time. ``executor``:
+    record the chunks on a Ray cluster (``--ray-chunk`` episodes a task), the nodes that did
+    recorded in ``ray.json`` beside ``data/``."""
     minari = require_minari("writing a dataset")
     from minari.dataset.minari_storage import MinariStorage
 
@@ -285,15 +310,31 @@ def write_dataset(
         # (get_size), which makes a write quadratic in the episodes: the size is taken once, at
         # the end (this storage object only).
         storage.get_size = lambda: 0.0
-        recorder = Recorder(env.spec, num_threads)
+        size = WRITE_CHUNK if executor is None else executor.chunk
+        spans = [(start, range(seed + start, seed + min(start + size, episodes))) for start in range(0, episodes, size)]
+        recorder = Recorder(env.spec, num_threads) if executor is None else None
         try:
-            for start in range(0, episodes, WRITE_CHUNK):
-                n = min(WRITE_CHUNK, episodes - start)
-                seeds = [seed + start + k for k in range(n)]
-                storage.update_episodes(recorder.record(actor, seeds, start, info))
-                bar.update(n)
+            if recorder is not None:
+                chunks = (recorder.record(actor, seeds, start, info) for start, seeds in spans)
+            else:
+                calls = [((policy, env.spec, num_threads, seeds, start, info), {"first": start, "episodes": len(seeds)})
+                         for start, seeds in spans]  # fmt: skip
+                what = {
+                    "policy": actor.name,
+                    "task": task,
+                    "seed": seed,
+                    "config": config or {},
+                    "params": params or {},
+                }
+                chunks = executor.map(record_chunk, calls, actor.policy, num_threads, what=what)
+            for buffers in chunks:
+                storage.update_episodes(buffers)
+                bar.update(len(buffers))
         finally:
-            recorder.close()
+            if recorder is not None:
+                recorder.close()
+        if executor is not None:
+            write_json(work / "ray.json", executor.record())
         del storage.get_size
         storage.update_metadata({"dataset_size": storage.get_size()})
         steps = storage.total_steps
@@ -331,6 +372,7 @@ def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.eval
     ap.add_argument("--num-threads", type=int_at_least(1), default=2, help="episodes recorded at a time")
     ap.add_argument("--overwrite", action="store_true", help="replace an earlier dataset at --out")
     ap.add_argument("--trust", action="store_true", help="load an agent folder that does not match its manifest.json")
+    cluster.add_ray_args(ap)
     add_progress_arg(ap)
     args = ap.parse_args(argv)
     if args.policy not in BASELINES and args.policy != "random":
@@ -338,7 +380,7 @@ def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.eval
     try:
         r = write_dataset(args.policy, args.out, args.episodes, args.task, args.seed, args.info, args.dataset_id, args.config,
                           num_threads=args.num_threads, overwrite=args.overwrite, trust=args.trust,
-                          progress=args.progress)  # fmt: skip
+                          progress=args.progress, executor=cluster.from_args(args))  # fmt: skip
     except (ValueError, OSError, ImportError) as e:
         print(f"{prog}: error: {e}", file=sys.stderr)
         return 2

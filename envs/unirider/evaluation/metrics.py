@@ -107,6 +107,13 @@ def episode_metrics(model: unirider.Model, ep: Episode) -> dict[str, Any]:
     return m
 
 
+def chunk_metrics(params: dict | None, episodes: Sequence[Episode]) -> list[dict[str, Any]]:
+    """The rows of a chunk of episodes of the model with ``params`` (what the evaluation keeps
+    of a chunk, wherever it ran: ``rollouts.chunk_results``)."""
+    model = unirider.Model(params)
+    return [episode_metrics(model, ep) for ep in episodes]
+
+
 class EpisodeRows(Sequence[dict[str, Any]]):
     """Episode rows (``episode_metrics``' dicts, all with the same keys) stored by column: a
     float column as 8 bytes an episode, any other as a list (of shared objects, mostly: the

@@ -30,11 +30,12 @@ from typing import Any
 
 import numpy as np
 
+from unirider.evaluation import cluster
 from unirider.evaluation.agents import limit_torch_threads, load_all
 from unirider.evaluation.cli import parse_json
 from unirider.evaluation.outputs import check_out, json_text, png_bytes, write_files
 from unirider.evaluation.policies import BASELINES, Policy
-from unirider.evaluation.rollouts import add_progress_arg, episode_chunks, progress_bar
+from unirider.evaluation.rollouts import ChunkExecutor, Episode, add_progress_arg, chunk_results, progress_bar
 from unirider.evaluation.stats import wilson
 from unirider.evaluation.streams import (
     TEST_SEED,
@@ -77,15 +78,21 @@ def survivals(
     config: dict | None = None,
     params: dict | None = None,
     progress: bool = False,
+    executor: ChunkExecutor | None = None,
 ) -> np.ndarray:
     """(episodes,) whether each episode survived one push of ``impulse`` (N·s)."""
     out: list[bool] = []
     with progress_bar(f"{policy.name} at {impulse:g} N·s", progress) as bar:
-        for eps in episode_chunks(
-            policy, "push", episodes, seed, 0, num_threads, curve_config(impulse, config), params, bar
-        ):
-            out += [bool(ep.truncated and not ep.terminated) for ep in eps]
+        cfg = curve_config(impulse, config)
+        for chunk in chunk_results(survived, policy, "push", episodes, seed, 0, num_threads, cfg, params, bar,
+                                   None, executor):  # fmt: skip
+            out += chunk
     return np.array(out, bool)
+
+
+def survived(episodes: Sequence[Episode]) -> list[bool]:
+    """Whether each episode of a chunk rode to its end."""
+    return [bool(ep.truncated and not ep.terminated) for ep in episodes]
 
 
 def tolerance(impulses: Sequence[float], rates: Sequence[float], threshold: float = TOLERANCE_RATE) -> float | None:
@@ -108,6 +115,7 @@ def curve(
     params: dict | None = None,
     impulses: Sequence[float] = IMPULSES,
     progress: bool = False,
+    executor: ChunkExecutor | None = None,
 ) -> dict[str, Any]:
     """One policy's curve: per impulse the episodes, survivals and their rate with its Wilson
     interval, and the recovered fraction: of the episodes the policy rides unpushed (impulse
@@ -115,7 +123,7 @@ def curve(
     recovered fraction, so that a push is not blamed for the falls that happen without it.
     Impulses after the first that no episode survives are not run (they count as 0)."""
     grid = sorted({0.0, *(float(j) for j in impulses)})
-    unpushed = survivals(policy, 0.0, episodes, seed, num_threads, config, params, progress)
+    unpushed = survivals(policy, 0.0, episodes, seed, num_threads, config, params, progress, executor)
     base = int(unpushed.sum())
     points = []
     dead = False
@@ -125,7 +133,7 @@ def curve(
             ok = unpushed
         else:
             ok = (
-                survivals(policy, j, episodes, seed, num_threads, config, params, progress)
+                survivals(policy, j, episodes, seed, num_threads, config, params, progress, executor)
                 if ran
                 else np.zeros(episodes, bool)
             )
@@ -204,8 +212,10 @@ def push_curve(
     trust: bool = False,
     progress: bool = False,
     quiet: bool = False,
+    executor: ChunkExecutor | None = None,
 ) -> dict[str, dict[str, Any]]:
-    """Every policy's curve on the same episodes; the files under ``out`` (if given) together."""
+    """Every policy's curve on the same episodes; the files under ``out`` (if given) together;
+    ``executor``: run the chunks there (``cluster.RayExecutor``), recorded in the settings."""
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1 (got {episodes})")
     check_episodes(seed, 0, episodes)
@@ -215,7 +225,7 @@ def push_curve(
     if out is not None:
         check_out(Path(out), overwrite, CURVE_FILES)
     result = {
-        p.name: curve(p, episodes, seed, num_threads, config, params, impulses, progress)
+        p.name: curve(p, episodes, seed, num_threads, config, params, impulses, progress, executor)
         for _, p in load_all(policies, trust)
     }
     table = markdown(result)
@@ -227,6 +237,7 @@ def push_curve(
         "time_limit_s": CURVE_TIME_LIMIT,
         "config": config or {},
         "params": params or {},
+        **({"ray": executor.record()} if executor is not None else {}),
     }
     if out is not None:
         text = f"One push at {PUSH_TIME:g} s (0.1 s, forward or backward), episodes end at {CURVE_TIME_LIMIT:g} s; {episode_span(seed, 0, episodes)}.\n\n{table}\n"
@@ -265,6 +276,7 @@ def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.eval
     )
     ap.add_argument("--config", type=parse_json, help="environment overrides (JSON object or file)")
     ap.add_argument("--params", type=parse_json, help="model parameter overrides (JSON object or file)")
+    cluster.add_ray_args(ap)
     add_progress_arg(ap)
     args = ap.parse_args(argv)
     specs = args.policy or ["lqr"]
@@ -283,6 +295,7 @@ def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.eval
             args.overwrite,
             args.trust,
             args.progress,
+            executor=cluster.from_args(args),
         )
     except (ValueError, OSError, ImportError) as e:
         print(f"{prog}: error: {e}", file=sys.stderr)

@@ -7,9 +7,9 @@ so every policy sees the same starts.
 from __future__ import annotations
 
 import argparse
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol, TypeVar
 
 import numpy as np
 
@@ -268,3 +268,63 @@ def episode_chunks(
         yield run_episodes(
             policy, task, min(chunk, first + episodes - start), seed, start, num_threads, config, params, bar
         )
+
+
+T = TypeVar("T")
+
+
+class ChunkExecutor(Protocol):
+    """What runs ``chunk_results``' chunks elsewhere (``unirider.evaluation.cluster.RayExecutor``:
+    as tasks on the nodes of a Ray cluster)."""
+
+    def episode_chunks(
+        self,
+        reduce: Callable[[list[Episode]], T],
+        policy: Policy,
+        task: str,
+        episodes: int,
+        seed: int,
+        first: int,
+        num_threads: int,
+        config: dict | None,
+        params: dict | None,
+        progress: Any | None,
+        chunk: int | None,
+    ) -> Iterator[T]: ...
+
+
+def chunk_results(
+    reduce: Callable[[list[Episode]], T],
+    policy: Policy,
+    task: str = "ride",
+    episodes: int = 100,
+    seed: int = TEST_SEED,
+    first: int = 0,
+    num_threads: int = 2,
+    config: dict | None = None,
+    params: dict | None = None,
+    progress: Any | None = None,
+    chunk: int | None = None,
+    executor: ChunkExecutor | None = None,
+) -> Iterator[T]:
+    """``reduce(episodes)`` of each chunk of ``episode_chunks``, in order: what a command keeps
+    of its episodes (their rows, their outcomes). Without ``executor`` the chunks run here, one
+    at a time, each dropped once reduced. With one, they run where it sends them, ``reduce``
+    included (a module-level function, or a ``functools.partial`` of one, so that it can travel),
+    and only its results come back; an executor may start its tasks before the first result is
+    asked for."""
+    if executor is not None:
+        check_episodes(seed, first, episodes)
+        return executor.episode_chunks(
+            reduce, policy, task, episodes, seed, first, num_threads, config, params, progress, chunk
+        )
+    return _reduced(
+        reduce, episode_chunks(policy, task, episodes, seed, first, num_threads, config, params, progress, chunk)
+    )
+
+
+def _reduced(reduce: Callable[[list[Episode]], T], chunks: Iterator[list[Episode]]) -> Iterator[T]:
+    for eps in chunks:
+        result = reduce(eps)
+        del eps  # before the next chunk's trajectories are recorded
+        yield result

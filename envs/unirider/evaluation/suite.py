@@ -50,13 +50,14 @@ from typing import Any
 
 import numpy as np
 
+from unirider.evaluation import cluster
 from unirider.evaluation.agents import limit_torch_threads, load_all
 from unirider.evaluation.cli import evaluate_policy
 from unirider.evaluation.outputs import check_out, json_text, write_files
 from unirider.evaluation.policies import BASELINES, Policy
 from unirider.evaluation.push_curve import CURVE_FILES, IMPULSES, curve, figure, parse_impulses, tolerance_text
 from unirider.evaluation.push_curve import markdown as curve_markdown
-from unirider.evaluation.rollouts import add_progress_arg, episode_batch
+from unirider.evaluation.rollouts import ChunkExecutor, add_progress_arg, episode_batch
 from unirider.evaluation.stats import BOOTSTRAP_SEED, iqm, percentile_interval, resample_counts
 from unirider.evaluation.streams import (
     TEST_SEED,
@@ -248,8 +249,10 @@ def suite(
     trust: bool = False,
     progress: bool = False,
     quiet: bool = False,
+    executor: ChunkExecutor | None = None,
 ) -> dict[str, Any]:
-    """Runs the suite; the floor and the ceiling are evaluated too where not among ``policies``."""
+    """Runs the suite; the floor and the ceiling are evaluated too where not among ``policies``;
+    ``executor``: run the chunks there (``cluster.RayExecutor``), recorded in the settings."""
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1 (got {episodes})")
     check_episodes(seed, 0, episodes)
@@ -273,7 +276,9 @@ def suite(
         config = task_config(task, bodies)
         for _, policy in loaded:
             try:
-                s, rows = evaluate_policy(policy, task, episodes, seed, num_threads, config, None, progress)
+                s, rows = evaluate_policy(
+                    policy, task, episodes, seed, num_threads, config, None, progress, executor=executor
+                )
             except ValueError as e:
                 reason = cannot_ride(policy, task, seed, config, e)
                 summary[policy.name][task] = {"n/a": reason}
@@ -282,7 +287,7 @@ def suite(
             summary[policy.name][task] = s
             survived[task][policy.name] = np.array(rows.column("survived"), bool)
     curve_n = curve_episodes or episodes
-    curves = {p.name: curve(p, curve_n, seed, num_threads, None, None, impulses, progress) for _, p in loaded}
+    curves = {p.name: curve(p, curve_n, seed, num_threads, None, None, impulses, progress, executor) for _, p in loaded}
     result = {
         "summary": summary,
         "scores": scores(survived, floor, ceiling, unavailable=unavailable),
@@ -298,6 +303,7 @@ def suite(
         "ceiling": ceiling,
         "config": {t: task_config(t, bodies) for t in tasks},
         "impulses": list(impulses),
+        **({"ray": executor.record()} if executor is not None else {}),
     }
     if out is not None:
         where = "bodies from the whole supported range" if bodies is not None else "the default body"
@@ -337,6 +343,7 @@ def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.eval
     ap.add_argument(
         "--default-body", action="store_true", help="ride the default body instead of the held-out bodies (quick runs)"
     )
+    cluster.add_ray_args(ap)
     add_progress_arg(ap)
     args = ap.parse_args(argv)
     specs = args.policy or []
@@ -357,6 +364,7 @@ def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.eval
             overwrite=args.overwrite,
             trust=args.trust,
             progress=args.progress,
+            executor=cluster.from_args(args),
         )
     except (ValueError, OSError, ImportError) as e:
         print(f"{prog}: error: {e}", file=sys.stderr)
