@@ -174,8 +174,31 @@ def ppo_config(cfg: RLlibConfig, env_name: str = DEFAULT_NAME) -> Any:
         )
         .rl_module(model_config=DefaultModelConfig(fcnet_hiddens=list(cfg.hidden), vf_share_layers=False))
         .learners(num_learners=0)
+        .callbacks(on_sample_end=count_steps_by_node)
         .debugging(seed=cfg.seed)
     )
+
+
+def count_steps_by_node(*, metrics_logger: Any = None, samples: Sequence[Any] = (), **kwargs: Any) -> None:
+    """RLlib's ``on_sample_end``, in every env runner: the env steps it just sampled, under its
+    Ray node's id (``results.json``'s ``env_steps_by_node``: which machines sampled)."""
+    import ray
+
+    node = ray.get_runtime_context().get_node_id() if ray.is_initialized() else "local"
+    if metrics_logger is not None:
+        metrics_logger.log_value(("env_steps_by_node", node), sum(len(e) for e in samples), reduce="sum")
+
+
+def runner_nodes(algo: Any) -> list[dict[str, Any]]:
+    """Each remote env runner's index and Ray node (where RLlib placed it)."""
+
+    def where(runner: Any) -> dict[str, Any]:
+        import ray
+
+        context = ray.get_runtime_context()
+        return {"index": runner.worker_index, "node": context.get_node_id(), "ip": ray.util.get_node_ip_address()}
+
+    return sorted(algo.env_runner_group.foreach_env_runner(where, local_env_runner=False), key=lambda r: r["index"])
 
 
 # --------------------------------------------------------------------------------------------
@@ -201,6 +224,8 @@ def iteration_record(result: Mapping[str, Any]) -> dict[str, Any]:
         "learner_update_timer_s": timers.get("learner_update_timer"),
         # One step of a runner's environment (all its riders), beside the whole sampling time.
         "env_step_timer_s": runners.get("env_step_timer"),
+        # The env steps sampled on each Ray node (``count_steps_by_node``).
+        "env_steps_by_node": dict(runners.get("env_steps_by_node", {})),
         "healthy_env_runners": result.get("fault_tolerance", {}).get("num_healthy_workers"),
     }
 
@@ -260,6 +285,7 @@ def train_into(cfg: RLlibConfig, work: Path, effective: dict[str, Any], progress
                 "address": cfg.address or "local",
                 "cpus": ray.cluster_resources().get("CPU"),
                 "nodes": len([n for n in ray.nodes() if n.get("Alive")]),
+                "env_runners": runner_nodes(algo),
             },  # fmt: skip
             "versions": versions("ray"),
         }
