@@ -1,6 +1,7 @@
 """Ray RLlib: the registered creator in RLlib's own env runners (both vectorize modes), two PPO
-iterations with two env runners on a local Ray cluster through the README's command, and the
-trained policy under the same evaluation as every other policy."""
+iterations with an env runner on each of two Ray nodes (the session's ``ray_cluster``) through
+docs/cluster.md's command, both nodes sampling, and the trained policy under the same evaluation
+as every other policy."""
 
 from __future__ import annotations
 
@@ -113,11 +114,11 @@ def test_settings_out_of_range_are_refused():
 
 
 def readme_command() -> list[str]:
-    """docs/rllib.md's ``unirider-rllib --address auto …`` line, as the module it runs."""
-    text = (ROOT / "docs" / "rllib.md").read_text(encoding="utf-8")
+    """docs/cluster.md's ``unirider-rllib --address auto …`` line, as the module it runs."""
+    text = (ROOT / "docs" / "cluster.md").read_text(encoding="utf-8")
     lines = [line.split("#", 1)[0].strip() for line in text.splitlines()]
     found = [line for line in lines if line.startswith("unirider-rllib") and "--address auto" in line]
-    assert len(found) == 1, f"docs/rllib.md: want one 'unirider-rllib --address auto …' line, got {found}"
+    assert len(found) == 1, f"docs/cluster.md: want one 'unirider-rllib --address auto …' line, got {found}"
     assert any(re.match(r"ray start --head\b", line) for line in lines) and any(
         re.match(r"ray start --address\b", line) for line in lines
     )
@@ -125,24 +126,18 @@ def readme_command() -> list[str]:
 
 
 @pytest.fixture(scope="module")
-def cluster():
-    """A local Ray cluster of 2 CPUs, started by this process (and stopped with it)."""
-    import ray
-
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
-    try:
-        yield ray.get_runtime_context().gcs_address
-    finally:
-        ray.shutdown()
+def cluster(ray_cluster):
+    """The session's Ray cluster: two nodes of one CPU each on this machine (tests/conftest.py)."""
+    return ray_cluster
 
 
 @pytest.fixture(scope="module")
 def trained(cluster, tmp_path_factory) -> Path:
-    """docs/rllib.md's cluster command, run as its own driver against the local cluster's address."""
+    """docs/cluster.md's command, run as its own driver against the two nodes' address."""
     argv = readme_command()
     assert argv[:3] == ["python", "-m", "unirider.evaluation.train_rllib"]
     assert argv[argv.index("--num-env-runners") + 1] == "2" and argv[argv.index("--iterations") + 1] == "2"
-    argv[argv.index("--address") + 1] = cluster
+    argv[argv.index("--address") + 1] = cluster.address
     out = tmp_path_factory.mktemp("rllib") / "run"
     r = subprocess.run(
         [sys.executable, *argv[1:], *TEST_SIZES, "--out", str(out)], capture_output=True, text=True, timeout=400
@@ -152,14 +147,21 @@ def trained(cluster, tmp_path_factory) -> Path:
     return out
 
 
-def test_two_ppo_iterations_with_two_env_runners(trained):
+def test_two_ppo_iterations_with_an_env_runner_on_each_of_two_nodes(cluster, trained):
     results = json.loads((trained / "results.json").read_text())["iterations"]
     assert [r["iteration"] for r in results] == [1, 2]
     assert all(r["env_steps_sampled"] >= 256 and r["healthy_env_runners"] == 2 for r in results)
     assert all(np.isfinite(r["episode_return_mean"]) and r["episode_len_mean"] >= 1 for r in results)
+    # Both nodes' runners sampled in every iteration, and their steps are the iteration's.
+    for r in results:
+        assert set(r["env_steps_by_node"]) == cluster.node_ids and min(r["env_steps_by_node"].values()) > 0, r
+        assert sum(r["env_steps_by_node"].values()) == r["env_steps_sampled"]
     config = json.loads((trained / "config.json").read_text())
     assert config["framework"] == "rllib" and config["num_env_runners"] == 2 and config["envs_per_runner"] == 8
-    assert config["cluster"]["cpus"] == 2 and config["env_effective_config"]["time_limit"] > 0
+    assert config["cluster"]["cpus"] == 2 and config["cluster"]["nodes"] == 2
+    assert [r["index"] for r in config["cluster"]["env_runners"]] == [1, 2]
+    assert {r["node"] for r in config["cluster"]["env_runners"]} == cluster.node_ids
+    assert config["env_effective_config"]["time_limit"] > 0
     assert (trained / "checkpoint" / "rllib_checkpoint.json").is_file()
     assert (trained / "checkpoints" / "iteration_0001" / "rllib_checkpoint.json").is_file()
     listed = set(json.loads((trained / MANIFEST).read_text())["files"])

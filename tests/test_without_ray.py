@@ -68,3 +68,10 @@ def test_evaluating_an_rllib_run_says_what_to_install(tmp_path):
     code = "import sys; from unirider.evaluation.cli import main; sys.exit(main(sys.argv[1:]))"
     r = run_without_ray(code, "--policy", str(run), "--trust", "--out", str(tmp_path / "eval"), "--no-progress")
     assert r.returncode == 2 and HINT in r.stderr and "Traceback" not in r.stderr, r.stderr
+
+
+def test_the_evaluation_on_a_cluster_says_what_to_install(tmp_path):
+    code = "import sys; from unirider.evaluation.cli import main; sys.exit(main(sys.argv[1:]))"
+    r = run_without_ray(code, "--policy", "lqr", "--episodes", "2", "--ray", "auto", "--out", str(tmp_path / "eval"))
+    assert r.returncode == 2 and "pip install 'unirider[cluster]'" in r.stderr and "Traceback" not in r.stderr, r.stderr
+    assert list(tmp_path.iterdir()) == []
