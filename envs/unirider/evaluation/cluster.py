@@ -51,6 +51,7 @@ import collections
 import functools
 import hashlib
 import shutil
+import socket
 import tempfile
 import time
 from collections.abc import Callable, Iterator, Sequence
@@ -78,6 +79,8 @@ WINDOW = 2
 POLL_S = 0.1
 #: Agents loaded in one worker process at a time.
 LOADED_AGENTS = 4
+#: Seconds to wait for the head to accept a connection.
+CONNECT_TIMEOUT_S = 5.0
 
 
 class ClusterError(ConnectionError):
@@ -189,6 +192,27 @@ def load_shipment(s: Shipment) -> Policy:
     return policy
 
 
+def check_reachable(address: str, timeout: float = CONNECT_TIMEOUT_S) -> None:
+    """``ConnectionError`` unless something accepts a connection at the head that ``address``
+    names (``auto``: the cluster this machine joined, as Ray finds it)."""
+    if address.startswith("ray://"):
+        target = address.removeprefix("ray://").split("/", 1)[0]
+    else:
+        from ray._private.services import canonicalize_bootstrap_address  # how ray.init reads it
+
+        target = canonicalize_bootstrap_address(address)
+        if target is None:
+            return  # ray.init says why (no cluster found for auto)
+    host, _, port = target.rpartition(":")
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout=timeout).close()
+    except (OSError, ValueError) as e:
+        raise ConnectionError(
+            f"--ray {address}: no Ray cluster answers at {target} ({e}): start one (ray start --head on its "
+            "first machine, ray start --address HEAD:6379 on the others) or check the address"
+        ) from None
+
+
 def run_task(fn: Callable[..., T], args: tuple, policy: Shipment | None, expected: dict[str, str]) -> tuple[T, dict]:
     """The body of every task: ``fn(policy, *args)`` on this node, and where and how long it ran."""
     import ray
@@ -244,12 +268,18 @@ class RayExecutor:
         self.close()
 
     def connect(self) -> Any:
-        """Ray, connected to the cluster."""
+        """Ray, connected to the cluster; ``ConnectionError`` if nothing answers at the address
+        (``ray.init`` alone would wait for minutes)."""
         if self._ray is None:
             ray = require_ray()
             if not ray.is_initialized():
+                check_reachable(self.address)
                 ray.init(address=self.address, log_to_driver=False)
                 self.connected_here = True
+            elif ":" in self.address and "://" not in self.address:
+                here = ray.get_runtime_context().gcs_address
+                if here != self.address:
+                    raise ValueError(f"--ray {self.address}: this process is connected to the Ray cluster at {here}")
             self._ray = ray
         return self._ray
 
