@@ -38,7 +38,7 @@ EXPECTED_DOCS = (
     "results.md",
     "bodies.md",
     "performance.md",
-    "rllib.md",
+    "cluster.md",
 )
 
 #: The command lines the docs quote: ``python -m MODULE`` of this project, and its console scripts.
