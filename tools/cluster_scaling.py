@@ -20,7 +20,8 @@ address, so nothing leaves the machine), this process its driver, and measures:
   round after round (a change of the machine's load meets them alike), the worker node taken
   away before each round and added again (its workers warmed by a small call) for the two
   nodes. Round 0 warms up (workers start, import unirider, build the batches) and is left
-  out; the median and [min, max] of ``--repeats`` rounds.
+  out; the median and [min, max] of ``--repeats`` rounds, and of the ratios of two rounds' rates
+  taken round by round (the load of one round meets both).
 
 This machine has 2 cores shared with other work, so two nodes of one CPU are its ceiling and
 the spread of the repeats is part of the result.
@@ -106,7 +107,14 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap.add_argument("--mpc-episodes", type=int, default=8)
     ap.add_argument("--mpc-chunk", type=int, default=1)
     ap.add_argument("--json", help="also write the numbers here")
+    ap.add_argument("--table", metavar="JSON", help="print the table of an earlier run's --json, measuring nothing")
     args = ap.parse_args(argv)
+    if args.table:
+        import json
+
+        result = json.loads(open(args.table).read())
+        print(table(result))
+        return result
 
     import ray
     import unirider
@@ -167,10 +175,14 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
 
 
 def table(result: dict[str, Any]) -> str:
+    ratios: dict[str, dict[str, Any]] = {}
     lines = ["| policy | episodes × length, per task | where | episodes/s: median [min, max] "
              "| CPU ms per episode, every process: median [min, max] |", "|---|---|---|---|---|"]  # fmt: skip
     for name, rows in result["episodes_per_s"].items():
         w = result["workloads"][name]
+        one, two = rows["1 node"]["samples"], rows["2 nodes"]["samples"]
+        ratios[name] = spread([b / a for a, b in zip(one, two, strict=True)])
+        ratios[f"{name} local"] = spread([b / a for a, b in zip(rows["local, 1 thread"]["samples"], two, strict=True)])
         for where, r in rows.items():
             c = {k: 1e3 * v for k, v in result["cpu_s_per_episode"][name][where].items() if k != "samples"}
             lines.append(
@@ -178,6 +190,13 @@ def table(result: dict[str, Any]) -> str:
                 f"{r['median']:.1f} [{r['min']:.1f}, {r['max']:.1f}] | "
                 f"{c['median']:.0f} [{c['min']:.0f}, {c['max']:.0f}] |"
             )
+    lines.append("")
+    for name in result["episodes_per_s"]:
+        r, q = ratios[name], ratios[f"{name} local"]
+        lines.append(
+            f"{name}: 2 nodes / 1 node, round by round: {r['median']:.2f} [{r['min']:.2f}, {r['max']:.2f}]; "
+            f"2 nodes / local: {q['median']:.2f} [{q['min']:.2f}, {q['max']:.2f}]"
+        )
     o = result["overhead"]
     lat, per = o["latency_s"], o["per_task_s"]
     lines += [

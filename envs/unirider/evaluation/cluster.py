@@ -259,6 +259,7 @@ class RayExecutor:
         self.nodes: dict[str, dict[str, Any]] = {}
         self.connected_here = False
         self._ray: Any = None
+        self._task: Any = None  # ray.remote(run_task), exported once
         self._shipped: dict[str, Any] = {}
 
     def __enter__(self) -> RayExecutor:
@@ -286,7 +287,7 @@ class RayExecutor:
     def close(self) -> None:
         if self.connected_here and self._ray is not None:
             self._ray.shutdown()
-        self._ray, self.connected_here, self._shipped = None, False, {}
+        self._ray, self.connected_here, self._task, self._shipped = None, False, None, {}
 
     def slots(self, num_cpus: int) -> int:
         """Tasks of ``num_cpus`` CPUs the cluster's live nodes can run at once; ``ValueError``
@@ -324,7 +325,9 @@ class RayExecutor:
                 ref = self._shipped[s.digest] = ray.put(s)
         run = {**(what or {}), "chunks": []}
         self.runs.append(run)
-        remote = ray.remote(run_task).options(num_cpus=num_cpus, max_retries=MAX_RETRIES, retry_exceptions=False)
+        if self._task is None:
+            self._task = ray.remote(run_task)
+        remote = self._task.options(num_cpus=num_cpus, max_retries=MAX_RETRIES, retry_exceptions=False)
         if progress is not None:
             progress.unit = "chunk"
             progress.reset(total=len(calls))
