@@ -30,6 +30,10 @@ a training run (its residual controller and observation normalisation are read f
 files next to it), or an RLlib run folder. An agent folder is code (its files hold pickles): it
 is loaded only if its files match the ``manifest.json`` its training wrote, or with ``--trust``
 (``unirider.evaluation.agents``).
+
+With ``--ray ADDRESS`` the chunks run as tasks on the nodes of a Ray cluster
+(``unirider.evaluation.cluster``): the same files, and ``evaluation.json`` names the node that
+ran each chunk.
 """
 
 from __future__ import annotations
