@@ -745,7 +745,9 @@ def observations(draw, valid: bool):
 
 OBS_ARG = Arg(observations(True), observations(False))
 #: The baselines' names and the older names that alias them (the orbit LQR's solve is too slow here).
-FAST_KINDS = ["trim_lqr", "split_lqr"] + [a for a, k in _core.CONTROLLER_ALIASES.items() if k in ("trim_lqr", "split_lqr")]
+FAST_KINDS = ["trim_lqr", "split_lqr"] + [
+    a for a, k in _core.CONTROLLER_ALIASES.items() if k in ("trim_lqr", "split_lqr")
+]
 KIND_ARG = Arg(st.sampled_from(FAST_KINDS), st.one_of(st.sampled_from(["trim-lqr", "", "TRIM_LQR"]), GARBAGE))
 
 
@@ -1739,6 +1741,7 @@ from unittest import mock  # noqa: E402
 
 from unirider.evaluation import bodies as bodies_cli  # noqa: E402
 from unirider.evaluation import cli as evaluation_cli  # noqa: E402
+from unirider.evaluation import cluster  # noqa: E402
 from unirider.evaluation import datasets as datasets_cli  # noqa: E402
 from unirider.evaluation import figures as figures_cli  # noqa: E402
 from unirider.evaluation import push_curve as push_curve_cli  # noqa: E402
@@ -1850,6 +1853,8 @@ def argument_values(action: argparse.Action) -> tuple[list[list[str]], list[list
     if isinstance(action, bodies_cli.AxisAction):
         valid, bad = _axis_values(action)
         return absent + as_words(valid), as_words(bad)
+    if action.type is cluster.ray_address:  # no cluster here: only the flag's absence is valid
+        return absent, as_words(["", "localhost", "host:0", "host:70000", "a b:1", "ray://:1"])
     if action.type is None and action.dest in STRING_ARGS:
         valid, bad = STRING_ARGS[action.dest]
         return absent + as_words(valid), as_words(bad)

@@ -30,6 +30,10 @@ a training run (its residual controller and observation normalisation are read f
 files next to it), or an RLlib run folder. An agent folder is code (its files hold pickles): it
 is loaded only if its files match the ``manifest.json`` its training wrote, or with ``--trust``
 (``unirider.evaluation.agents``).
+
+With ``--ray ADDRESS`` the chunks run as tasks on the nodes of a Ray cluster
+(``unirider.evaluation.cluster``): the same files, and ``evaluation.json`` names the node that
+ran each chunk.
 """
 
 from __future__ import annotations
@@ -43,13 +47,13 @@ from pathlib import Path
 from typing import Any
 
 import unirider
-from unirider.evaluation import datasets, push_curve, suite
+from unirider.evaluation import cluster, datasets, push_curve, suite
 from unirider.evaluation.agents import limit_torch_threads, load_all
 from unirider.evaluation.compare import COMPARISON_FILES, compare, comparison_files, from_rows, markdown
 from unirider.evaluation.metrics import EpisodeRows, evaluate_policy
 from unirider.evaluation.outputs import claim_out, json_text, safe_name, staged_files, write_into
 from unirider.evaluation.policies import BASELINES, Policy
-from unirider.evaluation.rollouts import add_progress_arg, check_config, parse_json
+from unirider.evaluation.rollouts import ChunkExecutor, add_progress_arg, check_config, parse_json
 from unirider.evaluation.streams import (
     TEST_SEED,
     add_stream_args,
@@ -117,12 +121,14 @@ def evaluate(
     trust: bool = False,
     first: int = 0,
     against: str | None = None,
+    executor: ChunkExecutor | None = None,
 ) -> dict[str, dict[str, Any]]:
     """Evaluates every policy on episodes ``first … first + episodes − 1`` of ``seed``; then
     writes the files under ``out`` (if given) together. ``overwrite``: replace an earlier
     evaluation in ``out``; ``trust``: load agents whose folder does not match its manifest (see
     ``load_agent``); ``against``: also pair every policy against the one of that name
-    (``comparison.json``)."""
+    (``comparison.json``); ``executor``: run the chunks there (``cluster.RayExecutor``: a Ray
+    cluster), the nodes that ran them recorded in ``evaluation.json``."""
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1 (got {episodes})")
     check_episodes(seed, first, episodes)
@@ -134,7 +140,19 @@ def evaluate(
         for _, policy in loaded:  # every policy's batch builds before any episode runs
             check_config(task, config, params, policy.controller)
         summary, table, meta, comparison = evaluate_loaded(
-            loaded, task, episodes, seed, num_threads, out, config, params, progress, overwrite, first, against
+            loaded,
+            task,
+            episodes,
+            seed,
+            num_threads,
+            out,
+            config,
+            params,
+            progress,
+            overwrite,
+            first,
+            against,
+            executor,
         )
     if not quiet:
         print(f"\nTask {task}, {episodes_text(meta)}\n")
@@ -157,6 +175,7 @@ def evaluate_loaded(
     overwrite: bool,
     first: int,
     against: str | None,
+    executor: ChunkExecutor | None = None,
 ) -> tuple[dict[str, dict[str, Any]], str, dict[str, Any], dict[str, Any] | None]:
     """``evaluate``'s work on its loaded policies: (summary, table, settings, comparison)."""
     summary: dict[str, dict[str, Any]] = {}
@@ -168,7 +187,7 @@ def evaluate_loaded(
             t0 = time.perf_counter()
             csv_path = None if stage is None else stage / csv_name(policy.name)
             s, rows[policy.name] = evaluate_policy(
-                policy, task, episodes, seed, num_threads, config, params, progress, first, csv_path
+                policy, task, episodes, seed, num_threads, config, params, progress, first, csv_path, executor
             )
             s["wall_s"] = time.perf_counter() - t0
             s["source"] = source
@@ -186,6 +205,7 @@ def evaluate_loaded(
             "stream": stream_name(seed),
             "config": config or {},
             "params": params or {},
+            **({"ray": executor.record()} if executor is not None else {}),
         }
         comparison = None
         if against is not None:
@@ -256,6 +276,7 @@ def parser(prog: str = "python -m unirider.evaluation") -> argparse.ArgumentPars
     )
     ap.add_argument("--config", type=parse_json, help="environment overrides (JSON object or file)")
     ap.add_argument("--params", type=parse_json, help="model parameter overrides (JSON object or file)")
+    cluster.add_ray_args(ap)
     add_progress_arg(ap)
     return ap
 
@@ -291,6 +312,7 @@ def evaluation_main(argv: Sequence[str], prog: str = "python -m unirider.evaluat
             trust=args.trust,
             first=args.first_episode,
             against=args.against,
+            executor=cluster.from_args(args),
         )
     except (ValueError, OSError, ImportError) as e:  # bad paths, parameters, configurations; untrusted agents
         print(f"{prog}: error: {e}", file=sys.stderr)

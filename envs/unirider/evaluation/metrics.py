@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import functools
 from array import array
 from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
@@ -22,7 +23,7 @@ import numpy as np
 import unirider
 from unirider._core import OBSERVATION_FIELDS
 from unirider.evaluation.policies import Policy
-from unirider.evaluation.rollouts import TAU_NAMES, Episode, episode_chunks, progress_bar
+from unirider.evaluation.rollouts import TAU_NAMES, ChunkExecutor, Episode, chunk_results, progress_bar
 from unirider.evaluation.stats import bootstrap_means, percentile_interval, wilson
 from unirider.evaluation.streams import TEST_SEED
 
@@ -111,6 +112,13 @@ def episode_metrics(model: unirider.Model, ep: Episode) -> dict[str, Any]:
         # Step-to-step change of the applied torque: large values mean chatter.
         m[f"rate_rms_{name}"] = float(np.sqrt(np.mean(d_tau[:, u] ** 2)))
     return m
+
+
+def chunk_metrics(params: dict | None, episodes: Sequence[Episode]) -> list[dict[str, Any]]:
+    """The rows of a chunk of episodes of the model with ``params`` (what the evaluation keeps
+    of a chunk, wherever it ran: ``rollouts.chunk_results``)."""
+    model = unirider.Model(params)
+    return [episode_metrics(model, ep) for ep in episodes]
 
 
 class EpisodeRows(Sequence[dict[str, Any]]):
@@ -269,20 +277,23 @@ def evaluate_policy(
     progress: bool = True,
     first: int = 0,
     csv_path: Path | None = None,
+    executor: ChunkExecutor | None = None,
 ) -> tuple[dict[str, Any], EpisodeRows]:
     """(summary, per-episode rows) of one policy on episodes first … first + episodes − 1 of
-    ``seed``, run in chunks of riders (``rollouts.episode_chunks``). Each chunk's rows are
-    written to ``csv_path`` (if given; the text ``tables.csv_text`` makes of all the rows)
-    as the chunk ends; its trajectories are dropped before the next chunk runs."""
-    model = unirider.Model(params)
+    ``seed``, run in chunks of riders (``rollouts.chunk_results``, here or on ``executor``).
+    Each chunk's rows are written to ``csv_path`` (if given; the text ``tables.csv_text``
+    makes of all the rows) as the chunk ends; its trajectories are dropped before the next
+    chunk runs."""
     rows = EpisodeRows()
     with contextlib.ExitStack() as files:
         f = files.enter_context(open(csv_path, "w", newline="")) if csv_path is not None else None
         writer: csv.DictWriter | None = None
         bar = files.enter_context(progress_bar(f"{policy.name} ({episodes} episodes)", progress))
-        for eps in episode_chunks(policy, task, episodes, seed, first, num_threads, config, params, bar):
-            chunk = [episode_metrics(model, ep) for ep in eps]
-            del eps  # before the next chunk's trajectories are recorded
+        reduce = functools.partial(chunk_metrics, params)
+        chunks = chunk_results(
+            reduce, policy, task, episodes, seed, first, num_threads, config, params, bar, None, executor
+        )
+        for chunk in chunks:
             if f is not None:
                 if writer is None:
                     writer = csv.DictWriter(f, fieldnames=list(chunk[0]))

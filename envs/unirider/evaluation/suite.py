@@ -51,6 +51,7 @@ from typing import Any
 
 import numpy as np
 
+from unirider.evaluation import cluster
 from unirider.evaluation.agents import limit_torch_threads, load_all
 from unirider.evaluation.metrics import evaluate_policy
 from unirider.evaluation.outputs import claim_out, json_text, write_files
@@ -66,7 +67,7 @@ from unirider.evaluation.push_curve import (
     tolerance_text,
 )
 from unirider.evaluation.push_curve import markdown as curve_markdown
-from unirider.evaluation.rollouts import add_progress_arg, episode_batch
+from unirider.evaluation.rollouts import ChunkExecutor, add_progress_arg, episode_batch
 from unirider.evaluation.stats import BOOTSTRAP_SEED, iqm, percentile_interval, resample_counts
 from unirider.evaluation.streams import (
     TEST_SEED,
@@ -258,8 +259,10 @@ def suite(
     trust: bool = False,
     progress: bool = False,
     quiet: bool = False,
+    executor: ChunkExecutor | None = None,
 ) -> dict[str, Any]:
-    """Runs the suite; the floor and the ceiling are evaluated too where not among ``policies``."""
+    """Runs the suite; the floor and the ceiling are evaluated too where not among ``policies``;
+    ``executor``: run the chunks there (``cluster.RayExecutor``), recorded in the settings."""
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1 (got {episodes})")
     check_episodes(seed, 0, episodes)
@@ -274,7 +277,7 @@ def suite(
         check_curve(impulses)
         result, table = run_suite(
             policies, episodes, seed, num_threads, out, floor, ceiling, curve_episodes, impulses, tasks, bodies,
-            overwrite, trust, progress,
+            overwrite, trust, progress, executor,
         )  # fmt: skip
     if not quiet:
         print(table)
@@ -296,6 +299,7 @@ def run_suite(
     overwrite: bool,
     trust: bool,
     progress: bool,
+    executor: ChunkExecutor | None = None,
 ) -> tuple[dict[str, Any], str]:
     """``suite``'s work once its arguments are checked: (result, table)."""
     specs = list(policies)
@@ -314,7 +318,9 @@ def run_suite(
         config = task_config(task, bodies)
         for _, policy in loaded:
             try:
-                s, rows = evaluate_policy(policy, task, episodes, seed, num_threads, config, None, progress)
+                s, rows = evaluate_policy(
+                    policy, task, episodes, seed, num_threads, config, None, progress, executor=executor
+                )
             except ValueError as e:
                 reason = cannot_ride(policy, task, seed, config, e)
                 summary[policy.name][task] = {"n/a": reason}
@@ -323,7 +329,7 @@ def run_suite(
             summary[policy.name][task] = s
             survived[task][policy.name] = np.array(rows.column("survived"), bool)
     curve_n = curve_episodes or episodes
-    curves = {p.name: curve(p, curve_n, seed, num_threads, None, None, impulses, progress) for _, p in loaded}
+    curves = {p.name: curve(p, curve_n, seed, num_threads, None, None, impulses, progress, executor) for _, p in loaded}
     result = {
         "summary": summary,
         "scores": scores(survived, floor, ceiling, unavailable=unavailable),
@@ -339,6 +345,7 @@ def run_suite(
         "ceiling": ceiling,
         "config": {t: task_config(t, bodies) for t in tasks},
         "impulses": list(impulses),
+        **({"ray": executor.record()} if executor is not None else {}),
     }
     if out is not None:
         where = "bodies from the whole supported range" if bodies is not None else "the default body"
@@ -383,6 +390,7 @@ def parser(prog: str = "python -m unirider.evaluation suite") -> argparse.Argume
         choices=SUITE_TASKS,
         help="only this task (repeatable; default every task of the suite: quick runs score fewer tasks)",
     )
+    cluster.add_ray_args(ap)
     add_progress_arg(ap)
     return ap
 
@@ -409,6 +417,7 @@ def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.eval
             overwrite=args.overwrite,
             trust=args.trust,
             progress=args.progress,
+            executor=cluster.from_args(args),
         )
     except (ValueError, OSError, ImportError) as e:
         print(f"{prog}: error: {e}", file=sys.stderr)
