@@ -498,6 +498,17 @@ impl PyBatch {
         Ok(list)
     }
 
+    /// A push of `impulse` N·s (+ forward) on rider i's upper body from its next step on, held
+    /// over `push_duration`, in place of any push under way or due (a user's push, live).
+    fn push(&mut self, #[pyo3(from_py_with = arg::i)] i: usize, impulse: f64) -> PyResult<()> {
+        self.batch.push(i, impulse).map_err(value_error)
+    }
+    /// Moves rider i's reference to the grid ground speed `speed` (m/s) now, its in-batch
+    /// controller becoming that speed's; the observation shows it from the next step on.
+    fn set_speed(&mut self, #[pyo3(from_py_with = arg::i)] i: usize, speed: f64) -> PyResult<()> {
+        self.batch.set_speed(i, speed).map_err(value_error)
+    }
+
     /// Every rider's evolving state as a JSON string (see `restore`).
     fn snapshot(&self) -> String {
         serde_json::to_string(&self.batch.snapshot()).expect("snapshots serialise")

@@ -150,3 +150,84 @@ fn the_track_task_changes_the_reference_and_keeps_the_wheel_reference_continuous
     }
     assert!(changes >= 2, "{changes} speed changes in 4 s at a 1 s interval");
 }
+
+/// `run`, with `before(k, batch)` called before step k.
+fn run_with(
+    task: Task,
+    overrides: serde_json::Value,
+    steps: usize,
+    before: impl Fn(usize, &mut Batch),
+) -> (Vec<Vec<f32>>, Vec<Vec<f64>>, Batch) {
+    let params = Params::default();
+    let cfg = EnvConfig::with_overrides(task, &params, &overrides).unwrap();
+    let mut batch = Batch::new(Model::new(params).unwrap(), cfg, 2, 3, 0, 1, Autoreset::SameStep).unwrap();
+    let mut buf = Buffers::new(2, batch.obs_size());
+    batch.reset(Seeds::One(9), None, &mut buf.outputs()).unwrap();
+    let (mut obs, mut infos) = (vec![buf.obs.clone()], vec![]);
+    for k in 0..steps {
+        before(k, &mut batch);
+        batch.step(&[0.0; 6], &mut buf.outputs()).unwrap();
+        obs.push(buf.obs.clone());
+        infos.push(buf.info.clone());
+    }
+    (obs, infos, batch)
+}
+
+#[test]
+fn a_given_push_is_a_drawn_push_of_the_same_impulse() {
+    let one_push = serde_json::json!({
+        "controller": "trim_lqr", "push_interval": 0, "push_start": 0.5,
+        "push_impulse_min": 10, "push_impulse_max": 10, "push_direction": "backward",
+    });
+    let (drawn, _) = run(Task::Push, one_push, 80);
+    let ride = serde_json::json!({"controller": "trim_lqr"});
+    let (given, infos, mut batch) = run_with(Task::Ride, ride, 80, |k, b| {
+        if k == 50 {
+            b.push(0, -10.0).unwrap();
+            b.push(1, -10.0).unwrap();
+        }
+    });
+    // The same riders until one falls (obs[k + 1] after a fall at step k is the next
+    // episode's, whose reset draws a push on the push task).
+    let fall = (0..infos.len())
+        .find(|&k| (0..2).any(|i| infos[k][i * INFO_SIZE + info::TERMINATION] != 0.0))
+        .unwrap_or(infos.len());
+    assert!(fall > 55, "a rider fell at step {fall}, before the push's end: no test");
+    assert_eq!(given[..=fall], drawn[..=fall]);
+    assert!((infos[55][info::PUSH_FORCE] + 100.0).abs() < 1e-9);
+    // A snapshot taken during a given push restores (on a task without pushes of its own).
+    batch.push(0, 25.0).unwrap();
+    let snapshot = batch.snapshot();
+    batch.restore(&snapshot).unwrap();
+    for bad in [f64::NAN, f64::INFINITY, 1001.0, -1001.0] {
+        assert!(batch.push(0, bad).is_err(), "a push of {bad} N·s was taken");
+    }
+    assert!(batch.push(2, 1.0).is_err(), "a push on rider 2 of 2 was taken");
+}
+
+#[test]
+fn a_speed_set_from_outside_is_a_grid_speed_and_keeps_the_wheel_reference_continuous() {
+    let omega = unirider::schema::index_of(unirider::env::INFO_FIELDS, "omega_ref");
+    let ride = serde_json::json!({"controller": "trim_lqr"});
+    let (obs, infos, mut batch) = run_with(Task::Ride, ride, 60, |k, b| {
+        if k == 30 {
+            b.set_speed(0, 1.5).unwrap();
+        }
+    });
+    let r_w = Params::default().r_w;
+    assert!(
+        (infos[30][omega] * r_w - 1.5).abs() < 1e-9,
+        "{}",
+        infos[30][omega] * r_w
+    );
+    assert_ne!(infos[29][omega], infos[30][omega]);
+    // Rider 1 was left alone.
+    assert_eq!(infos[29][INFO_SIZE + omega], infos[30][INFO_SIZE + omega]);
+    let wheel_error = unirider::observation::WHEEL_ERROR;
+    let (e0, e1) = (obs[30][wheel_error], obs[31][wheel_error]);
+    assert!((e1 - e0).abs() < 0.2, "the wheel error jumps {e0} → {e1}");
+    for bad in [1.234, 2.0, f64::NAN] {
+        let e = batch.set_speed(0, bad).unwrap_err().to_string();
+        assert!(e.contains("speed grid"), "{e}");
+    }
+}

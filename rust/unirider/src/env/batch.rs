@@ -619,6 +619,16 @@ impl Batch {
         self.lanes = on && crate::lanes::avx2();
     }
 
+    /// A push of `impulse` N·s on rider `i` from its next step on ([`Rider::push_now`]).
+    pub fn push(&mut self, i: usize, impulse: f64) -> Result<()> {
+        rider_at(&mut self.riders, i)?.push_now(&self.shared, impulse)
+    }
+
+    /// Moves rider `i`'s reference to the grid speed `speed` m/s now ([`Rider::set_speed`]).
+    pub fn set_speed(&mut self, i: usize, speed: f64) -> Result<()> {
+        rider_at(&mut self.riders, i)?.set_speed(&self.shared, speed)
+    }
+
     /// Every rider's evolving state, and the batch's guard: a snapshot of a batch whose step or
     /// reset was interrupted part-way is one of an interrupted batch (each rider says so), so
     /// that restored, or unpickled, it refuses to step until a full reset as the batch did.
@@ -648,6 +658,14 @@ impl Batch {
         self.interrupted = snapshots.iter().any(|s| s.interrupted);
         Ok(())
     }
+}
+
+/// Rider `i` of `riders`, or an error naming how many there are.
+fn rider_at(riders: &mut [Rider], i: usize) -> Result<&mut Rider> {
+    let n = riders.len();
+    riders
+        .get_mut(i)
+        .ok_or_else(|| Error::Input(format!("rider {i} does not exist (num_envs = {n})")))
 }
 
 #[cfg(test)]

@@ -8,7 +8,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::env::task::{EnvConfig, PushDirection};
+use crate::env::task::{EnvConfig, PushDirection, MAX_PUSH_IMPULSE};
 
 /// One push: a constant force for `steps` control steps from control step `start` (the step
 /// that takes the clock from `start` to `start + 1` is the first pushed).
@@ -67,13 +67,27 @@ impl Push {
         step >= self.start + self.steps
     }
 
-    /// Could have come from [`Push::draw`] (for restored snapshots).
+    /// A push given from outside the episode's draws (a user's, on the live page): `impulse`
+    /// N·s (+ forward) held over the configuration's `push_duration` from control step `start`.
+    /// Refuses an impulse that is not finite or beyond the push fields' bound.
+    pub fn given(cfg: &EnvConfig, start: u64, impulse: f64) -> crate::error::Result<Push> {
+        if !impulse.is_finite() || impulse.abs() > MAX_PUSH_IMPULSE {
+            return Err(crate::error::Error::Input(format!(
+                "push impulse = {impulse} N·s must be finite and at most {MAX_PUSH_IMPULSE} N·s in size"
+            )));
+        }
+        let steps = cfg.push_steps();
+        Ok(Push {
+            start,
+            steps,
+            force: impulse / (steps as f64 * cfg.control_period),
+        })
+    }
+
+    /// Could have come from [`Push::draw`] or [`Push::given`] (for restored snapshots).
     pub fn is_valid(&self, cfg: &EnvConfig) -> bool {
-        let largest = cfg.push_impulse_max / (cfg.push_steps() as f64 * cfg.control_period);
-        cfg.pushes()
-            && self.steps == cfg.push_steps()
-            && self.force.is_finite()
-            && self.force.abs() <= largest * (1.0 + 1e-12)
+        let largest = MAX_PUSH_IMPULSE / (cfg.push_steps() as f64 * cfg.control_period);
+        self.steps == cfg.push_steps() && self.force.is_finite() && self.force.abs() <= largest * (1.0 + 1e-12)
     }
 }
 

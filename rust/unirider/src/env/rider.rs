@@ -402,6 +402,7 @@ impl Rider {
         if let Some(info) = info {
             let mut row = self.state_info(sh, &readout);
             [row.tau_b, row.tau_tL, row.tau_tR] = tau0;
+            [row.tau_cmd_b, row.tau_cmd_tL, row.tau_cmd_tR] = tau0;
             row.write(info);
         }
     }
@@ -451,6 +452,32 @@ impl Rider {
         self.theta_w0 = reference - self.omega_ref * t;
         self.q0[idx::TH_W] = self.theta_w0;
         self.start_controller(sh);
+    }
+
+    /// A push of `impulse` N·s (+ forward) on the upper body from the next step on, held over
+    /// `push_duration`, in place of any push under way or due (the episode's draws go on from
+    /// it once it is over). For a user's push on a riding rider (the live page).
+    pub fn push_now(&mut self, sh: &Shared, impulse: f64) -> Result<()> {
+        self.push = Some(Push::given(&sh.cfg, self.steps, impulse)?);
+        Ok(())
+    }
+
+    /// Moves the reference speed to the grid's ground speed `speed` (m/s) now, as the speed
+    /// profile does (`change_speed`): the in-batch controller becomes that speed's. The
+    /// observation shows the new reference from the next step on. Refuses a speed off the grid.
+    pub fn set_speed(&mut self, sh: &Shared, speed: f64) -> Result<()> {
+        let cell = self.cell(sh);
+        let r_w = cell.model.params.r_w;
+        let grid = cell.grid.omegas.iter().position(|w| (w * r_w - speed).abs() < 1e-6);
+        let Some(grid) = grid else {
+            let speeds: Vec<String> = cell.grid.omegas.iter().map(|w| format!("{:.3}", w * r_w)).collect();
+            return Err(crate::error::Error::Input(format!(
+                "speed = {speed} m/s is not on the task's speed grid ({} m/s)",
+                speeds.join(", ")
+            )));
+        };
+        self.change_speed(sh, grid);
+        Ok(())
     }
 
     /// The push force over the control step that starts now (N).
@@ -894,6 +921,9 @@ impl Rider {
             tau_b: sub.tau_mean[0],
             tau_tL: sub.tau_mean[1],
             tau_tR: sub.tau_mean[2],
+            tau_cmd_b: command.tau[0],
+            tau_cmd_tL: command.tau[1],
+            tau_cmd_tR: command.tau[2],
             termination: end.reason,
             r_upright: terms.upright,
             r_speed: terms.speed,

@@ -64,6 +64,12 @@ record! {
         tau_tL: f64 ["N·m"],
         /// applied τtR, averaged over the sub-steps
         tau_tR: f64 ["N·m"],
+        /// commanded τb: controller + action · τmax within the limits, before the pedal rule
+        tau_cmd_b: f64 ["N·m"],
+        /// commanded τtL
+        tau_cmd_tL: f64 ["N·m"],
+        /// commanded τtR
+        tau_cmd_tR: f64 ["N·m"],
         /// the episode's reference wheel speed
         omega_ref: f64 ["rad/s"],
         /// ground speed r_w θ̇w
