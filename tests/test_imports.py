@@ -34,10 +34,15 @@ TOOLKIT = (
     "unirider.evaluation.bodies",
     "unirider.evaluation.figures",
     "unirider.evaluation.datasets",
+    "unirider.evaluation.recording",
     "unirider.evaluation.cli",
     "unirider.evaluation.push_curve",
     "unirider.evaluation.suite",
     "unirider.evaluation.__main__",
+    "unirider.viewer",
+    "unirider.viewer.view",
+    "unirider.viewer.session",
+    "unirider.viewer.live",
 )
 
 

@@ -51,6 +51,13 @@ from unirider.evaluation.compare import COMPARISON_FILES, compare, comparison_fi
 from unirider.evaluation.metrics import EpisodeRows, episode_metrics, summarize
 from unirider.evaluation.outputs import check_out, json_text, safe_name, staged_files, write_into
 from unirider.evaluation.policies import BASELINES, Policy
+from unirider.evaluation.recording import (
+    DEFAULT_EPISODES,
+    EpisodeRecording,
+    add_rerun_args,
+    check_recording_path,
+    require_rerun,
+)
 from unirider.evaluation.rollouts import add_progress_arg, episode_chunks, progress_bar
 from unirider.evaluation.streams import (
     TEST_SEED,
@@ -79,11 +86,13 @@ def evaluate_policy(
     progress: bool = True,
     first: int = 0,
     csv_path: Path | None = None,
+    recording: EpisodeRecording | None = None,
 ) -> tuple[dict[str, Any], EpisodeRows]:
     """(summary, per-episode rows) of one policy on episodes first … first + episodes − 1 of
     ``seed``, run in chunks of riders (``rollouts.episode_chunks``). Each chunk's rows are
     written to ``csv_path`` (if given; the text ``tables.csv_text`` makes of all the rows)
-    as the chunk ends; its trajectories are dropped before the next chunk runs."""
+    as the chunk ends, and its episodes that ``recording`` wants to it; its trajectories are
+    dropped before the next chunk runs."""
     model = unirider.Model(params)
     rows = EpisodeRows()
     with contextlib.ExitStack() as files:
@@ -92,6 +101,9 @@ def evaluate_policy(
         bar = files.enter_context(progress_bar(f"{policy.name} ({episodes} episodes)", progress))
         for eps in episode_chunks(policy, task, episodes, seed, first, num_threads, config, params, bar):
             chunk = [episode_metrics(model, ep) for ep in eps]
+            if recording is not None:
+                for ep in eps:
+                    recording.add(ep, model)
             del eps  # before the next chunk's trajectories are recorded
             if f is not None:
                 if writer is None:
@@ -154,30 +166,42 @@ def evaluate(
     trust: bool = False,
     first: int = 0,
     against: str | None = None,
+    rerun: str | Path | None = None,
+    rerun_episodes: int = DEFAULT_EPISODES,
 ) -> dict[str, dict[str, Any]]:
     """Evaluates every policy on episodes ``first … first + episodes − 1`` of ``seed``; then
     writes the files under ``out`` (if given) together. ``overwrite``: replace an earlier
     evaluation in ``out``; ``trust``: load agents whose folder does not match its manifest (see
     ``load_agent``); ``against``: also pair every policy against the one of that name
-    (``comparison.json``)."""
+    (``comparison.json``); ``rerun``: also write the first ``rerun_episodes`` episodes of
+    every policy into that Rerun recording (``unirider.evaluation.recording``)."""
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1 (got {episodes})")
     check_episodes(seed, first, episodes)
     if out is not None:
         check_out(Path(out), overwrite, RESULT_FILES)
+    if rerun is not None:
+        require_rerun()
+        check_recording_path(rerun, overwrite)
     loaded = load_all(policies, trust)
     if against is not None:
         check_against(against, [p.name for _, p in loaded])
     summary: dict[str, dict[str, Any]] = {}
     rows: dict[str, EpisodeRows] = {}
+    recorded = range(first, first + min(rerun_episodes, episodes))
     # The CSVs go into the staging folder as the episodes end, the rest once every policy is
     # evaluated; the folder moves into ``out`` only when all of it is written.
-    with staged_files(Path(out), overwrite, RESULT_FILES) if out is not None else contextlib.nullcontext() as stage:
+    with (
+        EpisodeRecording(rerun, [p.name for _, p in loaded], recorded, [task], overwrite)
+        if rerun is not None
+        else contextlib.nullcontext() as recording,
+        staged_files(Path(out), overwrite, RESULT_FILES) if out is not None else contextlib.nullcontext() as stage,
+    ):
         for source, policy in loaded:
             t0 = time.perf_counter()
             csv_path = None if stage is None else stage / csv_name(policy.name)
             s, rows[policy.name] = evaluate_policy(
-                policy, task, episodes, seed, num_threads, config, params, progress, first, csv_path
+                policy, task, episodes, seed, num_threads, config, params, progress, first, csv_path, recording
             )
             s["wall_s"] = time.perf_counter() - t0
             s["source"] = source
@@ -253,6 +277,7 @@ def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.eval
     )
     ap.add_argument("--config", type=parse_json, help="environment overrides (JSON object or file)")
     ap.add_argument("--params", type=parse_json, help="model parameter overrides (JSON object or file)")
+    add_rerun_args(ap)
     add_progress_arg(ap)
     args = ap.parse_args(argv)
     specs = args.policy or ["lqr", "split-lqr"]
@@ -273,6 +298,8 @@ def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.eval
             trust=args.trust,
             first=args.first_episode,
             against=args.against,
+            rerun=args.rerun,
+            rerun_episodes=args.rerun_episodes,
         )
     except (ValueError, OSError, ImportError) as e:  # bad paths, parameters, configurations; untrusted agents
         print(f"{prog}: error: {e}", file=sys.stderr)

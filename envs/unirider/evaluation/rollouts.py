@@ -50,6 +50,9 @@ class Episode:
     #: The rider's wheel radius (m) where the batch draws bodies (``config["bodies"]``), whose
     #: wheels differ; None: the batch's parameter set's.
     r_w: float | None = None
+    #: The rider's parameters where the batch draws bodies (``Batch.rider_params``); None: the
+    #: batch's parameter set's.
+    params: dict[str, Any] | None = None
 
     @property
     def steps(self) -> int:
@@ -142,7 +145,7 @@ def run_episodes(
     # One seed per episode (seed + index): the batch's first draw (the reference speed) of
     # riders sharing one seed is nearly the same, whatever their index.
     batch.reset(seed=episode_seeds(seed, first, n))
-    r_ws = [batch.rider_params(i)["r_w"] for i in range(n)] if batch.config.get("bodies") else [None] * n
+    bodies = [batch.rider_params(i) for i in range(n)] if batch.config.get("bodies") else [None] * n
     # One row per step actually taken (memory follows the episodes, not the time limit): an
     # hour-long limit would not fit preallocated.
     obs = [np.array(batch.obs, np.float32)]
@@ -202,7 +205,8 @@ def run_episodes(
             terminated=bool(terminated[i]),
             truncated=bool(truncated[i]),
             stats=stats[i],
-            r_w=r_ws[i],
+            r_w=None if bodies[i] is None else bodies[i]["r_w"],
+            params=bodies[i],
         )
         for i in range(n)
     ]

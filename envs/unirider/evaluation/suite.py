@@ -42,6 +42,7 @@ rule of every ``--out`` (``unirider.evaluation.outputs``).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import sys
 from collections.abc import Sequence
@@ -56,6 +57,13 @@ from unirider.evaluation.outputs import check_out, json_text, write_files
 from unirider.evaluation.policies import BASELINES, Policy
 from unirider.evaluation.push_curve import CURVE_FILES, IMPULSES, curve, figure, parse_impulses, tolerance_text
 from unirider.evaluation.push_curve import markdown as curve_markdown
+from unirider.evaluation.recording import (
+    DEFAULT_EPISODES,
+    EpisodeRecording,
+    add_rerun_args,
+    check_recording_path,
+    require_rerun,
+)
 from unirider.evaluation.rollouts import add_progress_arg, episode_batch
 from unirider.evaluation.stats import BOOTSTRAP_SEED, iqm, percentile_interval, resample_counts
 from unirider.evaluation.streams import (
@@ -248,8 +256,12 @@ def suite(
     trust: bool = False,
     progress: bool = False,
     quiet: bool = False,
+    rerun: str | Path | None = None,
+    rerun_episodes: int = DEFAULT_EPISODES,
 ) -> dict[str, Any]:
-    """Runs the suite; the floor and the ceiling are evaluated too where not among ``policies``."""
+    """Runs the suite; the floor and the ceiling are evaluated too where not among ``policies``.
+    ``rerun``: also write the first ``rerun_episodes`` episodes of every policy and task into
+    that Rerun recording (``unirider.evaluation.recording``)."""
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1 (got {episodes})")
     check_episodes(seed, 0, episodes)
@@ -257,6 +269,9 @@ def suite(
         raise ValueError(f"--floor and --ceiling are both {floor!r}: the score needs two references")
     if out is not None:
         check_out(Path(out), overwrite, SUITE_FILES)
+    if rerun is not None:
+        require_rerun()
+        check_recording_path(rerun, overwrite)
     specs = list(policies)
     loaded = load_all(
         specs + [r for r in (floor, ceiling) if r not in [p if isinstance(p, str) else p.name for p in specs]], trust
@@ -268,46 +283,53 @@ def suite(
     summary: dict[str, dict[str, Any]] = {p.name: {} for _, p in loaded}
     survived: dict[str, dict[str, np.ndarray]] = {}
     unavailable: dict[str, dict[str, str]] = {}
-    for task in tasks:
-        survived[task] = {}
-        config = task_config(task, bodies)
-        for _, policy in loaded:
-            try:
-                s, rows = evaluate_policy(policy, task, episodes, seed, num_threads, config, None, progress)
-            except ValueError as e:
-                reason = cannot_ride(policy, task, seed, config, e)
-                summary[policy.name][task] = {"n/a": reason}
-                unavailable.setdefault(task, {})[policy.name] = reason
-                continue
-            summary[policy.name][task] = s
-            survived[task][policy.name] = np.array(rows.column("survived"), bool)
-    curve_n = curve_episodes or episodes
-    curves = {p.name: curve(p, curve_n, seed, num_threads, None, None, impulses, progress) for _, p in loaded}
-    result = {
-        "summary": summary,
-        "scores": scores(survived, floor, ceiling, unavailable=unavailable),
-        "push_curve": curves,
-    }
-    table = compact(result) + "\n\n" + markdown(result)
-    settings = {
-        "tasks": list(tasks),
-        "episodes": episodes,
-        "curve_episodes": curve_n,
-        "seed": seed,
-        "floor": floor,
-        "ceiling": ceiling,
-        "config": {t: task_config(t, bodies) for t in tasks},
-        "impulses": list(impulses),
-    }
-    if out is not None:
-        where = "bodies from the whole supported range" if bodies is not None else "the default body"
-        text = f"Held-out test episodes ({episode_span(seed, 0, episodes)} per task; {where}).\n\n{table}\n"
-        files = {
-            "suite.json": json_text(result), "suite.md": text, "suite_settings.json": json_text(settings),
-            "push_curve.json": json_text(curves), "push_curve.md": curve_markdown(curves) + "\n", "push_curve.png": figure(curves),
-            "push_curve_settings.json": json_text({"episodes": curve_n, "seed": seed, "impulses": list(impulses)}),
-        }  # fmt: skip
-        write_files(Path(out), files, overwrite, SUITE_FILES)
+    with (
+        EpisodeRecording(rerun, names, range(min(rerun_episodes, episodes)), list(tasks), overwrite)
+        if rerun is not None
+        else contextlib.nullcontext() as recording
+    ):
+        for task in tasks:
+            survived[task] = {}
+            config = task_config(task, bodies)
+            for _, policy in loaded:
+                try:
+                    s, rows = evaluate_policy(
+                        policy, task, episodes, seed, num_threads, config, None, progress, recording=recording
+                    )
+                except ValueError as e:
+                    reason = cannot_ride(policy, task, seed, config, e)
+                    summary[policy.name][task] = {"n/a": reason}
+                    unavailable.setdefault(task, {})[policy.name] = reason
+                    continue
+                summary[policy.name][task] = s
+                survived[task][policy.name] = np.array(rows.column("survived"), bool)
+        curve_n = curve_episodes or episodes
+        curves = {p.name: curve(p, curve_n, seed, num_threads, None, None, impulses, progress) for _, p in loaded}
+        result = {
+            "summary": summary,
+            "scores": scores(survived, floor, ceiling, unavailable=unavailable),
+            "push_curve": curves,
+        }
+        table = compact(result) + "\n\n" + markdown(result)
+        settings = {
+            "tasks": list(tasks),
+            "episodes": episodes,
+            "curve_episodes": curve_n,
+            "seed": seed,
+            "floor": floor,
+            "ceiling": ceiling,
+            "config": {t: task_config(t, bodies) for t in tasks},
+            "impulses": list(impulses),
+        }
+        if out is not None:
+            where = "bodies from the whole supported range" if bodies is not None else "the default body"
+            text = f"Held-out test episodes ({episode_span(seed, 0, episodes)} per task; {where}).\n\n{table}\n"
+            files = {
+                "suite.json": json_text(result), "suite.md": text, "suite_settings.json": json_text(settings),
+                "push_curve.json": json_text(curves), "push_curve.md": curve_markdown(curves) + "\n", "push_curve.png": figure(curves),
+                "push_curve_settings.json": json_text({"episodes": curve_n, "seed": seed, "impulses": list(impulses)}),
+            }  # fmt: skip
+            write_files(Path(out), files, overwrite, SUITE_FILES)
     if not quiet:
         print(table)
     return result
@@ -337,6 +359,7 @@ def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.eval
     ap.add_argument(
         "--default-body", action="store_true", help="ride the default body instead of the held-out bodies (quick runs)"
     )
+    add_rerun_args(ap)
     add_progress_arg(ap)
     args = ap.parse_args(argv)
     specs = args.policy or []
@@ -357,6 +380,8 @@ def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.eval
             overwrite=args.overwrite,
             trust=args.trust,
             progress=args.progress,
+            rerun=args.rerun,
+            rerun_episodes=args.rerun_episodes,
         )
     except (ValueError, OSError, ImportError) as e:
         print(f"{prog}: error: {e}", file=sys.stderr)
