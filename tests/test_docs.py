@@ -39,6 +39,7 @@ EXPECTED_DOCS = (
     "bodies.md",
     "performance.md",
     "rllib.md",
+    "viewer.md",
 )
 
 #: The command lines the docs quote: ``python -m MODULE`` of this project, and its console scripts.

@@ -204,6 +204,36 @@ def test_an_interrupted_run_leaves_its_finished_episodes_readable(tmp_path, how)
     assert not any("/stuck/" in path for path in tables)
 
 
+#: A child that evaluates ``--episodes`` balance episodes of the LQR, recording the first two,
+#: and prints its peak RSS (MiB).
+PEAK = """
+import resource, sys
+from unirider.evaluation import cli
+code = cli.main(["--policy", "lqr", "--task", "balance", "--episodes", sys.argv[1], "--out", sys.argv[2],
+                 "--rerun", sys.argv[2] + ".rrd", "--rerun-episodes", "2", "--config", '{"time_limit": 0.5}',
+                 "--no-progress"])
+print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)
+sys.exit(code)
+"""
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="ru_maxrss is in KiB on Linux")
+def test_recording_holds_no_memory_for_the_episodes_it_does_not_record(tmp_path):
+    def peak(episodes: int) -> float:
+        out = tmp_path / f"e{episodes}"
+        r = subprocess.run([sys.executable, "-c", textwrap.dedent(PEAK), str(episodes), str(out)],
+                           capture_output=True, text=True, timeout=300)  # fmt: skip
+        assert r.returncode == 0, r.stderr
+        assert len(read(Path(f"{out}.rrd"))[0]) > 10
+        return float(r.stdout.strip().splitlines()[-1])
+
+    # Both runs fill the evaluation's chunks of 128 riders (their trajectories are the same
+    # size): 450 episodes of which 2 are recorded hold what 130 do, up to allocator noise
+    # (a recorder that kept the 320 more episodes it is handed would hold about 15 MiB more).
+    small, large = peak(130), peak(450)
+    assert large - small < 10, (small, large)
+
+
 def test_the_suite_records_every_task(tmp_path):
     target = tmp_path / "suite.rrd"
     suite.suite(["lqr"], episodes=1, out=None, ceiling="zero", curve_episodes=1, impulses=[0.0], tasks=("balance",),

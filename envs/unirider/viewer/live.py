@@ -65,10 +65,11 @@ def _segments(polyline: np.ndarray) -> np.ndarray:
 
 
 def _arrow(origin: np.ndarray, vector: np.ndarray) -> list[np.ndarray]:
-    """An arrow as segments: the shaft and a two-stroke head (none for a zero vector)."""
+    """An arrow as three segments, the shaft and a two-stroke head (all of length 0 for a zero
+    vector: the scene keeps its number of segments, so their colours are sent once)."""
     length = float(np.linalg.norm(vector))
     if length < 1e-6:
-        return []
+        return [np.stack([origin, origin])] * 3
     tip = origin + vector
     back = -vector / length * min(0.05, 0.4 * length)
     side = np.array([-back[1], back[0]]) * 0.5
@@ -192,6 +193,7 @@ class LivePage:
         self.message = gui.add_markdown("")
         self._frames = 0
         self._drawn = self._plotted = -1
+        self._episode = rider.episode
         self._wire()
 
     def _wire(self) -> None:
@@ -209,7 +211,12 @@ class LivePage:
             return run
 
         self.push.on_click(guarded(lambda: rider.push(float(self.impulse.value), str(self.direction.value))))
-        self.speed.on_update(guarded(lambda: rider.set_speed(float(self.speed.value))))
+
+        def set_speed() -> None:
+            if abs(float(self.speed.value) - rider.snapshot().reference) > 1e-9:  # not the page's own echo
+                rider.set_speed(float(self.speed.value))
+
+        self.speed.on_update(guarded(set_speed))
 
         def switch(_: Any) -> None:
             name = str(self.policy.value)
@@ -244,9 +251,14 @@ class LivePage:
             seg, col, points, point_colours = scene_segments(rider)
             with self.server.atomic():
                 self.lines.points = seg
-                self.lines.colors = col
+                if col.shape != self.lines.colors.shape:  # the ticks under the wheel: 12 or 13
+                    self.lines.colors = col
                 self.marks.points = points
-                self.marks.colors = point_colours
+                if point_colours.shape != self.marks.colors.shape:
+                    self.marks.colors = point_colours
+        if rider.episode != self._episode:  # a new start, at its own speed: the slider follows
+            self._episode = rider.episode
+            self.speed.value = round(rider.snapshot().reference, 6)
         if self._frames % TEXT_EVERY == 0 or rider.version != self._drawn:
             text = state_text(rider, loop)
             if text != self.state.content:
