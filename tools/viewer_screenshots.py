@@ -3,12 +3,13 @@
     python -m tools.viewer_screenshots               # writes docs/figures/viewer_rerun.png, viewer_live.png
 
 Needs the extras ``viewer`` and ``test`` (selenium) and Debian's ``chromium`` and
-``chromium-driver``. The recording is ``--policy lqr --policy mpc --task push --first-episode
-E --episodes 1 --rerun`` of test episode ``--episode`` E (3: the trim LQR falls, the planner
-rides on); the web viewer (``unirider-view --web``, on 127.0.0.1) shows it in headless
-Chromium as it opens: at the recording's end, each rider as it ended. The live page (``unirider-live --policy lqr``,
-on 127.0.0.1) is shot paused, 4 control steps into a 5 N·s push backward. Both use software WebGL (SwiftShader):
-minutes on a busy 2-core machine, the web viewer's first load above all.
+``chromium-driver``. The recording is ``--policy lqr --policy mpc --task push --first-episode E
+--episodes 1 --rerun`` of test episode ``--episode`` E (3: the trim LQR falls, the planner
+rides on); the web viewer (``unirider-view --web``, on 127.0.0.1) shows it in headless Chromium
+as it opens: at the recording's end, each rider as it ended. The live page (``unirider-live
+--policy lqr``, on 127.0.0.1) is shot paused, 4 control steps into a 5 N·s push backward from
+its episode's start. Both use software WebGL (SwiftShader): minutes on a busy 2-core machine,
+the web viewer's first load above all.
 """
 
 from __future__ import annotations
@@ -59,9 +60,8 @@ def shoot(driver, path: Path, settle: float, tries: int = 40) -> None:
 def rerun_shot(out: Path, episode: int, wait: float) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         rrd = Path(tmp) / "rides.rrd"
-        args = ["--policy", "lqr", "--policy", "mpc", "--task", "push", "--first-episode", str(episode), "--episodes", "1",
-                "--rerun", str(rrd), "--out", str(Path(tmp) / "out"),
-                "--no-progress"]  # fmt: skip
+        args = ["--policy", "lqr", "--policy", "mpc", "--task", "push", "--first-episode", str(episode),
+                "--episodes", "1", "--rerun", str(rrd), "--out", str(Path(tmp) / "out"), "--no-progress"]  # fmt: skip
         if cli.main(args) != 0:
             raise SystemExit("the evaluation failed")
         command = view.viewer_command(rrd, web=True, port=19876, web_port=19090)
@@ -97,6 +97,8 @@ def live_shot(out: Path, wait: float) -> None:
             close.click()  # the notice that WebGL runs in software
         button = lambda label: driver.find_element(By.XPATH, f"//button[normalize-space()='{label}']")  # noqa: E731
         button("Pause").click()
+        button("Replay start").click()  # a start that has not ended
+        time.sleep(1.0)
         button("Push").click()
         for _ in range(4):  # into the push, which lasts 10 steps: its arrow on the body
             button("Step").click()

@@ -12,7 +12,7 @@ timeline ``time`` (durations from its reset), under ``/{task}/episode_{index}/{p
   ``hip``, ``leg_L``, ``leg_R``, ``body``: the renderer's figure, ``unirider.render.rider_figure``,
   drawn from the core's kinematics), the ``ground`` with its ticks, ``forces/pedals`` (each
   foot's push along its shank), ``forces/saddle`` (the saddle on the hip, normal and
-  tangential) and ``forces/push`` as arrows (``FORCE_SCALE`` m per N), and ``mbp`` and ``cp``
+  tangential) and ``forces/push`` as arrows (``FORCE_SCALE`` m per N, pushes ``PUSH_SCALE``), and ``mbp`` and ``cp``
   as points on the ground line under their places on the saddle. The camera follows the
   wheel, as in the renderer's frames: x is measured from the axle and the ground moves under
   it; y is the height, negated (Rerun's 2-D views point y down).
@@ -55,8 +55,9 @@ from unirider.render import PART_COLOURS, TICK_SPACING, ground_ticks, rider_figu
 
 #: How the recording's timeline is named (durations since the episode's reset, in s).
 TIMELINE = "time"
-#: Arrow length per newton of force (m/N): 1000 N is half a metre.
+#: Arrow length per newton of force (m/N): 1000 N is half a metre; a push, 2 mm per N.
 FORCE_SCALE = 0.5e-3
+PUSH_SCALE = 2e-3
 #: The ground drawn around the wheel (m either side), and the scene's bounds.
 GROUND_HALF_WIDTH = 1.5
 SCENE_X = (-1.3, 1.3)
@@ -347,8 +348,9 @@ def scene_columns(ep: Episode, model: Any) -> dict[str, Any]:
             ),
         }
         for name, (origins, vectors) in forces.items():
+            scale = PUSH_SCALE if name == "push" else FORCE_SCALE
             arrows[name][0].extend(_flip(o, x0)[0] for o in origins)
-            arrows[name][1].extend(_flip(v * FORCE_SCALE, 0.0)[0] for v in vectors)
+            arrows[name][1].extend(_flip(v * scale, 0.0)[0] for v in vectors)
             arrows[name][2].append(len(origins))
         for name, at in (("mbp", fig.mbp), ("cp", fig.cp)):
             if at is None:

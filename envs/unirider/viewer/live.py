@@ -40,8 +40,10 @@ from unirider.evaluation.policies import BASELINES
 from unirider.render import PART_COLOURS, ground_ticks
 from unirider.viewer.session import FPS, LiveRider, RealTimeLoop
 
-#: Arrow length per newton (m/N), as in the recordings.
+#: Arrow length per newton (m/N), as in the recordings: the pedal and saddle forces, and the
+#: pushes (a tenth of the body's weight and less, drawn four times longer).
 FORCE_SCALE = 0.5e-3
+PUSH_SCALE = 2e-3
 GROUND_HALF_WIDTH = 1.5
 _FORCE_COLOURS = {"pedals": (200, 60, 160), "saddle": (120, 70, 20), "push": (230, 120, 0)}
 #: The page's state text and plot are refreshed every this many frames (the scene every frame).
@@ -108,7 +110,7 @@ def scene_segments(rider: LiveRider) -> tuple[np.ndarray, np.ndarray, np.ndarray
         add(_arrow(fig.pedals[side], at(name) * FORCE_SCALE * along), _FORCE_COLOURS["pedals"])
     saddle = at("f_saddle") * ns + at("f_saddle_t") * fig.saddle_tangent
     add(_arrow(fig.contact, saddle * FORCE_SCALE), _FORCE_COLOURS["saddle"])
-    add(_arrow(fig.body_cog, np.array([at("push_force"), 0.0]) * FORCE_SCALE), _FORCE_COLOURS["push"])
+    add(_arrow(fig.body_cog, np.array([at("push_force"), 0.0]) * PUSH_SCALE), _FORCE_COLOURS["push"])
     seg = np.asarray(segments, dtype=np.float32).reshape(-1, 2, 2)
     seg3 = np.concatenate([seg, np.zeros((*seg.shape[:2], 1), np.float32)], axis=2)
     col3 = np.repeat(np.asarray(colours, dtype=np.uint8)[:, None, :], 2, axis=1)
