@@ -166,17 +166,18 @@ def test_a_person_pushes_the_rider_changes_its_speed_and_resets_it(browser, page
     episode = int(_number(shows(r"paused"), "episode"))
     button("Replay start").click()
     start = shows(r"t = 0\.00 s")
+    step = button("Step")
     for _ in range(STEPS):
-        button("Step").click()
+        step.click()
     plain = shows(rf"t = 0\.{STEPS:02d} s")
     # The same start again, pushed (the page's 5 N·s, backward) before the first step.
     button("Replay start").click()
     shows(r"t = 0\.00 s")
     button("Push").click()
-    button("Step").click()
+    step.click()
     assert _number(shows(r"t = 0\.01 s"), "push") == pytest.approx(-50.0)
     for _ in range(STEPS - 1):
-        button("Step").click()
+        step.click()
     pushed = shows(rf"t = 0\.{STEPS:02d} s")
     assert abs(_number(pushed, "θ̇b") - _number(plain, "θ̇b")) > 0.1, (plain, pushed)
 

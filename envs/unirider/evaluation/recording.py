@@ -28,7 +28,7 @@ side by side on top and the plots below, each plot holding every policy's series
 
 The file follows the evaluation's output rules (``unirider.evaluation.outputs``): an existing
 FILE is refused unless ``--overwrite``; the episodes are written as they end into
-``FILE.partial-<pid>.rrd`` beside it (flushed after each chunk of episodes, nothing of the
+``FILE.partial-<pid>.rrd`` beside it (flushed after each episode, nothing of the
 run buffered), which becomes FILE when the run completes. A failed or interrupted run leaves
 FILE as it was, and the partial file, readable, holding the episodes finished (its name is
 printed).

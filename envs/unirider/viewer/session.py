@@ -233,10 +233,9 @@ class RealTimeLoop:
         self._owed = 0.0
         self._last: float | None = None
         self._ended_at: float | None = None
-        self._window: deque[tuple[float, float, int]] = deque()  # (wall, sim time advanced, frames)
-        self._sim = 0.0
-        self._frames = 0
-        self.factor = 1.0  # simulated over wall seconds, over the last second while playing
+        self._frame_times: deque[float] = deque()  # the last second's frames
+        self._riding: deque[tuple[float, float, float]] = deque()  # (time, wall, simulated) of riding frames
+        self.factor = 1.0  # simulated over wall seconds, over the last second's riding frames
         self.frame_rate = 0.0
 
     def play(self, on: bool = True) -> None:
@@ -270,7 +269,8 @@ class RealTimeLoop:
                     rider.reset()
             if rider.ended is None:
                 self._ended_at = None
-            if self.playing and rider.ended is None:
+            riding = self.playing and rider.ended is None
+            if riding:
                 self._owed += wall
                 deadline = now + STEP_BUDGET / self.fps
                 while self._owed >= rider.dt and rider.ended is None and time.perf_counter() < deadline:
@@ -282,20 +282,26 @@ class RealTimeLoop:
             while self.pending_steps > 0:
                 self.pending_steps -= 1
                 rider.step()
-            self._measure(now, wall, advanced)
+            self._measure(now, wall, advanced, riding)
             if self.on_frame is not None:
                 self.on_frame(rider, self)
 
-    def _measure(self, now: float, wall: float, advanced: float) -> None:
-        self._window.append((now, advanced, 1))
-        while self._window and now - self._window[0][0] > 1.0:
-            self._window.popleft()
-        span = now - self._window[0][0] if len(self._window) > 1 else 0.0
+    def _measure(self, now: float, wall: float, advanced: float, riding: bool) -> None:
+        """The frame rate over the last second, and the real-time factor over the riding frames
+        of the last second (a pause or an episode's end is not a slow policy)."""
+        self._frame_times.append(now)
+        while now - self._frame_times[0] > 1.0:
+            self._frame_times.popleft()
+        span = now - self._frame_times[0]
         if span > 0.25:
-            sim = sum(a for _, a, _ in list(self._window)[1:])
-            self.frame_rate = (len(self._window) - 1) / span
-            if self.playing and self.rider.ended is None:
-                self.factor = sim / span
+            self.frame_rate = (len(self._frame_times) - 1) / span
+        if riding and wall > 0:
+            self._riding.append((now, wall, advanced))
+        while self._riding and now - self._riding[0][0] > 1.0:
+            self._riding.popleft()
+        walls = sum(w for _, w, _ in self._riding)
+        if walls > 0.25:
+            self.factor = sum(a for _, _, a in self._riding) / walls
 
     def run(self, stop: threading.Event) -> None:
         """Frames at ``fps`` until ``stop`` is set."""
