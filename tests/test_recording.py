@@ -7,6 +7,7 @@ nothing at the name until the run completes, an interrupted run's finished episo
 from __future__ import annotations
 
 import csv
+import gc
 import os
 import signal
 import subprocess
@@ -14,6 +15,7 @@ import sys
 import textwrap
 import time
 import tomllib
+import weakref
 from collections import defaultdict
 from pathlib import Path
 
@@ -204,34 +206,24 @@ def test_an_interrupted_run_leaves_its_finished_episodes_readable(tmp_path, how)
     assert not any("/stuck/" in path for path in tables)
 
 
-#: A child that evaluates ``--episodes`` balance episodes of the LQR, recording the first two,
-#: and prints its peak RSS (MiB).
-PEAK = """
-import resource, sys
-from unirider.evaluation import cli
-code = cli.main(["--policy", "lqr", "--task", "balance", "--episodes", sys.argv[1], "--out", sys.argv[2],
-                 "--rerun", sys.argv[2] + ".rrd", "--rerun-episodes", "2", "--config", '{"time_limit": 0.5}',
-                 "--no-progress"])
-print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)
-sys.exit(code)
-"""
-
-
-@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="ru_maxrss is in KiB on Linux")
-def test_recording_holds_no_memory_for_the_episodes_it_does_not_record(tmp_path):
-    def peak(episodes: int) -> float:
-        out = tmp_path / f"e{episodes}"
-        r = subprocess.run([sys.executable, "-c", textwrap.dedent(PEAK), str(episodes), str(out)],
-                           capture_output=True, text=True, timeout=300)  # fmt: skip
-        assert r.returncode == 0, r.stderr
-        assert len(read(Path(f"{out}.rrd"))[0]) > 10
-        return float(r.stdout.strip().splitlines()[-1])
-
-    # Both runs fill the evaluation's chunks of 128 riders (their trajectories are the same
-    # size): 450 episodes of which 2 are recorded hold what 130 do, up to allocator noise
-    # (a recorder that kept the 320 more episodes it is handed would hold about 15 MiB more).
-    small, large = peak(130), peak(450)
-    assert large - small < 10, (small, large)
+def test_each_episode_goes_to_disk_as_it_is_recorded_and_none_is_kept(tmp_path):
+    """Memory cannot grow with the episodes: the recorder writes each recorded episode to the
+    file before it returns and keeps no episode it is handed, recorded or not."""
+    episodes = run_episodes(baseline("lqr"), "balance", 4, TEST_SEED, config={"time_limit": 0.3})
+    alive = [weakref.ref(ep) for ep in episodes]
+    model = unirider.Model()
+    with recording.EpisodeRecording(tmp_path / "r.rrd", ["lqr"], range(2), ["balance"]) as rec:
+        start = rec.partial.stat().st_size
+        sizes = []
+        for ep in episodes:
+            rec.add(ep, model)
+            sizes.append(rec.partial.stat().st_size)
+        del episodes, ep
+        gc.collect()
+        assert [ref() for ref in alive] == [None] * 4
+    assert start < sizes[0] < sizes[1] == sizes[2] == sizes[3], (start, sizes)
+    tables, _, _ = read(tmp_path / "r.rrd")
+    assert sorted({p.split("/")[2] for p in tables}) == ["episode_0000", "episode_0001"]
 
 
 def test_the_suite_records_every_task(tmp_path):
