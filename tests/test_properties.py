@@ -1792,6 +1792,8 @@ STRING_ARGS: dict[str, tuple[list[str], list[str]]] = {
     "ceiling": (["lqr", "split-lqr"], ["bogus"]),
     "info": (["cp", "termination"], ["bogus"]),
     "dataset_id": (["unirider/ride/test-v0"], ["no version", "x-v0-"]),
+    # A recording costs a viewer's import and a file per run: only its absence is drawn as valid.
+    "rerun": ([], ["rides.txt", "/", "rides"]),
 }
 
 

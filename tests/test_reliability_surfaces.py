@@ -54,8 +54,13 @@ def run_main(main, argv, capsys) -> tuple[object, str]:
 
 
 def child_env() -> dict[str, str]:
-    """The environment of a child Python that imports this checkout's package."""
-    paths = [str(ROOT / "envs"), str(ROOT), os.environ.get("PYTHONPATH", "")]
+    """The environment of a child Python that imports unirider from where this process does
+    (the checkout's ``envs/`` under ``PYTHONPATH=envs``, or the installed wheel: on a clean clone
+    ``envs/unirider`` has no ``_core`` built into it) and ``tools`` from this checkout."""
+    import unirider
+
+    package = str(Path(unirider.__file__).resolve().parents[1])
+    paths = [package, str(ROOT), os.environ.get("PYTHONPATH", "")]
     return {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in paths if p)}
 
 

@@ -53,6 +53,13 @@ from unirider.evaluation.compare import COMPARISON_FILES, compare, comparison_fi
 from unirider.evaluation.metrics import EpisodeRows, evaluate_policy
 from unirider.evaluation.outputs import claim_out, json_text, safe_name, staged_files, write_into
 from unirider.evaluation.policies import BASELINES, Policy
+from unirider.evaluation.recording import (
+    DEFAULT_EPISODES,
+    EpisodeRecording,
+    add_rerun_args,
+    check_recording_path,
+    require_rerun,
+)
 from unirider.evaluation.rollouts import ChunkExecutor, add_progress_arg, check_config, parse_json
 from unirider.evaluation.streams import (
     TEST_SEED,
@@ -122,16 +129,23 @@ def evaluate(
     first: int = 0,
     against: str | None = None,
     executor: ChunkExecutor | None = None,
+    rerun: str | Path | None = None,
+    rerun_episodes: int = DEFAULT_EPISODES,
 ) -> dict[str, dict[str, Any]]:
     """Evaluates every policy on episodes ``first … first + episodes − 1`` of ``seed``; then
     writes the files under ``out`` (if given) together. ``overwrite``: replace an earlier
     evaluation in ``out``; ``trust``: load agents whose folder does not match its manifest (see
     ``load_agent``); ``against``: also pair every policy against the one of that name
     (``comparison.json``); ``executor``: run the chunks there (``cluster.RayExecutor``: a Ray
-    cluster), the nodes that ran them recorded in ``evaluation.json``."""
+    cluster), the nodes that ran them recorded in ``evaluation.json``; ``rerun``: also write the
+    first ``rerun_episodes`` episodes of every policy into that Rerun recording
+    (``unirider.evaluation.recording``)."""
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1 (got {episodes})")
     check_episodes(seed, first, episodes)
+    if rerun is not None:
+        require_rerun()
+        check_recording_path(rerun, overwrite)
     # ``out`` is held from here to the end: a second evaluation into it meanwhile is refused.
     with claim_out(Path(out), overwrite, RESULT_FILES) if out is not None else contextlib.nullcontext():
         loaded = load_all(policies, trust)
@@ -139,21 +153,29 @@ def evaluate(
             check_against(against, [p.name for _, p in loaded])
         for _, policy in loaded:  # every policy's batch builds before any episode runs
             check_config(task, config, params, policy.controller)
-        summary, table, meta, comparison = evaluate_loaded(
-            loaded,
-            task,
-            episodes,
-            seed,
-            num_threads,
-            out,
-            config,
-            params,
-            progress,
-            overwrite,
-            first,
-            against,
-            executor,
-        )
+        recorded = range(first, first + min(rerun_episodes, episodes))
+        names = [p.name for _, p in loaded]
+        with (
+            EpisodeRecording(rerun, names, recorded, [task], overwrite)
+            if rerun is not None
+            else contextlib.nullcontext()
+        ) as recording:
+            summary, table, meta, comparison = evaluate_loaded(
+                loaded,
+                task,
+                episodes,
+                seed,
+                num_threads,
+                out,
+                config,
+                params,
+                progress,
+                overwrite,
+                first,
+                against,
+                executor,
+                recording,
+            )
     if not quiet:
         print(f"\nTask {task}, {episodes_text(meta)}\n")
         print(table)
@@ -176,6 +198,7 @@ def evaluate_loaded(
     first: int,
     against: str | None,
     executor: ChunkExecutor | None = None,
+    recording: EpisodeRecording | None = None,
 ) -> tuple[dict[str, dict[str, Any]], str, dict[str, Any], dict[str, Any] | None]:
     """``evaluate``'s work on its loaded policies: (summary, table, settings, comparison)."""
     summary: dict[str, dict[str, Any]] = {}
@@ -187,7 +210,18 @@ def evaluate_loaded(
             t0 = time.perf_counter()
             csv_path = None if stage is None else stage / csv_name(policy.name)
             s, rows[policy.name] = evaluate_policy(
-                policy, task, episodes, seed, num_threads, config, params, progress, first, csv_path, executor
+                policy,
+                task,
+                episodes,
+                seed,
+                num_threads,
+                config,
+                params,
+                progress,
+                first,
+                csv_path,
+                executor,
+                recording,
             )
             s["wall_s"] = time.perf_counter() - t0
             s["source"] = source
@@ -277,6 +311,7 @@ def parser(prog: str = "python -m unirider.evaluation") -> argparse.ArgumentPars
     ap.add_argument("--config", type=parse_json, help="environment overrides (JSON object or file)")
     ap.add_argument("--params", type=parse_json, help="model parameter overrides (JSON object or file)")
     cluster.add_ray_args(ap)
+    add_rerun_args(ap)
     add_progress_arg(ap)
     return ap
 
@@ -313,6 +348,8 @@ def evaluation_main(argv: Sequence[str], prog: str = "python -m unirider.evaluat
             first=args.first_episode,
             against=args.against,
             executor=cluster.from_args(args),
+            rerun=args.rerun,
+            rerun_episodes=args.rerun_episodes,
         )
     except (ValueError, OSError, ImportError) as e:  # bad paths, parameters, configurations; untrusted agents
         print(f"{prog}: error: {e}", file=sys.stderr)

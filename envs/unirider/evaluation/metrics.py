@@ -266,6 +266,14 @@ def summarize(rows: Sequence[dict[str, Any]], with_ci: bool = True) -> dict[str,
     return with_intervals(s, intervals(rows)) if with_ci else s
 
 
+def chunk_rows_and_kept(
+    params: dict | None, keep: frozenset[int], episodes: Sequence[Episode]
+) -> tuple[list[dict[str, Any]], list[Episode]]:
+    """A chunk's rows (``chunk_metrics``) and its episodes whose index is in ``keep``, whole
+    (a recording's episodes: they come back from wherever the chunk ran)."""
+    return chunk_metrics(params, episodes), [ep for ep in episodes if ep.index in keep]
+
+
 def evaluate_policy(
     policy: Policy,
     task: str = "ride",
@@ -278,22 +286,29 @@ def evaluate_policy(
     first: int = 0,
     csv_path: Path | None = None,
     executor: ChunkExecutor | None = None,
+    recording: Any | None = None,
 ) -> tuple[dict[str, Any], EpisodeRows]:
     """(summary, per-episode rows) of one policy on episodes first … first + episodes − 1 of
     ``seed``, run in chunks of riders (``rollouts.chunk_results``, here or on ``executor``).
     Each chunk's rows are written to ``csv_path`` (if given; the text ``tables.csv_text``
-    makes of all the rows) as the chunk ends; its trajectories are dropped before the next
-    chunk runs."""
+    makes of all the rows) as the chunk ends, and the episodes a ``recording`` wants
+    (``recording.EpisodeRecording``: its ``episodes``) to it; its trajectories are dropped
+    before the next chunk runs."""
     rows = EpisodeRows()
+    keep = frozenset(recording.episodes) if recording is not None else frozenset()
+    model = unirider.Model(params) if recording is not None else None
     with contextlib.ExitStack() as files:
         f = files.enter_context(open(csv_path, "w", newline="")) if csv_path is not None else None
         writer: csv.DictWriter | None = None
         bar = files.enter_context(progress_bar(f"{policy.name} ({episodes} episodes)", progress))
-        reduce = functools.partial(chunk_metrics, params)
+        reduce = functools.partial(chunk_rows_and_kept, params, keep)
         chunks = chunk_results(
             reduce, policy, task, episodes, seed, first, num_threads, config, params, bar, None, executor
         )
-        for chunk in chunks:
+        for chunk, kept in chunks:
+            for ep in kept:
+                recording.add(ep, model)
+            del kept
             if f is not None:
                 if writer is None:
                     writer = csv.DictWriter(f, fieldnames=list(chunk[0]))

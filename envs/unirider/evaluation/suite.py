@@ -67,6 +67,13 @@ from unirider.evaluation.push_curve import (
     tolerance_text,
 )
 from unirider.evaluation.push_curve import markdown as curve_markdown
+from unirider.evaluation.recording import (
+    DEFAULT_EPISODES,
+    EpisodeRecording,
+    add_rerun_args,
+    check_recording_path,
+    require_rerun,
+)
 from unirider.evaluation.rollouts import ChunkExecutor, add_progress_arg, episode_batch
 from unirider.evaluation.stats import BOOTSTRAP_SEED, iqm, percentile_interval, resample_counts
 from unirider.evaluation.streams import (
@@ -260,9 +267,13 @@ def suite(
     progress: bool = False,
     quiet: bool = False,
     executor: ChunkExecutor | None = None,
+    rerun: str | Path | None = None,
+    rerun_episodes: int = DEFAULT_EPISODES,
 ) -> dict[str, Any]:
     """Runs the suite; the floor and the ceiling are evaluated too where not among ``policies``;
-    ``executor``: run the chunks there (``cluster.RayExecutor``), recorded in the settings."""
+    ``executor``: run the chunks there (``cluster.RayExecutor``), recorded in the settings;
+    ``rerun``: also write the first ``rerun_episodes`` episodes of every policy and task into
+    that Rerun recording (``unirider.evaluation.recording``)."""
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1 (got {episodes})")
     check_episodes(seed, 0, episodes)
@@ -272,12 +283,15 @@ def suite(
     if unknown or not tasks:
         raise ValueError(f"tasks {list(tasks)}: the suite's tasks are {', '.join(SUITE_TASKS)}")
     impulses = check_impulses(impulses)
+    if rerun is not None:
+        require_rerun()
+        check_recording_path(rerun, overwrite)
     # ``out`` is held from here to the end: a second suite into it meanwhile is refused.
     with claim_out(Path(out), overwrite, SUITE_FILES) if out is not None else contextlib.nullcontext():
         check_curve(impulses)
         result, table = run_suite(
             policies, episodes, seed, num_threads, out, floor, ceiling, curve_episodes, impulses, tasks, bodies,
-            overwrite, trust, progress, executor,
+            overwrite, trust, progress, executor, rerun, rerun_episodes,
         )  # fmt: skip
     if not quiet:
         print(table)
@@ -300,6 +314,8 @@ def run_suite(
     trust: bool,
     progress: bool,
     executor: ChunkExecutor | None = None,
+    rerun: str | Path | None = None,
+    rerun_episodes: int = DEFAULT_EPISODES,
 ) -> tuple[dict[str, Any], str]:
     """``suite``'s work once its arguments are checked: (result, table)."""
     specs = list(policies)
@@ -313,21 +329,35 @@ def run_suite(
     summary: dict[str, dict[str, Any]] = {p.name: {} for _, p in loaded}
     survived: dict[str, dict[str, np.ndarray]] = {}
     unavailable: dict[str, dict[str, str]] = {}
-    for task in tasks:
-        survived[task] = {}
-        config = task_config(task, bodies)
-        for _, policy in loaded:
-            try:
-                s, rows = evaluate_policy(
-                    policy, task, episodes, seed, num_threads, config, None, progress, executor=executor
-                )
-            except ValueError as e:
-                reason = cannot_ride(policy, task, seed, config, e)
-                summary[policy.name][task] = {"n/a": reason}
-                unavailable.setdefault(task, {})[policy.name] = reason
-                continue
-            summary[policy.name][task] = s
-            survived[task][policy.name] = np.array(rows.column("survived"), bool)
+    with (
+        EpisodeRecording(rerun, names, range(min(rerun_episodes, episodes)), list(tasks), overwrite)
+        if rerun is not None
+        else contextlib.nullcontext() as recording
+    ):
+        for task in tasks:
+            survived[task] = {}
+            config = task_config(task, bodies)
+            for _, policy in loaded:
+                try:
+                    s, rows = evaluate_policy(
+                        policy,
+                        task,
+                        episodes,
+                        seed,
+                        num_threads,
+                        config,
+                        None,
+                        progress,
+                        executor=executor,
+                        recording=recording,
+                    )
+                except ValueError as e:
+                    reason = cannot_ride(policy, task, seed, config, e)
+                    summary[policy.name][task] = {"n/a": reason}
+                    unavailable.setdefault(task, {})[policy.name] = reason
+                    continue
+                summary[policy.name][task] = s
+                survived[task][policy.name] = np.array(rows.column("survived"), bool)
     curve_n = curve_episodes or episodes
     curves = {p.name: curve(p, curve_n, seed, num_threads, None, None, impulses, progress, executor) for _, p in loaded}
     result = {
@@ -391,6 +421,7 @@ def parser(prog: str = "python -m unirider.evaluation suite") -> argparse.Argume
         help="only this task (repeatable; default every task of the suite: quick runs score fewer tasks)",
     )
     cluster.add_ray_args(ap)
+    add_rerun_args(ap)
     add_progress_arg(ap)
     return ap
 
@@ -418,6 +449,8 @@ def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.eval
             trust=args.trust,
             progress=args.progress,
             executor=cluster.from_args(args),
+            rerun=args.rerun,
+            rerun_episodes=args.rerun_episodes,
         )
     except (ValueError, OSError, ImportError) as e:
         print(f"{prog}: error: {e}", file=sys.stderr)

@@ -4,7 +4,7 @@
 //! determinism contract); the printed hash is what a refactoring of the stepping path must
 //! leave unchanged (`cargo test -p unirider --release --test batch_hash -- --nocapture`).
 
-use unirider::env::step_info::info::PUSH_FORCE;
+use unirider::env::step_info::info::{self, PUSH_FORCE};
 use unirider::env::{Autoreset, Batch, Buffers, EnvConfig, Seeds, Task, INFO_SIZE};
 use unirider::{Model, Params};
 
@@ -111,7 +111,11 @@ const PUSH_CONFIGS: &[(Task, &str, Autoreset, usize)] = &[
     ),
 ];
 
-fn fingerprint(task: Task, overrides: &str, mode: Autoreset, steps: usize, threads: usize) -> u64 {
+/// The info columns of the commanded torques, hashed apart from the published fingerprint.
+const COMMANDED: [usize; 3] = [info::TAU_CMD, info::TAU_CMD + 1, info::TAU_CMD + 2];
+
+/// (the published fingerprint, the commanded torques' hash) of one configuration.
+fn fingerprint(task: Task, overrides: &str, mode: Autoreset, steps: usize, threads: usize) -> (u64, u64) {
     let with_push_column = matches!(task, Task::Push | Task::Track);
     let n = 16;
     let params = Params::default();
@@ -119,7 +123,7 @@ fn fingerprint(task: Task, overrides: &str, mode: Autoreset, steps: usize, threa
     let cfg = EnvConfig::with_overrides(task, &params, &overrides).unwrap();
     let mut batch = Batch::new(Model::new(params).unwrap(), cfg, n, 11, 3, threads, mode).unwrap();
     let mut buf = Buffers::new(n, batch.obs_size());
-    let mut h = Fnv::new();
+    let (mut h, mut commanded) = (Fnv::new(), Fnv::new());
     batch.reset(Seeds::One(5), None, &mut buf.outputs()).unwrap();
     h.f32s(&buf.obs);
     for s in 0..steps {
@@ -129,14 +133,18 @@ fn fingerprint(task: Task, overrides: &str, mode: Autoreset, steps: usize, threa
         h.bools(&buf.terminated);
         h.bools(&buf.truncated);
         // The info columns of before pushes existed: without pushes the push column must be 0
-        // exactly and the rest hash as they always did; with pushes it is hashed too.
+        // exactly and the rest hash as they always did; with pushes it is hashed too. The
+        // commanded torques (tau_cmd_*, added after the fingerprints were published) go into a
+        // hash of their own, so that the published ones still pin everything else.
         for row in buf.info.chunks(INFO_SIZE) {
-            if with_push_column {
-                h.f64s(row);
-            } else {
-                assert!(row[PUSH_FORCE] == 0.0, "a push without pushes: {}", row[PUSH_FORCE]);
-                h.f64s(&row[..PUSH_FORCE]);
-                h.f64s(&row[PUSH_FORCE + 1..]);
+            for (k, v) in row.iter().enumerate() {
+                if COMMANDED.contains(&k) {
+                    commanded.f64s(&[*v]);
+                } else if with_push_column || k != PUSH_FORCE {
+                    h.f64s(&[*v]);
+                } else {
+                    assert!(*v == 0.0, "a push without pushes: {v}");
+                }
             }
         }
         // Only the rows of riders done at this step are written (same-step autoreset).
@@ -150,7 +158,7 @@ fn fingerprint(task: Task, overrides: &str, mode: Autoreset, steps: usize, threa
             h.bytes(serde_json::to_string(&batch.snapshot()).unwrap().as_bytes());
         }
     }
-    h.0
+    (h.0, commanded.0)
 }
 
 #[test]
@@ -160,10 +168,11 @@ fn the_stepping_path_has_one_fingerprint_on_one_and_two_threads() {
         let one = fingerprint(task, overrides, mode, steps, 1);
         let two = fingerprint(task, overrides, mode, steps, 2);
         assert_eq!(one, two, "{task:?} {overrides}: 1 and 2 threads differ");
-        println!("{:016x}  {} {overrides}", one, task.name());
-        all.bytes(&one.to_le_bytes());
+        println!("{:016x}  {} {overrides}", one.0, task.name());
+        all.bytes(&one.0.to_le_bytes());
     }
     println!("batch hash {:016x}", all.0);
+    assert_eq!(all.0, 0xd2ad_ecb9_299c_14ce, "the stepping path changed (the published batch hash)");
 }
 
 #[test]
@@ -173,8 +182,9 @@ fn pushes_have_one_fingerprint_on_one_and_two_threads() {
         let one = fingerprint(task, overrides, mode, steps, 1);
         let two = fingerprint(task, overrides, mode, steps, 2);
         assert_eq!(one, two, "{task:?} {overrides}: 1 and 2 threads differ");
-        println!("{:016x}  {} {overrides}", one, task.name());
-        all.bytes(&one.to_le_bytes());
+        println!("{:016x}  {} {overrides}", one.0, task.name());
+        all.bytes(&one.0.to_le_bytes());
     }
     println!("push hash {:016x}", all.0);
+    assert_eq!(all.0, 0xc8f9_edeb_304a_01fc, "the pushed stepping path changed (the published push hash)");
 }

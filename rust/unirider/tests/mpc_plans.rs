@@ -108,18 +108,21 @@ fn episodes(task: Task, overrides: &str, steps: usize, threads: usize) -> u64 {
     h.0
 }
 
+// Re-pinned when the info row gained the commanded torques (tau_cmd_*): the episodes' other
+// numbers, the info's older columns included, hash to the earlier pins (0xc92b_c2fc_c0ff_2192,
+// 0xa78e_9639_5534_0b42) bit for bit.
 #[test]
 fn the_planner_rides_the_pinned_episodes() {
     let runs: Vec<(Task, &str, u64, u64, u64)> = [
         (
             Task::Ride,
             r#"{"controller": "mpc", "time_limit": 2.0}"#,
-            0xc92b_c2fc_c0ff_2192,
+            0x7497_9015_1416_278d,
         ),
         (
             Task::Push,
             r#"{"controller": "mpc", "time_limit": 2.0, "push_interval": 0.5, "push_impulse_min": 12}"#,
-            0xa78e_9639_5534_0b42,
+            0xd905_8c40_cd58_a450,
         ),
     ]
     .into_iter()

@@ -64,6 +64,12 @@ record! {
         tau_tL: f64 ["N·m"],
         /// applied τtR, averaged over the sub-steps
         tau_tR: f64 ["N·m"],
+        /// commanded τb: controller + action · τmax within the limits, before the pedal rule
+        tau_cmd_b: f64 ["N·m"],
+        /// commanded τtL
+        tau_cmd_tL: f64 ["N·m"],
+        /// commanded τtR
+        tau_cmd_tR: f64 ["N·m"],
         /// the episode's reference wheel speed
         omega_ref: f64 ["rad/s"],
         /// ground speed r_w θ̇w
@@ -110,6 +116,8 @@ pub mod info {
     pub const PEDAL_VIOLATION: usize = index_of(INFO_FIELDS, "pedal_violation");
     /// τb, then τtL and τtR.
     pub const TAU: usize = index_of(INFO_FIELDS, "tau_b");
+    /// The commanded τb, then τtL and τtR (before the pedal rule).
+    pub const TAU_CMD: usize = index_of(INFO_FIELDS, "tau_cmd_b");
     pub const TERMINATION: usize = index_of(INFO_FIELDS, "termination");
     pub const TIME: usize = index_of(INFO_FIELDS, "time");
     pub const CROSSINGS: usize = index_of(INFO_FIELDS, "crossings");

@@ -13,6 +13,7 @@ use crate::env::shared::Shared;
 use crate::env::speed_profile::SpeedChange;
 use crate::env::step_info::{EpisodeAccumulator, Termination};
 use crate::env::task::Start;
+use crate::error::{Error, Result};
 use crate::physics::dynamics::NU;
 use crate::physics::integrate::State;
 use crate::physics::kinematics::{idx, NQ};
@@ -106,6 +107,7 @@ impl Rider {
         if let Some(info) = info {
             let mut row = self.state_info(sh, &readout);
             [row.tau_b, row.tau_tL, row.tau_tR] = tau0;
+            [row.tau_cmd_b, row.tau_cmd_tL, row.tau_cmd_tR] = tau0;
             row.write(info);
         }
     }
@@ -151,6 +153,32 @@ impl Rider {
         self.theta_w0 = reference - self.omega_ref * t;
         self.q0[idx::TH_W] = self.theta_w0;
         self.start_controller(sh);
+    }
+
+    /// A push of `impulse` N·s (+ forward) on the upper body from the next step on, held over
+    /// `push_duration`, in place of any push under way or due (the episode's draws go on from
+    /// it once it is over). For a user's push on a riding rider (the live page).
+    pub fn push_now(&mut self, sh: &Shared, impulse: f64) -> Result<()> {
+        self.push = Some(Push::given(&sh.cfg, self.steps, impulse)?);
+        Ok(())
+    }
+
+    /// Moves the reference speed to the grid's ground speed `speed` (m/s) now, as the speed
+    /// profile does (`change_speed`): the in-batch controller becomes that speed's. The
+    /// observation shows the new reference from the next step on. Refuses a speed off the grid.
+    pub fn set_speed(&mut self, sh: &Shared, speed: f64) -> Result<()> {
+        let cell = self.cell(sh);
+        let r_w = cell.model.params.r_w;
+        let grid = cell.grid.omegas.iter().position(|w| (w * r_w - speed).abs() < 1e-6);
+        let Some(grid) = grid else {
+            let speeds: Vec<String> = cell.grid.omegas.iter().map(|w| format!("{:.3}", w * r_w)).collect();
+            return Err(Error::Input(format!(
+                "speed = {speed} m/s is not on the task's speed grid ({} m/s)",
+                speeds.join(", ")
+            )));
+        };
+        self.change_speed(sh, grid);
+        Ok(())
     }
 
     pub(super) fn start_controller(&mut self, sh: &Shared) {
