@@ -182,15 +182,20 @@ def test_a_person_pushes_the_rider_changes_its_speed_and_resets_it(browser, page
     assert abs(_number(pushed, "θ̇b") - _number(plain, "θ̇b")) > 0.1, (plain, pushed)
 
     # The reference speed: three steps of the slider (0.05 m/s each) by the keyboard.
+    # Focused as the Tab key would (a click may land on the page's notice of software WebGL,
+    # which overlays the controls on a slow machine); each key waits for the slider to move.
     thumb = browser.find_element(By.CSS_SELECTOR, "[role=slider]")
-    thumb.click()  # a click on the thumb: focus, and the value where it lands (a pixel off, a step off)
-    clicked = float(thumb.get_attribute("aria-valuenow"))
-    shows(rf"reference {clicked:.3f}")
+    browser.execute_script("arguments[0].focus()", thumb)
+    wait.until(lambda d: d.switch_to.active_element == thumb)
+    value = float(thumb.get_attribute("aria-valuenow"))
+    assert _number(state(), "reference") == pytest.approx(value)
     for _ in range(3):
+        if value >= 1.5:
+            break
         thumb.send_keys(Keys.ARROW_RIGHT)
-    expected = min(round(clicked + 0.15, 6), 1.5)
-    wait.until(lambda d: float(thumb.get_attribute("aria-valuenow")) == pytest.approx(expected))
-    assert _number(shows(rf"reference {expected:.3f}"), "reference") == pytest.approx(expected)
+        value = round(value + 0.05, 6)
+        wait.until(lambda d, v=value: float(thumb.get_attribute("aria-valuenow")) == pytest.approx(v))
+    assert _number(shows(rf"reference {value:.3f}"), "reference") == pytest.approx(value)
 
     # Reset: the next start, at t = 0.
     button("Reset").click()
