@@ -128,7 +128,7 @@ def test_the_other_commands_on_two_nodes_write_the_local_files(ray_cluster, tmp_
     push_curve(["lqr"], out=str(tmp_path / "curve-ray"), executor=executor, **kwargs)
     record = same_files(tmp_path / "curve", tmp_path / "curve-ray", "push_curve_settings.json")
     assert [len(r["chunks"]) for r in record["runs"]] == [3, 3]
-    kwargs = {"episodes": 3, "num_threads": 1, "floor": "lqr", "ceiling": "split-lqr", "tasks": ["balance"],
+    kwargs = {"episodes": 3, "num_threads": 1, "floor": "lqr", "references": ["split-lqr"], "tasks": ["balance"],
               "bodies": None, "impulses": [0.0], "quiet": True}  # fmt: skip
     suite(["zero"], out=tmp_path / "suite", **kwargs)
     suite(["zero"], out=tmp_path / "suite-ray", executor=cluster.RayExecutor(ray_cluster.address, chunk=2), **kwargs)

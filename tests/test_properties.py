@@ -1740,6 +1740,7 @@ import io  # noqa: E402
 from unittest import mock  # noqa: E402
 
 from unirider.evaluation import bodies as bodies_cli  # noqa: E402
+from unirider.evaluation import ceiling as ceiling_cli  # noqa: E402
 from unirider.evaluation import cli as evaluation_cli  # noqa: E402
 from unirider.evaluation import cluster  # noqa: E402
 from unirider.evaluation import datasets as datasets_cli  # noqa: E402
@@ -1771,6 +1772,7 @@ CLI_COMMANDS: dict[str, tuple[Callable[..., int], list[str], argparse.ArgumentPa
     "suite": (evaluation_cli.main, ["suite"], suite_cli.parser(),
               [(suite_cli, "evaluate_policy"), (suite_cli, "curve")]),
     "push-curve": (evaluation_cli.main, ["push-curve"], push_curve_cli.parser(), [(push_curve_cli, "survivals")]),
+    "ceiling": (evaluation_cli.main, ["ceiling"], ceiling_cli.parser(), [(ceiling_cli, "compute")]),
     "dataset": (evaluation_cli.main, ["dataset"], datasets_cli.parser(), [(datasets_cli.Recorder, "record")]),
     "bodies grid": (bodies_cli.main, ["grid"], _grid_parser(), [(bodies_cli, "evaluate_grid")]),
     "figures": (figures_cli.main, [], figures_cli.parser(), [(figures_cli, "record")]),
@@ -1789,7 +1791,7 @@ STRING_ARGS: dict[str, tuple[list[str], list[str]]] = {
     "out": (["<out>"], [NOT_A_FOLDER]),
     "against": (["zero"], ["nope"]),
     "floor": (["zero", "lqr"], ["bogus"]),
-    "ceiling": (["lqr", "split-lqr"], ["bogus"]),
+    "reference": (["lqr", "split-lqr"], ["bogus"]),
     "info": (["cp", "termination"], ["bogus"]),
     "dataset_id": (["unirider/ride/test-v0"], ["no version", "x-v0-"]),
     # A recording costs a viewer's import and a file per run: only its absence is drawn as valid.

@@ -228,7 +228,7 @@ def test_each_episode_goes_to_disk_as_it_is_recorded_and_none_is_kept(tmp_path):
 
 def test_the_suite_records_every_task(tmp_path):
     target = tmp_path / "suite.rrd"
-    suite.suite(["lqr"], episodes=1, out=None, ceiling="zero", curve_episodes=1, impulses=[0.0], tasks=("balance",),
+    suite.suite(["lqr"], episodes=1, out=None, references=["zero"], curve_episodes=1, impulses=[0.0], tasks=("balance",),
                 bodies=None, quiet=True, rerun=target, rerun_episodes=1)  # fmt: skip
     tables, _, _ = read(target)
     for policy in ("lqr", "zero"):

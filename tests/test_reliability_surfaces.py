@@ -339,7 +339,7 @@ SMALL_RUNS = {
         "zero",
         "--floor",
         "zero",
-        "--ceiling",
+        "--reference",
         "lqr",
         "--task",
         "balance",
@@ -352,6 +352,7 @@ SMALL_RUNS = {
         "--default-body",
     ],  # fmt: skip
     "dataset": ["--policy", "lqr", "--task", "balance", "--episodes", "1"],
+    "ceiling": ["--task", "balance", "--reference", "lqr", "--episodes", "1", "--default-body"],
 }
 
 

@@ -13,14 +13,14 @@ from unirider.evaluation.policies import baseline
 from unirider.evaluation.suite import SUITE_TASKS, cannot_ride, compact, scores, suite, task_config
 
 
-def test_the_score_is_zero_at_the_floor_one_at_the_ceiling_and_nan_where_they_tie():
+def test_the_score_is_zero_at_the_floor_one_at_the_survivable_and_nan_where_they_tie():
     n = 20
     floor, ceiling = np.arange(n) < 10, np.ones(n, bool)
     half = np.arange(n) < 15
     s = scores(
         {"ride": {"lqr": floor, "mpc": ceiling, "x": half}, "balance": {"lqr": ceiling, "mpc": ceiling, "x": half}},
         "lqr",
-        "mpc",
+        {"ride": ceiling, "balance": ceiling},
         resamples=200,
     )
     ride = s["tasks"]["ride"]
@@ -29,6 +29,19 @@ def test_the_score_is_zero_at_the_floor_one_at_the_ceiling_and_nan_where_they_ti
     assert lo < 0.5 < hi
     assert math.isnan(s["tasks"]["balance"]["x"]["score"])
     assert s["iqm"]["x"]["tasks"] == ["ride"] and s["iqm"]["x"]["iqm"] == 0.5
+
+
+def test_only_episodes_no_reference_rides_lift_a_score_above_one_and_they_are_listed():
+    n = 10
+    floor = np.arange(n) < 2
+    survivable = np.arange(n) < 6
+    x = (np.arange(n) < 4) | (np.arange(n) == 9)  # 4 survivable episodes and one beyond the ceiling
+    s = scores({"push": {"lqr": floor, "x": x}}, "lqr", {"push": survivable}, resamples=100)["tasks"]["push"]
+    assert s["x"]["score"] == pytest.approx((0.5 - 0.2) / (0.6 - 0.2))
+    assert s["x"]["beyond"] == 1 and s["x"]["beyond_episodes"] == [9] and s["lqr"]["beyond"] == 0
+    y = np.ones(n, bool)
+    s = scores({"push": {"lqr": floor, "y": y}}, "lqr", {"push": survivable}, resamples=100)["tasks"]["push"]
+    assert s["y"]["score"] > 1 and s["y"]["beyond"] == 4
 
 
 def test_the_held_out_stream_draws_bodies_and_pushes_from_the_whole_range():
@@ -42,35 +55,65 @@ def test_the_held_out_stream_draws_bodies_and_pushes_from_the_whole_range():
 
 def test_the_suite_runs_two_policies_on_every_task_and_writes_one_table(tmp_path, capsys):
     out = tmp_path / "suite"
-    argv = ["suite", "--policy", "zero", "--policy", "lqr", "--floor", "zero", "--ceiling", "lqr", "--episodes", "2",
-            "--impulses", "0,10", "--default-body", "--out", str(out)]  # fmt: skip
+    argv = ["suite", "--policy", "zero", "--policy", "lqr", "--floor", "zero", "--reference", "lqr", "--episodes", "2",
+            "--impulses", "0,10", "--default-body", "--out", str(out), "--no-progress"]  # fmt: skip
     assert main(argv) == 0
     result = json.loads((out / "suite.json").read_text())
     assert set(result["summary"]) == {"zero", "lqr"} and list(result["summary"]["lqr"]) == list(SUITE_TASKS)
     assert result["scores"]["tasks"]["ride"]["lqr"]["score"] == 1.0
-    assert (out / "push_curve.png").stat().st_size > 0 and "IQM" in capsys.readouterr().out
+    assert result["ceiling"]["ride"] == {
+        "survivable_rate": 1.0, "survivable_ci95": result["ceiling"]["ride"]["survivable_ci95"],
+        "references": ["lqr"], "shipped_table": False,
+    }  # fmt: skip
+    assert (out / "push_curve.png").stat().st_size > 0 and (out / "profiles.png").stat().st_size > 0
+    printed = capsys.readouterr().out
+    assert "IQM" in printed and "survivable (the score's 1)" in printed and "track (tracked)" in printed
     # The track task's speed changes are measured; the other tasks have none.
     assert result["summary"]["lqr"]["track"]["change_speed_rmse"] > 0
     assert "change_speed_rmse" not in result["summary"]["lqr"]["ride"]
-    assert main(["suite", "--policy", "lqr", "--floor", "lqr", "--ceiling", "lqr", "--out", str(tmp_path / "x")]) == 2
+    # rliable's statistics and each policy's wall time.
+    profile = result["performance_profile"]
+    assert profile["tau"][0] == 0.0 and profile["tau"][-1] == 1.0
+    assert profile["policies"]["lqr"]["profile"][0] == 1.0  # every episode is ridden for at least no time
+    assert profile["policies"]["lqr"]["profile"][-1] == pytest.approx(
+        np.mean(
+            [result["summary"]["lqr"][t]["tracking_rate" if t == "track" else "survival_rate"] for t in SUITE_TASKS]
+        )
+    )
+    poi = result["probability_of_improvement"]
+    assert poi["lqr"]["zero"]["value"] > 0.5 and poi["lqr"]["zero"]["value"] + poi["zero"]["lqr"]["value"] == 1.0
+    assert set(result["optimality_gap"]) == {"zero", "lqr"} and result["wall_s"]["lqr"] > 0
+    assert main(["suite", "--policy", "lqr", "--reference", "bogus", "--out", str(tmp_path / "x")]) == 2
 
 
 def test_a_policy_that_cannot_ride_a_task_scores_nan_there_with_its_reason_and_leaves_the_iqm():
     n = 10
     floor, ceiling, half = np.zeros(n, bool), np.ones(n, bool), np.arange(n) < 5
     survived = {"ride": {"lqr": floor, "mpc": ceiling, "x": half}, "track": {"lqr": floor, "mpc": ceiling}}
-    s = scores(survived, "lqr", "mpc", resamples=100, unavailable={"track": {"x": "no orbit at 0 rad/s"}})
+    s = scores(
+        survived,
+        "lqr",
+        {"ride": ceiling, "track": ceiling},
+        resamples=100,
+        unavailable={"track": {"x": "no orbit at 0 rad/s"}},
+    )
     assert math.isnan(s["tasks"]["track"]["x"]["score"]) and s["tasks"]["track"]["x"]["n/a"] == "no orbit at 0 rad/s"
     assert s["iqm"]["x"]["tasks"] == ["ride"] and s["iqm"]["x"]["iqm"] == 0.5
     # Without its floor a task has no score for anyone.
-    s = scores({"ride": {"mpc": ceiling, "x": half}}, "lqr", "mpc", resamples=100, unavailable={"ride": {"lqr": "why"}})
+    s = scores(
+        {"ride": {"mpc": ceiling, "x": half}},
+        "lqr",
+        {"ride": ceiling},
+        resamples=100,
+        unavailable={"ride": {"lqr": "why"}},
+    )
     assert all(math.isnan(v["score"]) and "n/a" in v for v in s["tasks"]["ride"].values())
 
 
 def test_the_orbit_lqr_is_n_a_where_it_cannot_ride_and_any_other_error_still_stops_the_suite(monkeypatch):
     # The recovery curve is not under test (the orbit LQR's orbits at ride speeds take ~10 s to solve).
     monkeypatch.setattr(suite_module, "curve", lambda *args: {"points": [], "tolerance": None})
-    out = suite(["zero", "lqr", "orbit-lqr"], episodes=1, num_threads=1, floor="zero", ceiling="lqr", impulses=[0.0],
+    out = suite(["zero", "lqr", "orbit-lqr"], episodes=1, num_threads=1, floor="zero", references=["lqr"], impulses=[0.0],
                 tasks=("balance",), bodies=None, quiet=True)  # fmt: skip
     reason = out["summary"]["orbit-lqr"]["balance"]["n/a"]
     assert "ω = 0.000 rad/s" in reason and "1 to 100 rad/s" in reason

@@ -47,7 +47,7 @@ from pathlib import Path
 from typing import Any
 
 import unirider
-from unirider.evaluation import cluster, datasets, push_curve, suite
+from unirider.evaluation import ceiling, cluster, datasets, push_curve, suite
 from unirider.evaluation.agents import limit_torch_threads, load_all
 from unirider.evaluation.compare import COMPARISON_FILES, compare, comparison_files, from_rows, markdown
 from unirider.evaluation.metrics import EpisodeRows, evaluate_policy
@@ -253,11 +253,12 @@ def evaluate_loaded(
 #: without a name, the evaluation itself (``evaluation_main``). One table for both forms.
 SUBCOMMANDS: dict[str, Callable[..., int]] = {
     "suite": suite.main,
+    "ceiling": ceiling.main,
     "push-curve": push_curve.main,
     "dataset": datasets.main,
 }
 #: The module behind each subcommand (its doc's first line is its line in ``--help``).
-SUBCOMMAND_MODULES = {"suite": suite, "push-curve": push_curve, "dataset": datasets}
+SUBCOMMAND_MODULES = {"suite": suite, "ceiling": ceiling, "push-curve": push_curve, "dataset": datasets}
 
 
 def default_prog() -> str:

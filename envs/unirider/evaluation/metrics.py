@@ -41,15 +41,64 @@ CHANGE_GAP = 1.0
 def change_mask(ep: Episode) -> np.ndarray:
     """(T+1,) the rows within ``CHANGE_WINDOW`` of the start of a change of the reference speed."""
     omega = ep.col("omega_ref")
-    moves = np.flatnonzero(omega[1:] != omega[:-1]) + 1
     mask = np.zeros(len(omega), bool)
-    last = -np.inf
-    window, gap = round(CHANGE_WINDOW / ep.control_period), CHANGE_GAP / ep.control_period
-    for k in moves:
-        if k - last > gap:
-            mask[k : k + window] = True
-        last = k
+    window = round(CHANGE_WINDOW / ep.control_period)
+    for first, _ in reference_changes(omega, ep.control_period):
+        mask[first : first + window] = True
     return mask
+
+
+#: What following the reference means (``tracking_lost``): from ``TRACK_SETTLE`` s after each
+#: change of the reference is complete (and after the reset) until the next one starts, the
+#: ground speed averaged over ``TRACK_WINDOW`` s stays within ``TRACK_TOLERANCE`` m/s of the
+#: reference. The numbers come from the references' settling on ``track`` (docs/results.md,
+#: "Following the reference", 200 episodes): of the changes they survive and settle,
+#: the trim LQR brings the averaged speed within 0.3 m/s of a new reference in 0.24 s or less
+#: at the 90th percentile, the planner in 1.1 s (ramps) and 1.4 s (steps); 2 s leaves a margin
+#: (a change of speed needs a lean first: the rider tips the way it will go before the wheel
+#: can follow). Within 0.1 m/s the planner never settles after a quarter of its changes: the
+#: band is what a controller that tracks holds, not what the best one does at its best.
+TRACK_SETTLE = 2.0
+TRACK_WINDOW = 0.5
+TRACK_TOLERANCE = 0.3
+
+
+def reference_changes(omega: np.ndarray, control_period: float) -> list[tuple[int, int]]:
+    """(first row, last row) of each change of the reference speed along ``omega`` (T+1,): its
+    grid moves closer together than ``CHANGE_GAP`` (a ramp's) make one change."""
+    changes: list[tuple[int, int]] = []
+    gap = CHANGE_GAP / control_period
+    for k in (np.flatnonzero(omega[1:] != omega[:-1]) + 1).tolist():
+        if changes and k - changes[-1][1] <= gap:
+            changes[-1] = (changes[-1][0], k)
+        else:
+            changes.append((k, k))
+    return changes
+
+
+def tracking_lost(speed_error: np.ndarray, omega: np.ndarray, control_period: float) -> float | None:
+    """The time (s) the rider is first off the reference (its speed averaged over the last
+    ``TRACK_WINDOW`` s beyond ``TRACK_TOLERANCE`` of it, module constants), or None: its
+    ``speed_error`` (T+1,), ground speed − reference (m/s), checked over each quiet stretch,
+    from ``TRACK_SETTLE`` s after the reset and after each change of ``omega`` (T+1,) until
+    the next change starts."""
+    n = len(speed_error)
+    window = max(1, round(TRACK_WINDOW / control_period))
+    if n < window:
+        return None
+    # means[i]: the mean error over rows i … i + window − 1.
+    sums = np.concatenate([[0.0], np.cumsum(speed_error)])
+    means = (sums[window:] - sums[:-window]) / window
+    settle = round(TRACK_SETTLE / control_period)
+    changes = reference_changes(omega, control_period)
+    quiet_from = [0] + [last for _, last in changes]
+    quiet_to = [first for first, _ in changes] + [n]
+    for start, end in zip(quiet_from, quiet_to, strict=True):
+        checked = means[start + settle : max(start + settle, end - window + 1)]
+        off = np.flatnonzero(np.abs(checked) > TRACK_TOLERANCE)
+        if len(off):  # the time at the end of the first window off the reference
+            return (start + settle + int(off[0]) + window - 1) * control_period
+    return None
 
 
 def crossings(ep: Episode) -> int:
@@ -71,12 +120,18 @@ def episode_metrics(model: unirider.Model, ep: Episode) -> dict[str, Any]:
     d_act = np.diff(ep.actions, axis=0) if ep.steps > 1 else np.zeros((1, 3))
     pedals = np.stack([ep.col("pedal_force_L"), ep.col("pedal_force_R")], axis=1)
     after_change = change_mask(ep)
+    lost = tracking_lost(speed_err, ep.col("omega_ref"), ep.control_period)
+    survived = bool(ep.truncated and not ep.terminated)
     m: dict[str, Any] = {
         "episode": ep.index,
         "seed": ep.seed,
         "policy": ep.policy,
-        "survived": bool(ep.truncated and not ep.terminated),
+        "survived": survived,
+        # Survived, and followed the reference throughout (``tracking_lost``): task track's success.
+        "tracked": survived and lost is None,
         "length_s": ep.length_s,
+        # Ridden and on the reference: until the fall or until it first left the reference.
+        "tracked_s": ep.length_s if lost is None else min(lost, ep.length_s),
         "termination": ep.termination,
         "return": float(ep.rewards.sum()),
         "omega_ref": float(ep.col("omega_ref")[0]),
@@ -194,7 +249,11 @@ def intervals(rows: Sequence[dict[str, Any]]) -> dict[str, list[float]]:
     """``<summary key>_ci95`` of the survival rate (Wilson), of every mean in ``MEANS`` and of
     the crossing rate (bootstrap over episodes, all keys on the same resamples)."""
     survived = sum(bool(s) for s in column(rows, "survived"))
-    out = {"survival_rate_ci95": list(wilson(survived, len(rows)))}
+    tracked = sum(bool(s) for s in column(rows, "tracked"))
+    out = {
+        "survival_rate_ci95": list(wilson(survived, len(rows))),
+        "tracking_rate_ci95": list(wilson(tracked, len(rows))),
+    }
     columns = [*MEANS.values(), "crossings", "length_s"]
     values = np.column_stack([np.array(column(rows, c), np.float64) for c in columns])
     reps = bootstrap_means(values)
@@ -238,6 +297,7 @@ def summarize(rows: Sequence[dict[str, Any]], with_ci: bool = True) -> dict[str,
     s: dict[str, Any] = {
         "episodes": len(rows),
         "survival_rate": mean("survived"),
+        "tracking_rate": mean("tracked"),
         "mean_length_s": mean("length_s"),
         "mean_return": mean("return"),
         "mean_abs_theta_s": mean("mean_abs_theta_s"),
@@ -287,20 +347,21 @@ def evaluate_policy(
     csv_path: Path | None = None,
     executor: ChunkExecutor | None = None,
     recording: Any | None = None,
+    label: str | None = None,
 ) -> tuple[dict[str, Any], EpisodeRows]:
     """(summary, per-episode rows) of one policy on episodes first … first + episodes − 1 of
     ``seed``, run in chunks of riders (``rollouts.chunk_results``, here or on ``executor``).
     Each chunk's rows are written to ``csv_path`` (if given; the text ``tables.csv_text``
     makes of all the rows) as the chunk ends, and the episodes a ``recording`` wants
     (``recording.EpisodeRecording``: its ``episodes``) to it; its trajectories are dropped
-    before the next chunk runs."""
+    before the next chunk runs. ``label``: the progress bar's (default the policy's name)."""
     rows = EpisodeRows()
     keep = frozenset(recording.episodes) if recording is not None else frozenset()
     model = unirider.Model(params) if recording is not None else None
     with contextlib.ExitStack() as files:
         f = files.enter_context(open(csv_path, "w", newline="")) if csv_path is not None else None
         writer: csv.DictWriter | None = None
-        bar = files.enter_context(progress_bar(f"{policy.name} ({episodes} episodes)", progress))
+        bar = files.enter_context(progress_bar(f"{label or policy.name} ({episodes} episodes)", progress))
         reduce = functools.partial(chunk_rows_and_kept, params, keep)
         chunks = chunk_results(
             reduce, policy, task, episodes, seed, first, num_threads, config, params, bar, None, executor
