@@ -263,12 +263,12 @@ def test_the_readme_example_runs() -> None:
     code = re.search(r"```python\n(.*?)```", text, re.S).group(1)
     assert "gym.make(" in code and "gym.make_vec(" in code and "make_vec_env(" in code and "evaluate(" in code
     code = code.replace(
-        'evaluate(["lqr", "mpc"], task="ride", episodes=20, out=None)',
-        'evaluate(["lqr", "mpc"], task="ride", episodes=2, out=None, config={"time_limit": 0.2}, progress=False)',
+        'evaluate(["trim_lqr", "mpc"], task="ride", episodes=20, out=None)',
+        'evaluate(["trim_lqr", "mpc"], task="ride", episodes=2, out=None, config={"time_limit": 0.2}, progress=False)',
     )
     namespace: dict = {}
     exec(compile(code, "README.md", "exec"), namespace)
-    assert set(namespace["summary"]) == {"lqr", "mpc"}
+    assert set(namespace["summary"]) == {"trim_lqr", "mpc"}
 
 
 def test_the_readme_points_to_every_doc() -> None:

@@ -17,7 +17,7 @@ def test_every_shipped_entry_reads_into_a_valid_config(algo: str) -> None:
     import yaml
 
     entries = yaml.safe_load((zoo.FOLDER / f"{algo}.yml").read_text())
-    assert {"ride", "ride-residual-lqr"} <= set(entries)
+    assert {"ride", "ride-residual-trim_lqr"} <= set(entries)
     for name in entries:
         task, _, residual = name.partition("-residual-")
         fields = zoo.load(algo, task, residual or "none")

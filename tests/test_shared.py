@@ -68,15 +68,6 @@ def test_every_form_pickles_after_rendering_and_renders_again(form):
     copy.close()
 
 
-def test_the_cli_vocabularies_come_from_one_table():
-    from unirider.evaluation.policies import BASELINES, CONTROLLER_NAMES, RESIDUALS
-
-    assert list(BASELINES) == ["lqr", "split-lqr", "mpc", "orbit-lqr", "zero"]
-    assert list(RESIDUALS) == ["none", "lqr", "split-lqr", "orbit-lqr"]
-    assert {k: v for k, v in BASELINES.items() if v} == CONTROLLER_NAMES
-    assert {k: v for k, v in RESIDUALS.items() if v} == {k: v for k, v in CONTROLLER_NAMES.items() if k != "mpc"}
-
-
 def test_run_episodes_counts_the_batch_max_steps_on_the_progress_bar():
     from unirider.evaluation.policies import baseline
     from unirider.evaluation.rollouts import run_episodes

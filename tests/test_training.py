@@ -134,7 +134,7 @@ def test_main_tiny(tmp_path):
     args = ["--out", str(tmp_path), "--episodes", "2", "--timesteps", "64", "--num-envs", "2", "--num-threads", "1"]
     assert main.main([*args, "--time-limit", "0.2", "--seconds", "0.1", "--animation", "gif", "--no-progress"]) == 0
     summary = json.loads((tmp_path / "summary.json").read_text())
-    assert {"lqr", "split-lqr"} <= set(summary) and len(summary) == 3
+    assert {"trim_lqr", "split_lqr"} <= set(summary) and len(summary) == 3  # the main job names them as the core does
     assert (tmp_path / "figures" / "agent" / "animation.gif").is_file()
     assert (tmp_path / "paper" / "paper.json").is_file()
     assert TEST_SEED == json.loads((tmp_path / "evaluation.json").read_text())["seed"]

@@ -125,7 +125,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     here = str(os.path.dirname(os.path.dirname(os.path.abspath(unirider.__file__))))
     os.environ["PYTHONPATH"] = os.pathsep.join(filter(None, [here, os.environ.get("PYTHONPATH")]))
     workloads = {
-        "lqr": (args.lqr_episodes, {"time_limit": 10.0}, args.lqr_chunk),
+        "trim_lqr": (args.lqr_episodes, {"time_limit": 10.0}, args.lqr_chunk),
         "mpc": (args.mpc_episodes, {"time_limit": 5.0}, args.mpc_chunk),
     }
     wheres = ("local, 1 thread", "1 node", "2 nodes")

@@ -1,7 +1,7 @@
 """The live page's frame rate and real-time factor per policy, on one core.
 
     python -m tools.live_fps                      # lqr, orbit-lqr, mpc and the shipped agents, 10 s each
-    python -m tools.live_fps --policy lqr --seconds 20
+    python -m tools.live_fps --policy trim_lqr --seconds 20
 
 Each policy rides ``unirider-live``'s loop (``unirider.viewer.session.RealTimeLoop``) with its
 page (``unirider.viewer.live.LivePage``: the scene, the state text and the plot sent to viser
@@ -22,7 +22,7 @@ import time
 from collections.abc import Sequence
 
 from unirider.evaluation.agents import limit_torch_threads, shipped_agents
-from unirider.evaluation.policies import BASELINES
+from unirider.evaluation.policies import is_baseline
 from unirider.viewer.live import LivePage
 from unirider.viewer.session import FPS, LiveRider, RealTimeLoop
 
@@ -74,7 +74,9 @@ def measure(policy: str, seconds: float, fps: float, task: str) -> dict[str, flo
 
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m tools.live_fps", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--policy", action="append", help="repeatable (default: lqr, orbit-lqr, mpc, the shipped agents)")
+    ap.add_argument(
+        "--policy", action="append", help="repeatable (default: trim_lqr, orbit_lqr, mpc, the shipped agents)"
+    )
     ap.add_argument("--seconds", type=float, default=10.0, help="seconds of riding per policy (default 10)")
     ap.add_argument("--fps", type=float, default=FPS)
     ap.add_argument("--task", default="ride")
@@ -82,8 +84,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {args.core})
-    policies = args.policy or ["lqr", "orbit-lqr", "mpc", *(f"agent:{n}" for n in shipped_agents())]
-    if any(p not in BASELINES for p in policies):
+    policies = args.policy or ["trim_lqr", "orbit_lqr", "mpc", *(f"agent:{n}" for n in shipped_agents())]
+    if not all(map(is_baseline, policies)):
         limit_torch_threads()
     print(f"{args.task}, one core, {args.seconds:g} s per policy, target {args.fps:g} frames/s\n")
     print("| policy | control step (ms) | frames/s, median [min, max] | real-time factor, median [min, max] |")

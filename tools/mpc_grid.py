@@ -25,7 +25,9 @@ SETTINGS = ((8, 30), (16, 30), (32, 15), (32, 30), (64, 30))
 
 def hard_episodes(episodes: int, num_threads: int) -> list[int]:
     """The test episodes among the first ``episodes`` that the trim LQR loses."""
-    return [e.index for e in run_episodes(baseline("lqr"), episodes=episodes, num_threads=num_threads) if e.terminated]
+    return [
+        e.index for e in run_episodes(baseline("trim_lqr"), episodes=episodes, num_threads=num_threads) if e.terminated
+    ]
 
 
 def grid(hard: Sequence[int], num_threads: int, settings=SETTINGS) -> list[dict[str, Any]]:

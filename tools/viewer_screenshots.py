@@ -3,11 +3,11 @@
     python -m tools.viewer_screenshots               # writes docs/figures/viewer_rerun.png, viewer_live.png
 
 Needs the extras ``viewer`` and ``test`` (selenium) and Debian's ``chromium`` and
-``chromium-driver``. The recording is ``--policy lqr --policy mpc --task push --first-episode E
+``chromium-driver``. The recording is ``--policy trim_lqr --policy mpc --task push --first-episode E
 --episodes 1 --rerun`` of test episode ``--episode`` E (3: the trim LQR falls, the planner
 rides on); the web viewer (``unirider-view --web``, on 127.0.0.1) shows it in headless Chromium
 as it opens: at the recording's end, each rider as it ended. The live page (``unirider-live
---policy lqr``, on 127.0.0.1) is shot paused, 4 control steps into a 5 N·s push backward from
+--policy trim_lqr``, on 127.0.0.1) is shot paused, 4 control steps into a 5 N·s push backward from
 its episode's start. Both use software WebGL (SwiftShader): minutes on a busy 2-core machine,
 the web viewer's first load above all.
 """
@@ -60,7 +60,7 @@ def shoot(driver, path: Path, settle: float, tries: int = 40) -> None:
 def rerun_shot(out: Path, episode: int, wait: float) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         rrd = Path(tmp) / "rides.rrd"
-        args = ["--policy", "lqr", "--policy", "mpc", "--task", "push", "--first-episode", str(episode),
+        args = ["--policy", "trim_lqr", "--policy", "mpc", "--task", "push", "--first-episode", str(episode),
                 "--episodes", "1", "--rerun", str(rrd), "--out", str(Path(tmp) / "out"), "--no-progress"]  # fmt: skip
         if cli.main(args) != 0:
             raise SystemExit("the evaluation failed")
@@ -86,7 +86,7 @@ def rerun_shot(out: Path, episode: int, wait: float) -> None:
 def live_shot(out: Path, wait: float) -> None:
     from selenium.webdriver.common.by import By
 
-    page, stop, thread = live.serve("lqr", host="127.0.0.1", port=0)
+    page, stop, thread = live.serve("trim_lqr", host="127.0.0.1", port=0)
     driver = browser(1280, 760)
     try:
         driver.get(page.url)

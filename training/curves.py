@@ -23,8 +23,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from unirider._core import CONTROLLERS
 from unirider.evaluation.outputs import png_bytes, write_bytes
-from unirider.evaluation.policies import Policy, baseline
+from unirider.evaluation.policies import Policy, baseline, canonical, find_name, metavar, name_type
 from unirider.evaluation.rollouts import run_episodes
 from unirider.evaluation.streams import VALIDATION_SEED
 
@@ -97,7 +98,12 @@ def baseline_levels(runs: Sequence[Run], names: Sequence[str]) -> dict[str, tupl
     return out
 
 
-LABELS = {"lqr": "trim LQR", "mpc": "planner (MPC)"}
+#: The baselines' lines in the legend (by the baseline's own name; others by theirs).
+LABELS = {"trim_lqr": "trim LQR", "mpc": "planner (MPC)"}
+
+
+def label(name: str) -> str:
+    return LABELS.get(canonical(name), name)
 
 
 def draw(runs: Sequence[Run], levels: dict[str, tuple[float, float]], path: Path) -> None:
@@ -122,8 +128,8 @@ def draw(runs: Sequence[Run], levels: dict[str, tuple[float, float]], path: Path
                 if len(members) > 1:
                     ax.fill_between(grid * scale, lo, hi, color=line.get_color(), alpha=0.2)
             for name, value in levels.items():
-                style = "--" if name == "lqr" else ":"
-                ax.axhline(value[k], color="k", ls=style, lw=1, label=LABELS.get(name, name))
+                style = "--" if canonical(name) == "trim_lqr" else ":"
+                ax.axhline(value[k], color="k", ls=style, lw=1, label=label(name))
             ax.set_xlabel(xlabel)
             ax.set_ylabel(ylabel)
             ax.grid(alpha=0.3)
@@ -167,8 +173,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("runs", nargs="+", type=Path, help="run folders written by training.train")
     ap.add_argument("--out", type=Path, default=Path("results/learning_curves.png"))
     ap.add_argument("--overwrite", action="store_true", help="replace an existing --out")
-    ap.add_argument("--baselines", nargs="*", default=["lqr", "mpc"], choices=["lqr", "mpc", "split-lqr", "orbit-lqr"],
-                    help="horizontal lines (default: the trim LQR and the planner)")  # fmt: skip
+    ap.add_argument("--baselines", nargs="*", default=["trim_lqr", "mpc"], type=name_type(CONTROLLERS, "baseline"),
+                    metavar=metavar(CONTROLLERS), help="horizontal lines (default: the trim LQR and the planner)")  # fmt: skip
     a = ap.parse_args(argv)
     if a.out.exists() and not a.overwrite:
         print(f"python -m training.curves: error: {a.out} exists: pass --overwrite to replace it", flush=True)
@@ -185,11 +191,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     levels = baseline_levels(runs, a.baselines)
     draw(runs, levels, a.out)
     for name, (surv, ret) in levels.items():
-        print(f"{LABELS.get(name, name)}: validation survival {surv:.2f}, mean return {ret:.0f}")
+        print(f"{label(name)}: validation survival {surv:.2f}, mean return {ret:.0f}")
     for r in runs:
         print(f"{r.name}: last survival {r.survival[-1]:.2f} at {r.steps[-1]:.0f} steps, {r.wall_s[-1] / 60:.1f} min")
-    if "lqr" in levels:
-        for line in pass_lines(runs, levels["lqr"][0]):
+    trim = find_name("trim_lqr", list(levels))
+    if trim is not None:
+        for line in pass_lines(runs, levels[trim][0]):
             print(line)
     print(f"wrote {a.out}")
     return 0

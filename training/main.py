@@ -49,7 +49,7 @@ def train_agent(args: argparse.Namespace, out: Path, config: dict | None) -> dic
     print(f"[1/4] residual PPO on the trim LQR, {args.timesteps} timesteps, {args.num_envs} envs")
     cfg = TrainConfig(
         algo="ppo",
-        residual="lqr",
+        residual="trim_lqr",
         timesteps=args.timesteps,
         num_envs=args.num_envs,
         num_threads=args.num_threads,
@@ -101,7 +101,7 @@ def run_job(args: argparse.Namespace, out: Path) -> int:
 
     config = {"time_limit": args.time_limit} if args.time_limit else None
     t0 = time.perf_counter()
-    policies: list[str] = ["lqr", "split-lqr"]
+    policies: list[str] = ["trim_lqr", "split_lqr"]
     record = None
     if args.timesteps > 0:
         record = train_agent(args, out, config)

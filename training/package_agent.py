@@ -2,7 +2,7 @@
 ``huggingface_sb3`` pushes to the Hugging Face Hub unchanged.
 
     python -m training.package_agent runs/ppo-ride-s0 --name ppo-ride
-    python -m training.package_agent runs/ppo-ride-residual-lqr-s0 --name ppo-ride-residual-lqr
+    python -m training.package_agent runs/ppo-ride-residual-trim_lqr-s0 --name ppo-ride-residual-lqr
 
 Evaluates the run's ``best_model.zip`` (``--model``; chosen on the validation stream) on the
 first ``--episodes`` episodes of the test stream, then writes ``envs/unirider/agents/<name>/``
@@ -39,6 +39,7 @@ from unirider.evaluation.agents import (
 )
 from unirider.evaluation.metrics import column, evaluate_policy
 from unirider.evaluation.outputs import WHOLE, claim_out, json_text, staged_run
+from unirider.evaluation.policies import canonical
 from unirider.evaluation.streams import TEST_SEED, episode_span
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -64,23 +65,13 @@ def interval(summary: dict[str, Any], key: str, ci: str, scale: float = 1.0, dig
 def card(name: str, cfg: dict[str, Any], results: dict[str, Any]) -> str:
     """The model card: Hugging Face's YAML front matter (as ``huggingface_sb3`` writes it), then
     the environment, the command, the results and how to load the agent."""
+    return front_matter(cfg, results) + card_body(name, cfg, results)
+
+
+def front_matter(cfg: dict[str, Any], results: dict[str, Any]) -> str:
+    """The card's YAML front matter: library, tags and the model-index of its results."""
     env_id, s = cfg["env_id"], results["summary"]
-    survival = (
-        f"{100 * s['survival_rate']:.1f} % [{100 * s['survival_ci95'][0]:.1f}, {100 * s['survival_ci95'][1]:.1f}]"
-    )
-    algo = cfg["algo"].upper()
-    residual = cfg.get("residual", "none")
-    what = (
-        f"{algo} from scratch"
-        if residual == "none"
-        else f"{algo} residual on the in-batch `{residual}` controller (action scale {cfg['action_scale']})"
-    )
-    on_controller = ""
-    if residual != "none":
-        controller = cfg["env_effective_config"]["controller"]
-        on_controller = (f", the action scaled by {cfg['action_scale']} and added to the in-batch controller's command "
-                         f"(`gym.make(\"{env_id}\", controller=\"{controller}\")`)")  # fmt: skip
-    front = f"""---
+    return f"""---
 library_name: stable-baselines3
 tags:
 - {env_id}
@@ -89,7 +80,7 @@ tags:
 - stable-baselines3
 - unirider
 model-index:
-- name: {algo}
+- name: {cfg["algo"].upper()}
   results:
   - task:
       type: reinforcement-learning
@@ -108,9 +99,27 @@ model-index:
       verified: false
 ---
 """
-    return (
-        front
-        + f"""
+
+
+def card_body(name: str, cfg: dict[str, Any], results: dict[str, Any]) -> str:
+    """The card's text: what the agent is, the command that trained it, its results and its use."""
+    env_id, s = cfg["env_id"], results["summary"]
+    survival = (
+        f"{100 * s['survival_rate']:.1f} % [{100 * s['survival_ci95'][0]:.1f}, {100 * s['survival_ci95'][1]:.1f}]"
+    )
+    algo = cfg["algo"].upper()
+    residual = canonical(cfg.get("residual", "none"))
+    what = (
+        f"{algo} from scratch"
+        if residual == "none"
+        else f"{algo} residual on the in-batch `{residual}` controller (action scale {cfg['action_scale']})"
+    )
+    on_controller = ""
+    if residual != "none":
+        controller = cfg["env_effective_config"]["controller"]
+        on_controller = (f", the action scaled by {cfg['action_scale']} and added to the in-batch controller's command "
+                         f"(`gym.make(\"{env_id}\", controller=\"{controller}\")`)")  # fmt: skip
+    return f"""
 # {name}: {what} riding **{env_id}**, task `{cfg["task"]}`
 
 A trained agent of unirider (a Gymnasium environment of the Iwase-Åström human-unicycle model), made
@@ -132,7 +141,7 @@ bootstrap 95 % intervals over the episodes:
 |---|---|---|
 | {survival} | {interval(s, "mean_length_s", "mean_length_s_ci95")} | {interval(s, "mean_return", "mean_return_ci95", digits=1)} |
 
-Reproduce: `python -m unirider.evaluation --policy agent:{name} --episodes {s["episodes"]} --against lqr`.
+Reproduce: `python -m unirider.evaluation --policy agent:{name} --episodes {s["episodes"]} --against trim_lqr`.
 
 ## Usage
 
@@ -141,14 +150,13 @@ from unirider import agents
 from unirider.evaluation.cli import evaluate
 
 policy = agents.load("{name}")        # checks every file against manifest.json
-evaluate([policy, "lqr"], episodes=50, out=None)
+evaluate([policy, "trim_lqr"], episodes=50, out=None)
 ```
 
 With stable-baselines3 alone: `PPO.load("{hub_model_name(cfg["algo"], env_id)}")`, the observations normalised by the
 `VecNormalize` in `{HUB_NORMALIZER}`{on_controller}.
 The files are pickles: load them only from a source you trust (`manifest.json` lists their sha256).
 """
-    )
 
 
 def package(

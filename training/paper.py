@@ -92,7 +92,7 @@ def fine_phase(name: str, t_end: float, dt: float = 0.001) -> dict[str, Any]:
     from unirider.control import SplitLQR, TrimLQR
 
     omega = 10 * math.pi
-    ctrl = {"split-lqr": SplitLQR, "lqr": TrimLQR}[name](omega)
+    ctrl = {"split_lqr": SplitLQR, "trim_lqr": TrimLQR}[name](omega)
     r = unirider.Model().simulate(
         [0, 0, 0, 0], [omega, 0, 0, 0], t_end=max(t_end, 2 * dt), dt=dt, controller=ctrl, control_period=0.01
     )
@@ -102,28 +102,34 @@ def fine_phase(name: str, t_end: float, dt: float = 0.001) -> dict[str, Any]:
     return {"fine_corr_mbp_w_mbp_h": corr, "fine_samples": int(ok.sum()), "fine_dt": dt}
 
 
+#: The runs' labels (keys of ``paper.json``, folders of the figures, rows of docs/results.md)
+#: keep the names the scenario first had: ``lqr-clip`` is the trim LQR under the clip rule.
+RUN_LABELS = {"split_lqr": "split-lqr", "trim_lqr": "lqr"}
+
+
 def runs(extra: Sequence[str | Policy] = ()) -> list[tuple[str, str | Policy, dict, dict]]:
     """(label, policy, config overrides, model parameters) of every run of the scenario (the pedal
     rule is the environment's ``pedal_mode``, a config field)."""
     out: list[tuple[str, str | Policy, dict, dict]] = []
     for pedal in ("clip", "project"):
-        for name in ("split-lqr", "lqr", "mpc", *extra):
-            label = f"{name if isinstance(name, str) and not name.endswith('.zip') else 'agent'}-{pedal}"
+        for name in ("split_lqr", "trim_lqr", "mpc", *extra):
+            named = isinstance(name, str) and not name.endswith(".zip")
+            label = f"{RUN_LABELS.get(name, name) if named else 'agent'}-{pedal}"
             out.append((label, name, {**PAPER_START, "pedal_mode": pedal}, {}))
     out.append(("mpc-free", "mpc", {**PAPER_START, "pedal_mode": "free"}, {}))
-    out.append(("lqr-from-trim-project", "lqr", {**PAPER_START, "start": "trim", "pedal_mode": "project"}, {}))
+    out.append(("lqr-from-trim-project", "trim_lqr", {**PAPER_START, "start": "trim", "pedal_mode": "project"}, {}))
     # Riding is periodic: the orbit LQR on the 10π orbit, with the least thigh limit that has
     # one (ORBIT_THIGH_LIMIT), from the orbit's own start and from the paper's.
     stronger = {"tau_t_max": ORBIT_THIGH_LIMIT}
     out.append(
         (
             "orbit-lqr-from-orbit-project",
-            "orbit-lqr",
+            "orbit_lqr",
             {**PAPER_START, "start": "orbit", "pedal_mode": "project"},
             stronger,
         )
     )
-    out.append(("orbit-lqr-project", "orbit-lqr", {**PAPER_START, "pedal_mode": "project"}, stronger))
+    out.append(("orbit-lqr-project", "orbit_lqr", {**PAPER_START, "pedal_mode": "project"}, stronger))
     return out
 
 
@@ -193,7 +199,7 @@ def run_into(
         ep = run_episodes(policy, "paper", 1, 0, 0, 1, config, params)[0]
         f = findings(ep)
         f.update(pedal_mode=config["pedal_mode"], start=config["start"])
-        if spec in ("split-lqr", "lqr") and config["pedal_mode"] == "clip" and config["start"] == "upright":
+        if spec in ("split_lqr", "trim_lqr") and config["pedal_mode"] == "clip" and config["start"] == "upright":
             f.update(fine_phase(spec, ep.length_s))
         results[label] = f
         if figures:

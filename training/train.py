@@ -1,7 +1,7 @@
 """Train a rider with Stable-Baselines3 on the native VecEnv.
 
     python -m training.train --algo ppo                     # the shipped defaults for ride
-    python -m training.train --algo ppo --residual lqr      # residual RL on the trim LQR
+    python -m training.train --algo ppo --residual trim_lqr # residual RL on the trim LQR
     python -m training.train --algo ppo --timesteps 500000  # any flag overrides a default
     python -m training.train --bare                         # SB3's own defaults: PPO("MlpPolicy", env)
 
@@ -25,7 +25,7 @@ The run is written into a temporary folder beside ``--out`` and renamed onto it 
 completes, so an interrupted run leaves nothing half-written. An existing non-empty ``--out`` is
 refused unless ``--overwrite`` is given; the old run is then replaced at that last moment.
 
-``--residual lqr``: the in-batch trim-scheduled LQR (spec §8.2) produces the command and the
+``--residual trim_lqr`` (or its older name ``lqr``): the in-batch trim-scheduled LQR (spec §8.2) produces the command and the
 agent's action is added to it, scaled by ``--action-scale`` (shipped default 0.3, so an action
 of ±1 is ±45 N·m; 0.1 where no shipped entry sets it; unscaled, an exploration noise of 0.08·τmax already makes the LQR
 fall).
@@ -50,7 +50,13 @@ from unirider.env import scale_actions
 from unirider.evaluation.agents import CONFIG, normalizer_path, versions
 from unirider.evaluation.metrics import episode_metrics, summarize
 from unirider.evaluation.outputs import staged_run, write_json
-from unirider.evaluation.policies import RESIDUALS, agent_policy, default_action_scale
+from unirider.evaluation.policies import (
+    RESIDUAL_METAVAR,
+    agent_policy,
+    default_action_scale,
+    residual_controller,
+    residual_name,
+)
 from unirider.evaluation.rollouts import episode_batch, run_episodes
 from unirider.evaluation.streams import TRAINING_SEED_LIMIT, VALIDATION_SEED
 
@@ -160,8 +166,10 @@ class TrainConfig:
             found.append(("bare", "SB3's bare defaults are measured for PPO only (use --algo ppo)"))
         if self.algo not in ("ppo", "sac"):
             found.append(("algo", f"unknown algo {self.algo!r} (use ppo or sac)"))
-        if self.residual not in RESIDUALS:
-            found.append(("residual", f"unknown residual {self.residual!r} (use {', '.join(RESIDUALS)})"))
+        try:
+            residual_controller(self.residual)
+        except ValueError as e:
+            found.append(("residual", str(e)))
         return found
 
     def resolved(self) -> TrainConfig:
@@ -202,7 +210,7 @@ def make_vec_env(cfg: TrainConfig):
         cfg.task,
         seed=cfg.seed,
         num_threads=cfg.num_threads,
-        controller=RESIDUALS[cfg.residual],
+        controller=residual_controller(cfg.residual),
         config=cfg.env_config,
         full_info=False,
     )
@@ -288,7 +296,7 @@ def make_callbacks(cfg: TrainConfig, out: Path):
 
         def evaluate_now(self) -> dict[str, Any]:
             normalizer = self.model.get_vec_normalize_env()
-            policy = agent_policy(self.model, normalizer, RESIDUALS[cfg.residual], cfg.name, cfg.action_scale)
+            policy = agent_policy(self.model, normalizer, residual_controller(cfg.residual), cfg.name, cfg.action_scale)
             eps = run_episodes(policy, cfg.task, cfg.eval_episodes, VALIDATION_SEED, 0, cfg.num_threads, cfg.env_config)
             s = summarize([episode_metrics(self.model_info, e) for e in eps], with_ci=False)
             keys = ("survival_rate", "mean_length_s", "mean_return", "crossings_per_s", "action_rate")
@@ -486,7 +494,13 @@ def parse_args(
     ap.add_argument("--algo", default=d.algo, choices=["ppo", "sac"])
     ap.add_argument("--task", default=d.task, choices=unirider.TASKS)
     ap.add_argument("--seed", type=int, default=d.seed)
-    ap.add_argument("--residual", default=d.residual, choices=list(RESIDUALS), help="controller under the agent")
+    ap.add_argument(
+        "--residual",
+        default=d.residual,
+        type=residual_name,
+        metavar=RESIDUAL_METAVAR,
+        help="controller under the agent",
+    )
     ap.add_argument("--out", default=None, help="run folder (default runs/<algo>-<task>[-residual-<ctrl>]-s<seed>)")
     ap.add_argument(
         "--overwrite", action="store_true", help="replace an existing run at --out once the new one completes"
@@ -522,7 +536,7 @@ def parse_args(
     if not isinstance(cfg.env_config, dict):
         ap.error(f"argument --env-config: expected a JSON object, got {cfg.env_config!r}")
     try:  # an unknown option, or a controller refusing the control period, before any training
-        episode_batch(1, cfg.task, RESIDUALS[cfg.residual], cfg.seed, config=cfg.env_config)
+        episode_batch(1, cfg.task, residual_controller(cfg.residual), cfg.seed, config=cfg.env_config)
     except ValueError as e:
         ap.error(f"argument --env-config: {e}")
     return cfg

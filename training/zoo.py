@@ -1,7 +1,8 @@
 """The shipped hyperparameters (``training/hyperparams/<algo>.yml``, the RL Zoo's format), as
 ``TrainConfig`` fields.
 
-One entry per task, ``<task>`` or ``<task>-residual-<controller>``, with the Zoo's keys
+One entry per task, ``<task>`` or ``<task>-residual-<controller>`` (the controller by its
+name, ``trim_lqr``, or an older one, ``lqr``: ``unirider.evaluation.policies``), with the Zoo's keys
 (``n_envs``, ``n_timesteps``, ``policy``, ``policy_kwargs``, ``normalize``, ``learning_rate``,
 ``n_steps``, …) and two of unirider's own: ``action_scale`` and ``env_kwargs`` (the
 environment's ``config``). ``policy_kwargs`` is, as in the Zoo, a string ``"dict(...)"``; it is
@@ -13,6 +14,8 @@ from __future__ import annotations
 import ast
 from pathlib import Path
 from typing import Any
+
+from unirider.evaluation.policies import spellings
 
 FOLDER = Path(__file__).parent / "hyperparams"
 
@@ -110,9 +113,13 @@ def load(algo: str, task: str, residual: str = "none", folder: Path = FOLDER) ->
     if not path.is_file():
         return {}
     entries = yaml.safe_load(path.read_text()) or {}
-    name = entry_name(task, residual)
-    if name not in entries:
+    names = [entry_name(task, r) for r in spellings(residual)] if residual != "none" else [task]
+    found = [n for n in names if n in entries]
+    if len(found) > 1:
+        raise ValueError(f"{path.name}: {' and '.join(found)} are one entry, named twice")
+    if not found:
         return {}
+    name = found[0]
     where = f"{path.name}: {name}"
     entry = dict(entries[name])
     if entry.pop("policy", "MlpPolicy") != "MlpPolicy":

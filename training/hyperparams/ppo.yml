@@ -46,7 +46,7 @@ balance:
 # The agent's action is added to the in-batch trim LQR's command, scaled by 0.3 (±45 N·m): the
 # LQR's failures are start transients that need more authority than 0.1 (±15 N·m) gave (93.5 %
 # against 99 % of the test episodes, seed 0; README).
-ride-residual-lqr:
+ride-residual-trim_lqr:
   n_envs: 16
   n_timesteps: !!float 2e6
   policy: 'MlpPolicy'
@@ -119,7 +119,7 @@ track:
 # the current reference on track) and its smaller initial noise (σ = e^-1 = 0.37 of the scale).
 # Measured in docs/results.md ("PPO from scratch and residual PPO on push and track"): below
 # PPO from scratch on both tasks.
-push-residual-lqr:
+push-residual-trim_lqr:
   n_envs: 256
   n_timesteps: !!float 1.5e6
   policy: 'MlpPolicy'
@@ -135,7 +135,7 @@ push-residual-lqr:
   ent_coef: 0.0
   policy_kwargs: "dict(log_std_init=-1.0, activation_fn=nn.Tanh, net_arch=dict(pi=[64, 64], vf=[64, 64]))"
 
-track-residual-lqr:
+track-residual-trim_lqr:
   n_envs: 256
   n_timesteps: !!float 1.5e6
   policy: 'MlpPolicy'

@@ -34,7 +34,7 @@ balance:
   ent_coef: 'auto'
   policy_kwargs: "dict(log_std_init=-1.5, activation_fn=nn.ReLU, net_arch=[64, 64])"
 
-ride-residual-lqr:
+ride-residual-trim_lqr:
   n_envs: 16
   n_timesteps: !!float 3e5
   policy: 'MlpPolicy'

@@ -3,7 +3,7 @@
     from unirider import agents
     agents.list()                       # ['ppo-ride', 'ppo-ride-residual-lqr']
     policy = agents.load("ppo-ride")    # a policy that unirider.evaluation takes
-    evaluate([policy, "lqr"], episodes=50, out=None)
+    evaluate([policy, "trim_lqr"], episodes=50, out=None)
 
 or ``python -m unirider.evaluation --policy agent:ppo-ride``. Each agent is a folder here in
 the layout ``huggingface_sb3`` pushes to the Hugging Face Hub (``folder(name)``): the SB3 model,

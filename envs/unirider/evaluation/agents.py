@@ -5,7 +5,7 @@ A run folder (written by a training recipe through ``outputs.staged_run``):
 
 - ``config.json`` (``CONFIG``): every setting of the run. The keys read back here: ``algo``
   (``ppo`` or ``sac``; SB3), ``framework`` (``"rllib"`` for RLlib runs, absent for SB3),
-  ``residual`` (a ``policies.RESIDUALS`` name), ``action_scale``, ``name``, ``env_config``
+  ``residual`` (a ``policies.RESIDUALS`` name, or an older one), ``action_scale``, ``name``, ``env_config``
   (the environment overrides, e.g. its ``bodies``) and ``versions`` (``versions()``);
 - SB3: ``model.zip`` (final), ``best_model.zip``, ``ckpt_<steps>.zip``, each with its
   observation normalisation ``<name>.vecnormalize.pkl`` (``normalizer_path``; ``config.json``'s
@@ -44,7 +44,7 @@ import numpy as np
 
 from unirider.env import scale_actions
 from unirider.evaluation.outputs import MANIFEST, ManifestError, read_manifest, verify_files
-from unirider.evaluation.policies import BASELINES, RESIDUALS, Policy, agent_policy, baseline
+from unirider.evaluation.policies import BASELINES, Policy, agent_policy, baseline, is_baseline, residual_controller
 from unirider.rllib import require_ray
 
 #: Every run's settings, in its folder (or one folder up from an SB3 model in a subfolder).
@@ -76,6 +76,16 @@ class UntrustedAgentError(ValueError):
 class AgentLoadError(ValueError):
     """An agent's file that cannot be read as what it should hold (a truncated zip, a pickle
     that is no normaliser, a missing normaliser): one line naming the file."""
+
+
+def trained_residual(meta: dict[str, Any], source: object) -> str | None:
+    """The in-batch controller a run trained on (its ``residual``, by any accepted name; the
+    shipped agents' cards say ``lqr``), read from ``source``'s settings; an unknown one is
+    refused rather than ridden without its controller."""
+    try:
+        return residual_controller(meta.get("residual", "none"))
+    except ValueError as e:
+        raise AgentLoadError(f"{source}: {e}") from None
 
 
 def normalizer_path(model_path: Path) -> Path:
@@ -240,7 +250,7 @@ def sb3_policy(cls: Any, model_path: Path, norm_path: Path, meta: dict, name: st
     normalizer = None
     if norm_path.is_file():
         normalizer = load_normalizer(norm_path, model)
-    controller = RESIDUALS.get(meta.get("residual", "none"))
+    controller = trained_residual(meta, model_path)
     scale = float(meta.get("action_scale") or 1.0)
     meta = {**meta, "normalizer": str(norm_path) if normalizer is not None else None}
     return agent_policy(model, normalizer, controller, name, scale, meta)
@@ -340,7 +350,7 @@ def load_rllib_agent(path: str | Path, trust: bool = False) -> Policy:
         return scale_actions(actions.numpy().astype(np.float64).reshape(obs.shape[0], 3), scale)
 
     name = meta.get("name") or folder.name
-    return Policy(name, RESIDUALS.get(meta.get("residual", "none")), act, meta)
+    return Policy(name, trained_residual(meta, folder / CONFIG), act, meta)
 
 
 # --------------------------------------------------------------------------------------------
@@ -394,14 +404,15 @@ def load_shipped(name: str, trust: bool = False) -> Policy:
 
 
 def load_policy(spec: str, trust: bool = False) -> Policy:
-    """``lqr``, ``split-lqr``, ``mpc``, ``zero``, ``agent:<name>`` (a shipped agent,
+    """A baseline (``trim_lqr``, ``split_lqr``, ``mpc``, ``orbit_lqr``, ``zero``, or an older
+    name: ``policies.canonical``), ``agent:<name>`` (a shipped agent,
     ``load_shipped``), the path of a trained SB3 model (``.zip``; see ``load_agent``) or an
     RLlib run folder or checkpoint (``load_rllib_agent``)."""
     if not spec.strip():
         raise ValueError(
             f"an empty policy {spec!r} (--policy): use {', '.join(BASELINES)}, agent:NAME, PATH.zip or an RLlib run"
         )
-    if spec in BASELINES:
+    if is_baseline(spec):
         return baseline(spec)
     if spec.startswith(AGENT_PREFIX):
         policy = load_shipped(spec[len(AGENT_PREFIX) :], trust)
@@ -428,7 +439,7 @@ def agent_files(spec: str) -> tuple[Path, list[Path]] | None:
     needs to load the same agent through the same checks (``unirider.evaluation.cluster``).
     None where the spec needs no files: a baseline, a shipped agent (every installation has
     those)."""
-    if spec in BASELINES or spec.startswith(AGENT_PREFIX):
+    if is_baseline(spec) or spec.startswith(AGENT_PREFIX):
         return None
     path = Path(spec).absolute()
     if path.is_dir():

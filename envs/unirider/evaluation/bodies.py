@@ -2,7 +2,7 @@
 
     python -m unirider.evaluation.bodies table   # the tables of docs/bodies.md: from_body(1.70, 60)
                                                  # against the defaults, and a few bodies' parameters
-    python -m unirider.evaluation.bodies grid --policy lqr --policy runs/ppo-ride-residual-lqr-bodies-s0/model.zip \\
+    python -m unirider.evaluation.bodies grid --policy trim_lqr --policy runs/ppo-ride-residual-lqr-bodies-s0/model.zip \\
         --episodes 16 --out results/bodies   # survival heat maps over height × mass
     python -m unirider.evaluation.bodies summary results/bodies/grid.json   # survival by region, with intervals
 
@@ -32,7 +32,7 @@ import unirider
 from unirider.evaluation import cluster
 from unirider.evaluation.agents import limit_torch_threads, load_all
 from unirider.evaluation.outputs import claim_out, json_text, png_bytes, safe_name, write_files
-from unirider.evaluation.policies import BASELINES, Policy
+from unirider.evaluation.policies import BASELINES, Policy, is_baseline
 from unirider.evaluation.rollouts import TERMINATIONS, ChunkExecutor, add_progress_arg, chunk_results
 from unirider.evaluation.stats import bootstrap_means, percentile_interval, wilson
 from unirider.evaluation.streams import add_stream_args, check_episodes, chosen_seed, int_at_least
@@ -331,7 +331,7 @@ def parser(prog: str = "python -m unirider.evaluation.bodies") -> argparse.Argum
     sm.add_argument("grid", help="the grid.json of `grid`")
     g = sub.add_parser("grid", help="survival of policies over a height × mass grid (heat maps)")
     g.add_argument(
-        "--policy", action="append", help="lqr, split-lqr, mpc, orbit-lqr, zero or PATH.zip (repeatable; default lqr)"
+        "--policy", action="append", help=f"{', '.join(BASELINES)} or PATH.zip (repeatable; default trim_lqr)"
     )
     g.add_argument("--task", default="ride", choices=unirider.TASKS)
     g.add_argument("--heights", type=float, nargs=3, action=AxisAction, default=axis(1.20, 1.95, 0.05),
@@ -368,8 +368,8 @@ def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.eval
         heights, masses = args.heights, args.masses
         check_bodies(heights, masses)
         out = Path(args.out)
-        specs = args.policy or ["lqr"]
-        if any(spec not in BASELINES for spec in specs):  # the baselines need no torch
+        specs = args.policy or ["trim_lqr"]
+        if not all(map(is_baseline, specs)):  # the baselines need no torch
             limit_torch_threads()
         with claim_out(out, args.overwrite, GRID_FILES):  # held to the end: a second grid into it is refused
             policies = [p for _, p in load_all(specs, args.trust)]

@@ -1,8 +1,8 @@
 """Headless evaluation on fixed seeds: the same episodes for every policy.
 
-    python -m unirider.evaluation --policy lqr --policy split-lqr --policy runs/ppo/model.zip \\
-        --task ride --episodes 100 --num-threads 2 --out results/ --against lqr
-    python -m unirider.evaluation --policy lqr --policy runs/ppo/model.zip --first-episode 17 --episodes 1
+    python -m unirider.evaluation --policy trim_lqr --policy split_lqr --policy runs/ppo/model.zip \\
+        --task ride --episodes 100 --num-threads 2 --out results/ --against trim_lqr
+    python -m unirider.evaluation --policy trim_lqr --policy runs/ppo/model.zip --first-episode 17 --episodes 1
 
 The episodes are those of the *test* stream by default (``--stream test``; ``--stream
 validation`` gives the training callback's, ``--seed`` any other seed; see
@@ -24,10 +24,13 @@ folder that already holds an evaluation is refused unless ``--overwrite`` is giv
 replaces those files (and removes that evaluation's other CSVs); other files in ``--out`` (the
 main job's ``agent/``, ``figures/`` …) are left alone.
 
-Policies: ``lqr`` (trim-scheduled LQR with push-only allocation, spec §8.2), ``split-lqr``
-(the paper's split LQR, §8.1), ``zero`` (no torque), or the ``.zip`` of an agent saved by
-a training run (its residual controller and observation normalisation are read from the
-files next to it), or an RLlib run folder. An agent folder is code (its files hold pickles): it
+Policies: ``trim_lqr`` (trim-scheduled LQR with push-only allocation, spec §8.2),
+``split_lqr`` (the paper's split LQR, §8.1), ``mpc`` (the planner), ``orbit_lqr`` (the LQR
+around the periodic orbit), ``zero`` (no torque), ``agent:NAME`` (a shipped agent), the
+``.zip`` of an agent saved by a training run (its residual controller and observation
+normalisation are read from the files next to it), or an RLlib run folder. The older names
+``lqr``, ``split-lqr`` and ``orbit-lqr`` are accepted too, and a policy given by one keeps it
+as its name in the files (``unirider.evaluation.policies``). An agent folder is code (its files hold pickles): it
 is loaded only if its files match the ``manifest.json`` its training wrote, or with ``--trust``
 (``unirider.evaluation.agents``).
 
@@ -52,7 +55,7 @@ from unirider.evaluation.agents import limit_torch_threads, load_all
 from unirider.evaluation.compare import COMPARISON_FILES, compare, comparison_files, from_rows, markdown
 from unirider.evaluation.metrics import EpisodeRows, evaluate_policy
 from unirider.evaluation.outputs import claim_out, json_text, safe_name, staged_files, write_into
-from unirider.evaluation.policies import BASELINES, Policy
+from unirider.evaluation.policies import BASELINES, Policy, find_name, is_baseline
 from unirider.evaluation.recording import (
     DEFAULT_EPISODES,
     EpisodeRecording,
@@ -75,6 +78,8 @@ from unirider.evaluation.tables import markdown_table
 #: What ``evaluate`` writes into ``--out`` (and replaces there with ``overwrite``; a comparison
 #: of an earlier evaluation goes with it).
 RESULT_FILES = ("summary.json", "evaluation.json", "summary.md", *COMPARISON_FILES, "episodes_*.csv")
+#: The policies of an evaluation that names none.
+DEFAULT_POLICIES = ("trim_lqr", "split_lqr")
 
 
 def episodes_text(meta: dict[str, Any]) -> str:
@@ -105,12 +110,15 @@ def result_files(
     return files
 
 
-def check_against(against: str, names: Sequence[str]) -> None:
-    """Refuses a reference that is not among the evaluated policies, or that is alone."""
-    if against not in names:
+def check_against(against: str, names: Sequence[str]) -> str:
+    """The evaluated policy that ``against`` names (``policies.find_name``: ``trim_lqr`` finds
+    ``lqr``); refuses one that is none of them, or that is alone."""
+    found = find_name(against, names)
+    if found is None:
         raise ValueError(f"--against {against}: no such policy among {', '.join(names)} (add --policy {against})")
     if len(names) < 2:
         raise ValueError(f"--against {against}: nothing to compare it with (add another --policy)")
+    return found
 
 
 def evaluate(
@@ -150,7 +158,7 @@ def evaluate(
     with claim_out(Path(out), overwrite, RESULT_FILES) if out is not None else contextlib.nullcontext():
         loaded = load_all(policies, trust)
         if against is not None:
-            check_against(against, [p.name for _, p in loaded])
+            against = check_against(against, [p.name for _, p in loaded])
         for _, policy in loaded:  # every policy's batch builds before any episode runs
             check_config(task, config, params, policy.controller)
         recorded = range(first, first + min(rerun_episodes, episodes))
@@ -287,7 +295,8 @@ def parser(prog: str = "python -m unirider.evaluation") -> argparse.ArgumentPars
     ap.add_argument(
         "--policy",
         action="append",
-        help="lqr, split-lqr, mpc, orbit-lqr, zero, agent:NAME (shipped: unirider.agents.list()), PATH.zip (SB3) or an RLlib run folder (repeatable; default: lqr and split-lqr)",
+        help=f"{', '.join(BASELINES)}, agent:NAME (shipped: unirider.agents.list()), PATH.zip (SB3) or an RLlib "
+        f"run folder (repeatable; default: {' and '.join(DEFAULT_POLICIES)})",
     )
     ap.add_argument("--task", default="ride", choices=unirider.TASKS)
     ap.add_argument("--episodes", type=int_at_least(1), default=100, help="episodes per policy (>= 1)")
@@ -302,7 +311,9 @@ def parser(prog: str = "python -m unirider.evaluation") -> argparse.ArgumentPars
     ap.add_argument("--num-threads", type=int_at_least(1), default=2, help="threads stepping the batch")
     ap.add_argument("--out", default="results", help="output folder")
     ap.add_argument("--overwrite", action="store_true", help="replace an earlier evaluation in --out")
-    ap.add_argument("--against", metavar="NAME", help="pair every policy against this one (writes comparison.json)")
+    ap.add_argument(
+        "--against", metavar="NAME", help="pair every policy against this one, e.g. trim_lqr (writes comparison.json)"
+    )
     ap.add_argument(
         "--trust",
         action="store_true",
@@ -329,8 +340,8 @@ def main(argv: Sequence[str] | None = None, prog: str | None = None) -> int:
 def evaluation_main(argv: Sequence[str], prog: str = "python -m unirider.evaluation") -> int:
     """The evaluation's command line (``main`` without a subcommand)."""
     args = parser(prog).parse_args(argv)
-    specs = args.policy or ["lqr", "split-lqr"]
-    if any(spec not in BASELINES for spec in specs):  # the baselines need no torch (importing it takes ~0.7 GB)
+    specs = args.policy or list(DEFAULT_POLICIES)
+    if not all(map(is_baseline, specs)):  # the baselines need no torch (importing it takes ~0.7 GB)
         limit_torch_threads()
     try:
         evaluate(

@@ -2,7 +2,7 @@
 
     ray start --head --num-cpus 8                     # one machine of a cluster …
     ray start --address HEAD_IP:6379 --num-cpus 8     # … and each of the others
-    python -m unirider.evaluation --policy lqr --policy mpc --episodes 400 --num-threads 1 --ray auto
+    python -m unirider.evaluation --policy trim_lqr --policy mpc --episodes 400 --num-threads 1 --ray auto
 
 Every command that rides episodes in chunks (``rollouts.chunk_results``: the evaluation, its
 ``suite`` and ``push-curve``, ``unirider-bodies grid``; and ``dataset``, through ``map``) takes
@@ -63,7 +63,7 @@ import unirider
 from unirider import _core
 from unirider.evaluation.agents import agent_files, limit_torch_threads, load_policy
 from unirider.evaluation.outputs import sha256_file
-from unirider.evaluation.policies import BASELINES, Policy
+from unirider.evaluation.policies import Policy, is_baseline
 from unirider.evaluation.rollouts import EPISODE_CHUNK, Episode, run_episodes
 from unirider.evaluation.streams import int_at_least
 
@@ -171,7 +171,7 @@ def load_shipment(s: Shipment) -> Policy:
     if s.digest in _loaded:
         _loaded.move_to_end(s.digest)
         return _loaded[s.digest]
-    if s.spec not in BASELINES:
+    if not is_baseline(s.spec):
         limit_torch_threads()  # as the command lines do for agents: one thread, the same sums
     if not s.files:
         policy = load_policy(s.spec, s.trust)

@@ -1,13 +1,14 @@
 """Paired comparison of policies evaluated on the same episodes, and the aggregate over the
 training seeds of one method.
 
-    python -m unirider.evaluation.compare results/ --against lqr
+    python -m unirider.evaluation.compare results/ --against trim_lqr
     python -m unirider.evaluation.compare results/base results/ppo-s0 results/ppo-s1 results/ppo-s2 \\
-        --against lqr --group "residual PPO=ppo-s0,ppo-s1,ppo-s2" --out results/
+        --against trim_lqr --group "residual PPO=ppo-s0,ppo-s1,ppo-s2" --out results/
 
 Each input is an evaluation folder of ``unirider.evaluation`` (or its ``summary.json``): the
 episode rows come from its ``episodes_<policy>.csv``, identified by (seed, episode index). For
-every policy against the reference (``--against``): both survival rates with their Wilson
+every policy against the reference (``--against``; a baseline is found by any of its names,
+``--against trim_lqr`` pairs against an evaluation's ``lqr``): both survival rates with their Wilson
 interval, the survival difference with Newcombe's paired interval, the discordant pairs and
 the exact McNemar p-value (methods: ``unirider.evaluation.stats``). For every ``--group NAME=MEMBER,…``
 (a member is a policy name, an input folder or an agent's run folder; ``--group-seeds`` groups
@@ -39,6 +40,7 @@ import numpy as np
 
 from unirider.evaluation.metrics import column
 from unirider.evaluation.outputs import claim_out, json_text, safe_name, write_files
+from unirider.evaluation.policies import same_baseline
 from unirider.evaluation.stats import RESAMPLES, iqm_bootstrap, mcnemar_exact, newcombe_paired, paired_counts, wilson
 from unirider.evaluation.streams import episode_span
 
@@ -241,7 +243,7 @@ def parse_group(text: str) -> Group:
 def matches(member: str, p: Evaluated) -> bool:
     """Whether a group member names ``p``: its label or name, the folder it was read from, its
     agent's file or the agent's run folder."""
-    if member in (p.label, p.name):
+    if member in (p.label, p.name) or same_baseline(member, p.name):
         return True
     where = Path(member).resolve()
     if p.folder is not None and where == p.folder:
@@ -321,11 +323,16 @@ def aggregate(name: str, runs: Sequence[Evaluated], ref: Evaluated | None) -> di
 
 
 def compare(
-    policies: Sequence[Evaluated], against: str = "lqr", groups: Sequence[Group] = (), group_seeds: bool = False
+    policies: Sequence[Evaluated], against: str = "trim_lqr", groups: Sequence[Group] = (), group_seeds: bool = False
 ) -> dict[str, Any]:
-    """Every policy paired against the reference named ``against``, and the groups' aggregates."""
+    """Every policy paired against the reference named ``against`` (by its name or label; a
+    baseline by any of its names), and the groups' aggregates."""
     policies = label_all(list(policies))
     refs = [p for p in policies if against in (p.name, p.label)]
+    if not refs:  # ``trim_lqr`` names an evaluation's ``lqr``: the reference is then called so
+        refs = [p for p in policies if same_baseline(against, p.name)]
+        names = {p.name for p in refs}
+        against = names.pop() if len(names) == 1 else against
     if not refs:
         raise ValueError(
             f"no policy named {against!r} to compare against (have {', '.join(p.label for p in policies)}): name one with --against"
@@ -408,7 +415,7 @@ def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.eval
         metavar="DIR_OR_SUMMARY",
         help="evaluation folders of unirider.evaluation (or their summary.json)",
     )
-    ap.add_argument("--against", default="lqr", help="the reference policy's name (default lqr)")
+    ap.add_argument("--against", default="trim_lqr", help="the reference policy's name (default trim_lqr)")
     ap.add_argument("--group", type=parse_group, action="append", default=[], metavar="NAME=MEMBER,…",
                     help="runs of one method (policy names, input folders or run folders), aggregated by IQM (repeatable)")  # fmt: skip
     ap.add_argument(

@@ -1,7 +1,7 @@
 """Offline datasets in Minari's format: a policy's episodes in the plain environment.
 
     python -m unirider.evaluation dataset --policy mpc --episodes 1000 --out datasets/expert
-    python -m unirider.evaluation dataset --policy lqr --episodes 1000 --out datasets/medium --info cp --info mbp
+    python -m unirider.evaluation dataset --policy trim_lqr --episodes 1000 --out datasets/medium --info cp --info mbp
     python -m unirider.evaluation dataset --policy random --episodes 1000 --out datasets/random
 
 ``--out`` becomes one Minari dataset folder (``data/`` with Minari's ``metadata.json`` and one
@@ -18,11 +18,14 @@ is the environment reset with seed ``--seed`` + i (kept in Minari's episode meta
 ``env.reset(seed=...)`` and the recorded actions give back every observation exactly.
 
 The standard datasets (``STANDARD``): ``expert`` (``--policy mpc``: the planner, on the exact
-state of each rider), ``medium`` (``--policy lqr``: the trim-scheduled LQR on the exact state)
+state of each rider), ``medium`` (``--policy trim_lqr``: the trim-scheduled LQR on the exact state)
 and ``random`` (uniform actions in [-1, 1]³, seeded per episode). Any other baseline
-(``split-lqr``, ``orbit-lqr``, ``zero``) or an agent that rides alone (``agent:ppo-ride``,
+(``split_lqr``, ``orbit_lqr``, ``zero``, or an older name) or an agent that rides alone (``agent:ppo-ride``,
 ``PATH.zip``) works too; a residual agent does not (its actions are corrections to a
-controller, not the plain environment's). The default seed 0 puts the episodes among the
+controller, not the plain environment's). Every task records; a baseline controller keeps the
+reference speed of its episode's start, so a task whose reference changes within an episode
+(``speed_profile``, as on ``track``) is refused for it (an agent reads the reference from its
+observation and records there). The default seed 0 puts the episodes among the
 training riders' (``unirider.evaluation.streams``), never on the validation or test stream.
 Needs Minari: ``pip install 'unirider[datasets]'``.
 """
@@ -45,19 +48,25 @@ import gymnasium as gym
 import numpy as np
 
 import unirider
-from unirider._core import INFO_FIELDS
-from unirider.control import MPC, OrbitLQR, SplitLQR, TrimLQR
+from unirider import _core
+from unirider._core import CONTROLLERS, INFO_FIELDS, MPC
 from unirider.evaluation import cluster
 from unirider.evaluation.agents import limit_torch_threads, load_policy
 from unirider.evaluation.outputs import staged_run, write_json
-from unirider.evaluation.policies import BASELINES, Policy
+from unirider.evaluation.policies import BASELINES, Policy, baseline_controller, canonical, is_baseline
 from unirider.evaluation.rollouts import add_progress_arg, parse_json
 from unirider.evaluation.streams import check_episodes, int_at_least
 
 #: The standard datasets: name → policy.
-STANDARD: dict[str, str] = {"expert": "mpc", "medium": "lqr", "random": "random"}
-#: The in-batch controllers' names → the controller classes that act on one rider's state.
-CONTROLLER_CLASSES: dict[str, Any] = {"trim_lqr": TrimLQR, "split_lqr": SplitLQR, "orbit_lqr": OrbitLQR, "mpc": MPC}
+STANDARD: dict[str, str] = {"expert": "mpc", "medium": "trim_lqr", "random": "random"}
+#: The core's controllers (``unirider._core.CONTROLLERS``) → the binding's classes that act on
+#: one rider's state, each its name without underscores (``trim_lqr``: ``TrimLQR``).
+CONTROLLER_CLASSES: dict[str, Any] = {
+    kind: cls
+    for kind in CONTROLLERS
+    for name, cls in vars(_core).items()
+    if isinstance(cls, type) and name.lower() == kind.replace("_", "")
+}
 #: Each info field's dtype, as the core's schema declares it (the info rows are float64).
 INFO_DTYPES: dict[str, str] = {f["name"]: f["dtype"] for f in INFO_FIELDS}
 #: Episodes written to the storage at a time (their arrays alive at once).
@@ -88,10 +97,23 @@ class Actor:
     start: Callable[[Any, int], Callable[[np.ndarray], np.ndarray]]
     #: The agent that acts (None: a baseline controller, random actions).
     policy: Policy | None = None
+    #: The baseline controller that acts (None: an agent, random actions).
+    controller: str | None = None
+
+
+def check_actor(actor: Actor, config: dict[str, Any]) -> None:
+    """Refuses a baseline controller on a task whose reference speed changes within an episode
+    (it would keep the start's: the dataset would not be the task's)."""
+    if actor.controller is not None and config["speed_profile"] != "none":
+        raise ValueError(
+            f"{actor.name} keeps the reference speed of the episode's start, but speed_profile "
+            f"{config['speed_profile']!r} changes it: record an agent, or set speed_profile none"
+        )
 
 
 def controller_actor(name: str, kind: str) -> Actor:
-    """A baseline controller on the rider's exact state: τ/τmax, clipped, as float32."""
+    """A baseline controller on the rider's exact state: τ/τmax, clipped, as float32. It keeps
+    the reference speed of the episode's start (``check_actor``)."""
     cls = CONTROLLER_CLASSES[kind]
 
     def start(env: Any, seed: int) -> Callable[[np.ndarray], np.ndarray]:
@@ -103,7 +125,8 @@ def controller_actor(name: str, kind: str) -> Actor:
         c = batch.config
         if kind == "mpc":
             ctrl = MPC(omega, horizon=c["mpc_horizon"], samples=c["mpc_samples"], sigma=c["mpc_sigma"],
-                       screen=c["mpc_screen"], seed=c["mpc_seed"], pedal_mode=c["pedal_mode"], model=model)  # fmt: skip
+                       screen=c["mpc_screen"], seed=c["mpc_seed"], pedal_mode=c["pedal_mode"], model=model,
+                       nominal=c["mpc_nominal"])  # fmt: skip
         else:
             ctrl = cls(omega, model)
         ctrl.reset(batch.states()[0, :4])
@@ -116,7 +139,7 @@ def controller_actor(name: str, kind: str) -> Actor:
 
         return act
 
-    return Actor(name, start)
+    return Actor(name, start, controller=kind)
 
 
 def random_actor() -> Actor:
@@ -143,8 +166,8 @@ def dataset_actor(spec: str, trust: bool = False, policy: Policy | None = None) 
     (``policy``: that agent, loaded already)."""
     if spec == "random":
         return random_actor()
-    if spec in BASELINES and BASELINES[spec] is not None:
-        return controller_actor(spec, BASELINES[spec])
+    if is_baseline(spec) and baseline_controller(spec) is not None:
+        return controller_actor(spec, baseline_controller(spec))
     return policy_actor(policy or load_policy(spec, trust))
 
 
@@ -246,7 +269,7 @@ def record_chunk(
 def default_id(task: str, policy: str) -> str:
     """``unirider/<task>/<name>-v0``: ``expert``, ``medium``, ``random`` for the standard
     policies, else the policy's name."""
-    name = next((k for k, v in STANDARD.items() if v == policy), Path(policy.removeprefix("agent:")).stem)
+    name = next((k for k, v in STANDARD.items() if v == canonical(policy)), Path(policy.removeprefix("agent:")).stem)
     return f"unirider/{task}/{re.sub(r'[^A-Za-z0-9_]+', '_', name)}-v0"
 
 
@@ -271,15 +294,14 @@ def write_dataset(
     record the chunks on a Ray cluster (``--ray-chunk`` episodes a task), the nodes that did
     recorded in ``ray.json`` beside ``data/``."""
     minari = require_minari("writing a dataset")
-    from minari.dataset.minari_storage import MinariStorage
-
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1 (got {episodes})")
     check_episodes(seed, 0, episodes)
     info = check_info(info)
     if config and config.get("controller") is not None:
         raise ValueError(
-            f"config controller={config['controller']!r}: a dataset records the plain environment (pass --policy {config['controller']} instead)"
+            f"config controller={config['controller']!r}: a dataset records the plain environment "
+            f"(pass --policy {config['controller']} instead)"
         )
     actor = dataset_actor(policy, trust)
     dataset_id = dataset_id or default_id(task, policy)
@@ -290,6 +312,7 @@ def write_dataset(
     env = gym.make(
         unirider.ENV_ID, task=task, **({"config": config} if config else {}), **({"params": params} if params else {})
     )
+    check_actor(actor, env.unwrapped.batch.config)
     t0 = time.perf_counter()
     from tqdm.auto import tqdm
 
@@ -297,45 +320,20 @@ def write_dataset(
         staged_run(Path(out), overwrite) as work,
         tqdm(total=episodes, desc=f"{actor.name} dataset", unit="episode", disable=not progress, leave=False) as bar,
     ):
-        storage = MinariStorage.new(
-            (work / "data").absolute(), env.observation_space, env.action_space, env.spec, data_format=DATA_FORMAT
-        )
-        storage.update_metadata({
-            "dataset_id": dataset_id,
-            "algorithm_name": actor.name,
-            "author": {"unirider"},
-            "description": f"{episodes} episodes of {actor.name} on {unirider.ENV_ID}, task {task}, reset seeds {seed} … {seed + episodes - 1}",
-            "minari_version": minari.__version__,
-            "requirements": [f"unirider=={unirider.__version__}"],
-        })  # fmt: skip
-        # Minari 0.5.4 rescans the whole folder for its size after every episode it stores
-        # (get_size), which makes a write quadratic in the episodes: the size is taken once, at
-        # the end (this storage object only).
-        storage.get_size = lambda: 0.0
+        storage = new_storage(minari, work / "data", env, dataset_id, actor.name, episodes, task, seed)
         size = WRITE_CHUNK if executor is None else executor.chunk
         spans = [(start, range(seed + start, seed + min(start + size, episodes))) for start in range(0, episodes, size)]
-        recorder = Recorder(env.spec, num_threads) if executor is None else None
-        try:
-            if recorder is not None:
-                chunks = (recorder.record(actor, seeds, start, info) for start, seeds in spans)
-            else:
-                calls = [((policy, env.spec, num_threads, seeds, start, info), {"first": start, "episodes": len(seeds)})
-                         for start, seeds in spans]  # fmt: skip
-                what = {
-                    "policy": actor.name,
-                    "task": task,
-                    "seed": seed,
-                    "config": config or {},
-                    "params": params or {},
-                }
-                chunks = executor.map(record_chunk, calls, actor.policy, num_threads, what=what)
-            for buffers in chunks:
-                storage.update_episodes(buffers)
-                bar.update(len(buffers))
-        finally:
-            if recorder is not None:
+        if executor is None:
+            recorder = Recorder(env.spec, num_threads)
+            try:
+                store(storage, (recorder.record(actor, seeds, start, info) for start, seeds in spans), bar)
+            finally:
                 recorder.close()
-        if executor is not None:
+        else:
+            calls = [((policy, env.spec, num_threads, seeds, start, info), {"first": start, "episodes": len(seeds)})
+                     for start, seeds in spans]  # fmt: skip
+            what = {"policy": actor.name, "task": task, "seed": seed, "config": config or {}, "params": params or {}}
+            store(storage, executor.map(record_chunk, calls, actor.policy, num_threads, what=what), bar)
             write_json(work / "ray.json", executor.record())
         del storage.get_size
         storage.update_metadata({"dataset_size": storage.get_size()})
@@ -353,16 +351,48 @@ def write_dataset(
     }
 
 
+def new_storage(
+    minari: Any, data: Path, env: Any, dataset_id: str, name: str, episodes: int, task: str, seed: int
+) -> Any:
+    """The dataset's empty Minari storage in ``data``, with its metadata."""
+    from minari.dataset.minari_storage import MinariStorage
+
+    storage = MinariStorage.new(
+        data.absolute(), env.observation_space, env.action_space, env.spec, data_format=DATA_FORMAT
+    )
+    storage.update_metadata({
+        "dataset_id": dataset_id,
+        "algorithm_name": name,
+        "author": {"unirider"},
+        "description": f"{episodes} episodes of {name} on {unirider.ENV_ID}, task {task}, "
+        f"reset seeds {seed} … {seed + episodes - 1}",
+        "minari_version": minari.__version__,
+        "requirements": [f"unirider=={unirider.__version__}"],
+    })  # fmt: skip
+    # Minari 0.5.4 rescans the whole folder for its size after every episode it stores
+    # (get_size), which makes a write quadratic in the episodes: the size is taken once, at
+    # the end (this storage object only; ``write_dataset`` deletes the override).
+    storage.get_size = lambda: 0.0
+    return storage
+
+
+def store(storage: Any, chunks: Any, bar: Any) -> None:
+    """Stores each chunk of episode buffers as it comes."""
+    for buffers in chunks:
+        storage.update_episodes(buffers)
+        bar.update(len(buffers))
+
+
 def parser(prog: str = "python -m unirider.evaluation dataset") -> argparse.ArgumentParser:
     """The command's arguments."""
     ap = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n\n")[0])
     ap.add_argument(
         "--policy",
         required=True,
-        help="random, lqr, split-lqr, orbit-lqr, mpc, zero, agent:NAME or PATH.zip (an agent that rides alone)",
+        help=f"random, {', '.join(BASELINES)}, agent:NAME or PATH.zip (an agent that rides alone)",
     )
     ap.add_argument("--episodes", type=int_at_least(1), default=1000)
-    ap.add_argument("--task", default="ride", choices=["ride", "balance", "paper"])
+    ap.add_argument("--task", default="ride", choices=unirider.TASKS)
     ap.add_argument(
         "--seed", type=int_at_least(0), default=0, help="episode i is the reset with seed SEED + i (default 0)"
     )
@@ -385,7 +415,7 @@ def parser(prog: str = "python -m unirider.evaluation dataset") -> argparse.Argu
 def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.evaluation dataset") -> int:
     ap = parser(prog)
     args = ap.parse_args(argv)
-    if args.policy not in BASELINES and args.policy != "random":
+    if not is_baseline(args.policy) and args.policy != "random":
         limit_torch_threads()
     try:
         r = write_dataset(args.policy, args.out, args.episodes, args.task, args.seed, args.info, args.dataset_id, args.config,

@@ -1,6 +1,6 @@
 """The paper's figures 11–16 for one episode of a policy, plus an animation.
 
-    python -m unirider.evaluation.figures --policy lqr --task ride --episode 0 --out results/figures
+    python -m unirider.evaluation.figures --policy trim_lqr --task ride --episode 0 --out results/figures
     python -m unirider.evaluation.figures --policy runs/ppo/model.zip --seconds 3 --animation gif
 
 Writes ``fig11_angles.png`` (θs, θh, θb), ``fig12_wheel.png`` (θw), ``fig13_torques.png``
@@ -27,7 +27,7 @@ import numpy as np
 from unirider._core import TASKS, Batch
 from unirider.evaluation.agents import limit_torch_threads, load_policy
 from unirider.evaluation.outputs import staged_files
-from unirider.evaluation.policies import Policy
+from unirider.evaluation.policies import BASELINES, Policy
 from unirider.evaluation.rollouts import Episode, run_episodes
 from unirider.evaluation.streams import TEST_SEED, add_stream_args, chosen_seed, int_at_least, int_in, positive_float
 
@@ -313,7 +313,9 @@ def parser(prog: str = "python -m unirider.evaluation.figures") -> argparse.Argu
     """The command's arguments."""
     ap = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n\n")[0])
     ap.add_argument(
-        "--policy", default="lqr", help="lqr, split-lqr, mpc, orbit-lqr, zero, PATH.zip (SB3) or an RLlib run folder"
+        "--policy",
+        default="trim_lqr",
+        help=f"{', '.join(BASELINES)}, agent:NAME, PATH.zip (SB3) or an RLlib run folder (default trim_lqr)",
     )
     ap.add_argument("--task", default="ride", choices=TASKS)
     ap.add_argument("--episode", type=int_at_least(0), default=0, help="episode index in the stream (or of --seed)")

@@ -1,31 +1,115 @@
 """What rides: the baselines, and a trained agent as the evaluation steps it.
 
-A policy is an in-batch controller (or none) plus an action per observation. The command lines
-name the controllers in one vocabulary (``CONTROLLER_NAMES``; the core's own names are
-``unirider.control.CONTROLLERS``): ``--policy lqr`` is the baseline of the trim-scheduled LQR,
-``--residual lqr`` puts an agent on top of it. Loading agents from their run folders is
+A policy is an in-batch controller (or none) plus an action per observation. The baselines are
+named as the core names its controllers (``unirider._core.CONTROLLERS``: ``trim_lqr``,
+``split_lqr``, ``mpc``, ``orbit_lqr``) plus ``zero``: ``--policy trim_lqr`` is the baseline of
+the trim-scheduled LQR, ``--residual trim_lqr`` puts an agent on top of it. The older names
+(``lqr``, ``split-lqr``, ``orbit-lqr``: ``unirider._core.CONTROLLER_ALIASES``) are accepted
+wherever a policy or controller is named, and resolved here only (``canonical``).
+
+A baseline given by an older name keeps that name as its label in tables, JSON and file names
+(``--policy lqr`` still writes ``episodes_lqr.csv``: scripts that read an evaluation keep
+working); what compares names (``--against``, ``--floor``, ``--ceiling``, the comparison's
+groups) matches a label by the baseline it names (``find_name``), so ``--against trim_lqr``
+finds a policy labelled ``lqr``. Loading agents from their run folders is
 ``unirider.evaluation.agents``.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import argparse
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
+from unirider._core import CONTROLLER_ALIASES, CONTROLLERS
 from unirider.env import scale_actions
 
-#: The command lines' controller names → the in-batch controller that produces the command.
-CONTROLLER_NAMES: dict[str, str] = {"lqr": "trim_lqr", "split-lqr": "split_lqr", "mpc": "mpc", "orbit-lqr": "orbit_lqr"}
-
-#: Baseline names → the in-batch controller that produces the command (the action is then 0).
-BASELINES: dict[str, str | None] = {**CONTROLLER_NAMES, "zero": None}
+#: Baseline names → the in-batch controller that produces the command (the action is then 0);
+#: ``zero``: no controller, no torque.
+BASELINES: dict[str, str | None] = {**{c: c for c in CONTROLLERS}, "zero": None}
 
 #: ``--residual`` names → in-batch controllers (``none``: the agent alone). Not the planner: it
 #: is the measured ceiling, and a residual on it would train at its cost per step.
-RESIDUALS: dict[str, str | None] = {"none": None, **{k: v for k, v in CONTROLLER_NAMES.items() if v != "mpc"}}
+RESIDUALS: dict[str, str | None] = {"none": None, **{c: c for c in CONTROLLERS if c != "mpc"}}
+
+#: The older names still accepted for the baselines and residuals → their names.
+ALIASES: dict[str, str] = dict(CONTROLLER_ALIASES)
+
+
+def canonical(name: str) -> str:
+    """The name that ``name`` stands for: a baseline's or residual's own name for an older one
+    (``"lqr"`` → ``"trim_lqr"``), any other name itself."""
+    return ALIASES.get(name, name)
+
+
+def spellings(name: str) -> list[str]:
+    """Every name accepted for what ``name`` names: its own name first, then its older ones."""
+    own = canonical(name)
+    return [own, *(a for a, n in ALIASES.items() if n == own)]
+
+
+def is_baseline(spec: str) -> bool:
+    """Whether ``spec`` names a baseline (by its name or an older one)."""
+    return canonical(spec) in BASELINES
+
+
+def baseline_controller(name: str) -> str | None:
+    """The in-batch controller of the baseline ``name`` (None for ``zero``); ``ValueError`` on
+    a name that is none."""
+    if not is_baseline(name):
+        raise ValueError(f"unknown baseline {name!r} (use one of {', '.join(BASELINES)})")
+    return BASELINES[canonical(name)]
+
+
+def residual_controller(name: str) -> str | None:
+    """The in-batch controller under an agent of residual ``name`` (None: ``none``, the agent
+    alone); ``ValueError`` on a name that is none of ``RESIDUALS`` (nor an older one)."""
+    if canonical(name) not in RESIDUALS:
+        raise ValueError(f"unknown residual {name!r} (use {', '.join(RESIDUALS)})")
+    return RESIDUALS[canonical(name)]
+
+
+def name_type(names: Sequence[str], what: str) -> Callable[[str], str]:
+    """An argparse ``type`` taking one of ``names`` or an older name of one, returned as given
+    (a policy keeps the name it was given; ``argparse``'s ``choices`` would refuse the older
+    names). Its ``metavar`` is ``{a,b,c}``, as ``choices`` would show."""
+
+    def parse(text: str) -> str:
+        if canonical(text) not in names:
+            raise argparse.ArgumentTypeError(f"unknown {what} {text!r} (use {', '.join(names)})")
+        return text
+
+    parse.__name__ = what  # argparse names the type in its own errors
+    return parse
+
+
+def metavar(names: Sequence[str]) -> str:
+    """``{a,b,c}``: how ``argparse`` shows the names an argument takes."""
+    return "{" + ",".join(names) + "}"
+
+
+#: ``--residual``'s argument type: a residual's name (the run's folder is named after it).
+residual_name = name_type(list(RESIDUALS), "residual")
+#: ``--residual``'s metavar.
+RESIDUAL_METAVAR = metavar(list(RESIDUALS))
+
+
+def same_baseline(a: str, b: str) -> bool:
+    """Whether ``a`` and ``b`` name the same baseline (``lqr`` and ``trim_lqr`` do)."""
+    return is_baseline(a) and is_baseline(b) and canonical(a) == canonical(b)
+
+
+def find_name(name: str, names: Sequence[str]) -> str | None:
+    """The label among ``names`` that ``name`` refers to: ``name`` itself if it is one, else the
+    one label that names the same baseline (``trim_lqr`` finds ``lqr`` and ``lqr`` finds
+    ``trim_lqr``); None where there is none, or more than one."""
+    if name in names:
+        return name
+    found = [n for n in names if same_baseline(name, n)]
+    return found[0] if len(found) == 1 else None
 
 
 def default_action_scale(residual: str) -> float:
@@ -60,9 +144,8 @@ def zero_action(obs: np.ndarray) -> np.ndarray:
 
 
 def baseline(name: str) -> Policy:
-    if name not in BASELINES:
-        raise ValueError(f"unknown baseline {name!r} (use one of {', '.join(BASELINES)} or a .zip path)")
-    return Policy(name, BASELINES[name], zero_action, spec=name)
+    """The baseline ``name`` (its name or an older one, which stays its label)."""
+    return Policy(name, baseline_controller(name), zero_action, spec=name)
 
 
 def agent_policy(

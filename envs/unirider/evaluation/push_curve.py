@@ -1,6 +1,6 @@
 """The recovery curve: survival against the impulse of one push, and the push tolerance.
 
-    python -m unirider.evaluation push-curve --policy lqr --policy mpc --episodes 50 --out results/push
+    python -m unirider.evaluation push-curve --policy trim_lqr --policy mpc --episodes 50 --out results/push
 
 Every policy rides the same test episodes (``--stream test`` by default) of the ``push`` task
 at each impulse of a fixed grid (``IMPULSES``: 0, 5, 10, … 40 N·s): one push of that impulse,
@@ -35,7 +35,7 @@ from unirider._core import CONFIG_FIELDS
 from unirider.evaluation import cluster
 from unirider.evaluation.agents import limit_torch_threads, load_all
 from unirider.evaluation.outputs import claim_out, json_text, png_bytes, write_files
-from unirider.evaluation.policies import BASELINES, Policy
+from unirider.evaluation.policies import Policy, is_baseline
 from unirider.evaluation.rollouts import (
     ChunkExecutor,
     Episode,
@@ -321,7 +321,7 @@ def parse_impulses(text: str) -> list[float]:
 def parser(prog: str = "python -m unirider.evaluation push-curve") -> argparse.ArgumentParser:
     """The command's arguments."""
     ap = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n\n")[0])
-    ap.add_argument("--policy", action="append", help="as for the evaluation (repeatable; default: lqr)")
+    ap.add_argument("--policy", action="append", help="as for the evaluation (repeatable; default: trim_lqr)")
     ap.add_argument("--episodes", type=int_at_least(1), default=50, help="episodes per policy and impulse (>= 1)")
     ap.add_argument(
         "--impulses", type=parse_impulses, default=list(IMPULSES), help="comma-separated N·s (default 0,5,…,40)"
@@ -343,8 +343,8 @@ def parser(prog: str = "python -m unirider.evaluation push-curve") -> argparse.A
 def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.evaluation push-curve") -> int:
     ap = parser(prog)
     args = ap.parse_args(argv)
-    specs = args.policy or ["lqr"]
-    if any(spec not in BASELINES for spec in specs):
+    specs = args.policy or ["trim_lqr"]
+    if not all(map(is_baseline, specs)):
         limit_torch_threads()
     try:
         push_curve(

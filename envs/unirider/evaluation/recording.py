@@ -1,6 +1,6 @@
 """Rerun recordings of evaluation episodes: scrub through an episode, policies side by side.
 
-    python -m unirider.evaluation --policy lqr --policy mpc --episodes 2 --rerun rides.rrd
+    python -m unirider.evaluation --policy trim_lqr --policy mpc --episodes 2 --rerun rides.rrd
     unirider-view rides.rrd            # the Rerun viewer on it (--web: in the browser)
 
 ``--rerun FILE.rrd`` writes the first ``--rerun-episodes`` K episodes of every policy (of

@@ -1,6 +1,6 @@
 """The suite: every task's test episodes for every policy, one table and one score.
 
-    python -m unirider.evaluation suite --policy lqr --policy mpc --policy runs/ppo/best_model.zip \\
+    python -m unirider.evaluation suite --policy trim_lqr --policy mpc --policy runs/ppo/best_model.zip \\
         --episodes 50 --out results/suite
 
 Each policy rides the same held-out test episodes of each task of ``SUITE_TASKS`` and the
@@ -12,14 +12,15 @@ per policy the push tolerance; and the **normalized score** per task,
 
     (survival − survival of the floor) / (survival of the ceiling − survival of the floor),
 
-the trim LQR the floor (``--floor lqr``) and the planner the measured ceiling (``--ceiling
-mpc``), with a percentile bootstrap interval over the episodes (resampled together for every
-policy: they are the same riders), and its interquartile mean over the tasks (IQM, rliable's
+the trim LQR the floor (``--floor trim_lqr``) and the planner the measured ceiling
+(``--ceiling mpc``; each found among the policies by any of its names, ``lqr`` too), with a
+percentile bootstrap interval over the episodes (resampled together for every policy: they are
+the same riders), and its interquartile mean over the tasks (IQM, rliable's
 aggregate, with the interval of the same resamples). A task where floor and ceiling survive
 alike scores NaN (nothing to normalize by) and is left out of the IQM.
 
 **A policy that cannot ride a task** is reported "n/a" there with the reason, never a 0: the
-orbit LQR (``orbit-lqr``) has orbits for wheel speeds of 1–100 rad/s only, so it cannot stand
+orbit LQR (``orbit_lqr``) has orbits for wheel speeds of 1–100 rad/s only, so it cannot stand
 still (``balance``) or follow ``track`` down to 0 m/s. It is n/a exactly where the task's batch
 cannot be built with the policy's in-batch controller but can without it (``cannot_ride``); any
 other error still stops the suite. An n/a task has no score for that policy and is left out of
@@ -55,7 +56,7 @@ from unirider.evaluation import cluster
 from unirider.evaluation.agents import limit_torch_threads, load_all
 from unirider.evaluation.metrics import evaluate_policy
 from unirider.evaluation.outputs import claim_out, json_text, write_files
-from unirider.evaluation.policies import BASELINES, Policy
+from unirider.evaluation.policies import Policy, find_name, is_baseline, same_baseline
 from unirider.evaluation.push_curve import (
     CURVE_FILES,
     IMPULSES,
@@ -256,7 +257,7 @@ def suite(
     seed: int = TEST_SEED,
     num_threads: int = 2,
     out: str | Path | None = None,
-    floor: str = "lqr",
+    floor: str = "trim_lqr",
     ceiling: str = "mpc",
     curve_episodes: int | None = None,
     impulses: Sequence[float] = IMPULSES,
@@ -277,7 +278,7 @@ def suite(
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1 (got {episodes})")
     check_episodes(seed, 0, episodes)
-    if floor == ceiling:
+    if floor == ceiling or same_baseline(floor, ceiling):
         raise ValueError(f"--floor and --ceiling are both {floor!r}: the score needs two references")
     unknown = [t for t in tasks if t not in SUITE_TASKS]
     if unknown or not tasks:
@@ -318,46 +319,16 @@ def run_suite(
     rerun_episodes: int = DEFAULT_EPISODES,
 ) -> tuple[dict[str, Any], str]:
     """``suite``'s work once its arguments are checked: (result, table)."""
-    specs = list(policies)
-    loaded = load_all(
-        specs + [r for r in (floor, ceiling) if r not in [p if isinstance(p, str) else p.name for p in specs]], trust
-    )
+    loaded, floor, ceiling = with_references(policies, floor, ceiling, trust)
     names = [p.name for _, p in loaded]
-    for ref in (floor, ceiling):
-        if ref not in names:
-            raise ValueError(f"the reference {ref!r} is none of the policies {names}")
-    summary: dict[str, dict[str, Any]] = {p.name: {} for _, p in loaded}
-    survived: dict[str, dict[str, np.ndarray]] = {}
-    unavailable: dict[str, dict[str, str]] = {}
     with (
         EpisodeRecording(rerun, names, range(min(rerun_episodes, episodes)), list(tasks), overwrite)
         if rerun is not None
         else contextlib.nullcontext() as recording
     ):
-        for task in tasks:
-            survived[task] = {}
-            config = task_config(task, bodies)
-            for _, policy in loaded:
-                try:
-                    s, rows = evaluate_policy(
-                        policy,
-                        task,
-                        episodes,
-                        seed,
-                        num_threads,
-                        config,
-                        None,
-                        progress,
-                        executor=executor,
-                        recording=recording,
-                    )
-                except ValueError as e:
-                    reason = cannot_ride(policy, task, seed, config, e)
-                    summary[policy.name][task] = {"n/a": reason}
-                    unavailable.setdefault(task, {})[policy.name] = reason
-                    continue
-                summary[policy.name][task] = s
-                survived[task][policy.name] = np.array(rows.column("survived"), bool)
+        summary, survived, unavailable = ride_tasks(
+            loaded, tasks, bodies, episodes, seed, num_threads, progress, executor, recording
+        )
     curve_n = curve_episodes or episodes
     curves = {p.name: curve(p, curve_n, seed, num_threads, None, None, impulses, progress, executor) for _, p in loaded}
     result = {
@@ -389,6 +360,57 @@ def run_suite(
     return result, table
 
 
+def with_references(
+    policies: Sequence[str | Policy], floor: str, ceiling: str, trust: bool
+) -> tuple[list[tuple[str, Policy]], str, str]:
+    """(source, policy) of every policy, the floor and the ceiling loaded too where none of
+    ``policies`` is them, and the names of the floor and the ceiling among them (a baseline is
+    found by any of its names: ``--floor trim_lqr`` scores against ``--policy lqr``)."""
+    given = [p if isinstance(p, str) else p.name for p in policies]
+    loaded = load_all([*policies, *(r for r in (floor, ceiling) if find_name(r, given) is None)], trust)
+    names = [p.name for _, p in loaded]
+    found = [find_name(ref, names) for ref in (floor, ceiling)]
+    for ref, name in zip((floor, ceiling), found, strict=True):
+        if name is None:
+            raise ValueError(f"the reference {ref!r} is none of the policies {names}")
+    return loaded, found[0], found[1]
+
+
+def ride_tasks(
+    loaded: Sequence[tuple[str, Policy]],
+    tasks: Sequence[str],
+    bodies: dict[str, Any] | None,
+    episodes: int,
+    seed: int,
+    num_threads: int,
+    progress: bool,
+    executor: ChunkExecutor | None,
+    recording: EpisodeRecording | None,
+) -> tuple[dict[str, dict[str, Any]], dict[str, dict[str, np.ndarray]], dict[str, dict[str, str]]]:
+    """Every policy on every task's held-out episodes: (policy → task → summary, task → policy
+    → survived per episode, task → policy → why it cannot ride that task)."""
+    summary: dict[str, dict[str, Any]] = {p.name: {} for _, p in loaded}
+    survived: dict[str, dict[str, np.ndarray]] = {}
+    unavailable: dict[str, dict[str, str]] = {}
+    for task in tasks:
+        survived[task] = {}
+        config = task_config(task, bodies)
+        for _, policy in loaded:
+            try:
+                s, rows = evaluate_policy(
+                    policy, task, episodes, seed, num_threads, config, None, progress,
+                    executor=executor, recording=recording,
+                )  # fmt: skip
+            except ValueError as e:
+                reason = cannot_ride(policy, task, seed, config, e)
+                summary[policy.name][task] = {"n/a": reason}
+                unavailable.setdefault(task, {})[policy.name] = reason
+                continue
+            summary[policy.name][task] = s
+            survived[task][policy.name] = np.array(rows.column("survived"), bool)
+    return summary, survived, unavailable
+
+
 def parser(prog: str = "python -m unirider.evaluation suite") -> argparse.ArgumentParser:
     """The command's arguments."""
     ap = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n\n")[0])
@@ -402,7 +424,7 @@ def parser(prog: str = "python -m unirider.evaluation suite") -> argparse.Argume
     ap.add_argument(
         "--impulses", type=parse_impulses, default=list(IMPULSES), help="the recovery curve's impulses, N·s"
     )
-    ap.add_argument("--floor", default="lqr", help="the score's 0 (default lqr, the trim LQR)")
+    ap.add_argument("--floor", default="trim_lqr", help="the score's 0 (default trim_lqr, the trim LQR)")
     ap.add_argument("--ceiling", default="mpc", help="the score's 1 (default mpc, the planner)")
     add_stream_args(ap)
     ap.add_argument("--num-threads", type=int_at_least(1), default=2)
@@ -430,7 +452,7 @@ def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.eval
     ap = parser(prog)
     args = ap.parse_args(argv)
     specs = args.policy or []
-    if any(spec not in BASELINES for spec in specs):
+    if not all(map(is_baseline, specs)):
         limit_torch_threads()
     try:
         suite(

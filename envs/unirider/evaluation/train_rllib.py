@@ -43,7 +43,7 @@ from typing import Any
 import unirider
 from unirider.evaluation.agents import CONFIG, RLLIB, RLLIB_CHECKPOINT, versions
 from unirider.evaluation.outputs import staged_run, write_json
-from unirider.evaluation.policies import RESIDUALS, default_action_scale
+from unirider.evaluation.policies import RESIDUAL_METAVAR, default_action_scale, residual_controller, residual_name
 from unirider.evaluation.streams import TRAINING_SEED_LIMIT, int_at_least
 from unirider.rllib import DEFAULT_NAME, make_env, register, require_ray
 
@@ -113,8 +113,10 @@ class RLlibConfig:
             found.append(("gamma", f"must be in (0, 1], got {self.gamma}"))
         if not self.hidden or any(h < 1 for h in self.hidden):
             found.append(("hidden", f"must be one or more layer sizes >= 1, got {list(self.hidden)}"))
-        if self.residual not in RESIDUALS:
-            found.append(("residual", f"unknown residual {self.residual!r} (use {', '.join(RESIDUALS)})"))
+        try:
+            residual_controller(self.residual)
+        except ValueError as e:
+            found.append(("residual", str(e)))
         if self.address is not None and not self.address:
             found.append(("address", "must not be empty (use auto for the cluster of this machine)"))
         return found
@@ -141,7 +143,7 @@ class RLlibConfig:
             env["config"] = dict(self.env_config)
         if self.params:
             env["params"] = dict(self.params)
-        controller = RESIDUALS[self.residual]
+        controller = residual_controller(self.residual)
         if controller is not None:
             env["controller"] = controller
         if self.action_scale not in (None, 1.0):
@@ -362,7 +364,13 @@ def parse_args(argv: Sequence[str] | None, prog: str) -> tuple[RLlibConfig, bool
         "--iterations", type=int_at_least(1), default=d.iterations, help="PPO iterations (Algorithm.train calls)"
     )
     ap.add_argument("--task", default=d.task, choices=unirider.TASKS)
-    ap.add_argument("--residual", default=d.residual, choices=list(RESIDUALS), help="controller under the agent")
+    ap.add_argument(
+        "--residual",
+        default=d.residual,
+        type=residual_name,
+        metavar=RESIDUAL_METAVAR,
+        help="controller under the agent",
+    )
     ap.add_argument(
         "--action-scale", type=float, default=None, help="env action = scale · agent action (default 1, residual 0.1)"
     )

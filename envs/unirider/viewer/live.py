@@ -1,10 +1,10 @@
 """``unirider-live``: a page on localhost where a rider rides in real time and you push it.
 
-    unirider-live --policy lqr                 # then open http://127.0.0.1:8080
+    unirider-live --policy trim_lqr            # then open http://127.0.0.1:8080
     unirider-live --policy agent:ppo-ride --task push --port 8090
 
-The rider is one rider of the Rust batch under a policy (``lqr``, ``orbit-lqr``, ``mpc``,
-``split-lqr``, ``zero``, ``agent:NAME``, a trained ``.zip``; ``unirider.viewer.session``),
+The rider is one rider of the Rust batch under a policy (``trim_lqr``, ``orbit_lqr``, ``mpc``,
+``split_lqr``, ``zero``, ``agent:NAME``, a trained ``.zip``; ``unirider.viewer.session``),
 stepped with the wall clock. The page (viser: its scene, its controls and its websocket, one
 maintained library for all three) shows the rider as the renderer draws it, the camera on
 the wheel, with the pedal and saddle forces and any push as arrows and the MBP (blue) and CP
@@ -36,7 +36,7 @@ import numpy as np
 
 import unirider
 from unirider.evaluation.agents import limit_torch_threads, shipped_agents
-from unirider.evaluation.policies import BASELINES
+from unirider.evaluation.policies import BASELINES, canonical, is_baseline
 from unirider.render import PART_COLOURS, ground_ticks
 from unirider.viewer.session import FPS, LiveRider, RealTimeLoop
 
@@ -280,7 +280,7 @@ class LivePage:
 
 
 def serve(
-    policy: str = "lqr",
+    policy: str = "trim_lqr",
     task: str = "ride",
     host: str = "127.0.0.1",
     port: int = 8080,
@@ -293,7 +293,7 @@ def serve(
     join the thread, then ``page.stop()``."""
     rider = LiveRider(policy, task, seed, config, trust)
     loop = RealTimeLoop(rider, fps=fps)
-    page = LivePage(loop, rider.policy.name if policy not in BASELINES else policy, host, port)
+    page = LivePage(loop, canonical(policy) if is_baseline(policy) else rider.policy.name, host, port)
     loop.on_frame = page.draw
     stop = threading.Event()
     thread = threading.Thread(target=loop.run, args=(stop,), name="unirider-live", daemon=True)
@@ -305,8 +305,8 @@ def main(argv: Sequence[str] | None = None, prog: str = "unirider-live") -> int:
     ap = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n\n")[0])
     ap.add_argument(
         "--policy",
-        default="lqr",
-        help="lqr, orbit-lqr, mpc, split-lqr, zero, agent:NAME, PATH.zip or an RLlib run folder (default lqr)",
+        default="trim_lqr",
+        help=f"{', '.join(BASELINES)}, agent:NAME, PATH.zip or an RLlib run folder (default trim_lqr)",
     )
     ap.add_argument("--task", default="ride", choices=unirider.TASKS)
     ap.add_argument("--port", type=int, default=8080, help="the page's port (the next free one if taken; 0: any)")
@@ -316,7 +316,7 @@ def main(argv: Sequence[str] | None = None, prog: str = "unirider-live") -> int:
     ap.add_argument("--fps", type=float, default=FPS, help=f"frames per second (default {FPS:g})")
     ap.add_argument("--trust", action="store_true", help="load agent folders whose files do not match their manifest")
     args = ap.parse_args(argv)
-    if args.policy not in BASELINES:
+    if not is_baseline(args.policy):
         limit_torch_threads()
     config = {"time_limit": args.time_limit} if args.time_limit is not None else None
     try:

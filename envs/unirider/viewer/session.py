@@ -68,7 +68,7 @@ class LiveRider:
 
     def __init__(
         self,
-        policy: str | Policy = "lqr",
+        policy: str | Policy = "trim_lqr",
         task: str = "ride",
         seed: int = 0,
         config: dict[str, Any] | None = None,
