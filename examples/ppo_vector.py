@@ -332,7 +332,8 @@ def main(argv=None) -> int:
         if args.test_episodes > 0:
             policy = as_policy(result["agent"], result["obs_rms"], Path(args.out).name)
             summary = evaluate([policy], task=args.task, episodes=args.test_episodes, seed=TEST_SEED,
-                               num_threads=args.num_threads, out=None, progress=False, quiet=True)[policy.name]  # fmt: skip
+                               num_threads=args.num_threads, out=None, progress=False, quiet=True)  # fmt: skip
+            summary = summary[policy.name]
             keys = ("survival_rate", "survival_ci95", "mean_length_s", "mean_length_s_ci95")
             record["test"] = {k: summary.get(k) for k in keys} | {"episodes": args.test_episodes}
             write_json(work / "test.json", record["test"])
@@ -341,7 +342,8 @@ def main(argv=None) -> int:
     line = f"{record['timesteps_done']} steps in {record['wall_s']:.0f} s wall, {record['cpu_s']:.0f} s CPU"
     if test:
         lo, hi = test["survival_ci95"]
-        line += f"; test survival {100 * test['survival_rate']:.1f} % [{100 * lo:.1f}, {100 * hi:.1f}] of {test['episodes']} episodes"
+        survival = f"{100 * test['survival_rate']:.1f} % [{100 * lo:.1f}, {100 * hi:.1f}]"
+        line += f"; test survival {survival} of {test['episodes']} episodes"
     print(f"saved {args.out}: {line}")
     return 0
 

@@ -120,7 +120,7 @@ def trace(batch, steps=120):
 
 def test_randomized_bodies_are_bit_identical_across_thread_counts():
     one, two = trace(bodies_batch(8, 1)), trace(bodies_batch(8, 2))
-    for (o1, i1, r1), (o2, i2, r2) in zip(one, two):
+    for (o1, i1, r1), (o2, i2, r2) in zip(one, two, strict=True):
         assert np.array_equal(o1, o2) and np.array_equal(i1, i2, equal_nan=True) and np.array_equal(r1, r2)
     heights = {float(h) for _, info, _ in one for h in info[:, HEIGHT]}
     masses = {float(m) for _, info, _ in one for m in info[:, MASS]}

@@ -99,7 +99,7 @@ def test_the_timing_loop_runs_from_the_trim(reference: CReference) -> None:
 def test_the_generated_files_name_their_command() -> None:
     from tools.c_reference.build import HERE
 
-    for terms, legs in zip(TERMS, ("algebraic", "acos")):
+    for terms, legs in zip(TERMS, ("algebraic", "acos"), strict=True):
         head = (HERE / terms).read_text().splitlines()[0]
         assert f"python -m tools.c_reference.generate --legs {legs}" in head, head
 

@@ -24,7 +24,7 @@ def replay(dataset) -> int:
     env = dataset.recover_environment()
     seeds = [m["seed"] for m in dataset.storage.get_episode_metadata(dataset.episode_indices)]
     steps = 0
-    for ep, seed in zip(dataset.iterate_episodes(), seeds):
+    for ep, seed in zip(dataset.iterate_episodes(), seeds, strict=True):
         obs, _ = env.reset(seed=int(seed))
         np.testing.assert_array_equal(obs, ep.observations[0])
         for k, action in enumerate(ep.actions):
@@ -39,8 +39,8 @@ def replay(dataset) -> int:
 def test_a_dataset_round_trips_through_minari(tmp_path, monkeypatch):
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path))
     out = tmp_path / "unirider" / "ride" / "medium-v0"
-    argv = ["dataset", "--policy", "lqr", "--episodes", "4", "--seed", "4", "--config", json.dumps(SHORT), "--info", "cp",
-            "--info", "termination", "--out", str(out), "--no-progress"]  # fmt: skip
+    argv = ["dataset", "--policy", "lqr", "--episodes", "4", "--seed", "4", "--config", json.dumps(SHORT),
+            "--info", "cp", "--info", "termination", "--out", str(out), "--no-progress"]  # fmt: skip
     assert main(argv) == 0
     dataset = minari.load_dataset("unirider/ride/medium-v0")
     assert (dataset.total_episodes, dataset.storage.metadata["algorithm_name"]) == (4, "lqr")
@@ -72,7 +72,7 @@ def test_the_planner_and_random_datasets_replay_and_threads_change_nothing(tmp_p
         assert one["id"] == f"unirider/ride/{'expert' if policy == 'mpc' else 'random'}-v0"
         a, b = (minari.MinariDataset(tmp_path / f"{policy}{n}" / "data") for n in (1, 2))
         assert replay(a) == a.total_steps == two["steps"]
-        for x, y in zip(a.iterate_episodes(), b.iterate_episodes()):
+        for x, y in zip(a.iterate_episodes(), b.iterate_episodes(), strict=True):
             np.testing.assert_array_equal(x.actions, y.actions)
 
 

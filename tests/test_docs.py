@@ -251,7 +251,10 @@ def test_every_quoted_command_runs() -> None:
 
 
 def test_the_command_finder_sees_what_it_should() -> None:
-    text = "`python -m unirider.evaluation --policy lqr` and .venv/bin/python -m training.main; python -m pytest; unirider-rllib --x, runs/unirider-x"
+    text = (
+        "`python -m unirider.evaluation --policy trim_lqr` and .venv/bin/python -m training.main; python -m pytest; "
+        "unirider-rllib --x, runs/unirider-x"
+    )
     assert {m.group("module") for m in MODULE_COMMAND.finditer(text)} == {"unirider.evaluation", "training.main"}
     assert {m.group("script") for m in SCRIPT_COMMAND.finditer(text)} == {"unirider-rllib"}
 

@@ -205,7 +205,7 @@ def test_sb3_attribute_is_lazy():
 def test_in_batch_split_lqr_falls_quickly_as_the_spec_reports():
     env = IwaseAstromEnv(task="ride", controller="split_lqr")
     env.reset(seed=10)
-    for step in range(100):
+    for step in range(100):  # noqa: B007 (read after the loop: the step it fell at)
         *_, terminated, _, info = env.step(np.zeros(3))
         if terminated:
             break

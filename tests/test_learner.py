@@ -64,8 +64,9 @@ def test_the_evaluations_record_cpu_seconds(tmp_path):
 def run_of(name: str, survival, cpu=None) -> curves.Run:
     n = len(survival)
     steps = np.arange(1, n + 1) * 1000.0
-    return curves.Run(name, curves.re.sub(r"-s\d+$", "", name), steps, steps / 100, np.array(survival, float), np.zeros(n), {},
-                      np.arange(1, n + 1) * 3.0 if cpu is None else np.array(cpu, float))  # fmt: skip
+    cpu_s = np.arange(1, n + 1) * 3.0 if cpu is None else np.array(cpu, float)
+    group = curves.re.sub(r"-s\d+$", "", name)
+    return curves.Run(name, group, steps, steps / 100, np.array(survival, float), np.zeros(n), {}, cpu_s)
 
 
 def test_time_to_pass_is_the_first_evaluation_above_the_lqr():
@@ -73,9 +74,8 @@ def test_time_to_pass_is_the_first_evaluation_above_the_lqr():
     assert runs[0].first_pass(0.84375) == 2  # equal to the LQR is not above it
     assert runs[2].first_pass(0.84375) is None
     lines = curves.pass_lines(runs, 0.84375)
-    assert (
-        lines[0]
-        == "a-s0: above the trim LQR (0.844) at 3000 steps, 30 s wall, 9 s CPU; peak 1.00, lowest after it 1.00, last 1.00"
+    assert lines[0] == (
+        "a-s0: above the trim LQR (0.844) at 3000 steps, 30 s wall, 9 s CPU; peak 1.00, lowest after it 1.00, last 1.00"
     )
     assert lines[2].startswith("a-s2: never above the trim LQR")
     # The median of three seeds counts the one that never passes as infinitely late.
@@ -126,8 +126,9 @@ def test_the_single_file_ppo_trains_saves_and_is_evaluated(ppo_vector, tmp_path,
     import torch
 
     out = tmp_path / "pv"
-    argv = ["--total-steps", "600", "--num-envs", "8", "--num-steps", "25", "--num-minibatches", "2", "--update-epochs", "2",
-            "--eval-freq", "300", "--eval-episodes", "2", "--test-episodes", "3", "--out", str(out)]  # fmt: skip
+    argv = ["--total-steps", "600", "--num-envs", "8", "--num-steps", "25", "--num-minibatches", "2",
+            "--update-epochs", "2", "--eval-freq", "300", "--eval-episodes", "2", "--test-episodes", "3",
+            "--out", str(out)]  # fmt: skip
     torch.manual_seed(0)
     initial = ppo_vector.Agent(20, 3, 64, -1.5).state_dict()
     assert ppo_vector.main(argv) == 0

@@ -101,7 +101,7 @@ def test_energy_is_conserved_by_passive_simulation():
     q0, qd0 = [0.3, -0.05, -0.05, 0.0], [2.0, 0.3, -0.2, 0.1]
     run = m.simulate(q0, qd0, tau=[0.0, 0.0, 0.0], t_end=0.4, dt=0.001)
     assert run["stopped"] is None
-    energies = [sum(m.energy(q, qd)) for q, qd in zip(run["q"], run["qd"])]
+    energies = [sum(m.energy(q, qd)) for q, qd in zip(run["q"], run["qd"], strict=True)]
     assert max(energies) - min(energies) < 1e-6
 
 

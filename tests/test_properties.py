@@ -293,7 +293,7 @@ KINDS = st.sampled_from(["list", "tuple", "float64", "float64", "float32", "floa
 def near(center: list[float], scale: float) -> st.SearchStrategy:
     """Vectors near `center` as lists, tuples or arrays of several dtypes."""
     deltas = st.lists(st.floats(-scale, scale), min_size=len(center), max_size=len(center))
-    values = deltas.map(lambda d: [c + x for c, x in zip(center, d)])
+    values = deltas.map(lambda d: [c + x for c, x in zip(center, d, strict=True)])
     return st.tuples(values, KINDS).map(lambda t: as_kind(*t))
 
 
@@ -305,7 +305,7 @@ def bad_vectors(center: list[float], scale: float) -> st.SearchStrategy:
     deltas = st.lists(st.floats(-scale, scale), min_size=n, max_size=n)
 
     def poke(d, i, x):
-        v = [c + y for c, y in zip(center, d)]
+        v = [c + y for c, y in zip(center, d, strict=True)]
         v[i] = x
         return v
 
@@ -335,7 +335,7 @@ STATES = {
 def state_arguments(draw, names: tuple[str, ...] = ("q", "qd", "tau"), extra: dict[str, Arg] | None = None):
     """q, qd, tau (by `names`) around one of the valid states, with `extra` arguments."""
     q, qd, tau = STATES[draw(st.sampled_from(sorted(STATES)))]
-    spec = dict(zip(names, (q, qd, tau)))
+    spec = dict(zip(names, (q, qd, tau), strict=True))
     spec.update(extra or {})
     return draw(arguments(spec))
 
@@ -974,7 +974,7 @@ def test_every_field_refuses_booleans_nan_and_out_of_range_alike(field):
     f = DECLARED[field]
     for value in _bad_examples(f):
         with time_limit():
-            message = refused(lambda: Batch(1, seed=0, config={field: value}))
+            message = refused(lambda value=value: Batch(1, seed=0, config={field: value}))
         assert f"{field} = " in message and "must be" in message, f"{field} = {value!r}: {message}"
 
 
@@ -1778,7 +1778,7 @@ CLI_COMMANDS: dict[str, tuple[Callable[..., int], list[str], argparse.ArgumentPa
 
 #: The policies drawn as valid: the baselines that build in milliseconds (the planner and the
 #: orbit LQR build per grid speed, for seconds; they are ridden in their own tests).
-CHEAP_POLICIES = ["zero", "lqr", "split-lqr"]
+CHEAP_POLICIES = ["zero", "trim_lqr", "split_lqr", "lqr", "split-lqr"]  # the core's names and their older ones
 #: An existing regular file: not an --out folder.
 NOT_A_FOLDER = "<a file>"
 
@@ -1788,8 +1788,8 @@ STRING_ARGS: dict[str, tuple[list[str], list[str]]] = {
     "policy": (CHEAP_POLICIES, ["bogus", "agent:nope", "/nonexistent/model.zip", ""]),
     "out": (["<out>"], [NOT_A_FOLDER]),
     "against": (["zero"], ["nope"]),
-    "floor": (["zero", "lqr"], ["bogus"]),
-    "ceiling": (["lqr", "split-lqr"], ["bogus"]),
+    "floor": (["zero", "trim_lqr", "lqr"], ["bogus"]),
+    "ceiling": (["trim_lqr", "split_lqr", "split-lqr"], ["bogus"]),
     "info": (["cp", "termination"], ["bogus"]),
     "dataset_id": (["unirider/ride/test-v0"], ["no version", "x-v0-"]),
     # A recording costs a viewer's import and a file per run: only its absence is drawn as valid.
@@ -1829,7 +1829,10 @@ def _axis_values(action: argparse.Action) -> tuple[list[str], list[str]]:
 def argument_values(action: argparse.Action) -> tuple[list[list[str]], list[list[str]]]:
     """(valid, bad) ways to give one argument, each as the argv words ([] leaves it out)."""
     flag = action.option_strings[0]
-    as_words = lambda values: [[flag, *v.split(" ")] if action.nargs == 3 else [flag, v] for v in values]  # noqa: E731
+
+    def as_words(values):
+        return [[flag, *v.split(" ")] if action.nargs == 3 else [flag, v] for v in values]
+
     absent = [] if action.required else [[]]
     if isinstance(action, argparse.BooleanOptionalAction):
         return [[], [flag], [action.option_strings[1]]], [[f"{flag}=yes"]]

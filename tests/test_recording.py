@@ -113,8 +113,13 @@ def test_the_recorded_values_are_the_csvs_and_the_environments(rides):
         episodes = run_episodes(baseline(policy), "ride", 2, TEST_SEED, config=SHORT)
         for row, ep in zip(csv_rows(rides / "out" / f"episodes_{policy}.csv"), episodes, strict=True):
             base = f"/ride/episode_{ep.index:04d}/{policy}"
-            plot = lambda name: values(tables[f"{base}/plots/{name}"], "Scalars:scalars")  # noqa: E731, B023
-            info = lambda *names: ep.info[:, [INFO[n] for n in names]]  # noqa: E731, B023
+
+            def plot(name, base=base):
+                return values(tables[f"{base}/plots/{name}"], "Scalars:scalars")
+
+            def info(*names, ep=ep):
+                return ep.info[:, [INFO[n] for n in names]]
+
             # The per-step values are the info rows the environment returned, exactly.
             np.testing.assert_array_equal(plot("torque_applied"), info("tau_b", "tau_tL", "tau_tR"))
             np.testing.assert_array_equal(plot("torque_commanded"), info("tau_cmd_b", "tau_cmd_tL", "tau_cmd_tR"))

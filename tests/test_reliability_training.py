@@ -408,6 +408,7 @@ def test_the_main_job_runs_twice_into_the_same_folder(tmp_path, monkeypatch):
         assert main.main([*args, "--time-limit", "0.2", "--animation", "none", "--no-progress"]) == 0
         assert len(json.loads((tmp_path / "summary.json").read_text())) == 3
         assert (tmp_path / "agent" / MANIFEST).is_file()
-    assert sorted(p.name for p in tmp_path.iterdir() if not p.name.startswith(("episodes_", "summary", "evaluation"))) == [
-        "agent", "main.json",
-    ]  # fmt: skip
+    written = sorted(
+        p.name for p in tmp_path.iterdir() if not p.name.startswith(("episodes_", "summary", "evaluation"))
+    )
+    assert written == ["agent", "main.json"]

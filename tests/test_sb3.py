@@ -145,7 +145,7 @@ def test_lazy_step_infos_are_the_eager_dicts():
     for step in range(200):
         _, _, dones, infos = venv.step(np.full((6, 3), 0.6 * np.sin(step), np.float32))
         eager = venv.batch.info_dicts()
-        for i, (lazy, want) in enumerate(zip(infos, eager)):
+        for i, (lazy, want) in enumerate(zip(infos, eager, strict=True)):
             assert isinstance(lazy, dict) and type(lazy) is StepInfo
             assert lazy.get("episode") is None and "episode" not in lazy and "cp" in lazy
             assert lazy.get("is_success", "absent") == "absent"

@@ -93,10 +93,10 @@ def _stub_params(args: ast.arguments) -> list[StubParam]:
     P = inspect.Parameter
     positional = [(a, P.POSITIONAL_ONLY) for a in args.posonlyargs] + [(a, P.POSITIONAL_OR_KEYWORD) for a in args.args]
     defaults: list[Any] = [_NO_DEFAULT] * (len(positional) - len(args.defaults)) + [_literal(d) for d in args.defaults]
-    out = [StubParam(a.arg, kind, d) for (a, kind), d in zip(positional, defaults)]
+    out = [StubParam(a.arg, kind, d) for (a, kind), d in zip(positional, defaults, strict=True)]
     if args.vararg is not None:
         out.append(StubParam(args.vararg.arg, P.VAR_POSITIONAL, _NO_DEFAULT))
-    for a, d in zip(args.kwonlyargs, args.kw_defaults):
+    for a, d in zip(args.kwonlyargs, args.kw_defaults, strict=True):
         out.append(StubParam(a.arg, P.KEYWORD_ONLY, _NO_DEFAULT if d is None else _literal(d)))
     if args.kwarg is not None:
         out.append(StubParam(args.kwarg.arg, P.VAR_KEYWORD, _NO_DEFAULT))
@@ -221,7 +221,7 @@ def _compare_params(
     assert shape_rt == shape_st, (
         f"{where}: parameters differ\n  runtime: {_describe(rt_view)}\n  stub:    {_describe(st_view)}"
     )
-    for (name, _, has_default, rt_default), (_, _, _, st_default) in zip(rt_view, st_view):
+    for (name, _, has_default, rt_default), (_, _, _, st_default) in zip(rt_view, st_view, strict=True):
         if rt_default is Ellipsis and where in CORE_DEFAULTS:
             # A default the binding takes from the core (a Rust expression, shown as ...).
             rt_default = CORE_DEFAULTS[where]()[name]

@@ -33,7 +33,7 @@ def test_same_episodes_whatever_the_batch():
     three = run_episodes(baseline("zero"), episodes=3, config=SHORT)
     two = run_episodes(baseline("zero"), episodes=2, num_threads=1, config=SHORT)
     alone = run_episodes(baseline("zero"), episodes=1, first=1, config=SHORT)[0]
-    for a, b in zip(three, two):
+    for a, b in zip(three[:2], two, strict=True):  # the first two of three are the two
         np.testing.assert_array_equal(a.states, b.states)
     np.testing.assert_array_equal(three[1].states, alone.states)
     # ... and the episodes differ from each other (their reference speeds too, here).

@@ -60,7 +60,7 @@ def test_bit_identical_for_batch_splits():
         b.reset()
     for s in range(60):
         whole.step(actions(4, s))
-        for p, f in zip(parts, (0, 2)):
+        for p, f in zip(parts, (0, 2), strict=True):
             p.step(actions(2, s, f))
         np.testing.assert_array_equal(whole.obs, np.concatenate([p.obs for p in parts]))
         np.testing.assert_array_equal(whole.info, np.concatenate([p.info for p in parts]))
@@ -115,7 +115,7 @@ def test_gymnasium_vector_wrappers():
     env = NormalizeReward(NormalizeObservation(RecordEpisodeStatistics(make(4, task="balance"))))
     env.reset(seed=2)
     episodes = 0
-    for s in range(200):
+    for _ in range(200):
         obs, reward, terminated, truncated, info = env.step(np.zeros((4, 3)))
         assert np.all(np.isfinite(obs)) and np.all(np.isfinite(reward))
         if "episode" in info:

@@ -161,8 +161,13 @@ def find_python(version: str) -> str | None:
     if shutil.which(f"python{version}"):
         candidates.append(shutil.which(f"python{version}"))
     for exe in candidates:
-        r = subprocess.run([exe, "-c", "import sys; print('%d.%d' % sys.version_info[:2])"], capture_output=True, text=True,
-                           env=clean_env(), timeout=60)  # fmt: skip
+        r = subprocess.run(
+            [exe, "-c", "import sys; print('%d.%d' % sys.version_info[:2])"],
+            capture_output=True,
+            text=True,
+            env=clean_env(),
+            timeout=60,
+        )
         if r.returncode == 0 and r.stdout.strip() == version:  # a shim without a selected version fails here
             return exe
     return None

@@ -54,7 +54,10 @@ def test_register_names_the_install_and_checks_its_name_first():
 
 
 def test_the_trainer_says_what_to_install(tmp_path):
-    code = "import runpy, sys; sys.argv[0] = 'unirider-rllib'; runpy.run_module('unirider.evaluation.train_rllib', run_name='__main__')"
+    code = (
+        "import runpy, sys; sys.argv[0] = 'unirider-rllib'; "
+        "runpy.run_module('unirider.evaluation.train_rllib', run_name='__main__')"
+    )
     r = run_without_ray(code, "--iterations", "1", "--out", str(tmp_path / "run"))
     assert r.returncode == 2 and HINT in r.stderr and "Traceback" not in r.stderr, r.stderr
     assert not (tmp_path / "run").exists() and list(tmp_path.iterdir()) == []

@@ -119,7 +119,7 @@ def per_step(ep: Episode) -> float:
 
 
 def duel(lqr: list[Episode], adv: list[Episode], name: str) -> Duel:
-    both = [k for k, (a, b) in enumerate(zip(lqr, adv)) if a.truncated and b.truncated]
+    both = [k for k, (a, b) in enumerate(zip(lqr, adv, strict=True)) if a.truncated and b.truncated]
     gains = np.array([per_step(adv[k]) - per_step(lqr[k]) for k in both])
     ci = percentile_interval(bootstrap_means(gains))[:, 0] if len(both) > 1 else np.array([np.nan, np.nan])
     seconds = sum(ep.length_s for ep in adv)
@@ -143,7 +143,10 @@ def play(
     from unirider.env import make_batch
 
     names = list(make_batch(1, "ride", config=config, controller="trim_lqr").observation_names)
-    run = lambda p: run_episodes(p, "ride", episodes, seed, num_threads=num_threads, config=config)  # noqa: E731
+
+    def run(p: Policy) -> list[Episode]:
+        return run_episodes(p, "ride", episodes, seed, num_threads=num_threads, config=config)
+
     lqr = run(plain_lqr())
     duels = [duel(lqr, run(make()), make().name) for make in adversaries(names)]
     return duels, duel(lqr, lqr, "trim LQR")

@@ -3,8 +3,9 @@
 For N riders and 1 or 2 threads, through the raw native batch, the Gymnasium VectorEnv, the
 SB3 VecEnv and the single Env, with uniformly random actions in [-s, s]³ (``--action-scale`` s,
 default 0.1: episodes of ~40 steps; s = 1, an untrained policy's torques, ends episodes within
-~5 steps, so resets weigh more and next-step autoreset turns 1 step in 5 into a reset-only step). Reference ratios from the same run: Gymnasium's CartPole-v1 SyncVectorEnv × 64
-and, when MuJoCo is installed, InvertedDoublePendulum-v5 through ``gymnasium.make_vec``.
+~5 steps, so resets weigh more and next-step autoreset turns 1 step in 5 into a reset-only
+step). Reference ratios from the same run: Gymnasium's CartPole-v1 SyncVectorEnv × 64 and,
+when MuJoCo is installed, InvertedDoublePendulum-v5 through ``gymnasium.make_vec``.
 
     python -m tools.benchmark                         # the full table (a few minutes at most)
     python -m tools.benchmark --sizes 1 64 --threads 2 --seconds 0.5 --json out.json
@@ -410,7 +411,8 @@ def rate_row(api: str, n: int, threads: int, r: dict[str, float], substeps: int)
     row["us_per_rider_step_per_thread"] = 1e6 * threads / row["env_steps_per_s"]
     print(
         f"{api:>14} N={n:>6} threads={threads}  {row['env_steps_per_s']:>11,.0f} env-steps/s  "
-        f"{row['physics_steps_per_s']:>12,.0f} physics/s  {row['us_per_rider_step_per_thread']:6.1f} µs·thread/rider-step",
+        f"{row['physics_steps_per_s']:>12,.0f} physics/s  "
+        f"{row['us_per_rider_step_per_thread']:6.1f} µs·thread/rider-step",
         flush=True,
     )
     return row
@@ -439,9 +441,8 @@ def print_scaling(runs: list[dict[str, Any]]) -> None:
     print("|---:|---:|---:|---:|---:|")
     for r in ratios:
         n, t = r["num_envs"], r["threads"]
-        print(
-            f"| {n} | {t} | {rate['raw-scalar', n, t]:,.0f} | {rate['raw', n, t]:,.0f} | {r['lanes_over_scalar']:.2f}× |"
-        )
+        scalar, lanes = rate["raw-scalar", n, t], rate["raw", n, t]
+        print(f"| {n} | {t} | {scalar:,.0f} | {lanes:,.0f} | {r['lanes_over_scalar']:.2f}× |")
 
 
 def print_tables(runs: list[dict[str, Any]], references: dict[str, Any], grids: list[dict[str, Any]]) -> None:
@@ -458,23 +459,26 @@ def print_tables(runs: list[dict[str, Any]], references: dict[str, Any], grids: 
     sb3_64 = [r for r in runs if r["api"] == "sb3" and r["num_envs"] == 64]
     for name, ref in references.items():
         for r in sb3_64:
-            print(
-                f"SB3 VecEnv N=64, {r['threads']} threads / {name}: {r['env_steps_per_s'] / ref['env_steps_per_s']:.2f}×"
-            )
+            ratio = r["env_steps_per_s"] / ref["env_steps_per_s"]
+            print(f"SB3 VecEnv N=64, {r['threads']} threads / {name}: {ratio:.2f}×")
     for q in sb3_raw_ratios(runs):
         print(f"SB3 VecEnv / raw batch, N={q['num_envs']}, {q['threads']} threads: {q['sb3_over_raw']:.2f}×")
     for q in bodies_raw_ratios(runs):
         print(
-            f"a new body every episode / one body, N={q['num_envs']}, {q['threads']} threads: {q['bodies_over_raw']:.2f}×"
+            f"a new body every episode / one body, N={q['num_envs']}, {q['threads']} threads: "
+            f"{q['bodies_over_raw']:.2f}×"
         )
     if grids:
         print(
-            "\n| grid (m × kg) | bodies | trim tables | preparation (s, 1 thread) | memory held (MB) | env-steps/s, N = 64 |"
+            "\n| grid (m × kg) | bodies | trim tables | preparation (s, 1 thread) | memory held (MB) "
+            "| env-steps/s, N = 64 |"
         )
         print("|---|---:|---:|---:|---:|---:|")
         for g in grids:
-            print(f"| {g['height_step']} × {g['mass_step']} | {g['bodies']} | {g['trim_tables']} | {g['prepare_s']:.1f} | "
-                  f"{g['memory_mb']:.0f} | {g['env_steps_per_s']:,.0f} |")  # fmt: skip
+            print(
+                f"| {g['height_step']} × {g['mass_step']} | {g['bodies']} | {g['trim_tables']} "
+                f"| {g['prepare_s']:.1f} | {g['memory_mb']:.0f} | {g['env_steps_per_s']:,.0f} |"
+            )
 
 
 def bench_sampling(repeats: int) -> list[dict[str, Any]]:

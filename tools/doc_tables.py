@@ -38,7 +38,8 @@ def render(text: str) -> str:
         pattern = re.compile(rf"(<!-- {marker}:begin -->\n)(?:.*?\n)?(<!-- {marker}:end -->)", re.S)
         if not pattern.search(text):
             raise ValueError(f"{DOC}: no <!-- {marker}:begin/end --> markers")
-        text = pattern.sub(lambda m: m.group(1) + table(fields) + "\n" + m.group(2), text)
+        body = table(fields)
+        text = pattern.sub(lambda m, body=body: m.group(1) + body + "\n" + m.group(2), text)
     return text
 
 

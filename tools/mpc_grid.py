@@ -42,7 +42,8 @@ def grid(hard: Sequence[int], num_threads: int, settings=SETTINGS) -> list[dict[
         wall = time.perf_counter() - start
         rows.append({"samples": samples, "horizon": horizon, "rides": rode, "episodes": len(hard), "wall_s": wall})
         print(
-            f"{samples:3d} × {horizon:2d}: rides {rode} / {len(hard)} in {wall:.1f} s ({wall / max(len(hard), 1):.2f} s per episode)",
+            f"{samples:3d} × {horizon:2d}: rides {rode} / {len(hard)} in {wall:.1f} s "
+            f"({wall / max(len(hard), 1):.2f} s per episode)",
             flush=True,
         )
     return rows

@@ -23,6 +23,7 @@ import time
 import urllib.request
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 from unirider.evaluation import cli
 from unirider.viewer import live, view
@@ -95,7 +96,10 @@ def live_shot(out: Path, wait: float) -> None:
             By.CSS_SELECTOR, "button.mantine-Notification-closeButton, .mantine-CloseButton-root"
         ):
             close.click()  # the notice that WebGL runs in software
-        button = lambda label: driver.find_element(By.XPATH, f"//button[normalize-space()='{label}']")  # noqa: E731
+
+        def button(label: str) -> Any:
+            return driver.find_element(By.XPATH, f"//button[normalize-space()='{label}']")
+
         button("Pause").click()
         button("Replay start").click()  # a start that has not ended
         time.sleep(1.0)

@@ -157,13 +157,15 @@ def pass_lines(runs: Sequence[Run], level: float) -> list[str]:
         cpu = r.cpu_s[k] if r.cpu_s is not None else float("nan")
         groups.setdefault(r.group, []).append((r.steps[k], r.wall_s[k], cpu))
         lines.append(
-            f"{r.name}: above the trim LQR ({level:.3f}) at {r.steps[k]:.0f} steps, {r.wall_s[k]:.0f} s wall, {cpu:.0f} s CPU; {tail}"
+            f"{r.name}: above the trim LQR ({level:.3f}) at {r.steps[k]:.0f} steps, {r.wall_s[k]:.0f} s wall, "
+            f"{cpu:.0f} s CPU; {tail}"
         )
     for group, times in groups.items():
         steps, wall, cpu = np.median(np.array(times), axis=0)
         passing = sum(np.isfinite(t[0]) for t in times)
         lines.append(
-            f"{group}: median over {len(times)} seed(s) ({passing} passing): {steps:.0f} steps, {wall:.0f} s wall, {cpu:.0f} s CPU"
+            f"{group}: median over {len(times)} seed(s) ({passing} passing): {steps:.0f} steps, {wall:.0f} s wall, "
+            f"{cpu:.0f} s CPU"
         )
     return lines
 
@@ -173,8 +175,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("runs", nargs="+", type=Path, help="run folders written by training.train")
     ap.add_argument("--out", type=Path, default=Path("results/learning_curves.png"))
     ap.add_argument("--overwrite", action="store_true", help="replace an existing --out")
-    ap.add_argument("--baselines", nargs="*", default=["trim_lqr", "mpc"], type=name_type(CONTROLLERS, "baseline"),
-                    metavar=metavar(CONTROLLERS), help="horizontal lines (default: the trim LQR and the planner)")  # fmt: skip
+    ap.add_argument(
+        "--baselines",
+        nargs="*",
+        default=["trim_lqr", "mpc"],
+        type=name_type(CONTROLLERS, "baseline"),
+        metavar=metavar(CONTROLLERS),
+        help="horizontal lines (default: the trim LQR and the planner)",
+    )
     a = ap.parse_args(argv)
     if a.out.exists() and not a.overwrite:
         print(f"python -m training.curves: error: {a.out} exists: pass --overwrite to replace it", flush=True)

@@ -107,8 +107,9 @@ def run_job(args: argparse.Namespace, out: Path) -> int:
         record = train_agent(args, out, config)
         policies.append(str(out / "agent" / "model.zip"))
     print(f"[2/4] evaluation, {args.episodes} episodes per policy")
+    # The job replaces its own previous evaluation (overwrite).
     summary = evaluate(policies, "ride", args.episodes, out=out, num_threads=args.num_threads, config=config,
-                       progress=not args.no_progress, overwrite=True)  # the job replaces its own previous evaluation  # fmt: skip
+                       progress=not args.no_progress, overwrite=True)  # fmt: skip
     figures = draw_figures(args, out, policies, config)
     print("[4/4] the paper's scenario (θ̇w(0) = 10π rad/s)")
     paper = run_paper(
@@ -116,8 +117,9 @@ def run_job(args: argparse.Namespace, out: Path) -> int:
     )  # its own previous one
     wall = time.perf_counter() - t0
     train_record = record and {k: record.get(k) for k in ("wall_s", "timesteps_done", "final_eval", "out")}
-    write_json(out / "main.json", {"wall_s": wall, "episodes": args.episodes, "timesteps": args.timesteps,
-                                   "train": train_record, "summary": summary, "figures": figures, "paper": paper})  # fmt: skip
+    job = {"wall_s": wall, "episodes": args.episodes, "timesteps": args.timesteps, "train": train_record,
+           "summary": summary, "figures": figures, "paper": paper}  # fmt: skip
+    write_json(out / "main.json", job)
     print(f"\nDone in {wall:.0f} s: {out}/summary.md, {out}/figures/, {out}/paper/paper.md")
     return 0
 

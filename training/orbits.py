@@ -113,8 +113,11 @@ def rides(tau_t_max: float, seconds: float = 10.0) -> None:
         elif run.get("stopped"):
             verdict = f"stopped at {t[-1]:.3f} s: {run['stopped']}"
         else:
-            verdict = (f"rides {t[-1]:.1f} s (least saddle force {np.min(run['f_saddle']):.0f} N, "
-                       f"largest |cp| {np.max(np.abs(run['cp'])) * 1000:.0f} mm, least pedal force {np.min(run['pedal_forces']):.1f} N)")  # fmt: skip
+            verdict = (
+                f"rides {t[-1]:.1f} s (least saddle force {np.min(run['f_saddle']):.0f} N, "
+                f"largest |cp| {np.max(np.abs(run['cp'])) * 1000:.0f} mm, "
+                f"least pedal force {np.min(run['pedal_forces']):.1f} N)"
+            )
         print(f"  from {name}: {verdict}", flush=True)
 
 
@@ -189,18 +192,22 @@ def main(argv: Sequence[str] | None = None) -> int:
         rows, at_paper = sweep(t, a.start, a.step, a.stop)
         curves[t] = rows
         top = rows[-1] if rows else None
+        peaks = (
+            f" (peak τt {top['peak_tau_t']:.0f}, τb {top['peak_tau_b']:.0f} N·m, "
+            f"least f_saddle {top['min_f_saddle']:.0f} N)"
+            if top
+            else ""
+        )
         print(
-            f"tau_t_max {t:5.0f} N·m: highest ω {top['omega'] if top else float('nan'):5.1f} rad/s"
-            + (f" (peak τt {top['peak_tau_t']:.0f}, τb {top['peak_tau_b']:.0f} N·m, least f_saddle {top['min_f_saddle']:.0f} N)" if top else "")
-            + f"; orbit at 10π: {'yes' if at_paper else 'no'}",
+            f"tau_t_max {t:5.0f} N·m: highest ω {top['omega'] if top else float('nan'):5.1f} rad/s{peaks}"
+            f"; orbit at 10π: {'yes' if at_paper else 'no'}",
             flush=True,
-        )  # fmt: skip
+        )
         if at_paper and least_at_paper is None:
             least_at_paper = t
     draw(curves, a.out)
-    print(
-        f"least tau_t_max with an orbit at 10π: {least_at_paper if least_at_paper is not None else 'none of those tried'}"
-    )
+    least = least_at_paper if least_at_paper is not None else "none of those tried"
+    print(f"least tau_t_max with an orbit at 10π: {least}")
     print(f"wrote {a.out}")
     return 0
 

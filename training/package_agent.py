@@ -10,9 +10,10 @@ first ``--episodes`` episodes of the test stream, then writes ``envs/unirider/ag
 ``vec_normalize.pkl`` (the names ``huggingface_sb3`` gives them), the run's ``config.json``
 (plus ``env_id`` and the ``command`` that trained it), ``results.json`` (survival, length and
 return with their 95 % intervals, in ``huggingface_sb3``'s keys too, and the first
-``CHECK_EPISODES`` episodes, with the first two falls among them, one by one, which ``tests/test_shipped_agents.py`` re-runs), the
-model card ``README.md`` (Hugging Face's YAML front matter: library, tags, model-index) and
-``manifest.json`` last. Only runs whose ``env_id`` is the latest version are packaged.
+``CHECK_EPISODES`` episodes, with the first two falls among them, one by one, which
+``tests/test_shipped_agents.py`` re-runs), the model card ``README.md`` (Hugging Face's YAML
+front matter: library, tags, model-index) and ``manifest.json`` last. Only runs whose
+``env_id`` is the latest version are packaged.
 """
 
 from __future__ import annotations
@@ -107,6 +108,8 @@ def card_body(name: str, cfg: dict[str, Any], results: dict[str, Any]) -> str:
     survival = (
         f"{100 * s['survival_rate']:.1f} % [{100 * s['survival_ci95'][0]:.1f}, {100 * s['survival_ci95'][1]:.1f}]"
     )
+    length = interval(s, "mean_length_s", "mean_length_s_ci95")
+    mean_return = interval(s, "mean_return", "mean_return_ci95", digits=1)
     algo = cfg["algo"].upper()
     residual = canonical(cfg.get("residual", "none"))
     what = (
@@ -139,7 +142,7 @@ bootstrap 95 % intervals over the episodes:
 
 | survival | mean length (s) | mean return |
 |---|---|---|
-| {survival} | {interval(s, "mean_length_s", "mean_length_s_ci95")} | {interval(s, "mean_return", "mean_return_ci95", digits=1)} |
+| {survival} | {length} | {mean_return} |
 
 Reproduce: `python -m unirider.evaluation --policy agent:{name} --episodes {s["episodes"]} --against trim_lqr`.
 
@@ -256,7 +259,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     s = r["summary"]
     print(
-        f"{out}: survival {s['survival_rate']:.3f} {s['survival_ci95']}, return {r['mean_reward']:.1f} ± {r['std_reward']:.1f}"
+        f"{out}: survival {s['survival_rate']:.3f} {s['survival_ci95']}, "
+        f"return {r['mean_reward']:.1f} ± {r['std_reward']:.1f}"
     )
     return 0
 

@@ -233,24 +233,31 @@ def sweep_markdown(speeds: dict[str, Any], time_limit: float) -> str:
     return "\n".join(lines)
 
 
+def _yes(b: bool) -> str:
+    return "yes" if b else "no"
+
+
+def _fine(f: dict[str, Any]) -> str:
+    """The 1 ms correlation of a run that has one (``fine_phase``), else nothing."""
+    return f"; {f['fine_corr_mbp_w_mbp_h']:+.2f} at 1 ms, {f['fine_samples']} samples" if "fine_samples" in f else ""
+
+
 def markdown(results: dict[str, dict[str, Any]]) -> str:
-    yes = lambda b: "yes" if b else "no"  # noqa: E731
-    fine = lambda f: (
-        f"; {f['fine_corr_mbp_w_mbp_h']:+.2f} at 1 ms, {f['fine_samples']} samples" if "fine_samples" in f else ""
-    )  # noqa: E731
     lines = [
-        "| run | start | pedal rule | upright? (time, end) | τt ≥ 0? (min τtL, τtR N·m) | F > 0? (min f_saddle, F eq. 32, N) "
-        "| MBP_w vs MBP_h (corr) | MBP/CP crossings (per s) |",
+        "| run | start | pedal rule | upright? (time, end) | τt ≥ 0? (min τtL, τtR N·m) "
+        "| F > 0? (min f_saddle, F eq. 32, N) | MBP_w vs MBP_h (corr) | MBP/CP crossings (per s) |",
         "|---|---|---|---|---|---|---|---|",
     ]
     for label, f in results.items():
         if label == "mpc_sweep":
             continue
         lines.append(
-            f"| {label} | {f['start']} | {f['pedal_mode']} | {yes(f['upright'])} ({f['length_s']:.2f} s, {f['termination']}) "
-            f"| {yes(f['tau_t_positive'])} ({f['min_tau_tL']:.1f}, {f['min_tau_tR']:.1f}) "
-            f"| {yes(f['f_positive'])} ({f['min_f_saddle']:.0f}, {f['min_f_paper']:.0f}) "
-            f"| {'opposite' if f['mbp_w_h_opposite_phase'] else 'not opposite'} ({f['corr_mbp_w_mbp_h']:+.2f}, {f['samples']} samples{fine(f)}) "
+            f"| {label} | {f['start']} | {f['pedal_mode']} "
+            f"| {_yes(f['upright'])} ({f['length_s']:.2f} s, {f['termination']}) "
+            f"| {_yes(f['tau_t_positive'])} ({f['min_tau_tL']:.1f}, {f['min_tau_tR']:.1f}) "
+            f"| {_yes(f['f_positive'])} ({f['min_f_saddle']:.0f}, {f['min_f_paper']:.0f}) "
+            f"| {'opposite' if f['mbp_w_h_opposite_phase'] else 'not opposite'} "
+            f"({f['corr_mbp_w_mbp_h']:+.2f}, {f['samples']} samples{_fine(f)}) "
             f"| {f['crossings']} ({f['crossings_per_s']:.1f}) |"
         )
     return "\n".join(lines)

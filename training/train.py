@@ -25,10 +25,10 @@ The run is written into a temporary folder beside ``--out`` and renamed onto it 
 completes, so an interrupted run leaves nothing half-written. An existing non-empty ``--out`` is
 refused unless ``--overwrite`` is given; the old run is then replaced at that last moment.
 
-``--residual trim_lqr`` (or its older name ``lqr``): the in-batch trim-scheduled LQR (spec §8.2) produces the command and the
-agent's action is added to it, scaled by ``--action-scale`` (shipped default 0.3, so an action
-of ±1 is ±45 N·m; 0.1 where no shipped entry sets it; unscaled, an exploration noise of 0.08·τmax already makes the LQR
-fall).
+``--residual trim_lqr`` (or its older name ``lqr``): the in-batch trim-scheduled LQR (spec §8.2)
+produces the command and the agent's action is added to it, scaled by ``--action-scale``
+(shipped default 0.3, so an action of ±1 is ±45 N·m; 0.1 where no shipped entry sets it;
+unscaled, an exploration noise of 0.08·τmax already makes the LQR fall).
 """
 
 from __future__ import annotations
@@ -423,7 +423,7 @@ def train_into(cfg: TrainConfig, work: Path) -> dict[str, Any]:
 
     torch.set_num_threads(cfg.torch_threads)
     try:
-        import tensorboard  # noqa: F401
+        import tensorboard  # noqa: F401 (only whether it imports: SB3 logs to it then)
 
         tb = str(work / "tb")
     except ImportError:
@@ -551,7 +551,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     final = record.get("final_eval") or {}
     print(
         f"saved {record['out']}/model.zip: {record['timesteps_done']} timesteps in {record['wall_s']:.0f} s; "
-        f"eval survival {final.get('survival_rate', float('nan')):.2f}, mean length {final.get('mean_length_s', float('nan')):.2f} s"
+        f"eval survival {final.get('survival_rate', float('nan')):.2f}, "
+        f"mean length {final.get('mean_length_s', float('nan')):.2f} s"
     )
     return 0
 

@@ -90,7 +90,8 @@ class EnvOptions:
             # it when refused (TorchRL's GymEnv and its ``frameskip``) match on it.
             names = ", ".join(repr(name) for name in unknown)
             raise TypeError(
-                f"got an unexpected keyword argument {names}: unknown environment option(s) (known: {', '.join(OPTION_NAMES)})"
+                f"got an unexpected keyword argument {names}: unknown environment option(s) "
+                f"(known: {', '.join(OPTION_NAMES)})"
             )
         return cls(task=task, **options)
 
@@ -239,7 +240,7 @@ def info_dict(row: np.ndarray) -> dict[str, Any]:
     """One rider's info row as a dict of Python scalars."""
     values = row.tolist()
     out: dict[str, Any] = {}
-    for name, v in zip(INFO_NAMES, values):
+    for name, v in zip(INFO_NAMES, values, strict=True):
         if name in _BOOL_INFO:
             out[name] = v != 0.0
         elif name in _INT_INFO:
@@ -356,8 +357,9 @@ class IwaseAstromEnv(gym.Env[np.ndarray, np.ndarray]):
     Entries 13–16 are evaluated at the new state with the step's command held (at reset:
     with the start posture's trim torques). Every bound is finite: angles at twice their
     termination limit (a terminal state can overshoot it), rates and forces at generous clips
-    that only a failing rider reaches. Values are clipped into the box and are never NaN. The layout is shared with the baseline
-    controllers' ``predict`` (``rust/unirider/src/observation.rs``).
+    that only a failing rider reaches. Values are clipped into the box and are never NaN. The
+    layout is shared with the baseline controllers' ``predict``
+    (``rust/unirider/src/physics/observation.rs``).
 
     ## Rewards
 
@@ -365,12 +367,19 @@ class IwaseAstromEnv(gym.Env[np.ndarray, np.ndarray]):
 
     | term | value | default weight |
     |---|---|---|
-    | upright | ``w_upright · exp(−½[((θs − θs*)/σs)² + ((θb − θb*)/σb)²])``, trim posture θs*, θb* at the current crank angle and speed (the orbit's with ``start="orbit"``, the ``cruise`` task's) | 1.0, σs = 0.05 rad, σb = 0.1 rad |
-    | speed | ``w_speed · exp(−½(r_w (θ̇w − ω_ref)/σv)²)`` (``balance``: ω_ref = 0, the wheel near rest) | 0.5, σv = 0.25 m/s |
-    | crossing | ``w_crossing`` for the first MBP/CP crossing (mbp − cp passing from below −ε to above +ε or back, ε = ``crossing_epsilon`` = 2 mm) of each ``crossing_window`` on the episode clock | 2.0, 0.5 s |
+    | upright | ``w_upright · exp(−½[((θs − θs*)/σs)² + ((θb − θb*)/σb)²])`` | 1.0, σs = 0.05 rad, σb = 0.1 rad |
+    | speed | ``w_speed · exp(−½(r_w (θ̇w − ω_ref)/σv)²)`` | 0.5, σv = 0.25 m/s |
+    | crossing | ``w_crossing`` for the first MBP/CP crossing of each ``crossing_window`` | 2.0, 0.5 s |
     | effort | ``−w_effort · mean_k (τ_k/τ_k,max)²`` over the applied torques (sub-step mean) | 0.2 |
-    | action rate | ``−mean_k [w_action_rate ((a_k − a_k,prev)/2)² + w_action_rate_abs abs(a_k − a_k,prev)/2]`` | 0.2, 3.0 |
-    | violation | ``−w_violation · pedal_violation / W − w_pull · mean_k abs(τ_k − τ_k,applied)/τ_k,max`` (what the pedal rule removed) | 1.0, 2.0 |
+    | action rate | ``−mean_k [w_action_rate (Δa_k/2)² + w_action_rate_abs abs(Δa_k)/2]`` | 0.2, 3.0 |
+    | violation | ``−w_violation · pedal_violation / W − w_pull · mean_k abs(τ_k − τ_k,applied)/τ_k,max`` | 1.0, 2.0 |
+
+    θs*, θb* are the trim posture at the current crank angle and speed (the orbit's with
+    ``start="orbit"``, as on the ``cruise`` task); on ``balance`` ω_ref = 0, the wheel near
+    rest. A crossing is mbp − cp passing from below −ε to above +ε or back (ε =
+    ``crossing_epsilon`` = 2 mm), its window on the episode clock. Δa_k = a_k − a_k,prev, the
+    change of the action from the previous step. The violation term is what the pedal rule
+    removed.
 
     An upright rider at the reference speed earns about 1.5 per step (150 per second). No
     scripted dither earns more per step than the plain trim LQR (docs/results.md).
@@ -387,10 +396,11 @@ class IwaseAstromEnv(gym.Env[np.ndarray, np.ndarray]):
     run, no speed noise; ``config={"start": "upright"}`` starts with every angle 0 as the
     paper does); ``"push"`` is ``"ride"`` with pushes on the upper body (``push_*`` fields,
     ``info["push_force"]``); ``"track"`` changes the reference speed during the episode
-    (0–1.5 m/s, ``speed_profile``; docs/environment.md). ``"cruise"`` rides at human cadences, 2.0, 2.5, …, 5.0 m/s (about 9–22 rad/s),
-    and starts on that speed's periodic orbit (``unirider.control.orbit``) at a uniformly
-    random step of its revolution plus the same noise; its upright term measures θs and θb
-    from the orbit's posture at the crank angle instead of the trim's.
+    (0–1.5 m/s, ``speed_profile``; docs/environment.md). ``"cruise"`` rides at human cadences,
+    2.0, 2.5, …, 5.0 m/s (about 9–22 rad/s), and starts on that speed's periodic orbit
+    (``unirider.control.orbit``) at a uniformly random step of its revolution plus the same
+    noise; its upright term measures θs and θb from the orbit's posture at the crank angle
+    instead of the trim's.
 
     ## Episode End
 

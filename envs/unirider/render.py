@@ -235,8 +235,12 @@ class Renderer:
         img = Image.new("RGB", (self.width * ss, self.height * ss), _BACKGROUND)
         d = ImageDraw.Draw(img)
         x0 = float(fig.wheel[0])
-        px = lambda v: self._px(v, x0)  # noqa: E731
-        lw = lambda w: max(1, round(w * ss))  # noqa: E731
+
+        def px(v: np.ndarray) -> np.ndarray:
+            return self._px(v, x0)
+
+        def lw(w: float) -> int:
+            return max(1, round(w * ss))
 
         # Ground, moving under the wheel: ticks every 0.25 m of world x.
         d.line([(0, self.ground_px), (self.width * ss, self.ground_px)], fill=_GROUND, width=lw(2))

@@ -42,7 +42,7 @@ def require_ray(what: str) -> None:
     """Imports Ray, or raises ``ModuleNotFoundError`` saying that ``what`` needs it and how to
     install it (instead of a bare ``No module named 'ray'``)."""
     try:
-        import ray  # noqa: F401
+        import ray  # noqa: F401 (only whether it imports)
     except ImportError as e:
         raise ModuleNotFoundError(f"{what} needs Ray RLlib, which is not installed: {INSTALL_HINT}", name="ray") from e
 

@@ -2,7 +2,8 @@
 
     python -m unirider.evaluation.bodies table   # the tables of docs/bodies.md: from_body(1.70, 60)
                                                  # against the defaults, and a few bodies' parameters
-    python -m unirider.evaluation.bodies grid --policy trim_lqr --policy runs/ppo-ride-residual-lqr-bodies-s0/model.zip \\
+    python -m unirider.evaluation.bodies grid --policy trim_lqr \\
+        --policy runs/ppo-ride-residual-lqr-bodies-s0/model.zip \\
         --episodes 16 --out results/bodies   # survival heat maps over height × mass
     python -m unirider.evaluation.bodies summary results/bodies/grid.json   # survival by region, with intervals
 
@@ -374,8 +375,10 @@ def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.eval
         with claim_out(out, args.overwrite, GRID_FILES):  # held to the end: a second grid into it is refused
             policies = [p for _, p in load_all(specs, args.trust)]
             t0 = time.perf_counter()
-            result = evaluate_grid(policies, heights, masses, args.task, args.episodes, chosen_seed(args),
-                                   args.num_threads, progress=args.progress, executor=cluster.from_args(args))  # fmt: skip
+            result = evaluate_grid(
+                policies, heights, masses, args.task, args.episodes, chosen_seed(args), args.num_threads,
+                progress=args.progress, executor=cluster.from_args(args),
+            )  # fmt: skip
             result["wall_s"] = time.perf_counter() - t0
             files: dict[str, str | bytes] = {"grid.json": json_text(result)}
             for p in policies:

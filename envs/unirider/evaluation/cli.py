@@ -103,7 +103,8 @@ def result_files(
     files["evaluation.json"] = json_text(meta)
     files["summary.md"] = (
         f"Task `{meta['task']}`, {episodes_text(meta)}: episode i is rider i reset with seed + i. "
-        f"Survival with its Wilson 95 % interval, mean length with a bootstrap 95 % interval over the episodes.\n\n{table}\n"
+        "Survival with its Wilson 95 % interval, mean length with a bootstrap 95 % interval over the episodes."
+        f"\n\n{table}\n"
     )
     if comparison is not None:
         files.update(comparison_files(comparison))

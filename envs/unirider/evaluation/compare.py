@@ -96,7 +96,11 @@ def describe_episodes(ids: Sequence[tuple[int, int]]) -> str:
     idx = [i for _, i in ids]
     if len(seeds) == 1 and idx == list(range(idx[0], idx[0] + len(idx))):
         return episode_span(seeds[0], idx[0], len(idx))
-    return f"{len(ids)} episodes of seed{'s' if len(seeds) > 1 else ''} {', '.join(map(str, seeds))} (indices {min(idx)}–{max(idx)}, not one span)"
+    plural = "s" if len(seeds) > 1 else ""
+    return (
+        f"{len(ids)} episodes of seed{plural} {', '.join(map(str, seeds))} "
+        f"(indices {min(idx)}–{max(idx)}, not one span)"
+    )
 
 
 # --------------------------------------------------------------------------------------------
@@ -335,7 +339,8 @@ def compare(
         against = names.pop() if len(names) == 1 else against
     if not refs:
         raise ValueError(
-            f"no policy named {against!r} to compare against (have {', '.join(p.label for p in policies)}): name one with --against"
+            f"no policy named {against!r} to compare against (have {', '.join(p.label for p in policies)}): "
+            "name one with --against"
         )
     others = [p for p in policies if p not in refs]
     groups = [*groups, *(seed_groups(others) if group_seeds else [])]
@@ -372,7 +377,8 @@ def markdown(result: dict[str, Any]) -> str:
         f"Paired against `{ref}` on {result['episodes']}. Survival: Wilson 95 % interval; difference "
         "(percentage points): Newcombe's paired 95 % interval; p: exact McNemar test.",
         "",
-        f"| policy | survival | {ref} survival | difference (points) | discordant: only policy / only {ref} survived | McNemar p |",
+        f"| policy | survival | {ref} survival | difference (points) "
+        f"| discordant: only policy / only {ref} survived | McNemar p |",
         "|---|---|---|---|---|---|",
     ]
     for p in result["pairs"]:
@@ -385,15 +391,16 @@ def markdown(result: dict[str, Any]) -> str:
     for g in result["groups"]:
         line = f"**{g['group']} ({g['seeds']} seeds): IQM survival {_pct(g['iqm_survival'], g['iqm_survival_ci95'])}"
         if g.get("reference"):
-            line += f", {_points(g['iqm_survival_difference'], g['iqm_survival_difference_ci95'])} points against {g['reference']}"
-        line += f"; IQM mean length {g['iqm_length_s']:.2f} s [{g['iqm_length_s_ci95'][0]:.2f}, {g['iqm_length_s_ci95'][1]:.2f}]**"
+            difference = _points(g["iqm_survival_difference"], g["iqm_survival_difference_ci95"])
+            line += f", {difference} points against {g['reference']}"
+        lo, hi = g["iqm_length_s_ci95"]
+        line += f"; IQM mean length {g['iqm_length_s']:.2f} s [{lo:.2f}, {hi:.2f}]**"
         lines += ["", line + " (IQM over runs, two-stage bootstrap over runs and episodes).", ""]
         lines += ["| run | training seed | survival | mean length (s) |", "|---|---|---|---|"]
         for r in g["per_run"]:
             seed = "–" if r["training_seed"] is None else r["training_seed"]
-            lines.append(
-                f"| {r['policy']} | {seed} | {_pct(r['survival_rate'], r['survival_ci95'])} | {r['mean_length_s']:.2f} |"
-            )
+            survival = _pct(r["survival_rate"], r["survival_ci95"])
+            lines.append(f"| {r['policy']} | {seed} | {survival} | {r['mean_length_s']:.2f} |")
     return "\n".join(lines) + "\n"
 
 
@@ -416,8 +423,14 @@ def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.eval
         help="evaluation folders of unirider.evaluation (or their summary.json)",
     )
     ap.add_argument("--against", default="trim_lqr", help="the reference policy's name (default trim_lqr)")
-    ap.add_argument("--group", type=parse_group, action="append", default=[], metavar="NAME=MEMBER,…",
-                    help="runs of one method (policy names, input folders or run folders), aggregated by IQM (repeatable)")  # fmt: skip
+    ap.add_argument(
+        "--group",
+        type=parse_group,
+        action="append",
+        default=[],
+        metavar="NAME=MEMBER,…",
+        help="runs of one method (policy names, input folders or run folders), aggregated by IQM (repeatable)",
+    )
     ap.add_argument(
         "--group-seeds", action="store_true", help="group the agents whose names differ only in a trailing -s<seed>"
     )

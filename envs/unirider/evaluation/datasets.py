@@ -157,8 +157,11 @@ def policy_actor(policy: Policy) -> Actor:
             f"{policy.name} acts on the in-batch controller {policy.controller!r}: a dataset holds the plain "
             "environment's actions (the whole command), so use a baseline name or an agent that rides alone"
         )
-    act = lambda env, seed: lambda obs: np.asarray(policy.act(obs[None]), np.float32).reshape(3)  # noqa: E731
-    return Actor(policy.name, act, policy)
+
+    def start(env: Any, seed: int) -> Callable[[np.ndarray], np.ndarray]:
+        return lambda obs: np.asarray(policy.act(obs[None]), np.float32).reshape(3)
+
+    return Actor(policy.name, start, policy)
 
 
 def dataset_actor(spec: str, trust: bool = False, policy: Policy | None = None) -> Actor:
@@ -418,14 +421,17 @@ def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.eval
     if not is_baseline(args.policy) and args.policy != "random":
         limit_torch_threads()
     try:
-        r = write_dataset(args.policy, args.out, args.episodes, args.task, args.seed, args.info, args.dataset_id, args.config,
-                          num_threads=args.num_threads, overwrite=args.overwrite, trust=args.trust,
-                          progress=args.progress, executor=cluster.from_args(args))  # fmt: skip
+        r = write_dataset(
+            args.policy, args.out, args.episodes, args.task, args.seed, args.info, args.dataset_id, args.config,
+            num_threads=args.num_threads, overwrite=args.overwrite, trust=args.trust,
+            progress=args.progress, executor=cluster.from_args(args),
+        )  # fmt: skip
     except (ValueError, OSError, ImportError) as e:
         print(f"{prog}: error: {e}", file=sys.stderr)
         return 2
     print(
-        f"{r['out']}: {r['id']}, {r['episodes']} episodes, {r['steps']} steps, {r['bytes'] / 1e6:.1f} MB in {r['wall_s']:.1f} s"
+        f"{r['out']}: {r['id']}, {r['episodes']} episodes, {r['steps']} steps, "
+        f"{r['bytes'] / 1e6:.1f} MB in {r['wall_s']:.1f} s"
     )
     return 0
 

@@ -8,8 +8,8 @@ Writes ``fig11_angles.png`` (θs, θh, θb), ``fig12_wheel.png`` (θw), ``fig13_
 (MBP_w, MBP_h, MBP_b), ``fig16_mbp_cp.png`` (MBP and CP against time, and MBP against CP),
 ``episode.npz`` (the recorded arrays) and ``animation.gif``, ``animation.mp4`` or both
 (``--animation gif|mp4|both|none``) from the environment's renderer (MP4 through imageio's
-ffmpeg plugin: ``pip install 'unirider[video]'``). The episode is episode ``--episode`` of the test stream (``--stream``, or ``--seed``):
-the same start as that row of ``unirider.evaluation``.
+ffmpeg plugin: ``pip install 'unirider[video]'``). The episode is episode ``--episode`` of the
+test stream (``--stream``, or ``--seed``): the same start as that row of ``unirider.evaluation``.
 """
 
 from __future__ import annotations
@@ -140,7 +140,7 @@ def fig15_mbp_parts(ep: Episode, w: slice, path: Path) -> None:
     fig, ax = _axes()
     t = ep.t[w]
     parts = [1000 * ep.col(name)[w] for name in ("mbp_w", "mbp_h", "mbp_b")]
-    for values, label in zip(parts, [r"MBP$_w$", r"MBP$_h$", r"MBP$_b$"]):
+    for values, label in zip(parts, [r"MBP$_w$", r"MBP$_h$", r"MBP$_b$"], strict=True):
         ax.plot(t, values, label=label)
     _clip_axis(ax, _robust_limit(*parts), *parts)
     ax.axhline(0, color="k", lw=0.5)

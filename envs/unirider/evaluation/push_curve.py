@@ -134,7 +134,7 @@ def tolerance(impulses: Sequence[float], rates: Sequence[float], threshold: floa
     """The largest impulse up to which every impulse's rate is ≥ ``threshold`` (the grid in
     ascending order); None if the first already falls short."""
     best = None
-    for j, r in sorted(zip(impulses, rates)):
+    for j, r in sorted(zip(impulses, rates, strict=True)):
         if not r >= threshold:  # NaN (nothing to recover) falls short too
             break
         best = j
@@ -174,8 +174,9 @@ def curve(
             )
         k, kept = int(ok.sum()), int((ok & unpushed).sum())
         points.append({
-            "impulse": j, "episodes": episodes, "survived": k, "rate": k / episodes, "rate_ci95": list(wilson(k, episodes)),
-            "recovered": kept / base if base else float("nan"), "recovered_ci95": list(wilson(kept, base)), "run": ran,
+            "impulse": j, "episodes": episodes, "survived": k, "rate": k / episodes,
+            "rate_ci95": list(wilson(k, episodes)), "recovered": kept / base if base else float("nan"),
+            "recovered_ci95": list(wilson(kept, base)), "run": ran,
         })  # fmt: skip
         dead = dead or k == 0
     return {"points": points, "unpushed_survived": base, "tolerance": tolerance(grid, [p["recovered"] for p in points])}
@@ -300,7 +301,10 @@ def curve_files(
         "params": params or {},
         **({"ray": executor.record()} if executor is not None else {}),
     }
-    text = f"One push at {PUSH_TIME:g} s (0.1 s, forward or backward), episodes end at {CURVE_TIME_LIMIT:g} s; {episode_span(seed, 0, episodes)}.\n\n{table}\n"
+    text = (
+        f"One push at {PUSH_TIME:g} s (0.1 s, forward or backward), episodes end at {CURVE_TIME_LIMIT:g} s; "
+        f"{episode_span(seed, 0, episodes)}.\n\n{table}\n"
+    )
     return {
         "push_curve.json": json_text(result),
         "push_curve.md": text,

@@ -232,7 +232,11 @@ def record_episode(stream: Any, ep: Episode, model: Any, colour: Sequence[int]) 
     scene = scene_columns(ep, model)
     # What does not change along the episode is logged once, static: the wheel's rim and the
     # ground line (the camera follows the axle), every colour, the marks' sizes and labels.
-    static = lambda path, *archetypes: [stream.log(path, a, static=True) for a in archetypes]  # noqa: E731
+
+    def static(path: str, *archetypes: Any) -> None:
+        for a in archetypes:
+            stream.log(path, a, static=True)
+
     r_w = float(model.params["r_w"])
     rim = _flip(circle(np.array([0.0, r_w]), r_w), 0.0)
     static(f"{base}/scene/rim", rr.LineStrips2D([rim], colors=[PART_COLOURS["wheel"]]))
@@ -370,7 +374,10 @@ def plot_values(ep: Episode, model: Any) -> dict[str, np.ndarray]:
     """The time series' values: (rows, components) per plot (``PLOTS``), read from the info
     rows the environment returned (``reward``: from step 1, the others from the reset)."""
     info = ep.info
-    cols = lambda names: info[:, [INFO[n] for n in names]]  # noqa: E731
+
+    def cols(names: Sequence[str]) -> np.ndarray:
+        return info[:, [INFO[n] for n in names]]
+
     r_w = model.params["r_w"] if ep.r_w is None else ep.r_w
     rewards = np.concatenate([ep.rewards[:, None], info[1:, [INFO[n] for n in REWARD_TERMS]]], axis=1)
     return {

@@ -203,7 +203,7 @@ def run_episodes(
             # go on counting.
             rows = batch.episode_stats()
             for i in np.flatnonzero(ended):
-                stats[i] = dict(zip(Batch.episode_stat_names, rows[i].tolist()))
+                stats[i] = dict(zip(Batch.episode_stat_names, rows[i].tolist(), strict=True))
         length[ended] = k
         terminated |= ended & term
         truncated |= ended & trunc

@@ -24,9 +24,10 @@ streams are disjoint: training seeds lie below 2**32 + num_envs, validation's in
 resets draw seeds below 2**63. (2) The core seeds xoshiro256++ from the key
 ``splitmix64(s ^ splitmix64(i))``, injectively (splitmix64's output function is a bijection),
 so two riders start alike only if their ``s ^ splitmix64(i)`` are equal: never for equal indices
-(then the seeds differ), and for different indices only by a 64-bit coincidence, which ``tests/test_comparison.py`` rules out
-exhaustively for the first 10 000 episodes of each stream against each other and against every
-training rider (any seed < 2**32, up to 1024 riders). (3) A training rider's later episodes
+(then the seeds differ), and for different indices only by a 64-bit coincidence, which
+``tests/test_comparison.py`` rules out exhaustively for the first 10 000 episodes of each
+stream against each other and against every training rider (any seed < 2**32, up to 1024
+riders). (3) A training rider's later episodes
 are further along the xoshiro256++ stream started at its key (period 2**256 − 1): they start
 where a validation or test episode does only if that stream passes through another key's
 256-bit starting state, a chance of about 2**-200 for a billion training steps.
@@ -147,8 +148,12 @@ seed_type.__name__ = "seed"
 
 def add_stream_args(ap: argparse.ArgumentParser) -> None:
     """``--stream test|validation`` (default test) and ``--seed`` (any seed, overrides it)."""
-    ap.add_argument("--stream", choices=list(STREAMS), default="test",
-                    help="the episodes: test (the reported ones, default) or validation (the training callback's)")  # fmt: skip
+    ap.add_argument(
+        "--stream",
+        choices=list(STREAMS),
+        default="test",
+        help="the episodes: test (the reported ones, default) or validation (the training callback's)",
+    )
     ap.add_argument("--seed", type=seed_type, default=None, help="an explicit base seed instead of --stream's")
 
 

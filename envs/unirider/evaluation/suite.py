@@ -30,8 +30,9 @@ has no score for anyone.
 **The held-out test stream.** The suite's episodes are not the tasks' defaults: every episode
 draws its rider's body from the whole supported range (``SUITE_BODIES``: heights 1.15–2.10 m,
 masses 20–150 kg, on a 6 × 6 grid), which no shipped training recipe uses (they train the
-default body; ``cruise`` keeps the default body, ``DEFAULT_BODY_TASKS``), and ``push`` draws impulses from the whole range of the recovery curve (0–40 N·s,
-where the training default is 0–20). The score so measures generalization, as the randomized
+default body; ``cruise`` keeps the default body, ``DEFAULT_BODY_TASKS``), and ``push`` draws
+impulses from the whole range of the recovery curve (0–40 N·s, where the training default is
+0–20). The score so measures generalization, as the randomized
 second phase of the musculoskeletal challenges does. The episodes are those of ``--stream
 test`` (the default) or ``--seed``.
 
@@ -180,7 +181,7 @@ def scores(
         if not tasks:
             aggregate[p] = {"iqm": math.nan, "iqm_ci95": [math.nan, math.nan], "tasks": []}
             continue
-        stack = np.stack([r for r, t in zip(rs, per_task) if t in tasks], axis=1)  # (resamples, tasks)
+        stack = np.stack([r for r, t in zip(rs, per_task, strict=True) if t in tasks], axis=1)  # (resamples, tasks)
         # A resample where a task's floor and ceiling tie gives that task no score: left out.
         ok = np.isfinite(stack).all(axis=1)
         point = float(iqm(np.array([per_task[t][p]["score"] for t in tasks])))
@@ -223,9 +224,8 @@ def markdown(result: dict[str, Any]) -> str:
     for name in result["summary"]:
         a = result["scores"]["iqm"][name]
         iqm_text = "–" if math.isnan(a["iqm"]) else f"{a['iqm']:.2f} [{a['iqm_ci95'][0]:.2f}, {a['iqm_ci95'][1]:.2f}]"
-        lines.append(
-            f"| {name} | {tolerance_text(result['push_curve'][name]['tolerance'])} | {iqm_text} ({', '.join(a['tasks'])}) |"
-        )
+        tolerance = tolerance_text(result["push_curve"][name]["tolerance"])
+        lines.append(f"| {name} | {tolerance} | {iqm_text} ({', '.join(a['tasks'])}) |")
     return "\n".join(lines)
 
 
@@ -353,7 +353,8 @@ def run_suite(
         text = f"Held-out test episodes ({episode_span(seed, 0, episodes)} per task; {where}).\n\n{table}\n"
         files = {
             "suite.json": json_text(result), "suite.md": text, "suite_settings.json": json_text(settings),
-            "push_curve.json": json_text(curves), "push_curve.md": curve_markdown(curves) + "\n", "push_curve.png": figure(curves),
+            "push_curve.json": json_text(curves), "push_curve.md": curve_markdown(curves) + "\n",
+            "push_curve.png": figure(curves),
             "push_curve_settings.json": json_text({"episodes": curve_n, "seed": seed, "impulses": list(impulses)}),
         }  # fmt: skip
         write_files(Path(out), files, overwrite, SUITE_FILES)

@@ -23,6 +23,11 @@ def interval_text(value: float, ci: Sequence[float] | None, digits: int, scale: 
     return f"{text} [{scale * ci[0]:.{digits}f}, {scale * ci[1]:.{digits}f}]"
 
 
+def per_actuator(summary: dict[str, Any], key: str) -> str:
+    """``b / tL / tR``: a summary's ``key`` for each of the three actuators."""
+    return " / ".join(f"{summary[f'{key}_{n}']:.1f}" for n in TAU_NAMES)
+
+
 def markdown_table(summary: dict[str, dict[str, Any]]) -> str:
     """The comparison table (one row per policy), survival and mean length with their 95 %
     intervals (Wilson; bootstrap over episodes)."""
@@ -34,13 +39,12 @@ def markdown_table(summary: dict[str, dict[str, Any]]) -> str:
     sep = "|" + "---|" * (head.count("|") - 1)
     lines = [head, sep]
     for name, s in summary.items():
-        tri = lambda key: " / ".join(f"{s[f'{key}_{n}']:.1f}" for n in TAU_NAMES)  # noqa: E731
         survival = interval_text(s["survival_rate"], s.get("survival_ci95"), 0, 100, " %")
         length = interval_text(s["mean_length_s"], s.get("mean_length_s_ci95"), 2)
         lines.append(
             f"| {name} | {survival} | {length} "
             f"| {s['mean_abs_theta_s']:.3f} / {s['max_abs_theta_s']:.3f} | {s['crossings_per_s']:.2f} "
-            f"| {tri('mean_abs')} | {tri('peak_abs')} | {tri('rate_rms')} "
+            f"| {per_actuator(s, 'mean_abs')} | {per_actuator(s, 'peak_abs')} | {per_actuator(s, 'rate_rms')} "
             f"| {s['pedal_violations']} | {s['speed_rmse']:.3f} | {_num(s['work_per_m'], 1)} |"
         )
     return "\n".join(lines)

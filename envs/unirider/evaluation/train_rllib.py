@@ -300,7 +300,8 @@ def train_into(cfg: RLlibConfig, work: Path, effective: dict[str, Any], progress
             write_json(work / "results.json", {"iterations": results})
             if progress:
                 print(
-                    f"iteration {k}/{cfg.iterations}: {row['env_steps_sampled']} env steps in {row['time_this_iter_s']:.1f} s, "
+                    f"iteration {k}/{cfg.iterations}: {row['env_steps_sampled']} env steps "
+                    f"in {row['time_this_iter_s']:.1f} s, "
                     f"episode return {_fmt(row['episode_return_mean'])}, length {_fmt(row['episode_len_mean'])}",
                     flush=True,
                 )
@@ -435,8 +436,9 @@ def main(argv: Sequence[str] | None = None, prog: str = "unirider-rllib") -> int
         return 2
     last = record["results"][-1]
     print(
-        f"saved {record['out']}/checkpoint: {record['iterations_done']} iterations, {record['env_steps_sampled']} env steps "
-        f"in {record['wall_s']:.0f} s; last episode return {_fmt(last['episode_return_mean'])}, length {_fmt(last['episode_len_mean'])}"
+        f"saved {record['out']}/checkpoint: {record['iterations_done']} iterations, "
+        f"{record['env_steps_sampled']} env steps in {record['wall_s']:.0f} s; "
+        f"last episode return {_fmt(last['episode_return_mean'])}, length {_fmt(last['episode_len_mean'])}"
     )
     return 0
 

@@ -85,7 +85,10 @@ def scene_segments(rider: LiveRider) -> tuple[np.ndarray, np.ndarray, np.ndarray
     fig = rider.figure()
     info = rider.info
     names = rider.batch.info_names
-    at = lambda name: float(info[names.index(name)])  # noqa: E731
+
+    def at(name: str) -> float:
+        return float(info[names.index(name)])
+
     x0 = float(fig.wheel[0])
     segments: list[np.ndarray] = []
     colours: list[tuple[int, int, int]] = []
