@@ -192,6 +192,38 @@ def test_the_readme_is_a_front_page() -> None:
     assert (ROOT / "CONTRIBUTING.md").resolve() in {(ROOT / t.partition("#")[0]).resolve() for t in _links(text)}
 
 
+def _readme_commands() -> list[str]:
+    """The command lines of the README's first bash block: the main job, then the test command."""
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    block = re.search(r"```bash\n(.*?)```", text, re.S).group(1)
+    return [line for line in block.splitlines() if line.strip() and not line.lstrip().startswith("#")]
+
+
+#: The lint gates of the test command, in the order they run (the quick ones first).
+LINTERS = (
+    "cargo fmt --all -- --check",
+    ".venv/bin/ruff format --check .",
+    ".venv/bin/ruff check .",
+    "cargo clippy --workspace --all-targets --release -- -D warnings",
+)
+
+
+def test_ci_runs_the_readmes_test_command_linters_first() -> None:
+    """``.ci/run`` runs the README's test command as it is written, and that command lints
+    both languages before any suite runs (a lint failure fails fast)."""
+    commands = _readme_commands()
+    assert len(commands) == 2, f"README.md's first bash block: the main job and the test command, got {commands}"
+    test = commands[1]
+    ci = (ROOT / ".ci" / "run").read_text(encoding="utf-8").splitlines()
+    assert test in ci, f".ci/run does not run the README's test command:\n  {test}"
+    steps = [step.strip() for step in test.split("&&")]
+    assert all(gate in steps for gate in LINTERS), f"the test command lacks {[g for g in LINTERS if g not in steps]}"
+    gates = [steps.index(gate) for gate in LINTERS]
+    assert gates == sorted(gates), f"the linters run out of order: {steps}"
+    suites = [i for i, step in enumerate(steps) if step.startswith(("cargo test", ".venv/bin/python -m pytest"))]
+    assert suites and max(gates) < min(suites), f"a test suite runs before a linter: {steps}"
+
+
 def _quoted_commands() -> tuple[set[str], set[str]]:
     """(modules, console scripts) of every command quoted in the README, CONTRIBUTING.md and docs/."""
     modules: set[str] = set()
