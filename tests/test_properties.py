@@ -335,7 +335,7 @@ STATES = {
 def state_arguments(draw, names: tuple[str, ...] = ("q", "qd", "tau"), extra: dict[str, Arg] | None = None):
     """q, qd, tau (by `names`) around one of the valid states, with `extra` arguments."""
     q, qd, tau = STATES[draw(st.sampled_from(sorted(STATES)))]
-    spec = dict(zip(names, (q, qd, tau), strict=True))
+    spec = dict(zip(names, (q, qd, tau)[: len(names)], strict=True))  # names: the first two or all three
     spec.update(extra or {})
     return draw(arguments(spec))
 

@@ -164,58 +164,20 @@ def run_episodes(
         raise ValueError(f"episodes must be >= 1 (got {episodes})")
     check_episodes(seed, first, episodes)
     batch = episode_batch(episodes, task, policy.controller, seed, first, num_threads, config, params)
-    dt, limit = batch.config["control_period"], batch.config["time_limit"]
-    max_steps = batch.max_steps
     if progress is not None:
-        progress.reset(total=max_steps)
-    n = episodes
+        progress.reset(total=batch.max_steps)
     # One seed per episode (seed + index): the batch's first draw (the reference speed) of
     # riders sharing one seed is nearly the same, whatever their index.
-    batch.reset(seed=episode_seeds(seed, first, n))
-    bodies = [batch.rider_params(i) for i in range(n)] if batch.config.get("bodies") else [None] * n
-    # One row per step actually taken (memory follows the episodes, not the time limit): an
-    # hour-long limit would not fit preallocated.
-    obs = [np.array(batch.obs, np.float32)]
-    info = [np.array(batch.info, np.float64)]
-    states = [np.array(batch.states(), np.float64)]
-    actions: list[np.ndarray] = []
-    rewards: list[np.ndarray] = []
-    alive = np.ones(n, bool)
-    length = np.full(n, max_steps)
-    terminated = np.zeros(n, bool)
-    truncated = np.zeros(n, bool)
-    stats: list[dict[str, float]] = [{} for _ in range(n)]
-    k = 0
-    while k < max_steps and alive.any():
-        a = np.asarray(policy.act(obs[k]), np.float64)
-        a = np.where(alive[:, None], a, 0.0)
-        batch.step(a)
-        actions.append(np.array(a, np.float64).reshape(n, 3))
-        rewards.append(np.array(batch.rewards, np.float64).reshape(n))
-        k += 1
-        obs.append(np.array(batch.obs, np.float32))
-        info.append(np.array(batch.info, np.float64))
-        states.append(np.array(batch.states(), np.float64))
-        term, trunc = batch.terminated, batch.truncated
-        ended = alive & (term | trunc)
-        if ended.any():
-            # Read now: a rider that has ended is still stepped (autoreset is off) and would
-            # go on counting.
-            rows = batch.episode_stats()
-            for i in np.flatnonzero(ended):
-                stats[i] = dict(zip(Batch.episode_stat_names, rows[i].tolist(), strict=True))
-        length[ended] = k
-        terminated |= ended & term
-        truncated |= ended & trunc
-        alive &= ~ended
-        if progress is not None:
-            progress.update(1)
-    if progress is not None and k < max_steps:
-        progress.update(max_steps - k)
-    # (steps, riders, …) arrays; k ≥ 1 since every rider takes a first step. Each list goes
-    # once stacked: the trajectories are then held twice at most (stacked, and cut into
-    # episodes), not three times.
-    obs_, info_, states_, actions_, rewards_ = (_stacked(rows) for rows in (obs, info, states, actions, rewards))
+    batch.reset(seed=episode_seeds(seed, first, episodes))
+    bodies = [batch.rider_params(i) for i in range(episodes)] if batch.config.get("bodies") else [None] * episodes
+    rows = _ride(policy, batch, episodes, progress)
+    # (steps, riders, …) arrays; every rider takes a first step. Each list goes once stacked:
+    # the trajectories are then held twice at most (stacked, and cut into episodes), not three
+    # times.
+    obs, info, states, actions, rewards = (
+        _stacked(r) for r in (rows.obs, rows.info, rows.states, rows.actions, rows.rewards)
+    )
+    dt, limit = batch.config["control_period"], batch.config["time_limit"]
     return [
         Episode(
             index=first + i,
@@ -224,19 +186,92 @@ def run_episodes(
             task=task,
             control_period=dt,
             time_limit=limit,
-            obs=obs_[: length[i] + 1, i].copy(),
-            info=info_[: length[i] + 1, i].copy(),
-            states=states_[: length[i] + 1, i].copy(),
-            actions=actions_[: length[i], i].copy(),
-            rewards=rewards_[: length[i], i].copy(),
-            terminated=bool(terminated[i]),
-            truncated=bool(truncated[i]),
-            stats=stats[i],
+            obs=obs[: rows.length[i] + 1, i].copy(),
+            info=info[: rows.length[i] + 1, i].copy(),
+            states=states[: rows.length[i] + 1, i].copy(),
+            actions=actions[: rows.length[i], i].copy(),
+            rewards=rewards[: rows.length[i], i].copy(),
+            terminated=bool(rows.terminated[i]),
+            truncated=bool(rows.truncated[i]),
+            stats=rows.stats[i],
             r_w=None if bodies[i] is None else bodies[i]["r_w"],
             params=bodies[i],
         )
-        for i in range(n)
+        for i in range(episodes)
     ]
+
+
+@dataclass
+class _Rows:
+    """What a batch of ``n`` riders returned, one row per control step actually taken (memory
+    follows the episodes, not the time limit: an hour-long limit would not fit preallocated),
+    and how and when each rider's episode ended."""
+
+    obs: list[np.ndarray]
+    info: list[np.ndarray]
+    states: list[np.ndarray]
+    actions: list[np.ndarray]
+    rewards: list[np.ndarray]
+    alive: np.ndarray
+    length: np.ndarray
+    terminated: np.ndarray
+    truncated: np.ndarray
+    stats: list[dict[str, float]]
+
+    @classmethod
+    def after_reset(cls, batch: Any, n: int) -> _Rows:
+        return cls(
+            obs=[np.array(batch.obs, np.float32)],
+            info=[np.array(batch.info, np.float64)],
+            states=[np.array(batch.states(), np.float64)],
+            actions=[],
+            rewards=[],
+            alive=np.ones(n, bool),
+            length=np.full(n, batch.max_steps),
+            terminated=np.zeros(n, bool),
+            truncated=np.zeros(n, bool),
+            stats=[{} for _ in range(n)],
+        )
+
+    def step(self, batch: Any, a: np.ndarray, k: int) -> None:
+        """Records control step ``k`` (from 1), taken with actions ``a``, and who ended at it."""
+        n = len(self.alive)
+        self.actions.append(np.array(a, np.float64).reshape(n, 3))
+        self.rewards.append(np.array(batch.rewards, np.float64).reshape(n))
+        self.obs.append(np.array(batch.obs, np.float32))
+        self.info.append(np.array(batch.info, np.float64))
+        self.states.append(np.array(batch.states(), np.float64))
+        term, trunc = batch.terminated, batch.truncated
+        ended = self.alive & (term | trunc)
+        if ended.any():
+            # Read now: a rider that has ended is still stepped (autoreset is off) and would
+            # go on counting.
+            rows = batch.episode_stats()
+            for i in np.flatnonzero(ended):
+                self.stats[i] = dict(zip(Batch.episode_stat_names, rows[i].tolist(), strict=True))
+        self.length[ended] = k
+        self.terminated |= ended & term
+        self.truncated |= ended & trunc
+        self.alive &= ~ended
+
+
+def _ride(policy: Policy, batch: Any, n: int, progress: Any | None) -> _Rows:
+    """Steps the reset batch under ``policy`` until every rider's episode has ended (a rider
+    that has ended is stepped with a zero action)."""
+    rows = _Rows.after_reset(batch, n)
+    max_steps = batch.max_steps
+    k = 0
+    while k < max_steps and rows.alive.any():
+        a = np.asarray(policy.act(rows.obs[k]), np.float64)
+        a = np.where(rows.alive[:, None], a, 0.0)
+        batch.step(a)
+        k += 1
+        rows.step(batch, a, k)
+        if progress is not None:
+            progress.update(1)
+    if progress is not None and k < max_steps:
+        progress.update(max_steps - k)
+    return rows
 
 
 def _stacked(rows: list[np.ndarray]) -> np.ndarray:
