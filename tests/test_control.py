@@ -144,7 +144,8 @@ def test_a_controllers_predict_is_itself_at_its_own_speed(make):
 
 
 def test_the_controller_names_are_exported_once():
-    assert unirider._core.CONTROLLERS == control.CONTROLLERS == ("trim_lqr", "split_lqr", "mpc", "orbit_lqr")
+    assert unirider._core.CONTROLLERS == control.CONTROLLERS
+    assert control.CONTROLLERS[:4] == ("trim_lqr", "split_lqr", "mpc", "orbit_lqr")  # a new one comes after
     obs = observation([0.3, -0.05, -0.05, 0.0], [0.0] * 4, 0.0, 0.0)
     for name in control.CONTROLLERS:
         if name == "orbit_lqr":
