@@ -127,6 +127,10 @@ def test_learning_curves_take_either_name_for_a_baseline():
     assert curves.label("lqr") == curves.label("trim_lqr") == "trim LQR"
 
 
+def test_the_suites_tasks_are_the_cores():
+    assert set(suite.SUITE_TASKS) <= set(unirider.TASKS)
+
+
 def test_datasets_read_the_cores_tasks_and_controllers():
     assert set(datasets.CONTROLLER_CLASSES) == set(CONTROLLERS)
     task = next(a for a in datasets.parser()._actions if a.dest == "task")

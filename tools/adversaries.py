@@ -22,6 +22,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+from unirider._core import CONFIG_FIELDS
 from unirider.evaluation.policies import Policy
 from unirider.evaluation.rollouts import Episode, run_episodes
 from unirider.evaluation.stats import bootstrap_means, percentile_interval
@@ -171,7 +172,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--episodes", type=int, default=50)
     ap.add_argument("--version", type=int, default=None, help="the env version whose reward to use (default: latest)")
-    ap.add_argument("--actuator", choices=["direct", "muscle"], default=None)
+    actuators = next(f["names"] for f in CONFIG_FIELDS if f["name"] == "actuator")
+    ap.add_argument("--actuator", choices=actuators, default=None)
     args = ap.parse_args(argv)
     from unirider.env import version_config
 

@@ -21,6 +21,7 @@ import statistics
 import time
 from collections.abc import Sequence
 
+import unirider
 from unirider.evaluation.agents import limit_torch_threads, shipped_agents
 from unirider.evaluation.policies import is_baseline
 from unirider.viewer.live import LivePage
@@ -79,7 +80,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     ap.add_argument("--seconds", type=float, default=10.0, help="seconds of riding per policy (default 10)")
     ap.add_argument("--fps", type=float, default=FPS)
-    ap.add_argument("--task", default="ride")
+    ap.add_argument("--task", default="ride", choices=unirider.TASKS)
     ap.add_argument("--core", type=int, default=0, help="the core to pin the process to (default 0)")
     args = ap.parse_args(argv)
     if hasattr(os, "sched_setaffinity"):

@@ -10,13 +10,14 @@ from __future__ import annotations
 import argparse
 import time
 
+import unirider
 from unirider.evaluation.policies import baseline
 from unirider.evaluation.rollouts import run_episodes
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m tools.mpc_episode_time", description=__doc__.split("\n\n")[0])
-    ap.add_argument("task", nargs="?", default="ride")
+    ap.add_argument("task", nargs="?", default="ride", choices=unirider.TASKS)
     ap.add_argument("episodes", nargs="?", type=int, default=4)
     ap.add_argument("threads", nargs="?", type=int, default=2)
     args = ap.parse_args(argv)
