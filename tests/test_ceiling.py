@@ -54,11 +54,11 @@ def test_a_table_that_disagrees_is_found_out():
         "tasks": {"ride": json.loads(json.dumps(table["tasks"]["ride"]))},
     }
     assert ceiling.differences(got, table) == []
-    lqr = got["tasks"]["ride"]["ridden_by"]["lqr"]
-    got["tasks"]["ride"]["ridden_by"]["lqr"] = ("0" if lqr[0] == "1" else "1") + lqr[1:2]
+    lqr = got["tasks"]["ride"]["ridden_by"]["trim_lqr"]
+    got["tasks"]["ride"]["ridden_by"]["trim_lqr"] = ("0" if lqr[0] == "1" else "1") + lqr[1:2]
     got["tasks"]["ride"]["fingerprint"] = "0" * 32
     found = ceiling.differences(got, table)
-    assert len(found) == 2 and "test episodes changed" in found[0] and "lqr rides" in found[1]
+    assert len(found) == 2 and "test episodes changed" in found[0] and "trim_lqr rides" in found[1]
 
 
 def test_the_shipped_table_counts_only_for_its_own_episodes():

@@ -113,8 +113,8 @@ def test_a_policy_that_cannot_ride_a_task_scores_nan_there_with_its_reason_and_l
 def test_the_orbit_lqr_is_n_a_where_it_cannot_ride_and_any_other_error_still_stops_the_suite(monkeypatch):
     # The recovery curve is not under test (the orbit LQR's orbits at ride speeds take ~10 s to solve).
     monkeypatch.setattr(suite_module, "curve", lambda *args: {"points": [], "tolerance": None})
-    out = suite(["zero", "lqr", "orbit-lqr"], episodes=1, num_threads=1, floor="zero", references=["lqr"], impulses=[0.0],
-                tasks=("balance",), bodies=None, quiet=True)  # fmt: skip
+    out = suite(["zero", "lqr", "orbit-lqr"], episodes=1, num_threads=1, floor="zero", references=["lqr"],
+                impulses=[0.0], tasks=("balance",), bodies=None, quiet=True)  # fmt: skip
     reason = out["summary"]["orbit-lqr"]["balance"]["n/a"]
     assert "ω = 0.000 rad/s" in reason and "1 to 100 rad/s" in reason
     assert (

@@ -22,6 +22,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+from unirider._core import CONFIG_FIELDS
 from unirider.evaluation.policies import Policy
 from unirider.evaluation.rollouts import Episode, run_episodes
 from unirider.evaluation.stats import bootstrap_means, percentile_interval
@@ -119,7 +120,7 @@ def per_step(ep: Episode) -> float:
 
 
 def duel(lqr: list[Episode], adv: list[Episode], name: str) -> Duel:
-    both = [k for k, (a, b) in enumerate(zip(lqr, adv)) if a.truncated and b.truncated]
+    both = [k for k, (a, b) in enumerate(zip(lqr, adv, strict=True)) if a.truncated and b.truncated]
     gains = np.array([per_step(adv[k]) - per_step(lqr[k]) for k in both])
     ci = percentile_interval(bootstrap_means(gains))[:, 0] if len(both) > 1 else np.array([np.nan, np.nan])
     seconds = sum(ep.length_s for ep in adv)
@@ -143,7 +144,10 @@ def play(
     from unirider.env import make_batch
 
     names = list(make_batch(1, "ride", config=config, controller="trim_lqr").observation_names)
-    run = lambda p: run_episodes(p, "ride", episodes, seed, num_threads=num_threads, config=config)  # noqa: E731
+
+    def run(p: Policy) -> list[Episode]:
+        return run_episodes(p, "ride", episodes, seed, num_threads=num_threads, config=config)
+
     lqr = run(plain_lqr())
     duels = [duel(lqr, run(make()), make().name) for make in adversaries(names)]
     return duels, duel(lqr, lqr, "trim LQR")
@@ -168,7 +172,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--episodes", type=int, default=50)
     ap.add_argument("--version", type=int, default=None, help="the env version whose reward to use (default: latest)")
-    ap.add_argument("--actuator", choices=["direct", "muscle"], default=None)
+    actuators = next(f["names"] for f in CONFIG_FIELDS if f["name"] == "actuator")
+    ap.add_argument("--actuator", choices=actuators, default=None)
     args = ap.parse_args(argv)
     from unirider.env import version_config
 

@@ -88,7 +88,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = ap.parse_args(argv)
     limit_torch_threads()
     config = task_config("track") if args.held_out else task_config("track", None)
-    for spec in args.policy or ["lqr", "mpc", "agent:ppo-ride"]:
+    for spec in args.policy or ["trim_lqr", "mpc", "agent:ppo-ride"]:
         policy = load_policy(spec)
         eps = run_episodes(policy, "track", args.episodes, args.seed, num_threads=args.num_threads, config=config)
         print("\n".join(report(policy.name, eps, args.quiet)), flush=True)

@@ -49,7 +49,7 @@ def train_agent(args: argparse.Namespace, out: Path, config: dict | None) -> dic
     print(f"[1/4] residual PPO on the trim LQR, {args.timesteps} timesteps, {args.num_envs} envs")
     cfg = TrainConfig(
         algo="ppo",
-        residual="lqr",
+        residual="trim_lqr",
         timesteps=args.timesteps,
         num_envs=args.num_envs,
         num_threads=args.num_threads,
@@ -101,14 +101,15 @@ def run_job(args: argparse.Namespace, out: Path) -> int:
 
     config = {"time_limit": args.time_limit} if args.time_limit else None
     t0 = time.perf_counter()
-    policies: list[str] = ["lqr", "split-lqr"]
+    policies: list[str] = ["trim_lqr", "split_lqr"]
     record = None
     if args.timesteps > 0:
         record = train_agent(args, out, config)
         policies.append(str(out / "agent" / "model.zip"))
     print(f"[2/4] evaluation, {args.episodes} episodes per policy")
+    # The job replaces its own previous evaluation (overwrite).
     summary = evaluate(policies, "ride", args.episodes, out=out, num_threads=args.num_threads, config=config,
-                       progress=not args.no_progress, overwrite=True)  # the job replaces its own previous evaluation  # fmt: skip
+                       progress=not args.no_progress, overwrite=True)  # fmt: skip
     figures = draw_figures(args, out, policies, config)
     print("[4/4] the paper's scenario (θ̇w(0) = 10π rad/s)")
     paper = run_paper(
@@ -116,8 +117,9 @@ def run_job(args: argparse.Namespace, out: Path) -> int:
     )  # its own previous one
     wall = time.perf_counter() - t0
     train_record = record and {k: record.get(k) for k in ("wall_s", "timesteps_done", "final_eval", "out")}
-    write_json(out / "main.json", {"wall_s": wall, "episodes": args.episodes, "timesteps": args.timesteps,
-                                   "train": train_record, "summary": summary, "figures": figures, "paper": paper})  # fmt: skip
+    job = {"wall_s": wall, "episodes": args.episodes, "timesteps": args.timesteps, "train": train_record,
+           "summary": summary, "figures": figures, "paper": paper}  # fmt: skip
+    write_json(out / "main.json", job)
     print(f"\nDone in {wall:.0f} s: {out}/summary.md, {out}/figures/, {out}/paper/paper.md")
     return 0
 

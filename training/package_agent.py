@@ -2,7 +2,7 @@
 ``huggingface_sb3`` pushes to the Hugging Face Hub unchanged.
 
     python -m training.package_agent runs/ppo-ride-s0 --name ppo-ride
-    python -m training.package_agent runs/ppo-ride-residual-lqr-s0 --name ppo-ride-residual-lqr
+    python -m training.package_agent runs/ppo-ride-residual-trim_lqr-s0 --name ppo-ride-residual-lqr
 
 Evaluates the run's ``best_model.zip`` (``--model``; chosen on the validation stream) on the
 first ``--episodes`` episodes of the test stream, then writes ``envs/unirider/agents/<name>/``
@@ -10,9 +10,10 @@ first ``--episodes`` episodes of the test stream, then writes ``envs/unirider/ag
 ``vec_normalize.pkl`` (the names ``huggingface_sb3`` gives them), the run's ``config.json``
 (plus ``env_id`` and the ``command`` that trained it), ``results.json`` (survival, length and
 return with their 95 % intervals, in ``huggingface_sb3``'s keys too, and the first
-``CHECK_EPISODES`` episodes, with the first two falls among them, one by one, which ``tests/test_shipped_agents.py`` re-runs), the
-model card ``README.md`` (Hugging Face's YAML front matter: library, tags, model-index) and
-``manifest.json`` last. Only runs whose ``env_id`` is the latest version are packaged.
+``CHECK_EPISODES`` episodes, with the first two falls among them, one by one, which
+``tests/test_shipped_agents.py`` re-runs), the model card ``README.md`` (Hugging Face's YAML
+front matter: library, tags, model-index) and ``manifest.json`` last. Only runs whose
+``env_id`` is the latest version are packaged.
 """
 
 from __future__ import annotations
@@ -39,6 +40,7 @@ from unirider.evaluation.agents import (
 )
 from unirider.evaluation.metrics import column, evaluate_policy
 from unirider.evaluation.outputs import WHOLE, claim_out, json_text, staged_run
+from unirider.evaluation.policies import canonical
 from unirider.evaluation.streams import TEST_SEED, episode_span
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -64,23 +66,13 @@ def interval(summary: dict[str, Any], key: str, ci: str, scale: float = 1.0, dig
 def card(name: str, cfg: dict[str, Any], results: dict[str, Any]) -> str:
     """The model card: Hugging Face's YAML front matter (as ``huggingface_sb3`` writes it), then
     the environment, the command, the results and how to load the agent."""
+    return front_matter(cfg, results) + card_body(name, cfg, results)
+
+
+def front_matter(cfg: dict[str, Any], results: dict[str, Any]) -> str:
+    """The card's YAML front matter: library, tags and the model-index of its results."""
     env_id, s = cfg["env_id"], results["summary"]
-    survival = (
-        f"{100 * s['survival_rate']:.1f} % [{100 * s['survival_ci95'][0]:.1f}, {100 * s['survival_ci95'][1]:.1f}]"
-    )
-    algo = cfg["algo"].upper()
-    residual = cfg.get("residual", "none")
-    what = (
-        f"{algo} from scratch"
-        if residual == "none"
-        else f"{algo} residual on the in-batch `{residual}` controller (action scale {cfg['action_scale']})"
-    )
-    on_controller = ""
-    if residual != "none":
-        controller = cfg["env_effective_config"]["controller"]
-        on_controller = (f", the action scaled by {cfg['action_scale']} and added to the in-batch controller's command "
-                         f"(`gym.make(\"{env_id}\", controller=\"{controller}\")`)")  # fmt: skip
-    front = f"""---
+    return f"""---
 library_name: stable-baselines3
 tags:
 - {env_id}
@@ -89,7 +81,7 @@ tags:
 - stable-baselines3
 - unirider
 model-index:
-- name: {algo}
+- name: {cfg["algo"].upper()}
   results:
   - task:
       type: reinforcement-learning
@@ -108,9 +100,29 @@ model-index:
       verified: false
 ---
 """
-    return (
-        front
-        + f"""
+
+
+def card_body(name: str, cfg: dict[str, Any], results: dict[str, Any]) -> str:
+    """The card's text: what the agent is, the command that trained it, its results and its use."""
+    env_id, s = cfg["env_id"], results["summary"]
+    survival = (
+        f"{100 * s['survival_rate']:.1f} % [{100 * s['survival_ci95'][0]:.1f}, {100 * s['survival_ci95'][1]:.1f}]"
+    )
+    length = interval(s, "mean_length_s", "mean_length_s_ci95")
+    mean_return = interval(s, "mean_return", "mean_return_ci95", digits=1)
+    algo = cfg["algo"].upper()
+    residual = canonical(cfg.get("residual", "none"))
+    what = (
+        f"{algo} from scratch"
+        if residual == "none"
+        else f"{algo} residual on the in-batch `{residual}` controller (action scale {cfg['action_scale']})"
+    )
+    on_controller = ""
+    if residual != "none":
+        controller = cfg["env_effective_config"]["controller"]
+        on_controller = (f", the action scaled by {cfg['action_scale']} and added to the in-batch controller's command "
+                         f"(`gym.make(\"{env_id}\", controller=\"{controller}\")`)")  # fmt: skip
+    return f"""
 # {name}: {what} riding **{env_id}**, task `{cfg["task"]}`
 
 A trained agent of unirider (a Gymnasium environment of the Iwase-Åström human-unicycle model), made
@@ -130,9 +142,9 @@ bootstrap 95 % intervals over the episodes:
 
 | survival | mean length (s) | mean return |
 |---|---|---|
-| {survival} | {interval(s, "mean_length_s", "mean_length_s_ci95")} | {interval(s, "mean_return", "mean_return_ci95", digits=1)} |
+| {survival} | {length} | {mean_return} |
 
-Reproduce: `python -m unirider.evaluation --policy agent:{name} --episodes {s["episodes"]} --against lqr`.
+Reproduce: `python -m unirider.evaluation --policy agent:{name} --episodes {s["episodes"]} --against trim_lqr`.
 
 ## Usage
 
@@ -141,14 +153,13 @@ from unirider import agents
 from unirider.evaluation.cli import evaluate
 
 policy = agents.load("{name}")        # checks every file against manifest.json
-evaluate([policy, "lqr"], episodes=50, out=None)
+evaluate([policy, "trim_lqr"], episodes=50, out=None)
 ```
 
 With stable-baselines3 alone: `PPO.load("{hub_model_name(cfg["algo"], env_id)}")`, the observations normalised by the
 `VecNormalize` in `{HUB_NORMALIZER}`{on_controller}.
 The files are pickles: load them only from a source you trust (`manifest.json` lists their sha256).
 """
-    )
 
 
 def package(
@@ -248,7 +259,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     s = r["summary"]
     print(
-        f"{out}: survival {s['survival_rate']:.3f} {s['survival_ci95']}, return {r['mean_reward']:.1f} ± {r['std_reward']:.1f}"
+        f"{out}: survival {s['survival_rate']:.3f} {s['survival_ci95']}, "
+        f"return {r['mean_reward']:.1f} ± {r['std_reward']:.1f}"
     )
     return 0
 

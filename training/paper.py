@@ -92,7 +92,7 @@ def fine_phase(name: str, t_end: float, dt: float = 0.001) -> dict[str, Any]:
     from unirider.control import SplitLQR, TrimLQR
 
     omega = 10 * math.pi
-    ctrl = {"split-lqr": SplitLQR, "lqr": TrimLQR}[name](omega)
+    ctrl = {"split_lqr": SplitLQR, "trim_lqr": TrimLQR}[name](omega)
     r = unirider.Model().simulate(
         [0, 0, 0, 0], [omega, 0, 0, 0], t_end=max(t_end, 2 * dt), dt=dt, controller=ctrl, control_period=0.01
     )
@@ -102,28 +102,34 @@ def fine_phase(name: str, t_end: float, dt: float = 0.001) -> dict[str, Any]:
     return {"fine_corr_mbp_w_mbp_h": corr, "fine_samples": int(ok.sum()), "fine_dt": dt}
 
 
+#: The runs' labels (keys of ``paper.json``, folders of the figures, rows of docs/results.md)
+#: keep the names the scenario first had: ``lqr-clip`` is the trim LQR under the clip rule.
+RUN_LABELS = {"split_lqr": "split-lqr", "trim_lqr": "lqr"}
+
+
 def runs(extra: Sequence[str | Policy] = ()) -> list[tuple[str, str | Policy, dict, dict]]:
     """(label, policy, config overrides, model parameters) of every run of the scenario (the pedal
     rule is the environment's ``pedal_mode``, a config field)."""
     out: list[tuple[str, str | Policy, dict, dict]] = []
     for pedal in ("clip", "project"):
-        for name in ("split-lqr", "lqr", "mpc", *extra):
-            label = f"{name if isinstance(name, str) and not name.endswith('.zip') else 'agent'}-{pedal}"
+        for name in ("split_lqr", "trim_lqr", "mpc", *extra):
+            named = isinstance(name, str) and not name.endswith(".zip")
+            label = f"{RUN_LABELS.get(name, name) if named else 'agent'}-{pedal}"
             out.append((label, name, {**PAPER_START, "pedal_mode": pedal}, {}))
     out.append(("mpc-free", "mpc", {**PAPER_START, "pedal_mode": "free"}, {}))
-    out.append(("lqr-from-trim-project", "lqr", {**PAPER_START, "start": "trim", "pedal_mode": "project"}, {}))
+    out.append(("lqr-from-trim-project", "trim_lqr", {**PAPER_START, "start": "trim", "pedal_mode": "project"}, {}))
     # Riding is periodic: the orbit LQR on the 10π orbit, with the least thigh limit that has
     # one (ORBIT_THIGH_LIMIT), from the orbit's own start and from the paper's.
     stronger = {"tau_t_max": ORBIT_THIGH_LIMIT}
     out.append(
         (
             "orbit-lqr-from-orbit-project",
-            "orbit-lqr",
+            "orbit_lqr",
             {**PAPER_START, "start": "orbit", "pedal_mode": "project"},
             stronger,
         )
     )
-    out.append(("orbit-lqr-project", "orbit-lqr", {**PAPER_START, "pedal_mode": "project"}, stronger))
+    out.append(("orbit-lqr-project", "orbit_lqr", {**PAPER_START, "pedal_mode": "project"}, stronger))
     return out
 
 
@@ -193,7 +199,7 @@ def run_into(
         ep = run_episodes(policy, "paper", 1, 0, 0, 1, config, params)[0]
         f = findings(ep)
         f.update(pedal_mode=config["pedal_mode"], start=config["start"])
-        if spec in ("split-lqr", "lqr") and config["pedal_mode"] == "clip" and config["start"] == "upright":
+        if spec in ("split_lqr", "trim_lqr") and config["pedal_mode"] == "clip" and config["start"] == "upright":
             f.update(fine_phase(spec, ep.length_s))
         results[label] = f
         if figures:
@@ -227,24 +233,31 @@ def sweep_markdown(speeds: dict[str, Any], time_limit: float) -> str:
     return "\n".join(lines)
 
 
+def _yes(b: bool) -> str:
+    return "yes" if b else "no"
+
+
+def _fine(f: dict[str, Any]) -> str:
+    """The 1 ms correlation of a run that has one (``fine_phase``), else nothing."""
+    return f"; {f['fine_corr_mbp_w_mbp_h']:+.2f} at 1 ms, {f['fine_samples']} samples" if "fine_samples" in f else ""
+
+
 def markdown(results: dict[str, dict[str, Any]]) -> str:
-    yes = lambda b: "yes" if b else "no"  # noqa: E731
-    fine = lambda f: (
-        f"; {f['fine_corr_mbp_w_mbp_h']:+.2f} at 1 ms, {f['fine_samples']} samples" if "fine_samples" in f else ""
-    )  # noqa: E731
     lines = [
-        "| run | start | pedal rule | upright? (time, end) | τt ≥ 0? (min τtL, τtR N·m) | F > 0? (min f_saddle, F eq. 32, N) "
-        "| MBP_w vs MBP_h (corr) | MBP/CP crossings (per s) |",
+        "| run | start | pedal rule | upright? (time, end) | τt ≥ 0? (min τtL, τtR N·m) "
+        "| F > 0? (min f_saddle, F eq. 32, N) | MBP_w vs MBP_h (corr) | MBP/CP crossings (per s) |",
         "|---|---|---|---|---|---|---|---|",
     ]
     for label, f in results.items():
         if label == "mpc_sweep":
             continue
         lines.append(
-            f"| {label} | {f['start']} | {f['pedal_mode']} | {yes(f['upright'])} ({f['length_s']:.2f} s, {f['termination']}) "
-            f"| {yes(f['tau_t_positive'])} ({f['min_tau_tL']:.1f}, {f['min_tau_tR']:.1f}) "
-            f"| {yes(f['f_positive'])} ({f['min_f_saddle']:.0f}, {f['min_f_paper']:.0f}) "
-            f"| {'opposite' if f['mbp_w_h_opposite_phase'] else 'not opposite'} ({f['corr_mbp_w_mbp_h']:+.2f}, {f['samples']} samples{fine(f)}) "
+            f"| {label} | {f['start']} | {f['pedal_mode']} "
+            f"| {_yes(f['upright'])} ({f['length_s']:.2f} s, {f['termination']}) "
+            f"| {_yes(f['tau_t_positive'])} ({f['min_tau_tL']:.1f}, {f['min_tau_tR']:.1f}) "
+            f"| {_yes(f['f_positive'])} ({f['min_f_saddle']:.0f}, {f['min_f_paper']:.0f}) "
+            f"| {'opposite' if f['mbp_w_h_opposite_phase'] else 'not opposite'} "
+            f"({f['corr_mbp_w_mbp_h']:+.2f}, {f['samples']} samples{_fine(f)}) "
             f"| {f['crossings']} ({f['crossings_per_s']:.1f}) |"
         )
     return "\n".join(lines)

@@ -42,6 +42,7 @@ import numpy as np
 from unirider.evaluation.agents import load_policy
 from unirider.evaluation.metrics import evaluate_policy
 from unirider.evaluation.outputs import claim_out, json_text, write_files
+from unirider.evaluation.policies import canonical
 from unirider.evaluation.push_curve import IMPULSES
 from unirider.evaluation.rollouts import add_progress_arg, episode_batch, run_episodes
 from unirider.evaluation.streams import add_stream_args, check_episodes, chosen_seed, int_at_least
@@ -74,12 +75,12 @@ SUCCESS = {"track": "tracked"}
 #: The references: name → (baseline, configuration on top of the task's). The planner's
 #: larger budgets: a longer horizon and more samples, and plans around the orbit LQR.
 REFERENCES: dict[str, tuple[str, dict[str, Any]]] = {
-    "lqr": ("lqr", {}),
-    "split-lqr": ("split-lqr", {}),
-    "orbit-lqr": ("orbit-lqr", {}),
+    "trim_lqr": ("trim_lqr", {}),
+    "split_lqr": ("split_lqr", {}),
+    "orbit_lqr": ("orbit_lqr", {}),
     "mpc": ("mpc", {}),
-    "mpc-orbit": ("mpc", {"mpc_nominal": "orbit_lqr"}),
-    "mpc-long": ("mpc", {"mpc_horizon": 60, "mpc_samples": 128}),
+    "mpc_orbit": ("mpc", {"mpc_nominal": "orbit_lqr"}),
+    "mpc_long": ("mpc", {"mpc_horizon": 60, "mpc_samples": 128}),
 }
 #: The table shipped with the package (the suite's test stream, held-out bodies).
 SHIPPED = Path(__file__).with_name("ceiling.json")
@@ -106,7 +107,7 @@ def fingerprint(task: str, seed: int, config: dict[str, Any], episodes: int = FI
     the trim LQR: every state, info entry and reward, rounded to 9 significant digits (a
     change to the episodes or to the dynamics moves them far more; a libm's last bit does not)."""
     digest = hashlib.sha256()
-    for ep in run_episodes(load_policy("lqr"), task, episodes, seed, num_threads=1, config=config):
+    for ep in run_episodes(load_policy("trim_lqr"), task, episodes, seed, num_threads=1, config=config):
         for part in (ep.states, ep.info, ep.rewards):
             digest.update(np.array2string(part, precision=9, floatmode="maxprec", threshold=sys.maxsize).encode())
     return digest.hexdigest()[:32]
@@ -246,7 +247,11 @@ def parser(prog: str = "python -m unirider.evaluation ceiling") -> argparse.Argu
     ap.add_argument("--episodes", type=int_at_least(1), default=200, help="test episodes per task (>= 1)")
     ap.add_argument("--task", action="append", choices=SUITE_TASKS, help="only this task (repeatable; default all)")
     ap.add_argument(
-        "--reference", action="append", choices=list(REFERENCES), help="only this reference (repeatable; default all)"
+        "--reference",
+        action="append",
+        type=canonical,
+        choices=list(REFERENCES),
+        help="only this reference (repeatable; default all; a baseline's older name is read as its own)",
     )
     ap.add_argument("--default-body", action="store_true", help="the default body instead of the held-out bodies")
     add_stream_args(ap)

@@ -1,13 +1,14 @@
 """Paired comparison of policies evaluated on the same episodes, and the aggregate over the
 training seeds of one method.
 
-    python -m unirider.evaluation.compare results/ --against lqr
+    python -m unirider.evaluation.compare results/ --against trim_lqr
     python -m unirider.evaluation.compare results/base results/ppo-s0 results/ppo-s1 results/ppo-s2 \\
-        --against lqr --group "residual PPO=ppo-s0,ppo-s1,ppo-s2" --out results/
+        --against trim_lqr --group "residual PPO=ppo-s0,ppo-s1,ppo-s2" --out results/
 
 Each input is an evaluation folder of ``unirider.evaluation`` (or its ``summary.json``): the
 episode rows come from its ``episodes_<policy>.csv``, identified by (seed, episode index). For
-every policy against the reference (``--against``): both survival rates with their Wilson
+every policy against the reference (``--against``; a baseline is found by any of its names,
+``--against trim_lqr`` pairs against an evaluation's ``lqr``): both survival rates with their Wilson
 interval, the survival difference with Newcombe's paired interval, the discordant pairs and
 the exact McNemar p-value (methods: ``unirider.evaluation.stats``). For every ``--group NAME=MEMBER,…``
 (a member is a policy name, an input folder or an agent's run folder; ``--group-seeds`` groups
@@ -39,6 +40,7 @@ import numpy as np
 
 from unirider.evaluation.metrics import column
 from unirider.evaluation.outputs import claim_out, json_text, safe_name, write_files
+from unirider.evaluation.policies import same_baseline
 from unirider.evaluation.stats import RESAMPLES, iqm_bootstrap, mcnemar_exact, newcombe_paired, paired_counts, wilson
 from unirider.evaluation.streams import episode_span
 
@@ -94,7 +96,11 @@ def describe_episodes(ids: Sequence[tuple[int, int]]) -> str:
     idx = [i for _, i in ids]
     if len(seeds) == 1 and idx == list(range(idx[0], idx[0] + len(idx))):
         return episode_span(seeds[0], idx[0], len(idx))
-    return f"{len(ids)} episodes of seed{'s' if len(seeds) > 1 else ''} {', '.join(map(str, seeds))} (indices {min(idx)}–{max(idx)}, not one span)"
+    plural = "s" if len(seeds) > 1 else ""
+    return (
+        f"{len(ids)} episodes of seed{plural} {', '.join(map(str, seeds))} "
+        f"(indices {min(idx)}–{max(idx)}, not one span)"
+    )
 
 
 # --------------------------------------------------------------------------------------------
@@ -241,7 +247,7 @@ def parse_group(text: str) -> Group:
 def matches(member: str, p: Evaluated) -> bool:
     """Whether a group member names ``p``: its label or name, the folder it was read from, its
     agent's file or the agent's run folder."""
-    if member in (p.label, p.name):
+    if member in (p.label, p.name) or same_baseline(member, p.name):
         return True
     where = Path(member).resolve()
     if p.folder is not None and where == p.folder:
@@ -321,14 +327,20 @@ def aggregate(name: str, runs: Sequence[Evaluated], ref: Evaluated | None) -> di
 
 
 def compare(
-    policies: Sequence[Evaluated], against: str = "lqr", groups: Sequence[Group] = (), group_seeds: bool = False
+    policies: Sequence[Evaluated], against: str = "trim_lqr", groups: Sequence[Group] = (), group_seeds: bool = False
 ) -> dict[str, Any]:
-    """Every policy paired against the reference named ``against``, and the groups' aggregates."""
+    """Every policy paired against the reference named ``against`` (by its name or label; a
+    baseline by any of its names), and the groups' aggregates."""
     policies = label_all(list(policies))
     refs = [p for p in policies if against in (p.name, p.label)]
+    if not refs:  # ``trim_lqr`` names an evaluation's ``lqr``: the reference is then called so
+        refs = [p for p in policies if same_baseline(against, p.name)]
+        names = {p.name for p in refs}
+        against = names.pop() if len(names) == 1 else against
     if not refs:
         raise ValueError(
-            f"no policy named {against!r} to compare against (have {', '.join(p.label for p in policies)}): name one with --against"
+            f"no policy named {against!r} to compare against (have {', '.join(p.label for p in policies)}): "
+            "name one with --against"
         )
     others = [p for p in policies if p not in refs]
     groups = [*groups, *(seed_groups(others) if group_seeds else [])]
@@ -365,7 +377,8 @@ def markdown(result: dict[str, Any]) -> str:
         f"Paired against `{ref}` on {result['episodes']}. Survival: Wilson 95 % interval; difference "
         "(percentage points): Newcombe's paired 95 % interval; p: exact McNemar test.",
         "",
-        f"| policy | survival | {ref} survival | difference (points) | discordant: only policy / only {ref} survived | McNemar p |",
+        f"| policy | survival | {ref} survival | difference (points) "
+        f"| discordant: only policy / only {ref} survived | McNemar p |",
         "|---|---|---|---|---|---|",
     ]
     for p in result["pairs"]:
@@ -378,15 +391,16 @@ def markdown(result: dict[str, Any]) -> str:
     for g in result["groups"]:
         line = f"**{g['group']} ({g['seeds']} seeds): IQM survival {_pct(g['iqm_survival'], g['iqm_survival_ci95'])}"
         if g.get("reference"):
-            line += f", {_points(g['iqm_survival_difference'], g['iqm_survival_difference_ci95'])} points against {g['reference']}"
-        line += f"; IQM mean length {g['iqm_length_s']:.2f} s [{g['iqm_length_s_ci95'][0]:.2f}, {g['iqm_length_s_ci95'][1]:.2f}]**"
+            difference = _points(g["iqm_survival_difference"], g["iqm_survival_difference_ci95"])
+            line += f", {difference} points against {g['reference']}"
+        lo, hi = g["iqm_length_s_ci95"]
+        line += f"; IQM mean length {g['iqm_length_s']:.2f} s [{lo:.2f}, {hi:.2f}]**"
         lines += ["", line + " (IQM over runs, two-stage bootstrap over runs and episodes).", ""]
         lines += ["| run | training seed | survival | mean length (s) |", "|---|---|---|---|"]
         for r in g["per_run"]:
             seed = "–" if r["training_seed"] is None else r["training_seed"]
-            lines.append(
-                f"| {r['policy']} | {seed} | {_pct(r['survival_rate'], r['survival_ci95'])} | {r['mean_length_s']:.2f} |"
-            )
+            survival = _pct(r["survival_rate"], r["survival_ci95"])
+            lines.append(f"| {r['policy']} | {seed} | {survival} | {r['mean_length_s']:.2f} |")
     return "\n".join(lines) + "\n"
 
 
@@ -408,9 +422,15 @@ def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.eval
         metavar="DIR_OR_SUMMARY",
         help="evaluation folders of unirider.evaluation (or their summary.json)",
     )
-    ap.add_argument("--against", default="lqr", help="the reference policy's name (default lqr)")
-    ap.add_argument("--group", type=parse_group, action="append", default=[], metavar="NAME=MEMBER,…",
-                    help="runs of one method (policy names, input folders or run folders), aggregated by IQM (repeatable)")  # fmt: skip
+    ap.add_argument("--against", default="trim_lqr", help="the reference policy's name (default trim_lqr)")
+    ap.add_argument(
+        "--group",
+        type=parse_group,
+        action="append",
+        default=[],
+        metavar="NAME=MEMBER,…",
+        help="runs of one method (policy names, input folders or run folders), aggregated by IQM (repeatable)",
+    )
     ap.add_argument(
         "--group-seeds", action="store_true", help="group the agents whose names differ only in a trailing -s<seed>"
     )

@@ -1,6 +1,6 @@
 """The recovery curve: survival against the impulse of one push, and the push tolerance.
 
-    python -m unirider.evaluation push-curve --policy lqr --policy mpc --episodes 50 --out results/push
+    python -m unirider.evaluation push-curve --policy trim_lqr --policy mpc --episodes 50 --out results/push
 
 Every policy rides the same test episodes (``--stream test`` by default) of the ``push`` task
 at each impulse of a fixed grid (``IMPULSES``: 0, 5, 10, … 40 N·s): one push of that impulse,
@@ -35,7 +35,7 @@ from unirider._core import CONFIG_FIELDS
 from unirider.evaluation import cluster
 from unirider.evaluation.agents import limit_torch_threads, load_all
 from unirider.evaluation.outputs import claim_out, json_text, png_bytes, write_files
-from unirider.evaluation.policies import BASELINES, Policy
+from unirider.evaluation.policies import Policy, is_baseline
 from unirider.evaluation.rollouts import (
     ChunkExecutor,
     Episode,
@@ -134,7 +134,7 @@ def tolerance(impulses: Sequence[float], rates: Sequence[float], threshold: floa
     """The largest impulse up to which every impulse's rate is ≥ ``threshold`` (the grid in
     ascending order); None if the first already falls short."""
     best = None
-    for j, r in sorted(zip(impulses, rates)):
+    for j, r in sorted(zip(impulses, rates, strict=True)):
         if not r >= threshold:  # NaN (nothing to recover) falls short too
             break
         best = j
@@ -174,8 +174,9 @@ def curve(
             )
         k, kept = int(ok.sum()), int((ok & unpushed).sum())
         points.append({
-            "impulse": j, "episodes": episodes, "survived": k, "rate": k / episodes, "rate_ci95": list(wilson(k, episodes)),
-            "recovered": kept / base if base else float("nan"), "recovered_ci95": list(wilson(kept, base)), "run": ran,
+            "impulse": j, "episodes": episodes, "survived": k, "rate": k / episodes,
+            "rate_ci95": list(wilson(k, episodes)), "recovered": kept / base if base else float("nan"),
+            "recovered_ci95": list(wilson(kept, base)), "run": ran,
         })  # fmt: skip
         dead = dead or k == 0
     return {"points": points, "unpushed_survived": base, "tolerance": tolerance(grid, [p["recovered"] for p in points])}
@@ -300,7 +301,10 @@ def curve_files(
         "params": params or {},
         **({"ray": executor.record()} if executor is not None else {}),
     }
-    text = f"One push at {PUSH_TIME:g} s (0.1 s, forward or backward), episodes end at {CURVE_TIME_LIMIT:g} s; {episode_span(seed, 0, episodes)}.\n\n{table}\n"
+    text = (
+        f"One push at {PUSH_TIME:g} s (0.1 s, forward or backward), episodes end at {CURVE_TIME_LIMIT:g} s; "
+        f"{episode_span(seed, 0, episodes)}.\n\n{table}\n"
+    )
     return {
         "push_curve.json": json_text(result),
         "push_curve.md": text,
@@ -321,7 +325,7 @@ def parse_impulses(text: str) -> list[float]:
 def parser(prog: str = "python -m unirider.evaluation push-curve") -> argparse.ArgumentParser:
     """The command's arguments."""
     ap = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n\n")[0])
-    ap.add_argument("--policy", action="append", help="as for the evaluation (repeatable; default: lqr)")
+    ap.add_argument("--policy", action="append", help="as for the evaluation (repeatable; default: trim_lqr)")
     ap.add_argument("--episodes", type=int_at_least(1), default=50, help="episodes per policy and impulse (>= 1)")
     ap.add_argument(
         "--impulses", type=parse_impulses, default=list(IMPULSES), help="comma-separated N·s (default 0,5,…,40)"
@@ -343,8 +347,8 @@ def parser(prog: str = "python -m unirider.evaluation push-curve") -> argparse.A
 def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.evaluation push-curve") -> int:
     ap = parser(prog)
     args = ap.parse_args(argv)
-    specs = args.policy or ["lqr"]
-    if any(spec not in BASELINES for spec in specs):
+    specs = args.policy or ["trim_lqr"]
+    if not all(map(is_baseline, specs)):
         limit_torch_threads()
     try:
         push_curve(

@@ -17,7 +17,8 @@ score** per task,
 
     (success − success of the floor) / (survivable − success of the floor),
 
-the trim LQR the floor (``--floor lqr``) and the ceiling the fraction of the episodes that can
+the trim LQR the floor (``--floor trim_lqr``; a reference is found among the policies by any
+of its names, ``lqr`` too) and the ceiling the fraction of the episodes that can
 be ridden at all: an episode is survivable when a reference rides it here or in the shipped
 ceiling table (``unirider.evaluation.ceiling``, which holds the planner's larger budgets). A
 policy exceeds 1 only by riding episodes no reference rides: their count is ``beyond`` (the
@@ -29,7 +30,7 @@ Beside them, rliable's performance profiles, optimality gaps and the probability
 of every pair (``unirider.evaluation.aggregate``), on the fraction of each episode ridden.
 
 **A policy that cannot ride a task** is reported "n/a" there with the reason, never a 0: the
-orbit LQR (``orbit-lqr``) has orbits for wheel speeds of 1–100 rad/s only, so it cannot stand
+orbit LQR (``orbit_lqr``) has orbits for wheel speeds of 1–100 rad/s only, so it cannot stand
 still (``balance``) or follow ``track`` down to 0 m/s. It is n/a exactly where the task's batch
 cannot be built with the policy's in-batch controller but can without it (``cannot_ride``); any
 other error still stops the suite. An n/a task has no score for that policy and is left out of
@@ -77,7 +78,7 @@ from unirider.evaluation.ceiling import (
 )
 from unirider.evaluation.metrics import evaluate_policy
 from unirider.evaluation.outputs import claim_out, json_text, write_files
-from unirider.evaluation.policies import BASELINES, Policy
+from unirider.evaluation.policies import Policy, find_name, is_baseline
 from unirider.evaluation.push_curve import (
     CURVE_FILES,
     IMPULSES,
@@ -111,7 +112,7 @@ from unirider.evaluation.tables import interval_text
 #: The references whose rides make an episode survivable (the score's ceiling; with the
 #: shipped table's, ``unirider.evaluation.ceiling``), each a row of the table: the trim LQR,
 #: the paper's split LQR, the orbit LQR and the planner.
-SUITE_REFERENCES = ("lqr", "split-lqr", "orbit-lqr", "mpc")
+SUITE_REFERENCES = ("trim_lqr", "split_lqr", "orbit_lqr", "mpc")
 #: Test episodes per task: enough that a 5-point difference in success is outside the
 #: paired intervals (docs/results.md).
 DEFAULT_EPISODES_PER_TASK = 200
@@ -292,7 +293,7 @@ def suite(
     seed: int = TEST_SEED,
     num_threads: int = 2,
     out: str | Path | None = None,
-    floor: str = "lqr",
+    floor: str = "trim_lqr",
     references: Sequence[str] = SUITE_REFERENCES,
     curve_episodes: int | None = None,
     impulses: Sequence[float] = IMPULSES,
@@ -332,6 +333,26 @@ def suite(
     if not quiet:
         print(table)
     return result
+
+
+def with_references(
+    policies: Sequence[str | Policy], floor: str, references: Sequence[str], trust: bool
+) -> tuple[list[Policy], str, list[str]]:
+    """Every policy, the floor and the references loaded too where none of ``policies`` is
+    them, and the labels of the floor and the references among them (a baseline is found by
+    any of its names: ``--floor trim_lqr`` scores against ``--policy lqr``)."""
+    given = [p if isinstance(p, str) else p.name for p in policies]
+    added: list[str] = []
+    for ref in dict.fromkeys((floor, *references)):
+        if find_name(ref, given + added) is None:
+            added.append(ref)
+    loaded = [p for _, p in load_all([*policies, *added], trust)]
+    names = [p.name for p in loaded]
+    found = {ref: find_name(ref, names) for ref in (floor, *references)}
+    for ref, name in found.items():
+        if name is None:
+            raise ValueError(f"the reference {ref!r} is none of the policies {names}")
+    return loaded, str(found[floor]), [str(found[r]) for r in dict.fromkeys(references)]
 
 
 def ride_tasks(
@@ -427,10 +448,7 @@ def run_suite(
     rerun_episodes: int = DEFAULT_EPISODES,
 ) -> tuple[dict[str, Any], str]:
     """``suite``'s work once its arguments are checked: (result, table)."""
-    specs = list(policies)
-    given = [p if isinstance(p, str) else p.name for p in specs]
-    added = [r for r in dict.fromkeys((floor, *references)) if r not in given]
-    loaded = [p for _, p in load_all(specs + added, trust)]
+    loaded, floor, references = with_references(policies, floor, references, trust)
     names = [p.name for p in loaded]
     wall: dict[str, float] = {}
     with (
@@ -515,7 +533,7 @@ def parser(prog: str = "python -m unirider.evaluation suite") -> argparse.Argume
     ap.add_argument(
         "--impulses", type=parse_impulses, default=list(IMPULSES), help="the recovery curve's impulses, N·s"
     )
-    ap.add_argument("--floor", default="lqr", help="the score's 0 (default lqr, the trim LQR)")
+    ap.add_argument("--floor", default="trim_lqr", help="the score's 0 (default trim_lqr, the trim LQR)")
     ap.add_argument(
         "--reference",
         action="append",
@@ -549,7 +567,7 @@ def main(argv: Sequence[str] | None = None, prog: str = "python -m unirider.eval
     ap = parser(prog)
     args = ap.parse_args(argv)
     specs = args.policy or []
-    if any(spec not in BASELINES for spec in specs):
+    if not all(map(is_baseline, specs)):
         limit_torch_threads()
     try:
         suite(

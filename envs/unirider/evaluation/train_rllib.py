@@ -43,7 +43,7 @@ from typing import Any
 import unirider
 from unirider.evaluation.agents import CONFIG, RLLIB, RLLIB_CHECKPOINT, versions
 from unirider.evaluation.outputs import staged_run, write_json
-from unirider.evaluation.policies import RESIDUALS, default_action_scale
+from unirider.evaluation.policies import RESIDUAL_METAVAR, default_action_scale, residual_controller, residual_name
 from unirider.evaluation.streams import TRAINING_SEED_LIMIT, int_at_least
 from unirider.rllib import DEFAULT_NAME, make_env, register, require_ray
 
@@ -113,8 +113,10 @@ class RLlibConfig:
             found.append(("gamma", f"must be in (0, 1], got {self.gamma}"))
         if not self.hidden or any(h < 1 for h in self.hidden):
             found.append(("hidden", f"must be one or more layer sizes >= 1, got {list(self.hidden)}"))
-        if self.residual not in RESIDUALS:
-            found.append(("residual", f"unknown residual {self.residual!r} (use {', '.join(RESIDUALS)})"))
+        try:
+            residual_controller(self.residual)
+        except ValueError as e:
+            found.append(("residual", str(e)))
         if self.address is not None and not self.address:
             found.append(("address", "must not be empty (use auto for the cluster of this machine)"))
         return found
@@ -141,7 +143,7 @@ class RLlibConfig:
             env["config"] = dict(self.env_config)
         if self.params:
             env["params"] = dict(self.params)
-        controller = RESIDUALS[self.residual]
+        controller = residual_controller(self.residual)
         if controller is not None:
             env["controller"] = controller
         if self.action_scale not in (None, 1.0):
@@ -298,7 +300,8 @@ def train_into(cfg: RLlibConfig, work: Path, effective: dict[str, Any], progress
             write_json(work / "results.json", {"iterations": results})
             if progress:
                 print(
-                    f"iteration {k}/{cfg.iterations}: {row['env_steps_sampled']} env steps in {row['time_this_iter_s']:.1f} s, "
+                    f"iteration {k}/{cfg.iterations}: {row['env_steps_sampled']} env steps "
+                    f"in {row['time_this_iter_s']:.1f} s, "
                     f"episode return {_fmt(row['episode_return_mean'])}, length {_fmt(row['episode_len_mean'])}",
                     flush=True,
                 )
@@ -362,7 +365,13 @@ def parse_args(argv: Sequence[str] | None, prog: str) -> tuple[RLlibConfig, bool
         "--iterations", type=int_at_least(1), default=d.iterations, help="PPO iterations (Algorithm.train calls)"
     )
     ap.add_argument("--task", default=d.task, choices=unirider.TASKS)
-    ap.add_argument("--residual", default=d.residual, choices=list(RESIDUALS), help="controller under the agent")
+    ap.add_argument(
+        "--residual",
+        default=d.residual,
+        type=residual_name,
+        metavar=RESIDUAL_METAVAR,
+        help="controller under the agent",
+    )
     ap.add_argument(
         "--action-scale", type=float, default=None, help="env action = scale · agent action (default 1, residual 0.1)"
     )
@@ -427,8 +436,9 @@ def main(argv: Sequence[str] | None = None, prog: str = "unirider-rllib") -> int
         return 2
     last = record["results"][-1]
     print(
-        f"saved {record['out']}/checkpoint: {record['iterations_done']} iterations, {record['env_steps_sampled']} env steps "
-        f"in {record['wall_s']:.0f} s; last episode return {_fmt(last['episode_return_mean'])}, length {_fmt(last['episode_len_mean'])}"
+        f"saved {record['out']}/checkpoint: {record['iterations_done']} iterations, "
+        f"{record['env_steps_sampled']} env steps in {record['wall_s']:.0f} s; "
+        f"last episode return {_fmt(last['episode_return_mean'])}, length {_fmt(last['episode_len_mean'])}"
     )
     return 0
 
