@@ -172,7 +172,10 @@ fn the_stepping_path_has_one_fingerprint_on_one_and_two_threads() {
         all.bytes(&one.0.to_le_bytes());
     }
     println!("batch hash {:016x}", all.0);
-    assert_eq!(all.0, 0xd2ad_ecb9_299c_14ce, "the stepping path changed (the published batch hash)");
+    assert_eq!(
+        all.0, 0xd2ad_ecb9_299c_14ce,
+        "the stepping path changed (the published batch hash)"
+    );
 }
 
 #[test]
@@ -186,5 +189,8 @@ fn pushes_have_one_fingerprint_on_one_and_two_threads() {
         all.bytes(&one.0.to_le_bytes());
     }
     println!("push hash {:016x}", all.0);
-    assert_eq!(all.0, 0xc8f9_edeb_304a_01fc, "the pushed stepping path changed (the published push hash)");
+    assert_eq!(
+        all.0, 0xc8f9_edeb_304a_01fc,
+        "the pushed stepping path changed (the published push hash)"
+    );
 }
