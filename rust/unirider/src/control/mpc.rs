@@ -21,7 +21,7 @@
 //! the screen's first `horizon` steps, already simulated), and every other candidate stops as
 //! soon as its running cost reaches the cheaper of the two, since each term of the cost is
 //! nonnegative and a later candidate must cost strictly less to win; those candidates roll out
-//! four at a time in SIMD lanes (`mpc_lanes.rs`), bit for bit the scalar rollout's numbers.
+//! four at a time in SIMD lanes (`mpc/lanes.rs`), bit for bit the scalar rollout's numbers.
 
 use rand::{Rng, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
@@ -32,118 +32,22 @@ pub use super::nominal::MpcNominal;
 use super::nominal::Nominal;
 use super::trim_lqr::AllocationTerms;
 use super::Controller;
-use crate::error::{Error, Result};
+use crate::error::Result;
 use crate::interrupt;
 use crate::physics::dynamics::{Dynamics, NU};
-use crate::physics::episode_end::{leg_reach, termination, Limits, Termination};
+use crate::physics::episode_end::{leg_reach, termination, Termination};
 use crate::physics::integrate::{rk4_step_from, State};
 use crate::physics::kinematics::{idx, NQ};
 use crate::physics::model::Model;
 use crate::physics::observation::Decoded;
-use crate::physics::pedal_rule::{PedalMode, PedalRule};
+use crate::physics::pedal_rule::PedalRule;
+use crate::physics::saddle::Saddle;
 use crate::simd::lanes::LANES;
 
-use crate::physics::saddle::Saddle;
-
-#[path = "mpc_lanes.rs"]
 mod lanes;
+mod settings;
 
-/// The planner's settings; the defaults ride a 10-s episode in well under 30 s on 2 cores.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct MpcSettings {
-    /// Control steps planned ahead.
-    pub horizon: usize,
-    /// Candidate plans per control step (≥ 2: the warm start and the plain LQR).
-    pub samples: usize,
-    /// Standard deviation of the noise at the knots, in units of τmax.
-    pub sigma: f64,
-    /// Knots of the piecewise-linear noise over the horizon.
-    pub knots: usize,
-    /// The shifted plan is multiplied by this each step (1: kept, 0: back to the plain LQR).
-    pub relax: f64,
-    /// Apply the plain LQR while it is predicted to ride twice the horizon, and plan only
-    /// otherwise (most of an episode then costs one rollout a step).
-    pub screen: bool,
-    pub seed: u64,
-    /// The feedback the plans are residuals on.
-    pub nominal: MpcNominal,
-    /// The environment's rules the rollouts obey.
-    pub control_period: f64,
-    pub physics_dt: f64,
-    pub pedal_mode: PedalMode,
-    pub limits: Limits,
-}
-
-impl Default for MpcSettings {
-    fn default() -> MpcSettings {
-        MpcSettings::DEFAULT
-    }
-}
-
-impl MpcSettings {
-    pub const DEFAULT: MpcSettings = MpcSettings {
-        horizon: 30,
-        samples: 32,
-        sigma: 0.3,
-        knots: 4,
-        relax: 0.9,
-        screen: true,
-        seed: 0,
-        nominal: MpcNominal::TrimLqr,
-        control_period: 0.01,
-        physics_dt: 0.002,
-        pedal_mode: PedalMode::Project,
-        limits: Limits {
-            theta_s: 0.5,
-            theta_b: 0.8,
-            reach: 0.99,
-        },
-    };
-
-    pub fn validate(&self) -> Result<()> {
-        let bad = |m: String| Err(Error::Input(format!("MPC: {m}")));
-        if !(1..=1000).contains(&self.horizon) {
-            return bad(format!("horizon = {} must be 1 to 1000 control steps", self.horizon));
-        }
-        if !(2..=4096).contains(&self.samples) {
-            return bad(format!("samples = {} must be 2 to 4096", self.samples));
-        }
-        if !(1..=self.horizon.max(1)).contains(&self.knots) {
-            return bad(format!(
-                "knots = {} must be 1 to horizon = {}",
-                self.knots, self.horizon
-            ));
-        }
-        if !(self.sigma.is_finite() && (0.0..=2.0).contains(&self.sigma)) {
-            return bad(format!("sigma = {} must be in [0, 2] (units of τmax)", self.sigma));
-        }
-        if !(self.relax.is_finite() && (0.0..=1.0).contains(&self.relax)) {
-            return bad(format!("relax = {} must be in [0, 1]", self.relax));
-        }
-        let ratio = self.control_period / self.physics_dt;
-        if !(self.physics_dt > 0.0 && ratio >= 1.0 - 1e-9 && (ratio - ratio.round()).abs() < 1e-6 && ratio <= 10_000.0)
-        {
-            return bad(format!(
-                "control_period = {} must be a whole multiple (at most 10000) of physics_dt = {}",
-                self.control_period, self.physics_dt
-            ));
-        }
-        for (name, v) in [
-            ("theta_s_limit", self.limits.theta_s),
-            ("theta_b_limit", self.limits.theta_b),
-            ("reach_limit", self.limits.reach),
-        ] {
-            if !(v.is_finite() && v > 0.0) {
-                return bad(format!("{name} = {v} must be positive"));
-            }
-        }
-        Ok(())
-    }
-
-    fn substeps(&self) -> usize {
-        (self.control_period / self.physics_dt).round() as usize
-    }
-}
+pub use settings::MpcSettings;
 
 /// A residual plan: one torque per planned control step, in units of τmax.
 type Plan = Vec<[f64; NU]>;
@@ -372,17 +276,24 @@ impl Mpc {
                 run.fell = Some(k);
                 return Ok(run.counted(&self.rollout_steps));
             }
-            let posture = self.lqr.posture(s.q[idx::TH_W]);
-            let zs = (s.q[idx::TH_S] - posture[idx::TH_S]) / 0.05;
-            let zb = (s.q[idx::TH_B] - posture[idx::TH_B]) / 0.1;
-            let zv = model.params.r_w * (s.qd[idx::TH_W] - self.lqr.omega()) / 0.25;
-            let effort: f64 = residual.iter().map(|r| r * r).sum();
-            run.cost += zs * zs + zb * zb + 0.5 * zv * zv + 0.1 * effort;
+            run.cost += self.step_cost(model, &s, residual);
         }
         if plan.len() == mark {
             run.marked = Some(run.cost);
         }
         Ok(run.counted(&self.rollout_steps))
+    }
+
+    /// The cost of one planned step that ends at `s` under `residual`: squared deviations from
+    /// the nominal's posture (trim or orbit) and speed (the reward's scales), and a small price
+    /// on the residual.
+    fn step_cost(&self, model: &Model, s: &State, residual: &[f64; NU]) -> f64 {
+        let posture = self.lqr.posture(s.q[idx::TH_W]);
+        let zs = (s.q[idx::TH_S] - posture[idx::TH_S]) / 0.05;
+        let zb = (s.q[idx::TH_B] - posture[idx::TH_B]) / 0.1;
+        let zv = model.params.r_w * (s.qd[idx::TH_W] - self.lqr.omega()) / 0.25;
+        let effort: f64 = residual.iter().map(|r| r * r).sum();
+        zs * zs + zb * zb + 0.5 * zv * zv + 0.1 * effort
     }
 
     /// The candidates of this step: the warm start, the plain LQR, the warm start plus noise
@@ -532,6 +443,7 @@ impl Mpc {
 mod tests {
     use super::*;
     use crate::control::trim::TrimTable;
+    use crate::error::Error;
     use crate::physics::params::Params;
 
     fn rider() -> (Model, f64, State) {

@@ -2,7 +2,7 @@
 //! `Model::accelerations` in every lane: the same operations in the same order as
 //! `integrate::rk4_step_from`, so each lane's numbers are its scalar numbers bit for bit; and the
 //! pedal rule in lanes ([`apply_in`]), each lane's `PedalRule::apply`. The batch
-//! (`env/lanes.rs`) and the planner's rollouts (`control/mpc_lanes.rs`) step through both.
+//! (`env/lanes.rs`) and the planner's rollouts (`control/mpc/lanes.rs`) step through both.
 
 use crate::physics::dynamics::{accelerations, Dynamics, NU};
 use crate::physics::kinematics::{NQ, NX};

@@ -17,13 +17,52 @@ use crate::interrupt;
 use crate::physics::dynamics::{Dynamics, NU};
 use crate::physics::episode_end::{leg_reaches, most_reach, termination, Termination};
 use crate::physics::integrate::{rk4_step_from, State};
-use crate::physics::kinematics::{idx, Angles, NQ, NX};
+use crate::physics::kinematics::{Angles, NQ, NX};
 use crate::physics::model::Model;
 use crate::physics::params::Params;
 use crate::physics::pedals::pedal_affine_with;
 use crate::physics::saddle::SaddleTerms;
 use crate::simd::lanes::{avx2, F64x4, LANES};
 use crate::simd::rk4::{all_finite, apply_in, gather, inputs_ok, pedal_affine_lane, rk4_in};
+
+/// Where four candidates' rollouts stand between two control steps.
+struct Rollouts4 {
+    s: [State; LANES],
+    /// Running costs.
+    cost: [f64; LANES],
+    /// A candidate's cost once it has ended (fallen, stopped at the bound, or finished by the
+    /// scalar rollout); the lane then carries a copy of a live one.
+    out: [Option<f64>; LANES],
+    /// What the nominal's allocation reads of each lane's dynamics (no rider's dynamics are
+    /// kept: a copy is kilobytes).
+    terms: [AllocationTerms; LANES],
+    /// The lanes' dynamics at the states that start this step, where known: the last step's
+    /// end evaluated them, and its first sub-step reads them unless a lane was refilled.
+    start_lanes: Option<Dynamics<F64x4>>,
+    /// Control steps simulated by live candidates.
+    steps: u64,
+}
+
+impl Rollouts4 {
+    fn live(&self) -> impl Iterator<Item = usize> + '_ {
+        (0..LANES).filter(|&j| self.out[j].is_none())
+    }
+
+    /// Counts the live lanes' step and copies lane `live` into the ended ones.
+    fn refill(&mut self, live: usize) {
+        for j in 0..LANES {
+            if self.out[j].is_none() {
+                self.steps += 1;
+            } else {
+                if !same_state(&self.s[j], &self.s[live]) {
+                    self.start_lanes = None;
+                }
+                self.s[j] = self.s[live];
+                self.terms[j] = self.terms[live];
+            }
+        }
+    }
+}
 
 impl Mpc {
     /// The costs of up to four plans from one start ([`Mpc::simulate`] of each, with `bound`),
@@ -36,148 +75,169 @@ impl Mpc {
         plans: [&[[f64; NU]]; LANES],
         bound: f64,
     ) -> Result<[f64; LANES]> {
-        let set = &self.settings;
         let h = plans[0].len();
         debug_assert!(plans.iter().all(|p| p.len() == h));
-        let mut s = [*start; LANES];
-        let mut cost = [0.0f64; LANES];
-        let mut out: [Option<f64>; LANES] = [None; LANES];
-        let mut steps = 0u64;
-        // The dynamics at each lane's state at the start of a step (the nominal's allocation reads them).
+        // The dynamics at the start (the nominal's allocation reads them).
         let Ok(dy0) = model.dynamics(start.q, start.qd) else {
             return Ok([FALL_COST * h as f64; LANES]);
         };
-        // What the nominal's allocation reads of each lane's dynamics (no rider's dynamics are
-        // kept: a copy is kilobytes).
-        let mut terms = [AllocationTerms::new(&dy0, &model.params); LANES];
-        // The lanes' dynamics at the states that start this step, where known: the last step's
-        // end evaluated them, and its first sub-step reads them unless a lane was refilled.
-        let mut start_lanes: Option<Dynamics<F64x4>> = None;
+        let mut r = Rollouts4 {
+            s: [*start; LANES],
+            cost: [0.0; LANES],
+            out: [None; LANES],
+            terms: [AllocationTerms::new(&dy0, &model.params); LANES],
+            start_lanes: None,
+            steps: 0,
+        };
         for k in 0..h {
             for j in 0..LANES {
-                if out[j].is_none() && cost[j] >= bound {
-                    out[j] = Some(cost[j]);
+                if r.out[j].is_none() && r.cost[j] >= bound {
+                    r.out[j] = Some(r.cost[j]);
                 }
             }
             // A live lane to copy into the ended ones.
-            let Some(live) = (0..LANES).find(|&j| out[j].is_none()) else {
+            let Some(live) = r.live().next() else {
                 break;
             };
             // Two live lanes or fewer: the scalar rollout finishes them (lanes would run idle).
-            if (0..LANES).filter(|&j| out[j].is_none()).count() <= 2 {
-                for j in 0..LANES {
-                    if out[j].is_none() {
-                        let run = Run {
-                            cost: cost[j],
-                            fell: None,
-                            marked: None,
-                            steps: 0,
-                        };
-                        // The scalar rollout starts from this state's dynamics (evaluated
-                        // before, so they pass the model's checks).
-                        let dy = model.dynamics(s[j].q, s[j].qd)?;
-                        out[j] = Some(
-                            self.simulate_from(model, s[j], dy, t0, plans[j], k, run, bound, h)?
-                                .cost(h),
-                        );
-                    }
-                }
+            if r.live().count() <= 2 {
+                self.finish_scalar(model, &mut r, t0, plans, k, bound)?;
                 break;
             }
             interrupt::poll()?;
-            let fill = |j: usize| if out[j].is_none() { j } else { live };
-            for j in 0..LANES {
-                if out[j].is_none() {
-                    steps += 1;
-                } else {
-                    if !same_state(&s[j], &s[live]) {
-                        start_lanes = None;
-                    }
-                    s[j] = s[live];
-                    terms[j] = terms[live];
-                }
+            r.refill(live);
+            let t = t0 + k as f64 * self.settings.control_period;
+            let cmds: [[f64; NU]; LANES] = std::array::from_fn(|j| {
+                let plan = if r.out[j].is_none() { j } else { live };
+                self.command_with(model, &r.terms[j], &r.s[j], t, &plans[plan][k])
+            });
+            let fell = self.integrate_x4(model, &mut r, &cmds);
+            self.end_step_x4(model, &mut r, &cmds, fell, plans, k);
+        }
+        self.rollout_steps.add(r.steps);
+        Ok(std::array::from_fn(|j| r.out[j].unwrap_or(r.cost[j])))
+    }
+
+    /// The live candidates' rollouts from planned step k on, one by one by the scalar code.
+    fn finish_scalar(
+        &self,
+        model: &Model,
+        r: &mut Rollouts4,
+        t0: f64,
+        plans: [&[[f64; NU]]; LANES],
+        k: usize,
+        bound: f64,
+    ) -> Result<()> {
+        let h = plans[0].len();
+        for j in 0..LANES {
+            if r.out[j].is_none() {
+                let run = Run {
+                    cost: r.cost[j],
+                    fell: None,
+                    marked: None,
+                    steps: 0,
+                };
+                // The scalar rollout starts from this state's dynamics (evaluated before, so
+                // they pass the model's checks).
+                let dy = model.dynamics(r.s[j].q, r.s[j].qd)?;
+                r.out[j] = Some(
+                    self.simulate_from(model, r.s[j], dy, t0, plans[j], k, run, bound, h)?
+                        .cost(h),
+                );
             }
-            let t = t0 + k as f64 * set.control_period;
-            let cmds: [[f64; NU]; LANES] =
-                std::array::from_fn(|j| self.command_with(model, &terms[j], &s[j], t, &plans[fill(j)][k]));
-            let mut fell = [false; LANES];
-            for i in 0..set.substeps() {
-                let known = if i == 0 { start_lanes.as_ref() } else { None };
-                match self.substep_x4(model, &s, known, &cmds) {
-                    Some(next) => {
-                        for j in 0..LANES {
-                            match next[j] {
-                                Some(n) => s[j] = n,
-                                None => fell[j] = true,
-                            }
-                        }
-                    }
-                    // A lane evaluation failed: each lane's scalar sub-step decides.
-                    None => {
-                        for j in 0..LANES {
-                            if fell[j] {
-                                continue;
-                            }
-                            let next = model.dynamics(s[j].q, s[j].qd).ok().and_then(|dy| {
-                                let applied = self.rule.apply(&dy, &model.params, &cmds[j]);
-                                rk4_step_from(model, &s[j], applied.qdd, &applied.tau, set.physics_dt)
-                                    .ok()
-                                    .filter(State::is_finite)
-                            });
-                            match next {
-                                Some(n) => s[j] = n,
-                                None => fell[j] = true,
-                            }
+        }
+        Ok(())
+    }
+
+    /// One control step of the lanes under their commands, sub-step by sub-step; returns which
+    /// lanes fell (a fallen lane carries a live lane's state on: its numbers are not used).
+    fn integrate_x4(&self, model: &Model, r: &mut Rollouts4, cmds: &[[f64; NU]; LANES]) -> [bool; LANES] {
+        let mut fell = [false; LANES];
+        for i in 0..self.settings.substeps() {
+            let known = if i == 0 { r.start_lanes.as_ref() } else { None };
+            match self.substep_x4(model, &r.s, known, cmds) {
+                Some(next) => {
+                    for j in 0..LANES {
+                        match next[j] {
+                            Some(n) => r.s[j] = n,
+                            None => fell[j] = true,
                         }
                     }
                 }
-                if (0..LANES).all(|j| fell[j] || out[j].is_some()) {
-                    break;
-                }
-                // Fallen lanes carry a live lane's state on (their numbers are not used).
-                if let Some(alive) = (0..LANES).find(|&j| !fell[j]) {
+                // A lane evaluation failed: each lane's scalar sub-step decides.
+                None => {
                     for j in 0..LANES {
                         if fell[j] {
-                            s[j] = s[alive];
+                            continue;
+                        }
+                        match self.substep_scalar(model, &r.s[j], &cmds[j]) {
+                            Some(n) => r.s[j] = n,
+                            None => fell[j] = true,
                         }
                     }
                 }
             }
-            // The step's end: the episode-end rule and the cost, per lane, on the dynamics at
-            // the state reached (which the scalar rollout computed at its last sub-step); the
-            // rule's evaluation in lanes where the lanes' dynamics pass their checks.
-            let ends = self.end_x4(model, &s, &cmds);
-            for j in 0..LANES {
-                if out[j].is_some() {
-                    continue;
-                }
-                let next = match (&ends, fell[j]) {
-                    (_, true) => None,
-                    (Some(end), false) => (!end.stop[j]).then_some(end.terms[j]),
-                    (None, false) => model
-                        .dynamics(s[j].q, s[j].qd)
-                        .ok()
-                        .filter(|dy| !self.ends(model, dy, &s[j], &cmds[j]))
-                        .map(|dy| AllocationTerms::new(&dy, &model.params)),
-                };
-                match next {
-                    Some(next) => terms[j] = next,
-                    None => {
-                        out[j] = Some(cost[j] + FALL_COST * (h - k) as f64);
-                        continue;
+            if (0..LANES).all(|j| fell[j] || r.out[j].is_some()) {
+                break;
+            }
+            if let Some(alive) = (0..LANES).find(|&j| !fell[j]) {
+                for j in 0..LANES {
+                    if fell[j] {
+                        r.s[j] = r.s[alive];
                     }
                 }
-                let posture = self.lqr.posture(s[j].q[idx::TH_W]);
-                let zs = (s[j].q[idx::TH_S] - posture[idx::TH_S]) / 0.05;
-                let zb = (s[j].q[idx::TH_B] - posture[idx::TH_B]) / 0.1;
-                let zv = model.params.r_w * (s[j].qd[idx::TH_W] - self.lqr.omega()) / 0.25;
-                let effort: f64 = plans[j][k].iter().map(|r| r * r).sum();
-                cost[j] += zs * zs + zb * zb + 0.5 * zv * zv + 0.1 * effort;
             }
-            start_lanes = ends.map(|end| end.dy);
         }
-        self.rollout_steps.add(steps);
-        Ok(std::array::from_fn(|j| out[j].unwrap_or(cost[j])))
+        fell
+    }
+
+    /// One lane's sub-step by the scalar code: the next state, None where it fell.
+    fn substep_scalar(&self, model: &Model, s: &State, cmd: &[f64; NU]) -> Option<State> {
+        model.dynamics(s.q, s.qd).ok().and_then(|dy| {
+            let applied = self.rule.apply(&dy, &model.params, cmd);
+            rk4_step_from(model, s, applied.qdd, &applied.tau, self.settings.physics_dt)
+                .ok()
+                .filter(State::is_finite)
+        })
+    }
+
+    /// The end of planned step k: the episode-end rule and the cost, per live lane, on the
+    /// dynamics at the state reached (which the scalar rollout computed at its last sub-step);
+    /// the rule's evaluation in lanes where the lanes' dynamics pass their checks.
+    fn end_step_x4(
+        &self,
+        model: &Model,
+        r: &mut Rollouts4,
+        cmds: &[[f64; NU]; LANES],
+        fell: [bool; LANES],
+        plans: [&[[f64; NU]]; LANES],
+        k: usize,
+    ) {
+        let h = plans[0].len();
+        let ends = self.end_x4(model, &r.s, cmds);
+        for j in 0..LANES {
+            if r.out[j].is_some() {
+                continue;
+            }
+            let next = match (&ends, fell[j]) {
+                (_, true) => None,
+                (Some(end), false) => (!end.stop[j]).then_some(end.terms[j]),
+                (None, false) => model
+                    .dynamics(r.s[j].q, r.s[j].qd)
+                    .ok()
+                    .filter(|dy| !self.ends(model, dy, &r.s[j], &cmds[j]))
+                    .map(|dy| AllocationTerms::new(&dy, &model.params)),
+            };
+            match next {
+                Some(next) => r.terms[j] = next,
+                None => {
+                    r.out[j] = Some(r.cost[j] + FALL_COST * (h - k) as f64);
+                    continue;
+                }
+            }
+            r.cost[j] += self.step_cost(model, &r.s[j], &plans[j][k]);
+        }
+        r.start_lanes = ends.map(|end| end.dy);
     }
 
     /// One sub-step of four lanes under their commands: the next states (None where a lane
