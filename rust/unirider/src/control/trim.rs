@@ -159,20 +159,38 @@ fn margin_edge(model: &Model, omega: f64, theta_w: f64, mut lo: f64, mut hi: f64
     }
 }
 
+/// The members of the trim family on the grid of saddle angles searched (None where the legs
+/// cannot reach the pedals or the system is singular).
+type Grid = [(f64, Option<Member<f64>>)];
+
+/// Both feet push with at least the trim's margin.
+fn admissible(m: &Member<f64>) -> bool {
+    m.least_pedal() >= TRIM_PEDAL_MARGIN - 1e-9
+}
+
 /// The trim at wheel speed ω and crank angle θw (module doc for the rule).
 pub fn solve_trim(model: &Model, omega: f64, theta_w: f64) -> Result<Trim> {
     check_finite("omega", &[omega])?;
     check_finite("theta_w", &[theta_w])?;
     let count = ((SEARCH.1 - SEARCH.0) / GRID_STEP).round() as usize;
-    let grid: Vec<(f64, Option<Member<f64>>)> = (0..=count)
+    let grid: Vec<_> = (0..=count)
         .map(|i| {
             let s = SEARCH.0 + i as f64 * GRID_STEP;
             (s, member_f64(model, omega, theta_w, s))
         })
         .collect();
-    let admissible = |m: &Member<f64>| m.least_pedal() >= TRIM_PEDAL_MARGIN - 1e-9;
+    if let Some(theta_s) = exact_trim(model, omega, theta_w, &grid) {
+        return finish(model, omega, theta_w, theta_s, true);
+    }
+    if let Some(theta_s) = least_wheel_acceleration(model, omega, theta_w, &grid) {
+        return finish(model, omega, theta_w, theta_s, false);
+    }
+    let theta_s = most_pedal_force(model, omega, theta_w, &grid)?;
+    finish(model, omega, theta_w, theta_s, false)
+}
 
-    // 1. Exact trims: roots of θ̈w that keep both feet pushing; the least torque wins.
+/// 1. Exact trims: roots of θ̈w that keep both feet pushing; the least torque wins.
+fn exact_trim(model: &Model, omega: f64, theta_w: f64, grid: &Grid) -> Option<f64> {
     let mut best: Option<(f64, f64)> = None; // (torque norm, θs)
     for pair in grid.windows(2) {
         let ((a, Some(ma)), (b, Some(mb))) = (&pair[0], &pair[1]) else {
@@ -191,13 +209,13 @@ pub fn solve_trim(model: &Model, omega: f64, theta_w: f64) -> Result<Trim> {
             best = Some((m.torque_norm(), root));
         }
     }
-    if let Some((_, theta_s)) = best {
-        return finish(model, omega, theta_w, theta_s, true);
-    }
+    best.map(|(_, theta_s)| theta_s)
+}
 
-    // 2. Dead window: the admissible θs with the least |θ̈w|, on the edges of the admissible
-    // intervals (|θ̈w| has no interior minimum there without a root) or at admissible grid
-    // points when an interval runs to the end of the search range.
+/// 2. Dead window: the admissible θs with the least |θ̈w|, on the edges of the admissible
+/// intervals (|θ̈w| has no interior minimum there without a root) or at admissible grid
+/// points when an interval runs to the end of the search range.
+fn least_wheel_acceleration(model: &Model, omega: f64, theta_w: f64, grid: &Grid) -> Option<f64> {
     let mut candidates: Vec<f64> = Vec::new();
     for pair in grid.windows(2) {
         let ok = |m: &Option<Member<f64>>| m.as_ref().is_some_and(admissible);
@@ -211,20 +229,20 @@ pub fn solve_trim(model: &Model, omega: f64, theta_w: f64) -> Result<Trim> {
             .filter(|(_, m)| m.as_ref().is_some_and(admissible))
             .map(|(s, _)| *s),
     );
-    let least_wheel = candidates
+    candidates
         .into_iter()
         .filter_map(|s| {
             member_f64(model, omega, theta_w, s)
                 .filter(admissible)
                 .map(|m| (m.wheel_acceleration.abs(), s))
         })
-        .min_by(|a, b| a.0.total_cmp(&b.0));
-    if let Some((_, theta_s)) = least_wheel {
-        return finish(model, omega, theta_w, theta_s, false);
-    }
+        .min_by(|a, b| a.0.total_cmp(&b.0))
+        .map(|(_, theta_s)| theta_s)
+}
 
-    // 3. No θs keeps both feet pushing: the largest smaller pedal force (golden-section
-    // refinement around the best grid point).
+/// 3. No θs keeps both feet pushing: the largest smaller pedal force (golden-section
+/// refinement around the best grid point).
+fn most_pedal_force(model: &Model, omega: f64, theta_w: f64, grid: &Grid) -> Result<f64> {
     let Some(&(s0, _)) = grid
         .iter()
         .filter(|(_, m)| m.is_some())
@@ -247,8 +265,7 @@ pub fn solve_trim(model: &Model, omega: f64, theta_w: f64) -> Result<Trim> {
         }
     }
     let refined = 0.5 * (lo + hi);
-    let theta_s = if least(refined) >= least(s0) { refined } else { s0 };
-    finish(model, omega, theta_w, theta_s, false)
+    Ok(if least(refined) >= least(s0) { refined } else { s0 })
 }
 
 fn finish(model: &Model, omega: f64, theta_w: f64, theta_s: f64, exact: bool) -> Result<Trim> {
