@@ -10,7 +10,7 @@ use crate::physics::dynamics::NU;
 use crate::physics::integrate::{rk4_step_from, State};
 use crate::physics::kinematics::NQ;
 use crate::physics::model::Model;
-use crate::physics::pedal_rule::{PedalMode, PedalRule};
+use crate::physics::pedal_rule::{Applied, PedalMode, PedalRule};
 use crate::physics::saddle::Saddle;
 
 /// The longest trajectory `simulate` records (≈ 1.5 GB of samples).
@@ -74,55 +74,23 @@ pub fn simulate(
     dt: f64,
     pedal_mode: Option<PedalMode>,
 ) -> Result<Trajectory> {
-    if !(dt.is_finite() && dt > 0.0) {
-        return Err(Error::Input(format!("dt = {dt} must be a positive finite time step")));
-    }
-    if !(t_end.is_finite() && t_end >= 0.0) {
-        return Err(Error::Input(format!("t_end = {t_end} must be finite and >= 0")));
-    }
-    let steps = (t_end / dt).round();
-    if steps > MAX_SAMPLES {
-        return Err(Error::Input(format!(
-            "t_end/dt = {steps:.0} steps: at most {MAX_SAMPLES:.0} samples fit in one trajectory"
-        )));
-    }
-    let steps = steps as usize;
-    match &torques {
-        Torques::PerStep(list) if list.len() != steps => {
-            return Err(Error::Input(format!(
-                "tau has {} rows but t_end/dt = {steps} steps need one torque each",
-                list.len()
-            )))
-        }
-        Torques::Controller { period, .. } if !(period.is_finite() && *period >= dt) => {
-            return Err(Error::Input(format!("control period {period} must be >= dt = {dt}")))
-        }
-        _ => {}
-    }
+    let steps = checked_steps(&torques, t_end, dt)?;
     let rule = pedal_mode.map(|mode| PedalRule::new(mode, &model.params));
     let mut s = State::new(q0, qd0);
     model.dynamics(q0, qd0)?;
     if let Torques::Controller { controller, .. } = &mut torques {
         controller.reset(q0);
     }
+    let mut commands = Commands {
+        torques,
+        steps,
+        held: [0.0; NU],
+        next_control: 0.0,
+    };
     let mut traj = Trajectory::default();
-    let mut held = [0.0; NU];
-    let mut next_control = 0.0;
     for i in 0..=steps {
         let t = i as f64 * dt;
-        let tau = match &mut torques {
-            Torques::Constant(tau) => *tau,
-            // The last sample has no step after it: it shows the last torque applied.
-            Torques::PerStep(list) => list.get(i.min(steps.saturating_sub(1))).copied().unwrap_or([0.0; NU]),
-            Torques::Controller { controller, period } => {
-                // Sample on the control grid; the small slack absorbs round-off in i·dt.
-                if t + 1e-9 * dt >= next_control {
-                    held = controller.act(model, s.q, s.qd, t)?;
-                    next_control += *period;
-                }
-                held
-            }
-        };
+        let tau = commands.at(model, &s, i, t, dt)?;
         crate::error::check_finite("tau", &tau)?;
         // The pedal rule turns the command into the applied torque, with q̈ under it (RK4's
         // first stage); without a rule the command is applied as given.
@@ -147,17 +115,7 @@ pub fn simulate(
             break;
         }
         interrupt::poll()?;
-        let next = match &applied {
-            None => model.step(&s, tau, dt),
-            Some(a) => rk4_step_from(model, &s, a.qdd, &a.tau, dt).and_then(|next| {
-                if next.is_finite() {
-                    Ok(next)
-                } else {
-                    Err(Error::State(format!("the step from {s:?} produced a non-finite state")))
-                }
-            }),
-        };
-        match next {
+        match next_state(model, &s, tau, applied.as_ref(), dt) {
             Ok(next) => s = next,
             Err(e) => {
                 traj.stopped = Some(format!("t = {:.4} s: {e}", t + dt));
@@ -166,6 +124,82 @@ pub fn simulate(
         }
     }
     Ok(traj)
+}
+
+/// The integration steps from 0 to t_end, once the run's arguments are checked.
+fn checked_steps(torques: &Torques, t_end: f64, dt: f64) -> Result<usize> {
+    if !(dt.is_finite() && dt > 0.0) {
+        return Err(Error::Input(format!("dt = {dt} must be a positive finite time step")));
+    }
+    if !(t_end.is_finite() && t_end >= 0.0) {
+        return Err(Error::Input(format!("t_end = {t_end} must be finite and >= 0")));
+    }
+    let steps = (t_end / dt).round();
+    if steps > MAX_SAMPLES {
+        return Err(Error::Input(format!(
+            "t_end/dt = {steps:.0} steps: at most {MAX_SAMPLES:.0} samples fit in one trajectory"
+        )));
+    }
+    let steps = steps as usize;
+    match torques {
+        Torques::PerStep(list) if list.len() != steps => {
+            return Err(Error::Input(format!(
+                "tau has {} rows but t_end/dt = {steps} steps need one torque each",
+                list.len()
+            )))
+        }
+        Torques::Controller { period, .. } if !(period.is_finite() && *period >= dt) => {
+            return Err(Error::Input(format!("control period {period} must be >= dt = {dt}")))
+        }
+        _ => {}
+    }
+    Ok(steps)
+}
+
+/// The torques of a run of `steps` integration steps, a controller's command held between
+/// its samples.
+struct Commands<'a> {
+    torques: Torques<'a>,
+    steps: usize,
+    held: [f64; NU],
+    next_control: f64,
+}
+
+impl Commands<'_> {
+    /// The command at sample i (time t, integration step dt), the state being `s`.
+    fn at(&mut self, model: &Model, s: &State, i: usize, t: f64, dt: f64) -> Result<[f64; NU]> {
+        Ok(match &mut self.torques {
+            Torques::Constant(tau) => *tau,
+            // The last sample has no step after it: it shows the last torque applied.
+            Torques::PerStep(list) => list
+                .get(i.min(self.steps.saturating_sub(1)))
+                .copied()
+                .unwrap_or([0.0; NU]),
+            Torques::Controller { controller, period } => {
+                // Sample on the control grid; the small slack absorbs round-off in i·dt.
+                if t + 1e-9 * dt >= self.next_control {
+                    self.held = controller.act(model, s.q, s.qd, t)?;
+                    self.next_control += *period;
+                }
+                self.held
+            }
+        })
+    }
+}
+
+/// The RK4 step from `s` under the command `tau`, or under what the pedal rule made of it
+/// (`applied`, with q̈ at `s`).
+fn next_state(model: &Model, s: &State, tau: [f64; NU], applied: Option<&Applied>, dt: f64) -> Result<State> {
+    match applied {
+        None => model.step(s, tau, dt),
+        Some(a) => rk4_step_from(model, s, a.qdd, &a.tau, dt).and_then(|next| {
+            if next.is_finite() {
+                Ok(next)
+            } else {
+                Err(Error::State(format!("the step from {s:?} produced a non-finite state")))
+            }
+        }),
+    }
 }
 
 #[cfg(test)]
