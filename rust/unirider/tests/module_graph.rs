@@ -201,5 +201,5 @@ fn checker_reads_this_crate() {
     assert!(edge("physics::model", "physics::dynamics"), "use crate::…");
     assert!(edge("control::split_lqr", "control"), "use super::…");
     assert!(edge("control::trim_lqr", "control::riccati"), "use super::child");
-    assert!(edge("env::task", "control::trim_lqr"), "an inline crate:: path");
+    assert!(edge("env::task::rules", "control::trim_lqr"), "an inline crate:: path");
 }
