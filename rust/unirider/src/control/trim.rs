@@ -189,7 +189,8 @@ pub fn solve_trim(model: &Model, omega: f64, theta_w: f64) -> Result<Trim> {
     finish(model, omega, theta_w, theta_s, false)
 }
 
-/// 1. Exact trims: roots of θ̈w that keep both feet pushing; the least torque wins.
+/// The rule's first case, exact trims: roots of θ̈w that keep both feet pushing; the least
+/// torque wins.
 fn exact_trim(model: &Model, omega: f64, theta_w: f64, grid: &Grid) -> Option<f64> {
     let mut best: Option<(f64, f64)> = None; // (torque norm, θs)
     for pair in grid.windows(2) {
@@ -212,9 +213,9 @@ fn exact_trim(model: &Model, omega: f64, theta_w: f64, grid: &Grid) -> Option<f6
     best.map(|(_, theta_s)| theta_s)
 }
 
-/// 2. Dead window: the admissible θs with the least |θ̈w|, on the edges of the admissible
-/// intervals (|θ̈w| has no interior minimum there without a root) or at admissible grid
-/// points when an interval runs to the end of the search range.
+/// Its second case, a dead window: the admissible θs with the least |θ̈w|, on the edges of
+/// the admissible intervals (|θ̈w| has no interior minimum there without a root) or at
+/// admissible grid points when an interval runs to the end of the search range.
 fn least_wheel_acceleration(model: &Model, omega: f64, theta_w: f64, grid: &Grid) -> Option<f64> {
     let mut candidates: Vec<f64> = Vec::new();
     for pair in grid.windows(2) {
@@ -240,8 +241,8 @@ fn least_wheel_acceleration(model: &Model, omega: f64, theta_w: f64, grid: &Grid
         .map(|(_, theta_s)| theta_s)
 }
 
-/// 3. No θs keeps both feet pushing: the largest smaller pedal force (golden-section
-/// refinement around the best grid point).
+/// Its third case, where no θs keeps both feet pushing: the largest smaller pedal force
+/// (golden-section refinement around the best grid point).
 fn most_pedal_force(model: &Model, omega: f64, theta_w: f64, grid: &Grid) -> Result<f64> {
     let Some(&(s0, _)) = grid
         .iter()

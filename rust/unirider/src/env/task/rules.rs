@@ -6,6 +6,10 @@ use super::{EnvConfig, SpeedProfile};
 use crate::control::kind::ControllerKind;
 use crate::error::{Error, Result};
 
+/// The refusal of `observe_body` without `bodies`.
+const NO_BODIES: &str = "observe_body needs bodies (the riders' heights and masses): give config bodies, e.g. \
+                         {\"height\": 1.7, \"mass\": 60}";
+
 fn bad(msg: String) -> Result<()> {
     Err(Error::Input(msg))
 }
@@ -19,11 +23,7 @@ impl EnvConfig {
         self.check_controller()?;
         self.check_pushes()?;
         if self.observe_body && self.bodies.is_none() {
-            return bad(
-                "observe_body needs bodies (the riders' heights and masses): give config bodies, e.g. \
-                 {\"height\": 1.7, \"mass\": 60}"
-                    .into(),
-            );
+            return bad(NO_BODIES.into());
         }
         Ok(())
     }
