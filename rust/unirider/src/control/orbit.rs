@@ -28,9 +28,9 @@
 //! The rooms, each naming only those before it: `options` (the margins and the
 //! discretization), `step` (one control step on jets: its map, its sensitivities and the
 //! constraints at its sub-steps), `problem` (the half orbit's nodes, objective and merit),
-//! `sqp` (each subproblem's QP, assembled and solved, and the trust-region iteration), `result`
-//! (the [`Orbit`], assembled from the solved half) and `continuation` (the first guesses, the
-//! ladder of speeds and the cache).
+//! `result` (the [`Orbit`], assembled from the solved half), `sqp` (each subproblem's QP,
+//! assembled and solved, and the trust-region iteration) and `continuation` (the first
+//! guesses, the ladder of speeds and the cache).
 
 mod continuation;
 mod options;
