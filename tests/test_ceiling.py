@@ -54,6 +54,7 @@ def test_a_table_that_disagrees_is_found_out():
         "tasks": {"ride": json.loads(json.dumps(table["tasks"]["ride"]))},
     }
     assert ceiling.differences(got, table) == []
+    assert "holds" in ceiling.differences({**got, "episodes": table["episodes"] + 1}, table)[0]
     lqr = got["tasks"]["ride"]["ridden_by"]["trim_lqr"]
     got["tasks"]["ride"]["ridden_by"]["trim_lqr"] = ("0" if lqr[0] == "1" else "1") + lqr[1:2]
     got["tasks"]["ride"]["fingerprint"] = "0" * 32

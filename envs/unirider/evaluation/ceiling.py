@@ -131,7 +131,18 @@ def ride(
     policy.name = reference
     merged = {**config, **extra}
     try:
-        _, rows = evaluate_policy(policy, task, episodes, seed, num_threads, merged, None, progress, executor=executor)
+        _, rows = evaluate_policy(
+            policy,
+            task,
+            episodes,
+            seed,
+            num_threads,
+            merged,
+            None,
+            progress,
+            executor=executor,
+            label=f"{reference} · {task}",
+        )
     except ValueError as e:
         episode_batch(1, task, None, seed, num_threads=1, config=merged)  # the task builds (else this raises)
         return str(e).replace("invalid input: ", "")
@@ -201,6 +212,8 @@ def differences(got: dict[str, Any], table: dict[str, Any]) -> list[str]:
     out = []
     if got["seed"] != table["seed"]:
         return [f"seed {got['seed']} is not the table's {table['seed']}"]
+    if got["episodes"] > table["episodes"]:
+        return [f"the table holds {table['episodes']} episodes per task, not {got['episodes']}: check fewer"]
     for task, entry in got["tasks"].items():
         theirs = table["tasks"].get(task)
         if theirs is None:
