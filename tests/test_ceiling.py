@@ -48,11 +48,9 @@ def test_the_command_recomputes_the_first_episodes_and_matches_the_table(capsys)
 
 def test_a_table_that_disagrees_is_found_out():
     table = ceiling.shipped()
-    got = {
-        "seed": table["seed"],
-        "episodes": 2,
-        "tasks": {"ride": json.loads(json.dumps(table["tasks"]["ride"]))},
-    }
+    ride = json.loads(json.dumps(table["tasks"]["ride"]))
+    ride["ridden_by"] = {ref: r if r.startswith("n/a") else r[:2] for ref, r in ride["ridden_by"].items()}
+    got = {"seed": table["seed"], "episodes": 2, "tasks": {"ride": ride}}
     assert ceiling.differences(got, table) == []
     assert "holds" in ceiling.differences({**got, "episodes": table["episodes"] + 1}, table)[0]
     lqr = got["tasks"]["ride"]["ridden_by"]["trim_lqr"]
