@@ -9,9 +9,10 @@ first ``--episodes`` episodes of the test stream, then writes ``envs/unirider/ag
 (``--out``) as one folder: the model as ``<algo>-unirider-IwaseAstrom-v<N>.zip`` and its
 ``vec_normalize.pkl`` (the names ``huggingface_sb3`` gives them), the run's ``config.json``
 (plus ``env_id`` and the ``command`` that trained it), ``results.json`` (survival, length and
-return with their 95 % intervals, in ``huggingface_sb3``'s keys too, and the first
-``CHECK_EPISODES`` episodes, with the first two falls among them, one by one, which
-``tests/test_shipped_agents.py`` re-runs), the model card ``README.md`` (Hugging Face's YAML
+return with their 95 % intervals, and on ``track`` the tracking rate, the task's success in the
+suite; in ``huggingface_sb3``'s keys too; and the first ``CHECK_EPISODES`` episodes, with the
+first two falls among them and on ``track`` the first ride that survived but left the
+reference, one by one, which ``tests/test_shipped_agents.py`` re-runs), the model card ``README.md`` (Hugging Face's YAML
 front matter: library, tags, model-index) and ``manifest.json`` last. Only runs whose
 ``env_id`` is the latest version are packaged.
 """
@@ -38,7 +39,8 @@ from unirider.evaluation.agents import (
     load_agent,
     normalizer_path,
 )
-from unirider.evaluation.metrics import column, evaluate_policy
+from unirider.evaluation.ceiling import SUCCESS
+from unirider.evaluation.metrics import TRACK_SETTLE, TRACK_TOLERANCE, TRACK_WINDOW, column, evaluate_policy
 from unirider.evaluation.outputs import WHOLE, claim_out, json_text, staged_run
 from unirider.evaluation.policies import canonical
 from unirider.evaluation.streams import TEST_SEED, episode_span
@@ -61,6 +63,36 @@ def train_command(cfg: dict[str, Any]) -> str:
 def interval(summary: dict[str, Any], key: str, ci: str, scale: float = 1.0, digits: int = 2) -> str:
     lo, hi = summary[ci]
     return f"{summary[key] * scale:.{digits}f} [{lo * scale:.{digits}f}, {hi * scale:.{digits}f}]"
+
+
+def percent(summary: dict[str, Any], key: str, ci: str) -> str:
+    """A rate of the summary as a percentage with its interval: ``96.5 % [93.0, 98.3]``."""
+    lo, hi = summary[ci]
+    return f"{100 * summary[key]:.1f} % [{100 * lo:.1f}, {100 * hi:.1f}]"
+
+
+#: What the card says of the tracking rate (tasks where the success is more than surviving).
+TRACKED_TEXT = (
+    f"; tracked: survived and followed the reference throughout (from {TRACK_SETTLE:g} s after each change, "
+    f"its ground speed averaged over {TRACK_WINDOW:g} s within {TRACK_TOLERANCE:g} m/s: "
+    "`unirider.evaluation.metrics.tracking_lost`), the task's success in the suite"
+)
+
+
+def results_table(summary: dict[str, Any], tracked: bool) -> str:
+    """The card's table of results: survival (and the tracking rate where the task's success
+    is tracking), mean length and mean return, each with its interval."""
+    cells = [percent(summary, "survival_rate", "survival_ci95")]
+    head = ["survival"]
+    if tracked:
+        cells.append(percent(summary, "tracking_rate", "tracking_rate_ci95"))
+        head.append("tracked")
+    cells += [
+        interval(summary, "mean_length_s", "mean_length_s_ci95"),
+        interval(summary, "mean_return", "mean_return_ci95", digits=1),
+    ]
+    head += ["mean length (s)", "mean return"]
+    return f"| {' | '.join(head)} |\n|{'---|' * len(head)}\n| {' | '.join(cells)} |\n"
 
 
 def card(name: str, cfg: dict[str, Any], results: dict[str, Any]) -> str:
@@ -98,18 +130,33 @@ model-index:
       value: {s["survival_rate"]:.3f}
       name: survival (95 % CI {s["survival_ci95"][0]:.3f}-{s["survival_ci95"][1]:.3f})
       verified: false
----
+{tracking_metric(s) if cfg["task"] in SUCCESS else ""}---
+"""
+
+
+def tracking_metric(s: dict[str, Any]) -> str:
+    """The model-index entry of the tracking rate (tasks whose success is tracking)."""
+    lo, hi = s["tracking_rate_ci95"]
+    return f"""    - type: tracking_rate
+      value: {s["tracking_rate"]:.3f}
+      name: tracked (95 % CI {lo:.3f}-{hi:.3f})
+      verified: false
 """
 
 
 def card_body(name: str, cfg: dict[str, Any], results: dict[str, Any]) -> str:
     """The card's text: what the agent is, the command that trained it, its results and its use."""
     env_id, s = cfg["env_id"], results["summary"]
-    survival = (
-        f"{100 * s['survival_rate']:.1f} % [{100 * s['survival_ci95'][0]:.1f}, {100 * s['survival_ci95'][1]:.1f}]"
+    tracked = cfg["task"] in SUCCESS
+    rates = (
+        "survival and tracking with their Wilson 95 % intervals"
+        if tracked
+        else "survival with its Wilson 95 % interval"
     )
-    length = interval(s, "mean_length_s", "mean_length_s_ci95")
-    mean_return = interval(s, "mean_return", "mean_return_ci95", digits=1)
+    reproduce = (
+        f"python -m unirider.evaluation --policy agent:{name} --task {cfg['task']} "
+        f"--episodes {s['episodes']} --against trim_lqr"
+    )
     algo = cfg["algo"].upper()
     residual = canonical(cfg.get("residual", "none"))
     what = (
@@ -137,14 +184,11 @@ with [stable-baselines3](https://github.com/DLR-RM/stable-baselines3) by the shi
 
 ## Results
 
-{results["episodes_text"]}, deterministic actions; survival with its Wilson 95 % interval, the means with
-bootstrap 95 % intervals over the episodes:
+{results["episodes_text"]}, deterministic actions; {rates}, the means with
+bootstrap 95 % intervals over the episodes{TRACKED_TEXT if tracked else ""}:
 
-| survival | mean length (s) | mean return |
-|---|---|---|
-| {survival} | {length} | {mean_return} |
-
-Reproduce: `python -m unirider.evaluation --policy agent:{name} --episodes {s["episodes"]} --against trim_lqr`.
+{results_table(s, tracked)}
+Reproduce: `{reproduce}`.
 
 ## Usage
 
@@ -195,9 +239,12 @@ def package_held(
     survived = column(rows, "survived")
     # The episodes the test re-runs: the first few, and the first falls (if any) among them.
     falls = [i for i, ok in enumerate(survived) if not ok]
-    check = sorted(
-        set(range(CHECK_EPISODES - 2)) | set(falls[:2]) | set(range(CHECK_EPISODES - 2 + 2 - len(falls[:2])))
-    )
+    check = set(range(CHECK_EPISODES - 2)) | set(falls[:2]) | set(range(CHECK_EPISODES - 2 + 2 - len(falls[:2])))
+    tracked = cfg["task"] in SUCCESS
+    if tracked:  # and the first ride that survived off the reference (if any), so the test sees one
+        off = [i for i, (ok, on) in enumerate(zip(survived, column(rows, "tracked"), strict=True)) if ok and not on]
+        check |= set(off[:1])
+    check = sorted(check)
     mean = sum(returns) / len(returns)
     results = {
         # huggingface_sb3's results.json keys
@@ -222,12 +269,14 @@ def package_held(
                 "mean_length_s_ci95",
                 "mean_return",
                 "mean_return_ci95",
+                *(("tracking_rate", "tracking_rate_ci95") if tracked else ()),
                 "terminations",
             )
         },  # fmt: skip
         "check": {
             "episodes": check,
             "survived": [bool(survived[i]) for i in check],
+            **({"tracked": [bool(column(rows, "tracked")[i]) for i in check]} if tracked else {}),
             "length_s": [column(rows, "length_s")[i] for i in check],
             "return": [returns[i] for i in check],
         },
