@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import pickle
+import shlex
 import shutil
 
 import pytest
@@ -17,12 +18,13 @@ import unirider  # noqa: E402
 from unirider import agents  # noqa: E402
 from unirider.evaluation import agents as agent_files  # noqa: E402
 from unirider.evaluation.agents import UntrustedAgentError, hub_model_name  # noqa: E402
+from unirider.evaluation.ceiling import SUCCESS  # noqa: E402
 from unirider.evaluation.cli import evaluate_policy, main  # noqa: E402
 from unirider.evaluation.metrics import column  # noqa: E402
 from unirider.evaluation.outputs import MANIFEST, read_manifest  # noqa: E402
 
-#: The README's headline agents.
-EXPECTED = ["ppo-ride", "ppo-ride-residual-lqr"]
+#: The README's headline agents, and the best PPO agent of each task of the suite but balance.
+EXPECTED = ["ppo-ride", "ppo-ride-residual-lqr", "ppo-push", "ppo-track", "ppo-cruise"]
 
 
 def test_the_headline_agents_are_shipped():
@@ -42,15 +44,25 @@ def test_a_shipped_agent_rides_its_test_episodes_as_its_card_says(name):
     for first, n in runs:
         _, r = evaluate_policy(policy, card["task"], n, card["seed"], 1, progress=False, first=first)
         rows.update(
-            {first + j: (column(r, "survived")[j], column(r, "length_s")[j], column(r, "return")[j]) for j in range(n)}
+            {
+                first + j: (column(r, "survived")[j], column(r, "length_s")[j], column(r, "return")[j])
+                + (column(r, "tracked")[j],)
+                for j in range(n)
+            }
         )
     for k, i in enumerate(indices):
-        survived, length, ret = rows[i]
+        survived, length, ret, tracked = rows[i]
         assert bool(survived) == check["survived"][k], f"{name}, test episode {i}"
+        if "tracked" in check:  # a task whose success is following the reference (track)
+            assert bool(tracked) == check["tracked"][k], f"{name}, test episode {i}"
         assert length == pytest.approx(check["length_s"][k], abs=1e-9), f"{name}, test episode {i}"
         assert ret == pytest.approx(check["return"][k], rel=1e-6), f"{name}, test episode {i}"
-    assert not all(check["survived"]), "the card's check episodes include a fall (its test would not see one otherwise)"
     s = card["summary"]
+    # The check episodes include a fall wherever the card's episodes have one (the test would
+    # not see one otherwise), and on track a ride that survived off the reference.
+    assert not all(check["survived"]) or s["survival_rate"] == 1.0, "no fall among the check episodes"
+    if "tracked" in check and s["tracking_rate"] < s["survival_rate"]:
+        assert any(ok and not on for ok, on in zip(check["survived"], check["tracked"], strict=True))
     assert s["survival_ci95"][0] <= s["survival_rate"] <= s["survival_ci95"][1]
     assert card["n_eval_episodes"] == s["episodes"] >= 100
 
@@ -80,13 +92,25 @@ def test_a_shipped_agent_is_a_hub_folder_with_its_model_card(name):
     assert unirider.ENV_ID in meta["tags"]
     (result,) = meta["model-index"][0]["results"]
     assert result["dataset"]["type"] == unirider.ENV_ID
-    assert {m["type"] for m in result["metrics"]} == {"mean_reward", "survival_rate"}
-    assert cfg["command"] in text and cfg["command"].startswith("python -m training.train --algo")
-    s = agents.results(name)["summary"]
-    assert (
-        f"{100 * s['survival_rate']:.1f} % [{100 * s['survival_ci95'][0]:.1f}, {100 * s['survival_ci95'][1]:.1f}]"
-        in text
+    card = agents.results(name)
+    tracked = card["task"] in SUCCESS
+    assert {m["type"] for m in result["metrics"]} == {"mean_reward", "survival_rate"} | (
+        {"tracking_rate"} if tracked else set()
     )
+    assert cfg["command"] in text and cfg["command"].startswith("python -m training.train --algo")
+    assert f"--task {cfg['task']}" in cfg["command"] and card["task"] == cfg["task"]
+    s = card["summary"]
+    rates = [("survival_rate", "survival_ci95")] + ([("tracking_rate", "tracking_rate_ci95")] if tracked else [])
+    for key, ci in rates:
+        assert f"{100 * s[key]:.1f} % [{100 * s[ci][0]:.1f}, {100 * s[ci][1]:.1f}]" in text, key
+    # The command the card gives for its figures evaluates the agent on its own task.
+    (line,) = [line for line in text.splitlines() if line.startswith("Reproduce: `")]
+    reproduce = shlex.split(line.split("`")[1])
+    assert reproduce[:4] == ["python", "-m", "unirider.evaluation", "--policy"]
+    assert reproduce[4] == f"agent:{name}"
+    task = reproduce[reproduce.index("--task") + 1] if "--task" in reproduce else "ride"  # the command's default
+    assert task == card["task"], f"{name}: the card's command evaluates task {task}, its figures are {card['task']}'s"
+    assert reproduce[reproduce.index("--episodes") + 1] == str(s["episodes"])
 
 
 @pytest.fixture
@@ -111,7 +135,7 @@ def test_a_changed_or_added_file_is_refused_and_trust_overrides(shipped_copy):
 
 
 def test_an_unknown_agent_names_the_shipped_ones():
-    with pytest.raises(ValueError, match="no shipped agent 'ppo-nope': use one of ppo-ride"):
+    with pytest.raises(ValueError, match="no shipped agent 'ppo-nope': use one of ppo-cruise, ppo-push, ppo-ride,"):
         agents.load("ppo-nope")
 
 
