@@ -68,7 +68,7 @@ def test_a_shipped_agent_rides_its_test_episodes_as_its_card_says(name):
 
 
 @pytest.mark.parametrize("name", agents.list())
-def test_a_shipped_agent_is_a_hub_folder_with_its_model_card(name):
+def test_a_shipped_agent_is_a_hub_folder_with_its_model_card(name, tmp_path):
     folder = agents.folder(name)
     cfg = json.loads((folder / "config.json").read_text())
     assert cfg["env_id"] == unirider.ENV_ID
@@ -103,14 +103,18 @@ def test_a_shipped_agent_is_a_hub_folder_with_its_model_card(name):
     rates = [("survival_rate", "survival_ci95")] + ([("tracking_rate", "tracking_rate_ci95")] if tracked else [])
     for key, ci in rates:
         assert f"{100 * s[key]:.1f} % [{100 * s[ci][0]:.1f}, {100 * s[ci][1]:.1f}]" in text, key
-    # The command the card gives for its figures evaluates the agent on its own task.
+    # The command the card gives for its figures runs, and evaluates the agent on its own task
+    # and episodes (here on two of them).
     (line,) = [line for line in text.splitlines() if line.startswith("Reproduce: `")]
     reproduce = shlex.split(line.split("`")[1])
-    assert reproduce[:4] == ["python", "-m", "unirider.evaluation", "--policy"]
-    assert reproduce[4] == f"agent:{name}"
-    task = reproduce[reproduce.index("--task") + 1] if "--task" in reproduce else "ride"  # the command's default
-    assert task == card["task"], f"{name}: the card's command evaluates task {task}, its figures are {card['task']}'s"
-    assert reproduce[reproduce.index("--episodes") + 1] == str(s["episodes"])
+    assert reproduce[:3] == ["python", "-m", "unirider.evaluation"]
+    args = reproduce[3:]
+    assert args[args.index("--episodes") + 1] == str(s["episodes"])
+    args[args.index("--episodes") + 1] = "2"
+    assert main([*args, "--out", str(tmp_path / "eval"), "--no-progress"]) == 0
+    assert json.loads((tmp_path / "eval" / "summary.json").read_text())[name]["source"] == f"agent:{name}"
+    meta = json.loads((tmp_path / "eval" / "evaluation.json").read_text())
+    assert (meta["task"], meta["seed"], meta["first_episode"]) == (card["task"], card["seed"], card["first_episode"])
 
 
 @pytest.fixture

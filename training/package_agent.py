@@ -12,9 +12,9 @@ first ``--episodes`` episodes of the test stream, then writes ``envs/unirider/ag
 return with their 95 % intervals, and on ``track`` the tracking rate, the task's success in the
 suite; in ``huggingface_sb3``'s keys too; and the first ``CHECK_EPISODES`` episodes, with the
 first two falls among them and on ``track`` the first ride that survived but left the
-reference, one by one, which ``tests/test_shipped_agents.py`` re-runs), the model card ``README.md`` (Hugging Face's YAML
-front matter: library, tags, model-index) and ``manifest.json`` last. Only runs whose
-``env_id`` is the latest version are packaged.
+reference, one by one, which ``tests/test_shipped_agents.py`` re-runs), the model card
+``README.md`` (Hugging Face's YAML front matter: library, tags, model-index) and
+``manifest.json`` last. Only runs whose ``env_id`` is the latest version are packaged.
 """
 
 from __future__ import annotations
@@ -153,10 +153,7 @@ def card_body(name: str, cfg: dict[str, Any], results: dict[str, Any]) -> str:
         if tracked
         else "survival with its Wilson 95 % interval"
     )
-    reproduce = (
-        f"python -m unirider.evaluation --policy agent:{name} --task {cfg['task']} "
-        f"--episodes {s['episodes']} --against trim_lqr"
-    )
+    reproduce = f"python -m unirider.evaluation --policy agent:{name} --task {cfg['task']} --episodes {s['episodes']}"
     algo = cfg["algo"].upper()
     residual = canonical(cfg.get("residual", "none"))
     what = (
