@@ -1,7 +1,7 @@
 """The trained agents shipped with unirider, ready to ride without training.
 
     from unirider import agents
-    agents.list()                       # ['ppo-ride', 'ppo-ride-residual-lqr']
+    agents.list()   # ['ppo-cruise', 'ppo-push', 'ppo-ride', 'ppo-ride-residual-lqr', 'ppo-track']
     policy = agents.load("ppo-ride")    # a policy that unirider.evaluation takes
     evaluate([policy, "trim_lqr"], episodes=50, out=None)
 
