@@ -107,14 +107,14 @@ def test_the_evaluation_on_two_nodes_writes_the_local_files(ray_cluster, agent_r
 
 def same_files(local: Path, remote: Path, settings: str) -> dict:
     """Every file of ``remote`` but ``settings`` is the one of ``local`` byte for byte, and
-    ``settings`` is too but for its ``ray`` record, which is returned."""
+    ``settings`` is too but for its ``ray`` record, which is returned, and its wall times."""
     names = sorted(p.name for p in local.iterdir())
     assert names == sorted(p.name for p in remote.iterdir()) and settings in names
     for name in names:
         if name != settings:
             assert filecmp.cmp(local / name, remote / name, shallow=False), f"{name} differs from the local run's"
     record = json.loads((remote / settings).read_text())
-    assert without(record, "ray") == json.loads((local / settings).read_text())
+    assert without(record, "ray", "wall_s") == without(json.loads((local / settings).read_text()), "wall_s")
     return record["ray"]
 
 

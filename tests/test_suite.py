@@ -82,7 +82,9 @@ def test_the_suite_runs_two_policies_on_every_task_and_writes_one_table(tmp_path
     )
     poi = result["probability_of_improvement"]
     assert poi["lqr"]["zero"]["value"] > 0.5 and poi["lqr"]["zero"]["value"] + poi["zero"]["lqr"]["value"] == 1.0
-    assert set(result["optimality_gap"]) == {"zero", "lqr"} and result["wall_s"]["lqr"] > 0
+    assert set(result["optimality_gap"]) == {"zero", "lqr"} and "wall_s" not in result
+    assert json.loads((out / "suite_settings.json").read_text())["wall_s"]["lqr"] > 0
+    assert "wall time (s)" in printed and "wall time" not in (out / "suite.md").read_text()
     assert main(["suite", "--policy", "lqr", "--reference", "bogus", "--out", str(tmp_path / "x")]) == 2
 
 

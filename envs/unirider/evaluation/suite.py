@@ -46,10 +46,10 @@ musculoskeletal challenges does. The episodes are those of ``--stream test`` (th
 ``--seed``.
 
 Writes ``suite.json`` (policy → task → summary; the ceiling, scores, tolerance, the rliable
-statistics ``performance_profile``, ``optimality_gap``, ``probability_of_improvement``, and the
-wall time per policy), ``suite.md`` (the table, also printed), ``suite_settings.json``,
-``profiles.png`` and the recovery curve's files, together under the rule of every ``--out``
-(``unirider.evaluation.outputs``).
+statistics ``performance_profile``, ``optimality_gap``, ``probability_of_improvement``),
+``suite.md`` (the table), ``suite_settings.json`` (the settings and the wall time per policy,
+which the printed table shows too), ``profiles.png`` and the recovery curve's files, together
+under the rule of every ``--out`` (``unirider.evaluation.outputs``).
 """
 
 from __future__ import annotations
@@ -254,15 +254,22 @@ def markdown(result: dict[str, Any]) -> str:
                 f"| {torque_step_rms(s):.2f} | {s['crossings_per_s']:.2f} | {_score_text(score)} "
                 f"| {score.get('beyond', '–')} |"
             )
-    lines += ["", "| policy | push tolerance | IQM of the normalized scores [95 % CI] (tasks) | wall time (s) |"]
-    lines.append("|---|---|---|---|")
+    wall = result.get("wall_s")
+    lines += ["", "| policy | push tolerance | IQM of the normalized scores [95 % CI] (tasks) |" + _wall_head(wall)]
+    lines.append("|---|---|---|" + ("---|" if wall else ""))
     for name in result["summary"]:
         a = result["scores"]["iqm"][name]
         tolerance = tolerance_text(result["push_curve"][name]["tolerance"])
-        lines.append(
-            f"| {name} | {tolerance} | {_iqm_text(a)} ({', '.join(a['tasks'])}) | {result['wall_s'][name]:.0f} |"
-        )
+        lines.append(f"| {name} | {tolerance} | {_iqm_text(a)} ({', '.join(a['tasks'])}) |" + _wall_cell(wall, name))
     return "\n".join(lines)
+
+
+def _wall_head(wall: dict[str, float] | None) -> str:
+    return " wall time (s) |" if wall else ""
+
+
+def _wall_cell(wall: dict[str, float] | None, name: str) -> str:
+    return f" {wall[name]:.0f} |" if wall else ""
 
 
 def compact(result: dict[str, Any]) -> str:
@@ -271,19 +278,23 @@ def compact(result: dict[str, Any]) -> str:
     tasks = list(next(iter(result["summary"].values())))
     lines = [
         "| policy | " + " | ".join(f"{t} (tracked)" if t in SUCCESS else t for t in tasks)
-        + " | push tolerance | IQM of the scores [95 % CI] | wall time (s) |",
-        "|" + "---|" * (len(tasks) + 4),
+        + " | push tolerance | IQM of the scores [95 % CI] |" + _wall_head(result.get("wall_s")),
+        "|" + "---|" * (len(tasks) + 3 + bool(result.get("wall_s"))),
     ]  # fmt: skip
     for name, by_task in result["summary"].items():
         cells = [_success_text(t, s) for t, s in by_task.items()]
         tolerance = tolerance_text(result["push_curve"][name]["tolerance"])
         iqm_text = _iqm_text(result["scores"]["iqm"][name])
         lines.append(
-            f"| {name} | " + " | ".join(cells) + f" | {tolerance} | {iqm_text} | {result['wall_s'][name]:.0f} |"
+            f"| {name} | "
+            + " | ".join(cells)
+            + f" | {tolerance} | {iqm_text} |"
+            + _wall_cell(result.get("wall_s"), name)
         )
     ceiling = result["ceiling"]
     cells = [interval_text(ceiling[t]["survivable_rate"], ceiling[t]["survivable_ci95"], 0, 100, " %") for t in tasks]
-    lines.append("| survivable (the score's 1) | " + " | ".join(cells) + " | – | 1.00 | – |")
+    last = " – |" if result.get("wall_s") else ""
+    lines.append("| survivable (the score's 1) | " + " | ".join(cells) + " | – | 1.00 |" + last)
     return "\n".join(lines)
 
 
@@ -472,9 +483,12 @@ def run_suite(
         "scores": scores(success, floor, survivable, unavailable=unavailable),
         "push_curve": curves,
         **statistics(by_policy(ridden)),
-        "wall_s": {p: round(w, 1) for p, w in wall.items()},
     }
-    table = compact(result) + "\n\n" + markdown(result) + "\n\n" + aggregate_markdown(result, names)
+    # The files hold what the episodes decide (the same on a cluster as here); the wall times
+    # go to the settings, the run's record, and to the printed table.
+    files_table = compact(result) + "\n\n" + markdown(result) + "\n\n" + aggregate_markdown(result, names)
+    timed = {**result, "wall_s": {p: round(w, 1) for p, w in wall.items()}}
+    table = compact(timed) + "\n\n" + markdown(timed) + "\n\n" + aggregate_markdown(result, names)
     settings = {
         "tasks": list(tasks),
         "episodes": episodes,
@@ -484,11 +498,12 @@ def run_suite(
         "references": list(references),
         "config": {t: task_config(t, bodies) for t in tasks},
         "impulses": list(impulses),
+        "wall_s": timed["wall_s"],
         **({"ray": executor.record()} if executor is not None else {}),
     }
     if out is not None:
         where = "bodies from the whole supported range" if bodies is not None else "the default body"
-        text = f"Held-out test episodes ({episode_span(seed, 0, episodes)} per task; {where}).\n\n{table}\n"
+        text = f"Held-out test episodes ({episode_span(seed, 0, episodes)} per task; {where}).\n\n{files_table}\n"
         files = {
             "suite.json": json_text(result), "suite.md": text, "suite_settings.json": json_text(settings),
             "profiles.png": profile_figure(result),
@@ -497,7 +512,7 @@ def run_suite(
             "push_curve_settings.json": json_text({"episodes": curve_n, "seed": seed, "impulses": list(impulses)}),
         }  # fmt: skip
         write_files(Path(out), files, overwrite, SUITE_FILES)
-    return result, table
+    return timed, table
 
 
 def by_policy(per_task: dict[str, dict[str, np.ndarray]]) -> dict[str, dict[str, np.ndarray]]:
