@@ -25,7 +25,7 @@ import pytest
 import unirider
 from unirider import _core
 from unirider.env import make_batch
-from unirider.evaluation import bodies, cli, compare, figures, push_curve, suite
+from unirider.evaluation import bodies, ceiling, cli, compare, figures, push_curve, suite
 from unirider.evaluation.outputs import MANIFEST, OutInUseError, claim_out, lock_path, locked, staged_run, write_files
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -243,8 +243,13 @@ def out_commands(tmp_path: Path) -> dict:
         "push-curve": (cli.main, ["push-curve", "--policy", "zero", "--episodes", "1"], [(push_curve, "survivals")]),
         "suite": (
             cli.main,
-            ["suite", "--policy", "zero", "--floor", "zero", "--ceiling", "lqr", "--task", "ride", "--default-body"],
+            ["suite", "--policy", "zero", "--floor", "zero", "--reference", "lqr", "--task", "ride", "--default-body"],
             [(suite, "evaluate_policy"), (suite, "curve")],
+        ),  # fmt: skip
+        "ceiling": (
+            cli.main,
+            ["ceiling", "--task", "balance", "--reference", "lqr", "--episodes", "1", "--default-body"],
+            [(ceiling, "compute")],
         ),  # fmt: skip
         "bodies grid": (
             bodies.main,
@@ -256,7 +261,9 @@ def out_commands(tmp_path: Path) -> dict:
     }
 
 
-@pytest.mark.parametrize("command", ["evaluation", "push-curve", "suite", "bodies grid", "figures", "compare"])
+@pytest.mark.parametrize(
+    "command", ["evaluation", "push-curve", "suite", "ceiling", "bodies grid", "figures", "compare"]
+)
 def test_every_out_is_refused_while_another_run_holds_it(command, tmp_path, monkeypatch, capsys):
     main, argv, work = out_commands(tmp_path)[command]
     for module, name in work:

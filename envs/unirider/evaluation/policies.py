@@ -9,7 +9,7 @@ wherever a policy or controller is named, and resolved here only (``canonical``)
 
 A baseline given by an older name keeps that name as its label in tables, JSON and file names
 (``--policy lqr`` still writes ``episodes_lqr.csv``: scripts that read an evaluation keep
-working); what compares names (``--against``, ``--floor``, ``--ceiling``, the comparison's
+working); what compares names (``--against``, ``--floor``, ``--reference``, the comparison's
 groups) matches a label by the baseline it names (``find_name``), so ``--against trim_lqr``
 finds a policy labelled ``lqr``. Loading agents from their run folders is
 ``unirider.evaluation.agents``.
