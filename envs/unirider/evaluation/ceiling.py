@@ -42,7 +42,7 @@ import numpy as np
 from unirider.evaluation.agents import load_policy
 from unirider.evaluation.metrics import evaluate_policy
 from unirider.evaluation.outputs import claim_out, json_text, write_files
-from unirider.evaluation.policies import canonical
+from unirider.evaluation.policies import Policy, canonical
 from unirider.evaluation.push_curve import IMPULSES
 from unirider.evaluation.rollouts import add_progress_arg, episode_batch, run_episodes
 from unirider.evaluation.streams import add_stream_args, check_episodes, chosen_seed, int_at_least
@@ -113,6 +113,20 @@ def fingerprint(task: str, seed: int, config: dict[str, Any], episodes: int = FI
     return digest.hexdigest()[:32]
 
 
+def cannot_ride(policy: Policy, task: str, seed: int, config: dict[str, Any], error: ValueError) -> str:
+    """Why ``policy`` cannot ride ``task`` (its evaluation raised ``error``): the task's batch
+    builds without the policy's in-batch controller but not with it. Re-raises ``error`` for
+    anything else (no controller, or a task that does not build at all)."""
+    if policy.controller is None:
+        raise error
+    episode_batch(1, task, None, seed, num_threads=1, config=config)  # the task itself builds (else this raises)
+    try:
+        episode_batch(1, task, policy.controller, seed, num_threads=1, config=config)
+    except ValueError as e:
+        return str(e).replace("invalid input: ", "")
+    raise error
+
+
 def ride(
     task: str,
     reference: str,
@@ -144,8 +158,7 @@ def ride(
             label=f"{reference} · {task}",
         )
     except ValueError as e:
-        episode_batch(1, task, None, seed, num_threads=1, config=merged)  # the task builds (else this raises)
-        return str(e).replace("invalid input: ", "")
+        return cannot_ride(policy, task, seed, merged, e)
     return np.array(rows.column(success_column(task)), bool)
 
 

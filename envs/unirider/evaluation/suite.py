@@ -72,6 +72,7 @@ from unirider.evaluation.ceiling import (
     SUCCESS,
     SUITE_BODIES,
     SUITE_TASKS,
+    cannot_ride,
     shipped_survivable,
     success_column,
     task_config,
@@ -125,20 +126,6 @@ SUITE_FILES = ("suite.json", "suite.md", "suite_settings.json", "profiles.png", 
 def torque_step_rms(summary: dict[str, Any]) -> float:
     """The mean over the three actuators of the RMS step-to-step change of the applied torque."""
     return float(np.mean([summary[f"rate_rms_{n}"] for n in ("tau_b", "tau_tL", "tau_tR")]))
-
-
-def cannot_ride(policy: Policy, task: str, seed: int, config: dict[str, Any], error: ValueError) -> str:
-    """Why ``policy`` cannot ride ``task`` (its evaluation raised ``error``): the task's batch
-    builds without the policy's in-batch controller but not with it. Re-raises ``error`` for
-    anything else (no controller, or a task that does not build at all)."""
-    if policy.controller is None:
-        raise error
-    episode_batch(1, task, None, seed, num_threads=1, config=config)  # the task itself builds (else this raises)
-    try:
-        episode_batch(1, task, policy.controller, seed, num_threads=1, config=config)
-    except ValueError as e:
-        return str(e).replace("invalid input: ", "")
-    raise error
 
 
 def scores(
