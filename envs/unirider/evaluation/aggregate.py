@@ -34,7 +34,7 @@ from typing import Any
 
 import numpy as np
 
-from unirider.evaluation.stats import BOOTSTRAP_SEED
+from unirider.evaluation.stats import BOOTSTRAP_SEED, percentile_interval
 
 #: The thresholds of the performance profiles (fraction of the time limit ridden).
 TAUS = tuple(np.round(np.linspace(0.0, 1.0, 21), 2).tolist())
@@ -54,11 +54,6 @@ def require_rliable() -> Any:
 def resampled(n: int, reps: int, rng: np.random.Generator) -> np.ndarray:
     """(reps, n) episode indices drawn with replacement: one stratum (a task's episodes)."""
     return rng.integers(0, n, size=(reps, n))
-
-
-def _interval(values: np.ndarray) -> list[float]:
-    lo, hi = np.percentile(values, [2.5, 97.5], axis=0)
-    return [float(lo), float(hi)] if np.ndim(lo) == 0 else [lo.tolist(), hi.tolist()]
 
 
 def statistics(
@@ -84,11 +79,15 @@ def statistics(
         boot = np.stack([by_task[t][draws[t]] for t in own], axis=-1)  # (reps, episodes, tasks)
         profile = (matrix[None, :, :] >= taus[:, None, None]).mean(axis=(1, 2))
         boot_profile = (boot[:, None, :, :] >= taus[None, :, None, None]).mean(axis=(2, 3))
-        profiles[policy] = {"tasks": own, "profile": profile.tolist(), "ci95": _interval(boot_profile)}
+        profiles[policy] = {
+            "tasks": own,
+            "profile": profile.tolist(),
+            "ci95": percentile_interval(boot_profile).tolist(),
+        }
         # rliable's optimality gap (γ = 1) of each resample, vectorized: 1 − mean(min(x, 1)).
         boot_gap = 1.0 - np.minimum(boot, 1.0).mean(axis=(1, 2))
         value = float(metrics.aggregate_optimality_gap(matrix))
-        gaps[policy] = {"tasks": own, "value": value, "ci95": _interval(boot_gap)}
+        gaps[policy] = {"tasks": own, "value": value, "ci95": percentile_interval(boot_gap).tolist()}
     return {
         "performance_profile": {"tau": list(TAUS), "policies": profiles},
         "optimality_gap": gaps,
@@ -123,7 +122,7 @@ def improvements(scores: dict[str, dict[str, np.ndarray]], draws: dict[str, np.n
             boot = np.mean(
                 [probability_of_improvement(scores[x][t][draws[t]], scores[y][t][draws[t]]) for t in tasks], axis=0
             )
-            lo, hi = _interval(boot)
+            lo, hi = percentile_interval(boot).tolist()
             out[x][y] = {"value": p, "ci95": [lo, hi], "tasks": tasks}
             out[y][x] = {"value": 1.0 - p, "ci95": [1.0 - hi, 1.0 - lo], "tasks": tasks}
     return out
