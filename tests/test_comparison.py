@@ -290,6 +290,9 @@ def test_the_summary_has_an_interval_next_to_every_rate_and_mean(tmp_path):
         assert s["survival_ci95"] == list(stats.wilson(survived, 4))
         for key in [*MEANS, "crossings_per_s"]:
             lo, hi = s[f"{key}_ci95"]
+            if s[key] is None:  # no episode has the measure (the pedalling ones: no whole revolution)
+                assert lo is None and hi is None, (name, key)
+                continue
             assert lo - 1e-12 <= s[key] <= hi + 1e-12, (name, key)
         assert "max_abs_theta_s_ci95" not in s and "pedal_violations_ci95" not in s
     table = (tmp_path / "summary.md").read_text()
@@ -303,10 +306,11 @@ def test_summaries_are_reproducible():
     from unirider.evaluation.metrics import episode_metrics
 
     rows = [episode_metrics(unirider.Model(), e) for e in eps]
-    assert summarize(rows) == summarize(rows)
+    # Compared as JSON text: a measure no episode has (NaN) equals itself there.
+    assert json.dumps(summarize(rows)) == json.dumps(summarize(rows))
     plain = summarize(rows, with_ci=False)
     assert all(not k.endswith("_ci95") for k in plain)
-    assert {k: v for k, v in summarize(rows).items() if not k.endswith("_ci95")} == plain
+    assert json.dumps({k: v for k, v in summarize(rows).items() if not k.endswith("_ci95")}) == json.dumps(plain)
 
 
 # --- 3. paired comparisons ----------------------------------------------------------------------

@@ -24,6 +24,7 @@ TOOLKIT = (
     "unirider.evaluation.streams",
     "unirider.evaluation.stats",
     "unirider.evaluation.aggregate",
+    "unirider.evaluation.pedalling",
     "unirider.evaluation.policies",
     "unirider.evaluation.rollouts",
     "unirider.evaluation.metrics",

@@ -86,6 +86,9 @@ REFERENCES: dict[str, tuple[str, dict[str, Any]]] = {
 SHIPPED = Path(__file__).with_name("ceiling.json")
 #: The episodes whose trajectories the fingerprint hashes.
 FINGERPRINT_EPISODES = 4
+#: The info entries the fingerprint hashes beside states and rewards: what decides an episode
+#: (its reference speeds, its pushes, how it ended), not the readouts added for other measures.
+FINGERPRINT_INFO = ("omega_ref", "push_force", "termination")
 #: What ``ceiling`` writes into ``--out``.
 CEILING_FILES = ("ceiling.json",)
 
@@ -104,11 +107,13 @@ def from_bits(text: str) -> np.ndarray:
 
 def fingerprint(task: str, seed: int, config: dict[str, Any], episodes: int = FINGERPRINT_EPISODES) -> str:
     """A hash of the task's first ``episodes`` episodes of ``seed`` under ``config``, ridden by
-    the trim LQR: every state, info entry and reward, rounded to 9 significant digits (a
-    change to the episodes or to the dynamics moves them far more; a libm's last bit does not)."""
+    the trim LQR: every state and reward and the ``FINGERPRINT_INFO`` entries, rounded to 9
+    significant digits (a change to the episodes or to the dynamics moves them far more; a libm's
+    last bit does not)."""
     digest = hashlib.sha256()
     for ep in run_episodes(load_policy("trim_lqr"), task, episodes, seed, num_threads=1, config=config):
-        for part in (ep.states, ep.info, ep.rewards):
+        info = np.column_stack([ep.col(name) for name in FINGERPRINT_INFO])
+        for part in (ep.states, info, ep.rewards):
             digest.update(np.array2string(part, precision=9, floatmode="maxprec", threshold=sys.maxsize).encode())
     return digest.hexdigest()[:32]
 

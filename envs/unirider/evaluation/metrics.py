@@ -22,6 +22,7 @@ import numpy as np
 
 import unirider
 from unirider._core import OBSERVATION_FIELDS
+from unirider.evaluation.pedalling import pedalling
 from unirider.evaluation.policies import Policy
 from unirider.evaluation.rollouts import TAU_NAMES, ChunkExecutor, Episode, chunk_results, progress_bar
 from unirider.evaluation.stats import bootstrap_means, percentile_interval, wilson
@@ -111,6 +112,7 @@ def episode_metrics(model: unirider.Model, ep: Episode) -> dict[str, Any]:
     theta_s = ep.states[:, 1]
     tau = ep.tau if ep.steps else np.zeros((1, 3))
     r_w = model.params["r_w"] if ep.r_w is None else ep.r_w
+    r_p = (ep.params or model.params)["r_p"]
     speed_err = r_w * ep.obs[:, OBS_SPEED_ERROR].astype(np.float64)
     distance = r_w * abs(ep.states[-1, 0] - ep.states[0, 0])
     # Work (Σ τ·Δψ over every physics sub-step) and the trim error (against the reward's own
@@ -157,6 +159,12 @@ def episode_metrics(model: unirider.Model, ep: Episode) -> dict[str, Any]:
         "violation_substeps": int(ep.stats["violation_substeps"]),
         "action_altered_frac": float(ep.col("action_altered")[1:].mean()) if ep.steps else 0.0,
         "action_rate": float(np.mean(np.abs(d_act))),
+        **pedalling(
+            ep.states[:, 0],
+            np.stack([ep.col("crank_torque_L"), ep.col("crank_torque_R")], axis=1),
+            np.stack([ep.col("pedal_total_L"), ep.col("pedal_total_R")], axis=1),
+            r_p,
+        ),
     }
     for u, name in enumerate(TAU_NAMES):
         m[f"mean_abs_{name}"] = float(np.mean(np.abs(tau[:, u])))
@@ -239,6 +247,8 @@ MEANS: dict[str, str] = {
             "work_per_m",
             "action_altered_frac",
             "action_rate",
+            "downstroke_work_frac",
+            "force_effectiveness",
         )
     },  # fmt: skip
     **{f"{kind}_{n}": f"{kind}_{n}" for n in TAU_NAMES for kind in ("mean_abs", "rms", "rate_rms")},
@@ -313,6 +323,9 @@ def summarize(rows: Sequence[dict[str, Any]], with_ci: bool = True) -> dict[str,
         "pedal_violations": int(sum(column(rows, "pedal_violations"))),
         "action_altered_frac": mean("action_altered_frac"),
         "action_rate": mean("action_rate"),
+        # Over the episodes that pedalled a whole revolution (``pedalling``); NaN where none did.
+        "downstroke_work_frac": mean("downstroke_work_frac"),
+        "force_effectiveness": mean("force_effectiveness"),
         "terminations": reasons,
     }
     # Only where the reference changes (task track): elsewhere there is nothing to measure.

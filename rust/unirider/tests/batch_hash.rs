@@ -111,10 +111,19 @@ const PUSH_CONFIGS: &[(Task, &str, Autoreset, usize)] = &[
     ),
 ];
 
-/// The info columns of the commanded torques, hashed apart from the published fingerprint.
-const COMMANDED: [usize; 3] = [info::TAU_CMD, info::TAU_CMD + 1, info::TAU_CMD + 2];
+/// The info columns added after the fingerprints were published (the commanded torques, the
+/// crank readouts), hashed apart from them.
+const LATER: [usize; 7] = [
+    info::TAU_CMD,
+    info::TAU_CMD + 1,
+    info::TAU_CMD + 2,
+    info::CRANKS,
+    info::CRANKS + 1,
+    info::CRANKS + 2,
+    info::CRANKS + 3,
+];
 
-/// (the published fingerprint, the commanded torques' hash) of one configuration.
+/// (the published fingerprint, the later columns' hash) of one configuration.
 fn fingerprint(task: Task, overrides: &str, mode: Autoreset, steps: usize, threads: usize) -> (u64, u64) {
     let with_push_column = matches!(task, Task::Push | Task::Track);
     let n = 16;
@@ -123,7 +132,7 @@ fn fingerprint(task: Task, overrides: &str, mode: Autoreset, steps: usize, threa
     let cfg = EnvConfig::with_overrides(task, &params, &overrides).unwrap();
     let mut batch = Batch::new(Model::new(params).unwrap(), cfg, n, 11, 3, threads, mode).unwrap();
     let mut buf = Buffers::new(n, batch.obs_size());
-    let (mut h, mut commanded) = (Fnv::new(), Fnv::new());
+    let (mut h, mut later) = (Fnv::new(), Fnv::new());
     batch.reset(Seeds::One(5), None, &mut buf.outputs()).unwrap();
     h.f32s(&buf.obs);
     for s in 0..steps {
@@ -134,12 +143,12 @@ fn fingerprint(task: Task, overrides: &str, mode: Autoreset, steps: usize, threa
         h.bools(&buf.truncated);
         // The info columns of before pushes existed: without pushes the push column must be 0
         // exactly and the rest hash as they always did; with pushes it is hashed too. The
-        // commanded torques (tau_cmd_*, added after the fingerprints were published) go into a
-        // hash of their own, so that the published ones still pin everything else.
+        // columns added after the fingerprints were published (`LATER`) go into a hash of their
+        // own, so that the published ones still pin everything else.
         for row in buf.info.chunks(INFO_SIZE) {
             for (k, v) in row.iter().enumerate() {
-                if COMMANDED.contains(&k) {
-                    commanded.f64s(&[*v]);
+                if LATER.contains(&k) {
+                    later.f64s(&[*v]);
                 } else if with_push_column || k != PUSH_FORCE {
                     h.f64s(&[*v]);
                 } else {
@@ -158,7 +167,7 @@ fn fingerprint(task: Task, overrides: &str, mode: Autoreset, steps: usize, threa
             h.bytes(serde_json::to_string(&batch.snapshot()).unwrap().as_bytes());
         }
     }
-    (h.0, commanded.0)
+    (h.0, later.0)
 }
 
 #[test]

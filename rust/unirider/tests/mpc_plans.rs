@@ -8,7 +8,8 @@
 use unirider::control::mpc::{Mpc, MpcSettings};
 use unirider::control::trim::TrimTable;
 use unirider::control::Controller;
-use unirider::env::{Autoreset, Batch, Buffers, EnvConfig, Seeds, Task};
+use unirider::env::step_info::info;
+use unirider::env::{Autoreset, Batch, Buffers, EnvConfig, Seeds, Task, INFO_SIZE};
 use unirider::{Model, Params};
 
 /// FNV-1a over the bits of the values fed to it.
@@ -103,7 +104,12 @@ fn episodes(task: Task, overrides: &str, steps: usize, threads: usize) -> u64 {
         batch.step(&zero, &mut buf.outputs()).unwrap();
         h.f32s(&buf.obs);
         h.f64s(&buf.reward);
-        h.f64s(&buf.info);
+        // The crank readouts came after the pins (and are checked in lanes and against the
+        // physics elsewhere): every other column hashes as it did.
+        for row in buf.info.chunks(INFO_SIZE) {
+            h.f64s(&row[..info::CRANKS]);
+            h.f64s(&row[info::CRANKS + 4..]);
+        }
     }
     h.0
 }

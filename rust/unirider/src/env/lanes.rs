@@ -22,6 +22,7 @@ use crate::physics::integrate::{rk4_step_from, State};
 use crate::physics::kinematics::{Angles, NQ, NX};
 use crate::physics::params::Params;
 use crate::physics::pedal_rule::{Applied, PedalRule};
+use crate::physics::pedals::{cranks, Cranks};
 use crate::physics::saddle::SaddleTerms;
 use crate::simd::lanes::{avx2, F64x4, LANES};
 use crate::simd::rk4::{all_finite, apply_in, gather, inputs_ok, rk4_in};
@@ -200,6 +201,7 @@ fn evaluate_end_in(
     let tau = gather(|j, u| applied[j].tau[u]);
     let qdd = gather(|j, i| applied[j].qdd[i]);
     let saddle = SaddleTerms::new(dy, params, mass, &qdd, &tau);
+    let crank = cranks(dy, params, &qdd, &tau);
     let reaches = leg_reaches(params, dy);
     let psi = actuator_angles(dy);
     Some(std::array::from_fn(|j| EndEval {
@@ -207,6 +209,10 @@ fn evaluate_end_in(
         readout: Readout {
             saddle: saddle.lane(j).saddle(params),
             pedal_forces: applied[j].pedals,
+            cranks: Cranks {
+                torque: crank.torque.map(|v| v.0[j]),
+                force: crank.force.map(|v| v.0[j]),
+            },
             reach: most_reach(reaches.map(|v| v.0[j])),
         },
     }))
@@ -398,6 +404,9 @@ mod tests {
                 let r = &end.readout;
                 assert_eq!(bits(end.psi), bits(actuator_angles(dy)), "rider {j}");
                 assert_eq!(bits(r.pedal_forces), bits(applied.pedals), "rider {j}");
+                let crank = cranks(dy, p, &applied.qdd, &applied.tau);
+                assert_eq!(bits(r.cranks.torque), bits(crank.torque), "rider {j}");
+                assert_eq!(bits(r.cranks.force), bits(crank.force), "rider {j}");
                 assert_eq!(r.reach.to_bits(), leg_reach(&model, dy).to_bits(), "rider {j}");
                 let fields = |s: &Saddle| {
                     bits([

@@ -48,6 +48,14 @@ record! {
         pedal_force_L: f64 ["N"],
         /// right pedal force P_R
         pedal_force_R: f64 ["N"],
+        /// moment of the left foot's force on its crank about the wheel axle (+ drives the wheel forward): the force's component tangential to the crank times the crank length
+        crank_torque_L: f64 ["N·m"],
+        /// right foot's crank torque
+        crank_torque_R: f64 ["N·m"],
+        /// magnitude of the left foot's force on its crank pin (pedal_force_L is its part along the shank)
+        pedal_total_L: f64 ["N"],
+        /// magnitude of the right foot's force on its crank pin
+        pedal_total_R: f64 ["N"],
         /// an MBP/CP crossing completed at this step (paid or not)
         crossing: bool ["–"],
         /// the action had an entry outside [−1, 1]
@@ -125,6 +133,8 @@ pub mod info {
     pub const HEIGHT: usize = index_of(INFO_FIELDS, "height");
     pub const MASS: usize = index_of(INFO_FIELDS, "mass");
     pub const PUSH_FORCE: usize = index_of(INFO_FIELDS, "push_force");
+    /// The crank readouts: crank_torque_L, crank_torque_R, pedal_total_L, pedal_total_R.
+    pub const CRANKS: usize = index_of(INFO_FIELDS, "crank_torque_L");
 }
 
 record! {

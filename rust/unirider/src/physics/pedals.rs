@@ -62,6 +62,28 @@ pub fn pedal_forces<S: Real>(dy: &Dynamics<S>, p: &Params, qdd: &[S; NQ], tau: &
     std::array::from_fn(|k| dy.kin.frame.legs[k].shank_dir.dot(pins[k]))
 }
 
+/// What each foot does to its crank, in cycling's terms: the moment about the wheel axle of the
+/// foot's force on the crank pin (−λ_p), clockwise positive (driving the wheel forward), which
+/// is the force's component tangential to the crank times the crank length r_p; and the force's
+/// magnitude |λ_p| (the "total" pedal force of an instrumented pedal, of which P is the part
+/// along the shank).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Cranks<S> {
+    pub torque: [S; 2],
+    pub force: [S; 2],
+}
+
+/// [`Cranks`] of both legs under accelerations q̈ and torques τ.
+#[inline(always)]
+pub fn cranks<S: Real>(dy: &Dynamics<S>, p: &Params, qdd: &[S; NQ], tau: &[S; NU]) -> Cranks<S> {
+    let pins = pin_forces(dy, p, qdd, tau);
+    let f = &dy.kin.frame;
+    Cranks {
+        torque: std::array::from_fn(|k| cw(f.legs[k].pedal - f.wheel, V2::new(-pins[k].x, -pins[k].y))),
+        force: pins.map(|l| (l.x * l.x + l.y * l.y).sqrt()),
+    }
+}
+
 /// `P = P0 + G τ` at one state (spec §6).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PedalAffine {

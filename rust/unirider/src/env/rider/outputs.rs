@@ -13,6 +13,7 @@ use crate::physics::integrate::State;
 use crate::physics::kinematics::{idx, NQ};
 use crate::physics::observation as ob;
 use crate::physics::pedal_rule::Applied;
+use crate::physics::pedals::{cranks, Cranks};
 use crate::physics::saddle::Saddle;
 
 /// What one evaluation at the end of a step gives the observation, reward and info.
@@ -20,6 +21,7 @@ use crate::physics::saddle::Saddle;
 pub(crate) struct Readout {
     pub(crate) saddle: Saddle,
     pub(crate) pedal_forces: [f64; 2],
+    pub(crate) cranks: Cranks<f64>,
     pub(crate) reach: f64,
 }
 
@@ -64,6 +66,7 @@ impl Rider {
             Readout {
                 saddle,
                 pedal_forces: applied.pedals,
+                cranks: cranks(dy, &cell.model.params, &applied.qdd, &applied.tau),
                 reach: leg_reach(&cell.model, dy),
             },
             applied,
@@ -234,6 +237,10 @@ impl Rider {
             f_paper: s.f_paper,
             pedal_force_L: r.pedal_forces[0],
             pedal_force_R: r.pedal_forces[1],
+            crank_torque_L: r.cranks.torque[0],
+            crank_torque_R: r.cranks.torque[1],
+            pedal_total_L: r.cranks.force[0],
+            pedal_total_R: r.cranks.force[1],
             omega_ref: self.omega_ref,
             speed: self.state.qd[idx::TH_W] * cell.model.params.r_w,
             leg_reach: r.reach,
