@@ -7,7 +7,6 @@ import math
 
 import numpy as np
 import pytest
-
 from unirider import _core
 from unirider.evaluation.pedalling import COLUMNS, pedalling, whole_revolutions
 
