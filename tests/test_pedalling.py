@@ -3,6 +3,7 @@ revolution, the revolutions they count, and the crank torques they read from the
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -83,3 +84,35 @@ def test_a_still_posture_puts_no_net_torque_on_the_cranks():
         assert (
             info[:, names.index(f"pedal_total_{side}")] >= np.abs(info[:, names.index(f"pedal_force_{side}")]) - 1e-9
         ).all()
+
+
+def test_the_study_writes_each_speed_and_refuses_to_overwrite(tmp_path, capsys):
+    from training import pedalling as study
+
+    out = tmp_path / "pedalling"
+    args = ["--out", str(out), "--policy", "orbit_lqr", "--episodes", "1", "--time-limit", "1.0"]
+    assert study.main(args) == 0
+    results = json.loads((out / "pedalling.json").read_text())
+    assert len(results) == len(study.CRUISE_SPEEDS) + 1
+    for omega, by_policy in results.items():
+        r = by_policy["orbit_lqr"]
+        assert (out / f"crank_torque_{float(omega):.1f}.png").stat().st_size > 0
+        # From its own orbit the orbit LQR pedals a second at every speed: whole revolutions.
+        assert r["pedalled"] == 1 and 0 < r["downstroke_work_frac"] <= 1, omega
+        assert len(r["torque_profile"]) == 360 // study.BIN_DEG
+        assert all(math.isfinite(v) for v in r["torque_profile"])
+    table = (out / "pedalling.md").read_text()
+    assert "| 31.4 | orbit_lqr |" in table and "Kautz" in table
+    before = (out / "pedalling.json").read_bytes()
+    assert study.main(args) == 2
+    assert "overwrite" in capsys.readouterr().err
+    assert (out / "pedalling.json").read_bytes() == before
+
+
+@pytest.mark.parametrize("bad", [["--episodes", "0"], ["--time-limit", "0"], ["--time-limit", "nan"]])
+def test_the_study_refuses_bad_numbers(tmp_path, bad):
+    from training import pedalling as study
+
+    with pytest.raises(SystemExit) as e:
+        study.main(["--out", str(tmp_path / "p"), *bad])
+    assert e.value.code == 2 and not (tmp_path / "p").exists()
