@@ -217,6 +217,15 @@ def _success_text(task: str, s: dict[str, Any]) -> str:
     return interval_text(s["survival_rate"], s.get("survival_ci95"), 0, 100, " %")
 
 
+def _percent(s: dict[str, Any], key: str) -> str:
+    """A pedalling measure (``unirider.evaluation.pedalling``) with its interval, in %; "–"
+    where no episode pedalled a whole revolution."""
+    value = s.get(key)
+    if value is None or not math.isfinite(value):
+        return "–"
+    return interval_text(value, s.get(f"{key}_ci95"), 0, 100, "")
+
+
 def _iqm_text(a: dict[str, Any]) -> str:
     return "–" if math.isnan(a["iqm"]) else f"{a['iqm']:.2f} [{a['iqm_ci95'][0]:.2f}, {a['iqm_ci95'][1]:.2f}]"
 
@@ -225,20 +234,22 @@ def markdown(result: dict[str, Any]) -> str:
     """One row per policy and task, then one per policy with its tolerance, IQM and wall time."""
     head = (
         "| policy | task | survival [95 % CI] | success [95 % CI] | speed RMSE (m/s) | after a change (m/s) "
-        "| torque-step RMS (N·m) | crossings/s | normalized score [95 % CI] | beyond the ceiling |\n|" + "---|" * 10
+        "| torque-step RMS (N·m) | crossings/s | downstroke work (%) | effectiveness (%) "
+        "| normalized score [95 % CI] | beyond the ceiling |\n|" + "---|" * 12
     )
     lines = [head]
     for name, tasks in result["summary"].items():
         for task, s in tasks.items():
             if "n/a" in s:
-                lines.append(f"| {name} | {task} | n/a: {s['n/a']} | n/a | – | – | – | – | n/a | – |")
+                lines.append(f"| {name} | {task} | n/a: {s['n/a']} | n/a | – | – | – | – | – | – | n/a | – |")
                 continue
             survival = interval_text(s["survival_rate"], s.get("survival_ci95"), 0, 100, " %")
             change = f"{s['change_speed_rmse']:.3f}" if "change_speed_rmse" in s else "–"
             score = result["scores"]["tasks"][task][name]
             lines.append(
                 f"| {name} | {task} | {survival} | {_success_text(task, s)} | {s['speed_rmse']:.3f} | {change} "
-                f"| {torque_step_rms(s):.2f} | {s['crossings_per_s']:.2f} | {_score_text(score)} "
+                f"| {torque_step_rms(s):.2f} | {s['crossings_per_s']:.2f} | {_percent(s, 'downstroke_work_frac')} "
+                f"| {_percent(s, 'force_effectiveness')} | {_score_text(score)} "
                 f"| {score.get('beyond', '–')} |"
             )
     wall = result.get("wall_s")
