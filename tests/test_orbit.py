@@ -247,3 +247,29 @@ def test_cruise_without_an_orbit_at_a_speed_is_refused_naming_it() -> None:
 
     with pytest.raises(ValueError, match=r"no feasible orbit at ω = 22.222 rad/s \(ground speed 5.000 m/s\)"):
         IwaseAstromEnv(task="cruise", params={"tau_t_max": 60.0}, config={"speed_min": 5.0, "speed_max": 5.0})
+
+
+def test_the_paper_task_rides_its_noisy_orbit_starts_only_with_the_firmer_orbit_lqr() -> None:
+    # Issue 31: at 10π with 250 N·m thighs the orbit LQR's default firmness lifts off from the
+    # paper task's noisy orbit starts within seconds; the task's own (orbit_torque_scale 4) rides.
+    from unirider import IwaseAstromVectorEnv
+
+    n, steps = 12, 1000
+    survived = {}
+    for scale in (1.0, None):  # None: the task's preset
+        config = {"start": "orbit"} if scale is None else {"start": "orbit", "orbit_torque_scale": scale}
+        env = IwaseAstromVectorEnv(n, task="paper", controller="orbit_lqr", params={"tau_t_max": 250.0}, config=config)
+        assert env.batch.config["orbit_torque_scale"] == (scale or 4.0)
+        env.reset(seed=2**63)
+        ended = np.zeros(n, bool)
+        for _ in range(steps):
+            _, _, terminated, truncated, _ = env.step(np.zeros((n, 3), np.float32))
+            ended |= terminated & ~ended
+        survived[scale] = int((~ended).sum())
+    assert survived[None] >= n - 2 and survived[1.0] <= 2, survived
+
+
+@pytest.mark.parametrize("scale", [0.0, -1.0, 1000.0, float("nan")])
+def test_a_bad_orbit_torque_scale_is_refused_naming_it(scale: float) -> None:
+    with pytest.raises(ValueError, match="orbit_torque_scale"):
+        unirider._core.Batch(1, task="paper", config={"orbit_torque_scale": scale})

@@ -99,6 +99,7 @@ class _Config(TypedDict, total=False):
     mpc_seed: int
     mpc_screen: bool
     mpc_nominal: Literal["trim_lqr", "orbit_lqr"]
+    orbit_torque_scale: float
     bodies: dict[str, Any] | None
     observe_body: bool
     push_impulse_min: float

@@ -4,6 +4,7 @@
 //! [`ControllerKind::from_name`] too.
 
 use super::mpc::{Mpc, MpcSettings};
+use super::orbit::OrbitOptions;
 use super::orbit_lqr::OrbitLqr;
 use super::split_lqr::SplitLqr;
 use super::trim_lqr::TrimLqr;
@@ -29,13 +30,14 @@ crate::named_enum! {
 
 impl ControllerKind {
     /// A fresh controller of this kind for reference speed ω (gains from the shared cache;
-    /// the MPC with these settings, which only it reads).
+    /// the MPC with these settings; the orbit LQR with the firmness the planner's nominal
+    /// would have, `mpc.orbit`: one option for both).
     pub fn controller(self, model: &Model, omega: f64, mpc: &MpcSettings) -> Result<Box<dyn Controller>> {
         Ok(match self {
             ControllerKind::SplitLqr => Box::new(SplitLqr::new(model, omega)?),
             ControllerKind::TrimLqr => Box::new(TrimLqr::new(model, omega)?),
             ControllerKind::Mpc => Box::new(Mpc::new(model, omega, *mpc)?),
-            ControllerKind::OrbitLqr => Box::new(OrbitLqr::new(model, omega)?),
+            ControllerKind::OrbitLqr => Box::new(OrbitLqr::tuned(model, omega, &OrbitOptions::default(), mpc.orbit)?),
         })
     }
 }

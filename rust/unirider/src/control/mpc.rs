@@ -128,7 +128,7 @@ impl Mpc {
     pub fn new(model: &Model, omega: f64, settings: MpcSettings) -> Result<Mpc> {
         settings.validate()?;
         Ok(Mpc {
-            lqr: settings.nominal.build(model, omega)?,
+            lqr: settings.nominal.build(model, omega, settings.orbit)?,
             rule: PedalRule::new(settings.pedal_mode, &model.params),
             tau_max: model.params.tau_max(),
             plan: vec![[0.0; NU]; settings.horizon],

@@ -2,7 +2,8 @@
 //! be asked for at any state of a rollout without stepping it, and the posture a plan's cost
 //! measures deviations from. A new nominal is one `impl Nominal` and one name in [`MpcNominal`].
 
-use super::orbit_lqr::OrbitLqr;
+use super::orbit::OrbitOptions;
+use super::orbit_lqr::{OrbitLqr, OrbitTuning};
 use super::trim_lqr::{AllocationTerms, TrimLqr};
 use super::Controller;
 use crate::error::Result;
@@ -21,11 +22,12 @@ crate::named_enum! {
 }
 
 impl MpcNominal {
-    /// A fresh nominal of this kind for reference speed ω (gains from the shared cache).
-    pub fn build(self, model: &Model, omega: f64) -> Result<Box<dyn Nominal>> {
+    /// A fresh nominal of this kind for reference speed ω (gains from the shared cache), the
+    /// orbit LQR with firmness `orbit`.
+    pub fn build(self, model: &Model, omega: f64, orbit: OrbitTuning) -> Result<Box<dyn Nominal>> {
         Ok(match self {
             MpcNominal::TrimLqr => Box::new(TrimLqr::new(model, omega)?),
-            MpcNominal::OrbitLqr => Box::new(OrbitLqr::new(model, omega)?),
+            MpcNominal::OrbitLqr => Box::new(OrbitLqr::tuned(model, omega, &OrbitOptions::default(), orbit)?),
         })
     }
 }

@@ -47,6 +47,38 @@ pub const ORBIT_Z_MAX: [f64; NS] = [
     Z_MAX[7] * 0.5,
 ];
 
+/// How firm the orbit LQR's feedback is: its torque scales (Bryson's, R = diag(1 / (s·U_MAX)²))
+/// multiplied by `torque_scale` = s. At 1 (the default) the gains of the cruise speeds; the
+/// paper's 10π rad/s needs firmer ones (s = 4: 96 % of the `paper` task's noisy orbit starts
+/// ridden for 10 s, against 0 % at 1; docs/results.md).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct OrbitTuning {
+    pub torque_scale: f64,
+}
+
+impl OrbitTuning {
+    pub const DEFAULT: OrbitTuning = OrbitTuning { torque_scale: 1.0 };
+    /// The range of `torque_scale` accepted.
+    pub const TORQUE_SCALE: (f64, f64) = (0.1, 100.0);
+
+    pub fn validate(&self) -> Result<()> {
+        let (lo, hi) = Self::TORQUE_SCALE;
+        if !(self.torque_scale.is_finite() && (lo..=hi).contains(&self.torque_scale)) {
+            return Err(Error::Input(format!(
+                "orbit LQR: torque_scale = {} must be in [{lo}, {hi}]",
+                self.torque_scale
+            )));
+        }
+        Ok(())
+    }
+}
+
+impl Default for OrbitTuning {
+    fn default() -> OrbitTuning {
+        OrbitTuning::DEFAULT
+    }
+}
+
 /// Backward sweeps over the revolution at most before the periodic Riccati solution repeats.
 const MAX_SWEEPS: usize = 2000;
 /// Relative change of P at the orbit's start between two sweeps that counts as converged.
@@ -120,7 +152,7 @@ pub fn periodic_lqr(
 }
 
 impl OrbitLqrGains {
-    fn build(model: &Model, omega: f64, options: &OrbitOptions) -> Result<OrbitLqrGains> {
+    fn build(model: &Model, omega: f64, options: &OrbitOptions, tuning: OrbitTuning) -> Result<OrbitLqrGains> {
         let orbit = orbit(model, omega, options)?;
         if !orbit.feasible {
             return Err(Error::Input(format!(
@@ -139,7 +171,8 @@ impl OrbitLqrGains {
         let w =
             SMatrix::<f64, NS, NS>::from_diagonal(&SVector::from_fn(|i, _| 1.0 / (ORBIT_Z_MAX[i] * ORBIT_Z_MAX[i])));
         let q = (t.transpose() * w * t) * ts;
-        let r = SMatrix::<f64, NU, NU>::from_diagonal(&SVector::from_fn(|i, _| 1.0 / (U_MAX[i] * U_MAX[i]))) * ts;
+        let u_max = U_MAX.map(|u| u * tuning.torque_scale);
+        let r = SMatrix::<f64, NU, NU>::from_diagonal(&SVector::from_fn(|i, _| 1.0 / (u_max[i] * u_max[i]))) * ts;
         // θw schedules: only the wheel-angle error's own integration stays in its column.
         let a: Vec<StateMatrix> = orbit
             .a
@@ -216,17 +249,28 @@ impl OrbitLqr {
     }
 
     pub fn with_options(model: &Model, omega: f64, options: &OrbitOptions) -> Result<OrbitLqr> {
+        Self::tuned(model, omega, options, OrbitTuning::DEFAULT)
+    }
+
+    /// The controller on `options`' orbit with the feedback's firmness `tuning`.
+    pub fn tuned(model: &Model, omega: f64, options: &OrbitOptions, tuning: OrbitTuning) -> Result<OrbitLqr> {
         Ok(OrbitLqr {
-            gains: Self::schedule(model, omega, options)?,
+            gains: Self::schedule(model, omega, options, tuning)?,
             theta_w0: 0.0,
             lag0: 0.0,
         })
     }
 
-    /// The cached schedule for (parameters, options, ω).
-    pub fn schedule(model: &Model, omega: f64, options: &OrbitOptions) -> Result<Arc<OrbitLqrGains>> {
+    /// The cached schedule for (parameters, options, tuning, ω).
+    pub fn schedule(
+        model: &Model,
+        omega: f64,
+        options: &OrbitOptions,
+        tuning: OrbitTuning,
+    ) -> Result<Arc<OrbitLqrGains>> {
         check_finite("omega", &[omega])?;
         options.validate(model)?;
+        tuning.validate()?;
         let key = [
             &[omega][..],
             &[
@@ -238,10 +282,13 @@ impl OrbitLqr {
                 options.reach_max,
                 options.cp_weight,
                 options.max_iterations as f64,
+                tuning.torque_scale,
             ],
         ]
         .concat();
-        SCHEDULES.get_or_build(cache::key(model, &key), || OrbitLqrGains::build(model, omega, options))
+        SCHEDULES.get_or_build(cache::key(model, &key), || {
+            OrbitLqrGains::build(model, omega, options, tuning)
+        })
     }
 
     pub fn gains(&self) -> &OrbitLqrGains {

@@ -9,6 +9,7 @@ use serde::{Deserialize, Deserializer};
 
 use crate::control::kind::ControllerKind;
 use crate::control::mpc::{MpcNominal, MpcSettings};
+use crate::control::orbit_lqr::OrbitTuning;
 use crate::error::{Error, Result};
 use crate::physics::episode_end::Limits;
 use crate::physics::params::Params;
@@ -103,6 +104,10 @@ pub use config::{
     PUSH_IMPULSE,
 };
 
+/// The paper task's `orbit_torque_scale`, chosen on validation episodes from the 10π orbit with
+/// the task's start noise and 250 N·m thighs (docs/results.md, "The paper's rider, robustly").
+pub const PAPER_ORBIT_TORQUE_SCALE: f64 = 4.0;
+
 impl EnvConfig {
     /// The preset of a task for a parameter set (the paper's speed is 10π rad/s of the wheel).
     pub fn preset(task: Task, params: &Params) -> EnvConfig {
@@ -134,6 +139,8 @@ impl EnvConfig {
                     speed_min: speed,
                     speed_max: speed,
                     noise_theta_w_dot: 0.0,
+                    // The orbit LQR rides 10π only with firmer feedback (`OrbitTuning`).
+                    orbit_torque_scale: PAPER_ORBIT_TORQUE_SCALE,
                     ..ride
                 }
             }
@@ -203,6 +210,9 @@ impl EnvConfig {
             seed: self.mpc_seed,
             screen: self.mpc_screen,
             nominal: self.mpc_nominal,
+            orbit: OrbitTuning {
+                torque_scale: self.orbit_torque_scale,
+            },
             control_period: self.control_period,
             physics_dt: self.physics_dt,
             pedal_mode: self.pedal_mode,

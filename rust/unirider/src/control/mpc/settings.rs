@@ -2,6 +2,7 @@
 //! rules its rollouts obey (pedal rule, control and physics steps, episode-end limits).
 
 use crate::control::nominal::MpcNominal;
+use crate::control::orbit_lqr::OrbitTuning;
 use crate::error::{Error, Result};
 use crate::physics::episode_end::Limits;
 use crate::physics::pedal_rule::PedalMode;
@@ -25,6 +26,8 @@ pub struct MpcSettings {
     pub seed: u64,
     /// The feedback the plans are residuals on.
     pub nominal: MpcNominal,
+    /// The orbit LQR's firmness where it is the nominal.
+    pub orbit: OrbitTuning,
     /// The environment's rules the rollouts obey.
     pub control_period: f64,
     pub physics_dt: f64,
@@ -48,6 +51,7 @@ impl MpcSettings {
         screen: true,
         seed: 0,
         nominal: MpcNominal::TrimLqr,
+        orbit: OrbitTuning::DEFAULT,
         control_period: 0.01,
         physics_dt: 0.002,
         pedal_mode: PedalMode::Project,
@@ -60,6 +64,7 @@ impl MpcSettings {
 
     /// Refuses settings no planner runs under, naming the value.
     pub fn validate(&self) -> Result<()> {
+        self.orbit.validate()?;
         let bad = |m: String| Err(Error::Input(format!("MPC: {m}")));
         if !(1..=1000).contains(&self.horizon) {
             return bad(format!("horizon = {} must be 1 to 1000 control steps", self.horizon));

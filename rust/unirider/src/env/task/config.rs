@@ -7,6 +7,7 @@ use serde::{Deserialize, Serialize};
 use super::{optional_controller, CrossingPay, PushDirection, SpeedProfile, Start, Task};
 use crate::control::kind::ControllerKind;
 use crate::control::mpc::{MpcNominal, MpcSettings};
+use crate::control::orbit_lqr::OrbitTuning;
 use crate::env::actuator::Actuator;
 use crate::env::bodies::{optional_ranges, BodyRanges};
 use crate::error::Result;
@@ -214,6 +215,10 @@ env_config! {
         /// The feedback the planner's plans are residuals on: "trim_lqr" or "orbit_lqr"
         /// (cruise's default: the trim LQR does not ride its speeds).
         mpc_nominal: MpcNominal ["–", None] = MpcSettings::DEFAULT.nominal,
+        /// The orbit LQR's firmness (`controller = "orbit_lqr"`, and the planner's nominal):
+        /// its Bryson torque scales times this; larger is firmer feedback. The paper task's
+        /// default is 4 (10π rad/s is ridden only so: docs/results.md).
+        orbit_torque_scale: f64 ["–", Some(Bound::closed(0.1, 100.0))] = OrbitTuning::DEFAULT.torque_scale,
         /// Riders of different bodies (`bodies.rs`): null makes every rider the batch's
         /// parameter set; {"height": [lo, hi], "mass": [lo, hi]} (m, kg; optional height_step,
         /// mass_step) draws each episode's body uniformly on that grid, its parameters from
