@@ -4,6 +4,7 @@
 //! [`ControllerKind::from_name`] too.
 
 use super::mpc::{Mpc, MpcSettings};
+use super::muscle_lqr::{MuscleLag, MuscleLqr};
 use super::orbit_lqr::OrbitLqr;
 use super::split_lqr::SplitLqr;
 use super::trim_lqr::TrimLqr;
@@ -24,18 +25,28 @@ crate::named_enum! {
         Mpc = "mpc",
         /// The periodic LQR around the orbit at the reference speed ([`super::orbit_lqr`]).
         OrbitLqr = "orbit_lqr" | "orbit-lqr",
+        /// The trim LQR on the state augmented with the muscles' torque, for
+        /// `actuator = "muscle"` ([`super::muscle_lqr`]).
+        MuscleLqr = "muscle_lqr" | "muscle-lqr",
     }
 }
 
 impl ControllerKind {
     /// A fresh controller of this kind for reference speed ω (gains from the shared cache;
-    /// the MPC with these settings, which only it reads).
-    pub fn controller(self, model: &Model, omega: f64, mpc: &MpcSettings) -> Result<Box<dyn Controller>> {
+    /// the MPC with these settings and the muscle LQR for these muscles, which only each reads).
+    pub fn controller(
+        self,
+        model: &Model,
+        omega: f64,
+        mpc: &MpcSettings,
+        muscles: MuscleLag,
+    ) -> Result<Box<dyn Controller>> {
         Ok(match self {
             ControllerKind::SplitLqr => Box::new(SplitLqr::new(model, omega)?),
             ControllerKind::TrimLqr => Box::new(TrimLqr::new(model, omega)?),
             ControllerKind::Mpc => Box::new(Mpc::new(model, omega, *mpc)?),
             ControllerKind::OrbitLqr => Box::new(OrbitLqr::new(model, omega)?),
+            ControllerKind::MuscleLqr => Box::new(MuscleLqr::with_lag(model, omega, muscles)?),
         })
     }
 }
@@ -52,11 +63,15 @@ mod tests {
             assert_eq!(json, serde_json::Value::from(kind.name()));
             assert_eq!(serde_json::from_value::<ControllerKind>(json).unwrap(), kind);
         }
-        assert_eq!(ControllerKind::NAMES, ["trim_lqr", "split_lqr", "mpc", "orbit_lqr"]);
+        assert_eq!(
+            ControllerKind::NAMES,
+            ["trim_lqr", "split_lqr", "mpc", "orbit_lqr", "muscle_lqr"]
+        );
         for bad in ["none", "TrimLqr", "TRIM_LQR", "trim-lqr", ""] {
             let e = ControllerKind::from_name(bad).unwrap_err().to_string();
             assert!(
-                e.contains(&format!("{bad:?}")) && e.contains("\"trim_lqr\", \"split_lqr\", \"mpc\" or \"orbit_lqr\""),
+                e.contains(&format!("{bad:?}"))
+                    && e.contains("\"trim_lqr\", \"split_lqr\", \"mpc\", \"orbit_lqr\" or \"muscle_lqr\""),
                 "{e}"
             );
             assert!(serde_json::from_value::<ControllerKind>(serde_json::json!(bad)).is_err());
@@ -69,6 +84,7 @@ mod tests {
             ("lqr", ControllerKind::TrimLqr),
             ("split-lqr", ControllerKind::SplitLqr),
             ("orbit-lqr", ControllerKind::OrbitLqr),
+            ("muscle-lqr", ControllerKind::MuscleLqr),
         ] {
             assert_eq!(ControllerKind::from_name(alias).unwrap(), kind);
             let parsed: ControllerKind = serde_json::from_value(serde_json::json!(alias)).unwrap();

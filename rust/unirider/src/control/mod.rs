@@ -10,6 +10,7 @@ pub(crate) mod cache;
 pub mod kind;
 pub mod linearize;
 pub mod mpc;
+pub mod muscle_lqr;
 pub mod nominal;
 pub mod orbit;
 pub mod orbit_lqr;
@@ -32,8 +33,23 @@ pub trait Controller: Send + Sync {
     fn reset(&mut self, q0: [f64; NQ]);
     /// Torques (τb, τtL, τtR) in N·m at time t since reset (already push-only for TrimLqr).
     /// Fails only when interrupted (a planner polls between its rollout steps), and then
-    /// leaves the controller as it was.
+    /// leaves the controller as it was, or when it needs muscles the body has not
+    /// ([`muscle_lqr`]: use [`Controller::act_with_muscles`]).
     fn act(&mut self, model: &Model, q: [f64; NQ], qd: [f64; NQ], t: f64) -> Result<[f64; 3]>;
+    /// [`Controller::act`] on a body with muscles (`actuator = "muscle"`), whose activations
+    /// (a⁺, a⁻ per joint, in the order τb, τtL, τtR) are observed: a controller that models
+    /// them reads them ([`muscle_lqr`]); the others act as on a body without.
+    fn act_with_muscles(
+        &mut self,
+        model: &Model,
+        q: [f64; NQ],
+        qd: [f64; NQ],
+        t: f64,
+        activations: &[[f64; 2]; 3],
+    ) -> Result<[f64; 3]> {
+        let _ = activations;
+        self.act(model, q, qd, t)
+    }
     /// A copy in its current state: the batch keeps one controller per body and speed, never
     /// reset, and starts each episode with a copy of it (no rebuild, no cache lookup).
     fn boxed_clone(&self) -> Box<dyn Controller>;

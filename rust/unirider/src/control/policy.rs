@@ -2,6 +2,7 @@
 //! same information an agent gets, read back through [`crate::physics::observation::decode`].
 
 use super::kind::ControllerKind;
+use super::muscle_lqr::MuscleLqr;
 use super::orbit_lqr::OrbitLqr;
 use super::split_lqr::SplitLqr;
 use super::trim_lqr::TrimLqr;
@@ -29,7 +30,8 @@ pub fn check_observations(obs: &[f32], width: usize) -> Result<()> {
 
 /// The baseline's torques (N·m) for each observation row (layout [`crate::physics::observation`]),
 /// with the reference speed read from the row. Rows with the same ω_ref share one controller;
-/// a new ω_ref builds (or fetches) its gains.
+/// a new ω_ref builds (or fetches) its gains. The muscle LQR reads the rows' activations (it
+/// refuses rows without) and assumes the default muscles' time constants.
 pub fn torques_from_observations(
     kind: ControllerKind,
     model: &Model,
@@ -40,6 +42,7 @@ pub fn torques_from_observations(
     let mut split: Vec<(u64, SplitLqr)> = Vec::new();
     let mut trim: Vec<(u64, TrimLqr)> = Vec::new();
     let mut orbit: Vec<(u64, OrbitLqr)> = Vec::new();
+    let mut muscle: Vec<(u64, MuscleLqr)> = Vec::new();
     obs.chunks_exact(width)
         .map(|row| {
             let d = decode(row);
@@ -66,6 +69,13 @@ pub fn torques_from_observations(
                     }
                     let c = &orbit.iter().find(|(k, _)| *k == key).expect("just inserted").1;
                     c.act_observed(model, &d)
+                }
+                ControllerKind::MuscleLqr => {
+                    if !muscle.iter().any(|(k, _)| *k == key) {
+                        muscle.push((key, MuscleLqr::new(model, d.omega_ref)?));
+                    }
+                    let c = &muscle.iter().find(|(k, _)| *k == key).expect("just inserted").1;
+                    c.act_observed(model, &d)?
                 }
                 ControllerKind::TrimLqr => {
                     if !trim.iter().any(|(k, _)| *k == key) {

@@ -9,6 +9,7 @@ use std::sync::Arc;
 use rayon::prelude::*;
 
 use crate::control::kind::ControllerKind;
+use crate::control::muscle_lqr::MuscleLag;
 use crate::control::orbit::{orbit, Orbit, OrbitOptions};
 use crate::control::trim::TrimTable;
 use crate::control::Controller;
@@ -82,13 +83,17 @@ impl BodyCell {
             _ => Vec::new(),
         };
         let mpc = cfg.mpc_settings();
+        let lag = MuscleLag {
+            activation: cfg.muscle_activation_time,
+            deactivation: cfg.muscle_deactivation_time,
+        };
         let controllers = match kind {
             None => Vec::new(),
             Some(kind) => omegas
                 .iter()
                 .map(|&w| {
                     interrupt::poll()?;
-                    kind.controller(&model, w, &mpc)
+                    kind.controller(&model, w, &mpc, lag)
                         .map_err(|e| e.within(format_args!("controller {:?} at ω = {w:.3} rad/s", kind.name())))
                 })
                 .collect::<Result<Vec<_>>>()?,

@@ -328,7 +328,7 @@ mod tests {
             .to_string();
         assert!(
             e.contains("\"TrimLqr\"")
-                && e.contains("\"trim_lqr\", \"split_lqr\", \"mpc\" or \"orbit_lqr\"")
+                && e.contains("\"trim_lqr\", \"split_lqr\", \"mpc\", \"orbit_lqr\" or \"muscle_lqr\"")
                 && e.contains("\"none\""),
             "{e}"
         );

@@ -8,6 +8,7 @@
 //! configuration asks for it ([`Layout`]): the muscle activations when `actuator = "muscle"`,
 //! then the rider's height and mass when `observe_body` is set.
 
+use crate::physics::dynamics::NU;
 use crate::physics::kinematics::NQ;
 use crate::schema::{Dtype, Field};
 
@@ -176,8 +177,13 @@ pub struct Decoded {
     pub qd: [f64; NQ],
     pub omega_ref: f64,
     pub wheel_error: f64,
+    /// The muscles' (a⁺, a⁻) per joint, where the row has the activation block (a row of
+    /// `actuator = "muscle"`: every such layout is `BASE_SIZE + activation::SIZE` wide, or
+    /// that plus the body block; no layout without it has those widths).
+    pub activations: Option<[[f64; 2]; NU]>,
 }
 
+/// What a feedback controller reads of one observation row (of any layout's width).
 pub fn decode(obs: &[f32]) -> Decoded {
     let o = |i: usize| obs[i] as f64;
     let theta_w = o(SIN_THETA_W).atan2(o(COS_THETA_W)).rem_euclid(std::f64::consts::TAU);
@@ -192,5 +198,9 @@ pub fn decode(obs: &[f32]) -> Decoded {
         ],
         omega_ref: o(OMEGA_REF),
         wheel_error: o(WHEEL_ERROR),
+        activations: [Layout::new(true, false), Layout::new(true, true)]
+            .iter()
+            .any(|l| l.size == obs.len())
+            .then(|| std::array::from_fn(|k| [o(BASE_SIZE + 2 * k), o(BASE_SIZE + 2 * k + 1)])),
     }
 }

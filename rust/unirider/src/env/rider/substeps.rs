@@ -117,14 +117,11 @@ impl Rider {
         let tau_max = &cell.actuation.tau_max;
         let raw: [f64; NU] = std::array::from_fn(|u| action[u]);
         let a = raw.map(|v| v.clamp(-1.0, 1.0));
-        let base = match self.controller.as_mut() {
-            Some(c) => c.act(
-                &cell.model,
-                self.state.q,
-                self.state.qd,
-                self.steps as f64 * sh.cfg.control_period,
-            )?,
-            None => [0.0; NU],
+        let (q, qd, t) = (self.state.q, self.state.qd, self.steps as f64 * sh.cfg.control_period);
+        let base = match (self.controller.as_mut(), &cell.actuation.muscle) {
+            (Some(c), Some(_)) => c.act_with_muscles(&cell.model, q, qd, t, &self.muscles.0)?,
+            (Some(c), None) => c.act(&cell.model, q, qd, t)?,
+            (None, _) => [0.0; NU],
         };
         let tau: [f64; NU] = std::array::from_fn(|u| {
             let c = base[u] + a[u] * tau_max[u];

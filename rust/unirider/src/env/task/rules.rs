@@ -4,6 +4,7 @@
 use super::config::MAX_SUBSTEPS;
 use super::{EnvConfig, SpeedProfile};
 use crate::control::kind::ControllerKind;
+use crate::env::actuator::Actuator;
 use crate::error::{Error, Result};
 
 /// The refusal of `observe_body` without `bodies`.
@@ -113,8 +114,14 @@ impl EnvConfig {
     fn check_controller(&self) -> Result<()> {
         // The trim LQR's gains are a discrete design for its own hold period: at another control
         // period they would be wrong, not just detuned. The MPC plans around the trim LQR. The
-        // orbit LQR's gains are designed for the orbit's steps, within 5 % of 10 ms.
-        if let Some(kind @ (ControllerKind::TrimLqr | ControllerKind::Mpc | ControllerKind::OrbitLqr)) = self.controller
+        // orbit LQR's gains are designed for the orbit's steps, within 5 % of 10 ms. The muscle
+        // LQR's are the trim LQR's design on the augmented state, and invert the muscles over 10 ms.
+        if let Some(
+            kind @ (ControllerKind::TrimLqr
+            | ControllerKind::Mpc
+            | ControllerKind::OrbitLqr
+            | ControllerKind::MuscleLqr),
+        ) = self.controller
         {
             if (self.control_period - crate::control::trim_lqr::CONTROL_PERIOD).abs() > 1e-12 {
                 return bad(format!(
@@ -124,6 +131,14 @@ impl EnvConfig {
                     self.control_period
                 ));
             }
+        }
+        // The muscle LQR commands muscles and reads their activations.
+        if self.controller == Some(ControllerKind::MuscleLqr) && self.actuator != Actuator::Muscle {
+            return bad(format!(
+                "controller \"muscle_lqr\" commands muscles and reads their activations, but actuator = {:?}: \
+                 set actuator = \"muscle\", or ride direct torques with \"trim_lqr\"",
+                self.actuator.name()
+            ));
         }
         // The planner's knots must fit its horizon (checked where the planner runs, so that a
         // config without it is never refused for a planner field it does not use).
