@@ -315,8 +315,14 @@ mod tests {
             assert_eq!(cfg, preset, "{none}");
         }
         for kind in ControllerKind::ALL {
-            let cfg =
-                EnvConfig::with_overrides(Task::Ride, &p, &serde_json::json!({"controller": kind.name()})).unwrap();
+            // The muscle LQR rides only muscles (tests/muscles.rs: refused without).
+            let actuator = if kind == ControllerKind::MuscleLqr {
+                "muscle"
+            } else {
+                "direct"
+            };
+            let overrides = serde_json::json!({"controller": kind.name(), "actuator": actuator});
+            let cfg = EnvConfig::with_overrides(Task::Ride, &p, &overrides).unwrap();
             assert_eq!(cfg.controller, Some(kind));
             assert_eq!(cfg.to_json()["controller"], serde_json::json!(kind.name()));
             // The effective configuration reads back as itself (Batch pickles through it).
