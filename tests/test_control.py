@@ -155,6 +155,14 @@ def test_the_controller_names_are_exported_once():
             with pytest.raises(ValueError, match="omega = 0 rad/s"):
                 unirider._core.Batch(1, "balance", seed=0, config={"controller": name})
             continue
+        if name == "muscle_lqr":
+            # It commands muscles: observations and environments without them are refused
+            # (tests/test_muscle_lqr.py rides it with them).
+            with pytest.raises(ValueError, match='actuator = "muscle"'):
+                unirider._core.baseline_actions(name, obs)
+            with pytest.raises(ValueError, match='actuator = "muscle"'):
+                unirider._core.Batch(1, "balance", seed=0, config={"controller": name})
+            continue
         if name == "mpc":
             # The planner keeps a plan between steps: no policy of single observations.
             with pytest.raises(ValueError, match="no policy of single observations"):

@@ -50,7 +50,7 @@ def test_every_older_name_resolves_to_the_cores_name():
     assert residual_controller("none") is None
     with pytest.raises(ValueError, match="unknown residual 'mpc'"):
         residual_controller("mpc")
-    with pytest.raises(ValueError, match="use one of trim_lqr, split_lqr, mpc, orbit_lqr, zero"):
+    with pytest.raises(ValueError, match="use one of trim_lqr, split_lqr, mpc, orbit_lqr, muscle_lqr, zero"):
         baseline("LQR")
 
 
@@ -104,7 +104,7 @@ def test_training_recipes_take_either_name_for_the_residual():
     # The run's folder is named as the residual was given (an older script finds its runs).
     assert TrainConfig(residual="lqr").resolved().out == "runs/ppo-ride-residual-lqr-s0"
     assert TrainConfig(residual="trim_lqr").resolved().out == "runs/ppo-ride-residual-trim_lqr-s0"
-    assert "unknown residual 'mpc' (use none, trim_lqr, split_lqr, orbit_lqr)" in str(
+    assert "unknown residual 'mpc' (use none, trim_lqr, split_lqr, orbit_lqr, muscle_lqr)" in str(
         TrainConfig(residual="mpc").problems()
     )
     with pytest.raises(SystemExit):

@@ -1703,10 +1703,42 @@ def test_orbit_lqr(data):
         exercise_controller(data, c, ["reset", "act", "act", "predict", "orbit", "gains", "theta_w0"])
 
 
+#: The six muscle activations: in [0, 1] (mostly), or anything.
+ACTIVATIONS_ARG = Arg(
+    hnp.arrays(np.float64, (6,), elements=st.floats(0, 1)),
+    st.one_of(GARBAGE, hnp.arrays(np.float64, st.sampled_from([(6,), (5,), (2, 3)]), elements=ANY_FLOAT)),
+)
+
+
+@budget(60)
+@given(data=st.data())
+def test_muscle_lqr(data):
+    omega = Arg(st.sampled_from([0.0, 2.0, 4.0]), OMEGA_ARG.bad)
+    args = data.draw(arguments({"omega": omega, "model": MODEL_ARG}), "args")
+    with time_limit():
+        c = call("MuscleLQR()", _core.MuscleLQR, **args)
+        if not ok(c):
+            return
+        # act needs the activations it is not given: always refused, with a message.
+        assert not ok(call("act", c.act, np.zeros(4), np.zeros(4), 0.0))
+        exercise_controller(data, c, ["reset", "gains", "predict", "theta_w0"])
+        for _ in range(data.draw(st.integers(0, 3), "calls")):
+            margs = data.draw(state_arguments(("q", "qd"), {"t": T_ARG, "activations": ACTIVATIONS_ARG}), "act")
+            out = call("act_with_muscles", c.act_with_muscles, **margs)
+            if ok(out):
+                assert out.shape == (3,)
+        # Observations with the activation block (width 26), read as the environment writes them.
+        rows = data.draw(hnp.arrays(np.float64, (2, 26), elements=st.floats(-2, 2)), "muscle rows")
+        rows[:, 9] = c.omega
+        rows[:, 20:] = data.draw(hnp.arrays(np.float64, (2, 6), elements=st.floats(-0.5, 1.5)), "activations")
+        call("predict", c.predict, rows.astype(np.float32))
+
+
 #: Every public name of ``_core`` and the test above that throws values at it (the schema
 #: tables are data, read by the tests of the environment that uses them).
 COVERED = {
     "Batch": test_batch, "Model": test_model_construction, "MPC": test_mpc, "OrbitLQR": test_orbit_lqr,
+    "MuscleLQR": test_muscle_lqr,
     "SplitLQR": test_lqr_controllers, "TrimLQR": test_lqr_controllers, "baseline_actions": test_baseline_actions,
     "care": test_riccati, "dare": test_riccati, "linearize": test_linearize, "orbit": test_orbit, "trim": test_trim,
     "trim_table": test_trim_table, "zoh": test_zoh,

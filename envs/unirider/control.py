@@ -15,7 +15,7 @@ its own gains at ``omega``, and refuses rows of another reference speed (their w
 is measured against another reference). :class:`TrimLQRPolicy` and :class:`SplitLQRPolicy` are
 the policies without a fixed speed, each row's own ω_ref (the in-batch controller's behaviour);
 ``CONTROLLERS`` names the in-batch controllers (``"trim_lqr"``, ``"split_lqr"``, ``"mpc"``,
-``"orbit_lqr"``).
+``"orbit_lqr"``, ``"muscle_lqr"``).
 - :class:`MPC`: predictive sampling around the trim LQR (or the orbit LQR), planning on copies of the rider with
   the exact model and the pedal rule (what a controller can achieve from a start). It keeps a
   plan from step to step: ``act`` after ``reset``, ``predict`` on one rider's consecutive
@@ -25,6 +25,11 @@ the policies without a fixed speed, each row's own ω_ref (the in-batch controll
 - :class:`OrbitLQR`: the periodic discrete LQR around that orbit, scheduled by crank angle,
   with the trim LQR's push-only allocation; it rides 15 and 18.5 rad/s from the orbit's start
   plus the ``ride`` task's start noise (``controller="orbit_lqr"`` in the environment).
+- :class:`MuscleLQR`: the trim LQR for a body with muscles (``actuator="muscle"``): the LQR
+  on the state augmented with the muscles' net torque, whose command is the excitation that
+  makes the muscles produce the allocated torque (``controller="muscle_lqr"`` in an
+  environment with muscles; it refuses one without). It reads the activations: ``act`` is
+  refused, ``act_with_muscles(q, qd, t, activations)`` and ``predict(obs)`` take them.
 ``model=None`` means the default ``unirider.Model()`` everywhere.
 """
 
@@ -36,11 +41,24 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from unirider import _core
-from unirider._core import CONTROLLERS, MPC, Model, OrbitLQR, SplitLQR, TrimLQR, care, dare, linearize, zoh
+from unirider._core import (
+    CONTROLLERS,
+    MPC,
+    Model,
+    MuscleLQR,
+    OrbitLQR,
+    SplitLQR,
+    TrimLQR,
+    care,
+    dare,
+    linearize,
+    zoh,
+)
 
 __all__ = [
     "CONTROLLERS",
     "MPC",
+    "MuscleLQR",
     "OrbitLQR",
     "SplitLQR",
     "SplitLQRPolicy",

@@ -2,9 +2,9 @@
 
 A policy is an in-batch controller (or none) plus an action per observation. The baselines are
 named as the core names its controllers (``unirider._core.CONTROLLERS``: ``trim_lqr``,
-``split_lqr``, ``mpc``, ``orbit_lqr``) plus ``zero``: ``--policy trim_lqr`` is the baseline of
+``split_lqr``, ``mpc``, ``orbit_lqr``, ``muscle_lqr``) plus ``zero``: ``--policy trim_lqr`` is the baseline of
 the trim-scheduled LQR, ``--residual trim_lqr`` puts an agent on top of it. The older names
-(``lqr``, ``split-lqr``, ``orbit-lqr``: ``unirider._core.CONTROLLER_ALIASES``) are accepted
+(``lqr``, ``split-lqr``, ``orbit-lqr``, ``muscle-lqr``: ``unirider._core.CONTROLLER_ALIASES``) are accepted
 wherever a policy or controller is named, and resolved here only (``canonical``).
 
 A baseline given by an older name keeps that name as its label in tables, JSON and file names

@@ -34,10 +34,28 @@ pub fn predict<'py>(
     model: &Model,
     omega: f64,
     obs: &Bound<'py, PyAny>,
-    act: impl Fn(&Decoded) -> [f64; 3] + Sync,
+    act: impl Fn(&Decoded) -> unirider::Result<[f64; 3]> + Sync,
 ) -> PyResult<(Bound<'py, PyAny>, Option<Py<PyAny>>)> {
-    let torques = |rows: &[f32], width| torques_at_own_reference(omega, rows, width, |d| Ok(act(d)));
+    let torques = |rows: &[f32], width| torques_at_own_reference(omega, rows, width, &act);
     Ok((predict_with(py, model, obs, torques)?, None))
+}
+
+/// What a controller's `act_observed` returns: torques, or torques it may refuse (the muscle
+/// LQR refuses rows without the muscles' activations).
+pub trait Observed {
+    fn observed(self) -> unirider::Result<[f64; 3]>;
+}
+
+impl Observed for [f64; 3] {
+    fn observed(self) -> unirider::Result<[f64; 3]> {
+        Ok(self)
+    }
+}
+
+impl Observed for unirider::Result<[f64; 3]> {
+    fn observed(self) -> unirider::Result<[f64; 3]> {
+        self
+    }
 }
 
 /// A gain table as an array of shape (n, 3, 8): one K per table entry, u = ū − K (x − x̄).
@@ -92,7 +110,9 @@ macro_rules! controller_class {
                 let _ = (state, episode_start, deterministic);
                 let (c, model) = (&self.inner, &self.model);
                 let omega = unirider::Controller::omega(c);
-                $crate::baseline::predict(py, model, omega, obs, |d| c.act_observed(model, d))
+                $crate::baseline::predict(py, model, omega, obs, |d| {
+                    $crate::baseline::Observed::observed(c.act_observed(model, d))
+                })
             }
 
             fn __repr__(&self) -> String {

@@ -2,11 +2,12 @@
 //! `Model.simulate` and as SB3-style policies on the environment's observation, and the
 //! linear-algebra pieces behind them (linearization, ZOH, Riccati solvers) for inspection.
 
-use numpy::{PyArray1, PyArray2, PyArray3};
+use numpy::{PyArray1, PyArray2, PyArray3, PyArrayMethods};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList, PyTuple};
 use unirider::control::linearize::{linearize, zoh, InputMatrix, StateMatrix};
+use unirider::control::muscle_lqr::MuscleLqr;
 use unirider::control::riccati::DMatrix;
 use unirider::control::split_lqr::SplitLqr;
 use unirider::control::trim::{solve_trim, Trim, TrimTable};
@@ -36,6 +37,9 @@ fn unwrap_controller(obj: &Bound<'_, PyAny>, depth: usize) -> PyResult<Box<dyn C
     if let Ok(c) = obj.cast::<PySplitLqr>() {
         return Ok(Box::new(c.borrow().inner.clone()));
     }
+    if let Ok(c) = obj.cast::<PyMuscleLqr>() {
+        return Ok(Box::new(c.borrow().inner.clone()));
+    }
     if let Ok(c) = obj.cast::<crate::orbit::PyOrbitLqr>() {
         return Ok(Box::new(c.borrow().inner.clone()));
     }
@@ -49,7 +53,7 @@ fn unwrap_controller(obj: &Bound<'_, PyAny>, depth: usize) -> PyResult<Box<dyn C
         }
     }
     Err(PyValueError::new_err(format!(
-        "{} is not a unirider controller (use unirider.control.TrimLQR, SplitLQR, OrbitLQR or MPC)",
+        "{} is not a unirider controller (use unirider.control.TrimLQR, SplitLQR, OrbitLQR, MuscleLQR or MPC)",
         obj.get_type().name()?
     )))
 }
@@ -166,6 +170,51 @@ controller_class! {
         d.set_item("a_b", PyArray2::from_vec2(py, &g.a_b.map(|r| r.to_vec()))?)?;
         d.set_item("b_b", PyArray1::from_slice(py, &g.b_b))?;
         Ok(d)
+    }
+}
+
+controller_class! {
+    /// The trim LQR for a body with muscles (`actuator = "muscle"`, the default time constants
+    /// 15 ms and 50 ms) at reference speed ω: the LQR on the state augmented with the muscles'
+    /// net torque, the push-only allocation, and the excitation that makes the muscles produce
+    /// it. `act(q, qd, t)` is refused (it needs the activations): `act_with_muscles(q, qd, t,
+    /// activations)` takes the six activations in the observation's order (a⁺, a⁻ of τb, τtL,
+    /// τtR). `predict(obs)` reads them from the observation's activation block.
+    PyMuscleLqr("MuscleLQR"): MuscleLqr, new = MuscleLqr::new;
+
+    /// The command (τb, τtL, τtR) in N·m (τmax times the excitation) at time t since `reset`,
+    /// for the muscles' six activations, each in [0, 1].
+    fn act_with_muscles<'py>(
+        &mut self,
+        py: Python<'py>,
+        q: &Bound<'py, PyAny>,
+        qd: &Bound<'py, PyAny>,
+        t: f64,
+        activations: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let (q, qd, t) = (vector::<4>(q, "q")?, vector::<4>(qd, "qd")?, scalar(t, "t")?);
+        let flat = vector::<6>(activations, "activations")?;
+        if let Some(a) = flat.iter().find(|a| !(0.0..=1.0).contains(*a)) {
+            return Err(PyValueError::new_err(format!(
+                "activations must be in [0, 1] (a⁺, a⁻ of τb, τtL, τtR), got {a} in {flat:?}"
+            )));
+        }
+        let pairs: [[f64; 2]; 3] = std::array::from_fn(|k| [flat[2 * k], flat[2 * k + 1]]);
+        let (inner, model) = (&mut self.inner, &self.model);
+        let tau = native(py, || inner.act_with_muscles(model, q, qd, t, &pairs))?;
+        Ok(PyArray1::from_slice(py, &tau))
+    }
+
+    /// The gain table K, shape (n, 3, 11): τ_lin = τ* − K [x − x_ref, τ − τ*], x = [q, q̇],
+    /// τ the muscles' net torque.
+    fn gains<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray3<f64>>> {
+        let k = &self.inner.gains().k;
+        let cols = unirider::control::muscle_lqr::NA;
+        let flat: Vec<f64> = k
+            .iter()
+            .flat_map(|g| (0..3).flat_map(move |r| (0..cols).map(move |c| g[(r, c)])))
+            .collect();
+        PyArray1::from_vec(py, flat).reshape([k.len(), 3, cols])
     }
 }
 
@@ -296,6 +345,7 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("CONTROLLER_ALIASES", aliases)?;
     m.add_class::<PyTrimLqr>()?;
     m.add_class::<PySplitLqr>()?;
+    m.add_class::<PyMuscleLqr>()?;
     m.add_function(wrap_pyfunction!(trim, m)?)?;
     m.add_function(wrap_pyfunction!(trim_table, m)?)?;
     m.add_function(wrap_pyfunction!(baseline_actions, m)?)?;
