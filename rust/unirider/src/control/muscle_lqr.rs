@@ -125,7 +125,7 @@ pub struct MuscleLqrGains {
     pub lag: MuscleLag,
     /// The linearised lag T it is designed for [s].
     pub design: f64,
-    /// K at each table angle (τ_cmd = τ* − K [x − x_ref, τ − τ*]).
+    /// K at each table angle (τ_lin = τ* − K [x − x_ref, τ − τ*]).
     pub k: Vec<AugmentedGain>,
 }
 
