@@ -98,6 +98,7 @@ class _Config(TypedDict, total=False):
     mpc_sigma: float
     mpc_seed: int
     mpc_screen: bool
+    mpc_clairvoyant: bool
     mpc_nominal: Literal["trim_lqr", "orbit_lqr"]
     bodies: dict[str, Any] | None
     observe_body: bool

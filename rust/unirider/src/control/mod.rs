@@ -7,6 +7,7 @@
 //! ([`kind`], [`policy`]) are children, so that a child's `super::Controller` is no cycle.
 
 pub(crate) mod cache;
+pub mod foresight;
 pub mod kind;
 pub mod linearize;
 pub mod mpc;
@@ -19,6 +20,7 @@ pub mod split_lqr;
 pub mod trim;
 pub mod trim_lqr;
 
+pub use foresight::Foresight;
 pub use kind::ControllerKind;
 pub use policy::{actions_from_torques, torques_at_own_reference, torques_from_observations};
 
@@ -46,5 +48,11 @@ pub trait Controller: Send + Sync {
     /// of what it was copied from.
     fn rollout_steps(&self) -> u64 {
         0
+    }
+    /// Where it is to be told the episode's next control steps before each [`Controller::act`]
+    /// (the clairvoyant planner's foresight, sized to what it looks ahead), or None: told
+    /// nothing, and then the environment computes nothing (the default).
+    fn foresight(&mut self) -> Option<&mut Foresight> {
+        None
     }
 }

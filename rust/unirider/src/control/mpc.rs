@@ -22,8 +22,12 @@
 //! soon as its running cost reaches the cheaper of the two, since each term of the cost is
 //! nonnegative and a later candidate must cost strictly less to win; those candidates roll out
 //! four at a time in SIMD lanes (`mpc/lanes.rs`), bit for bit the scalar rollout's numbers.
+//!
+//! Clairvoyant (`MpcSettings::clairvoyant`, for the suite's ceiling, off by default): the
+//! environment tells the planner the episode's next steps (`Controller::foresight`: pushes and
+//! reference speeds) and every rollout runs under them, one at a time (`mpc/foresee.rs`).
 
-use rand::{Rng, SeedableRng};
+use rand::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -31,7 +35,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 pub use super::nominal::MpcNominal;
 use super::nominal::Nominal;
 use super::trim_lqr::AllocationTerms;
-use super::Controller;
+use super::{Controller, Foresight};
 use crate::error::Result;
 use crate::interrupt;
 use crate::physics::dynamics::{Dynamics, NU};
@@ -44,6 +48,8 @@ use crate::physics::pedal_rule::PedalRule;
 use crate::physics::saddle::Saddle;
 use crate::simd::lanes::LANES;
 
+mod candidates;
+mod foresee;
 mod lanes;
 mod settings;
 
@@ -122,12 +128,16 @@ pub struct Mpc {
     plan: Plan,
     rng: Xoshiro256PlusPlus,
     rollout_steps: StepCount,
+    /// What the environment tells of the next steps (clairvoyant only: else empty), and the
+    /// nominals of the other reference speeds it names (`mpc/foresee.rs`).
+    foresight: Foresight,
+    nominals: Vec<Box<dyn Nominal>>,
 }
 
 impl Mpc {
     pub fn new(model: &Model, omega: f64, settings: MpcSettings) -> Result<Mpc> {
         settings.validate()?;
-        Ok(Mpc {
+        let mut mpc = Mpc {
             lqr: settings.nominal.build(model, omega)?,
             rule: PedalRule::new(settings.pedal_mode, &model.params),
             tau_max: model.params.tau_max(),
@@ -135,7 +145,13 @@ impl Mpc {
             rng: Xoshiro256PlusPlus::seed_from_u64(settings.seed),
             settings,
             rollout_steps: StepCount::default(),
-        })
+            foresight: Foresight::default(),
+            nominals: Vec::new(),
+        };
+        if settings.clairvoyant {
+            mpc.foresight = mpc.blank_foresight();
+        }
+        Ok(mpc)
     }
 
     pub fn settings(&self) -> &MpcSettings {
@@ -211,6 +227,9 @@ impl Mpc {
         bound: f64,
         mark: usize,
     ) -> Result<Run> {
+        if self.settings.clairvoyant {
+            return self.simulate_foreseen(model, start, t0, plan, bound, mark);
+        }
         let s = *start;
         let mut run = Run {
             cost: 0.0,
@@ -288,54 +307,8 @@ impl Mpc {
     /// the nominal's posture (trim or orbit) and speed (the reward's scales), and a small price
     /// on the residual.
     fn step_cost(&self, model: &Model, s: &State, residual: &[f64; NU]) -> f64 {
-        let posture = self.lqr.posture(s.q[idx::TH_W]);
-        let zs = (s.q[idx::TH_S] - posture[idx::TH_S]) / 0.05;
-        let zb = (s.q[idx::TH_B] - posture[idx::TH_B]) / 0.1;
-        let zv = model.params.r_w * (s.qd[idx::TH_W] - self.lqr.omega()) / 0.25;
-        let effort: f64 = residual.iter().map(|r| r * r).sum();
-        zs * zs + zb * zb + 0.5 * zv * zv + 0.1 * effort
+        self.step_cost_at(model, s, residual, &*self.lqr, self.lqr.omega())
     }
-
-    /// The candidates of this step: the warm start, the plain LQR, the warm start plus noise
-    /// (drawn from `rng`).
-    fn candidates(&self, rng: &mut Xoshiro256PlusPlus) -> Vec<Plan> {
-        let set = self.settings;
-        let h = set.horizon;
-        let mut out = Vec::with_capacity(set.samples);
-        out.push(self.plan.clone());
-        out.push(vec![[0.0; NU]; h]);
-        while out.len() < set.samples {
-            // Noise at the knots (spread over the horizon), linear in between.
-            let knots: Vec<[f64; NU]> = (0..set.knots)
-                .map(|_| std::array::from_fn(|_| set.sigma * normal(rng)))
-                .collect();
-            let plan = (0..h)
-                .map(|k| {
-                    let x = if set.knots == 1 {
-                        0.0
-                    } else {
-                        k as f64 * (set.knots - 1) as f64 / (h - 1).max(1) as f64
-                    };
-                    let i = (x.floor() as usize).min(set.knots - 1);
-                    let j = (i + 1).min(set.knots - 1);
-                    let w = x - i as f64;
-                    std::array::from_fn(|u| {
-                        let noise = (1.0 - w) * knots[i][u] + w * knots[j][u];
-                        (self.plan[k][u] + noise).clamp(-1.0, 1.0)
-                    })
-                })
-                .collect();
-            out.push(plan);
-        }
-        out
-    }
-}
-
-/// A standard normal number (Box–Muller, from the top 53 bits of two draws).
-fn normal(rng: &mut Xoshiro256PlusPlus) -> f64 {
-    let u = |r: &mut Xoshiro256PlusPlus| ((r.next_u64() >> 11) as f64 + 0.5) / (1u64 << 53) as f64;
-    let (a, b) = (u(rng), u(rng));
-    (-2.0 * a.ln()).sqrt() * (std::f64::consts::TAU * b).cos()
 }
 
 impl Controller for Mpc {
@@ -350,6 +323,9 @@ impl Controller for Mpc {
     }
 
     fn act(&mut self, model: &Model, q: [f64; NQ], qd: [f64; NQ], t: f64) -> Result<[f64; NU]> {
+        if self.settings.clairvoyant {
+            self.prepare_nominals(model)?;
+        }
         let start = State::new(q, qd);
         let h = self.settings.horizon;
         // Costs known before the candidates are rolled out (indexed as the candidates).
@@ -391,16 +367,8 @@ impl Controller for Mpc {
             // later candidate must cost strictly less to win, so a stopped one cannot, and the
             // chosen plan is the one of rolling out everything in full, on any thread count.
             let bound = first[0].min(first[1]);
-            // Four at a time, in lanes (a last group of fewer repeats its last plan).
-            let rest = candidates[2..]
-                .par_chunks(LANES)
-                .map(|group| {
-                    let plans = std::array::from_fn(|j| group[j.min(group.len() - 1)].as_slice());
-                    c.run(|| this.simulate_x4(model, &start, t, plans, bound))
-                        .map(|costs| costs[..group.len()].to_vec())
-                })
-                .collect::<Result<Vec<Vec<f64>>>>()?;
-            Ok(first.into_iter().chain(rest.into_iter().flatten()).collect())
+            let rest = this.rest_costs(c, model, &start, t, &candidates[2..], bound)?;
+            Ok(first.into_iter().chain(rest).collect())
         })?;
         self.rng = rng;
         // The cheapest; ties (and NaN, which never wins) go to the lower index.
@@ -425,9 +393,42 @@ impl Controller for Mpc {
     fn rollout_steps(&self) -> u64 {
         self.rollout_steps.get()
     }
+
+    fn foresight(&mut self) -> Option<&mut Foresight> {
+        self.settings.clairvoyant.then_some(&mut self.foresight)
+    }
 }
 
 impl Mpc {
+    /// The costs of the candidates after the first two, each stopped at `bound`: four at a time
+    /// in lanes (a last group of fewer repeats its last plan), or one by one under a foresight.
+    fn rest_costs(
+        &self,
+        c: &interrupt::Carrier,
+        model: &Model,
+        start: &State,
+        t: f64,
+        rest: &[Plan],
+        bound: f64,
+    ) -> Result<Vec<f64>> {
+        let h = self.settings.horizon;
+        if self.settings.clairvoyant {
+            return rest
+                .par_iter()
+                .map(|p| c.run(|| self.simulate(model, start, t, p, bound, h).map(|r| r.cost(h))))
+                .collect();
+        }
+        let groups = rest
+            .par_chunks(LANES)
+            .map(|group| {
+                let plans = std::array::from_fn(|j| group[j.min(group.len() - 1)].as_slice());
+                c.run(|| self.simulate_x4(model, start, t, plans, bound))
+                    .map(|costs| costs[..group.len()].to_vec())
+            })
+            .collect::<Result<Vec<Vec<f64>>>>()?;
+        Ok(groups.into_iter().flatten().collect())
+    }
+
     /// Applies the first step of `plan` and keeps the rest, shifted and relaxed, as the next
     /// warm start.
     fn advance(&mut self, model: &Model, start: &State, t: f64, plan: &[[f64; NU]]) -> [f64; NU] {

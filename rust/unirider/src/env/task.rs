@@ -202,6 +202,7 @@ impl EnvConfig {
             sigma: self.mpc_sigma,
             seed: self.mpc_seed,
             screen: self.mpc_screen,
+            clairvoyant: self.mpc_clairvoyant,
             nominal: self.mpc_nominal,
             control_period: self.control_period,
             physics_dt: self.physics_dt,

@@ -23,6 +23,11 @@ pub struct MpcSettings {
     /// otherwise (most of an episode then costs one rollout a step).
     pub screen: bool,
     pub seed: u64,
+    /// Roll the plans out under the episode's known future (`Controller::foresight`): its
+    /// pushes, and its reference speed's changes (the cost's speed and the nominal of each
+    /// step's reference, as the environment switches them). For the suite's ceiling: no rider
+    /// knows its pushes. Off by default.
+    pub clairvoyant: bool,
     /// The feedback the plans are residuals on.
     pub nominal: MpcNominal,
     /// The environment's rules the rollouts obey.
@@ -47,6 +52,7 @@ impl MpcSettings {
         relax: 0.9,
         screen: true,
         seed: 0,
+        clairvoyant: false,
         nominal: MpcNominal::TrimLqr,
         control_period: 0.01,
         physics_dt: 0.002,

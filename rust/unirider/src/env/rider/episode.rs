@@ -4,6 +4,7 @@
 
 use std::f64::consts::TAU;
 
+use super::foresight::next_speed_change;
 use super::random::{index_below, symmetric, uniform};
 use super::Rider;
 use crate::env::actuator::Muscles;
@@ -122,11 +123,7 @@ impl Rider {
     /// rider's stream; nothing is drawn without speed changes.
     pub(super) fn draw_speed_change(&mut self, sh: &Shared) -> Option<SpeedChange> {
         let n = self.cell(sh).grid.omegas.len();
-        if sh.cfg.speed_profile == crate::env::task::SpeedProfile::None || n < 2 {
-            return None;
-        }
-        let u = [0; 3].map(|_| uniform(&mut self.rng));
-        SpeedChange::draw(&sh.cfg, self.steps, self.grid, n, u)
+        next_speed_change(&sh.cfg, self.steps, self.grid, n, &mut self.rng)
     }
 
     /// At the end of a step, the reference speed's next move if one is due (and the next

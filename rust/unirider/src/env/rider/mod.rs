@@ -6,11 +6,13 @@
 //! This file holds the rider's state; each concern is a room of its own, bottom first:
 //! [`random`] (its random stream), [`substeps`] (phases 1–2: the command and the sub-steps),
 //! [`outputs`] (what a state reads out: termination, reward, info, observation),
+//! [`foresight`] (the next steps' pushes and speeds, for a controller that asks),
 //! [`episode`] (the episode's start, pushes and speed changes), [`step`] (one control step,
 //! phases 1–5 in order) and [`snapshot`] (checkpoints). The rooms extend [`Rider`]; none is
 //! named here but to re-export it, so no room depends on this file and this file on it.
 
 mod episode;
+mod foresight;
 mod outputs;
 pub mod random;
 mod snapshot;

@@ -117,6 +117,7 @@ impl Rider {
         let tau_max = &cell.actuation.tau_max;
         let raw: [f64; NU] = std::array::from_fn(|u| action[u]);
         let a = raw.map(|v| v.clamp(-1.0, 1.0));
+        self.tell_foresight(sh);
         let base = match self.controller.as_mut() {
             Some(c) => c.act(
                 &cell.model,

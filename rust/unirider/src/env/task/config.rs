@@ -211,6 +211,9 @@ env_config! {
         mpc_seed: u64 ["–", None] = MpcSettings::DEFAULT.seed,
         /// The planner samples only when the warm start is predicted to fall within the horizon.
         mpc_screen: bool ["–", None] = MpcSettings::DEFAULT.screen,
+        /// The planner knows the episode's future: its rollouts apply the pushes to come and
+        /// follow the reference speed's changes to come (for the suite's ceiling; no rider knows them).
+        mpc_clairvoyant: bool ["–", None] = MpcSettings::DEFAULT.clairvoyant,
         /// The feedback the planner's plans are residuals on: "trim_lqr" or "orbit_lqr"
         /// (cruise's default: the trim LQR does not ride its speeds).
         mpc_nominal: MpcNominal ["–", None] = MpcSettings::DEFAULT.nominal,
