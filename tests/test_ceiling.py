@@ -71,6 +71,24 @@ def test_the_shipped_table_counts_only_for_its_own_episodes():
     assert ceiling.shipped_survivable("push", table["seed"], n, ceiling.task_config("push", None)) is None
 
 
+def test_the_clairvoyant_planner_is_a_reference_the_command_rides(tmp_path, monkeypatch, capsys):
+    """``--reference mpc_clairvoyant`` rides its episodes with the planner told the episode's
+    future (``mpc_clairvoyant``); a smaller budget than the shipped one, for time."""
+    name, settings = ceiling.REFERENCES["mpc_clairvoyant"]
+    assert name == "mpc" and settings["mpc_clairvoyant"] is True
+    monkeypatch.setitem(
+        ceiling.REFERENCES, "mpc_clairvoyant", (name, {**settings, "mpc_horizon": 20, "mpc_samples": 8})
+    )
+    out = tmp_path / "ceiling"
+    argv = ["ceiling", "--task", "push", "--reference", "mpc_clairvoyant", "--episodes", "1", "--default-body",
+            "--out", str(out), "--no-progress"]  # fmt: skip
+    assert main(argv) == 0, capsys.readouterr().err
+    table = json.loads((out / "ceiling.json").read_text())
+    assert table["references"] == ["mpc_clairvoyant"]
+    ridden = table["tasks"]["push"]["ridden_by"]["mpc_clairvoyant"]
+    assert len(ridden) == 1 and ridden in "01", ridden
+
+
 # --- track's criterion -------------------------------------------------------------------------------
 
 

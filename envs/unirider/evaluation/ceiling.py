@@ -73,7 +73,10 @@ def task_config(task: str, bodies: dict[str, Any] | None = SUITE_BODIES) -> dict
 #: also followed the reference (``metrics.tracking_lost``).
 SUCCESS = {"track": "tracked"}
 #: The references: name → (baseline, configuration on top of the task's). The planner's
-#: larger budgets: a longer horizon and more samples, and plans around the orbit LQR.
+#: larger budgets: a longer horizon and more samples, and plans around the orbit LQR; and the
+#: clairvoyant planner (``mpc_clairvoyant``), told each episode's future by the environment: its
+#: rollouts apply the pushes to come and follow the reference speed's changes to come (no rider
+#: knows them: it asks whether an episode can be ridden at all), at ``mpc_long``'s budget.
 REFERENCES: dict[str, tuple[str, dict[str, Any]]] = {
     "trim_lqr": ("trim_lqr", {}),
     "split_lqr": ("split_lqr", {}),
@@ -81,6 +84,7 @@ REFERENCES: dict[str, tuple[str, dict[str, Any]]] = {
     "mpc": ("mpc", {}),
     "mpc_orbit": ("mpc", {"mpc_nominal": "orbit_lqr"}),
     "mpc_long": ("mpc", {"mpc_horizon": 60, "mpc_samples": 128}),
+    "mpc_clairvoyant": ("mpc", {"mpc_clairvoyant": True, "mpc_horizon": 60, "mpc_samples": 128}),
 }
 #: The table shipped with the package (the suite's test stream, held-out bodies).
 SHIPPED = Path(__file__).with_name("ceiling.json")
