@@ -34,8 +34,8 @@ impl Mpc {
     pub(super) fn prepare_nominals(&mut self, model: &Model) -> Result<()> {
         for k in 0..self.foresight.steps() {
             let omega = self.foresight.omega[k];
-            let known = |n: &Box<dyn Nominal>| n.omega().to_bits() == omega.to_bits();
-            if omega.to_bits() != self.lqr.omega().to_bits() && !self.nominals.iter().any(known) {
+            let known = self.nominals.iter().any(|n| n.omega().to_bits() == omega.to_bits());
+            if omega.to_bits() != self.lqr.omega().to_bits() && !known {
                 self.nominals.push(self.settings.nominal.build(model, omega)?);
             }
         }
