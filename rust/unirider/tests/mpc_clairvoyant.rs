@@ -2,12 +2,14 @@
 //! pushes before they come, it rides a push that the plain planner of the same budget does not,
 //! from one fixed start; told nothing (stepped outside an environment), it plans what the plain
 //! planner plans, number for number. Switched off, the planner's plans and episodes are those
-//! it always made: `tests/mpc_plans.rs` and `tests/batch_hash.rs` pin them.
+//! it always made: `tests/mpc_plans.rs` and `tests/batch_hash.rs` pin them. What it is told is
+//! what the episode then does.
 
 use unirider::control::mpc::{Mpc, MpcSettings};
 use unirider::control::trim::TrimTable;
-use unirider::control::Controller;
-use unirider::env::{Autoreset, Batch, Buffers, EnvConfig, Seeds, Task};
+use unirider::control::{Controller, Foresight};
+use unirider::env::step_info::info;
+use unirider::env::{Autoreset, Batch, Buffers, EnvConfig, Seeds, Task, INFO_SIZE};
 use unirider::{Model, Params};
 
 /// Whether the in-batch planner (horizon 60, 32 samples; zero actions) rides an episode of
@@ -68,4 +70,39 @@ fn told_nothing_the_clairvoyant_planner_plans_what_the_plain_one_does() {
             .collect::<Vec<_>>()
     };
     assert_eq!(plan(true), plan(false));
+}
+
+#[test]
+fn the_foresight_is_what_the_episode_then_does_and_draws_nothing_of_the_riders_stream() {
+    let params = Params::default();
+    let overrides = serde_json::json!({
+        "controller": "trim_lqr", "speed_min": 0.5, "speed_max": 1.0, "speed_change_interval": 0.8,
+        "push_impulse_min": 1.0, "push_impulse_max": 3.0, "push_interval": 0.4, "push_start": 0.2,
+    });
+    let cfg = EnvConfig::with_overrides(Task::Track, &params, &overrides).unwrap();
+    let mut batch = Batch::new(Model::new(params).unwrap(), cfg, 2, 5, 0, 1, Autoreset::Disabled).unwrap();
+    let mut buf = Buffers::new(2, batch.obs_size());
+    batch.reset(Seeds::One(3), None, &mut buf.outputs()).unwrap();
+    let steps = 250;
+    let mut told = Foresight::with_steps(steps);
+    let rider = &batch.riders()[1];
+    let next = rider.rng().clone();
+    rider.foresee(batch.shared(), &mut told);
+    assert_eq!(rider.rng(), &next, "foresight drew from the rider's own stream");
+    let (mut pushed, mut changes) = (0, 0);
+    for j in 0..steps {
+        let omega = batch.riders()[1].omega_ref;
+        assert_eq!(told.omega[j], omega, "step {j}: reference speed");
+        batch.step(&[0.0; 6], &mut buf.outputs()).unwrap();
+        let force = buf.info[INFO_SIZE + info::PUSH_FORCE];
+        assert_eq!(told.force[j], force, "step {j}: push force");
+        assert!(!buf.terminated[1], "the rider fell at step {j}: the test compares less");
+        pushed += usize::from(force != 0.0);
+        changes += usize::from(j > 0 && told.omega[j] != told.omega[j - 1]);
+    }
+    // Pushes and speed changes, both drawn within the steps compared.
+    assert!(
+        pushed >= 30 && changes >= 2,
+        "{pushed} pushed steps, {changes} speed changes"
+    );
 }

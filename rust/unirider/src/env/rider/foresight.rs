@@ -32,7 +32,7 @@ impl Rider {
     /// Fills `out` with the push force and reference speed of the next `out.steps()` control
     /// steps, the first the one about to be taken (user's pushes and speeds, given later on
     /// the live page, are no part of it).
-    pub(super) fn foresee(&self, sh: &Shared, out: &mut Foresight) {
+    pub fn foresee(&self, sh: &Shared, out: &mut Foresight) {
         let omegas = &self.cell(sh).grid.omegas;
         let mut rng = self.rng.clone();
         let (mut push, mut change, mut grid) = (self.push, self.speed_change, self.grid);
