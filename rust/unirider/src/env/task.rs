@@ -209,6 +209,7 @@ impl EnvConfig {
             sigma: self.mpc_sigma,
             seed: self.mpc_seed,
             screen: self.mpc_screen,
+            clairvoyant: self.mpc_clairvoyant,
             nominal: self.mpc_nominal,
             orbit: OrbitTuning {
                 torque_scale: self.orbit_torque_scale,
