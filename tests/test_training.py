@@ -128,6 +128,9 @@ def test_paper_scenario(tmp_path):
     assert results["orbit-lqr-from-orbit-project"]["upright"]
     assert results["orbit-lqr-from-orbit-project"]["start"] == "orbit"
     assert not results["orbit-lqr-project"]["upright"]
+    # Fig. 16's question as a distribution: how far MBP is from CP, step by step.
+    gap = results["orbit-lqr-from-orbit-project"]
+    assert 0 < gap["median_abs_mbp_minus_cp"] <= gap["p90_abs_mbp_minus_cp"]
 
 
 def test_main_tiny(tmp_path):

@@ -81,6 +81,19 @@ def findings(ep: Episode) -> dict[str, Any]:
         "crossings_per_s": crossings / ep.length_s if ep.steps else 0.0,
         "max_abs_theta_s": float(np.abs(ep.states[:, 1]).max()),
         "max_abs_cp": float(np.abs(ep.col("cp")).max()),
+        # The paper's Fig. 16 shows MBP hovering near CP: how far apart they are, step by step.
+        **gap_quantiles(ep.col("mbp")[rows] - ep.col("cp")[rows]),
+    }
+
+
+def gap_quantiles(gap: np.ndarray) -> dict[str, float]:
+    """The median and 90th percentile of |MBP − CP| (m) over the steps where the MBP exists."""
+    gap = np.abs(gap[np.isfinite(gap)])
+    if not len(gap):
+        return {"median_abs_mbp_minus_cp": float("nan"), "p90_abs_mbp_minus_cp": float("nan")}
+    return {
+        "median_abs_mbp_minus_cp": float(np.median(gap)),
+        "p90_abs_mbp_minus_cp": float(np.quantile(gap, 0.9)),
     }
 
 
@@ -245,8 +258,9 @@ def _fine(f: dict[str, Any]) -> str:
 def markdown(results: dict[str, dict[str, Any]]) -> str:
     lines = [
         "| run | start | pedal rule | upright? (time, end) | τt ≥ 0? (min τtL, τtR N·m) "
-        "| F > 0? (min f_saddle, F eq. 32, N) | MBP_w vs MBP_h (corr) | MBP/CP crossings (per s) |",
-        "|---|---|---|---|---|---|---|---|",
+        "| F > 0? (min f_saddle, F eq. 32, N) | MBP_w vs MBP_h (corr) | MBP/CP crossings (per s) "
+        "| abs(MBP − CP) median / 90 % (m) |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for label, f in results.items():
         if label == "mpc_sweep":
@@ -258,7 +272,8 @@ def markdown(results: dict[str, dict[str, Any]]) -> str:
             f"| {_yes(f['f_positive'])} ({f['min_f_saddle']:.0f}, {f['min_f_paper']:.0f}) "
             f"| {'opposite' if f['mbp_w_h_opposite_phase'] else 'not opposite'} "
             f"({f['corr_mbp_w_mbp_h']:+.2f}, {f['samples']} samples{_fine(f)}) "
-            f"| {f['crossings']} ({f['crossings_per_s']:.1f}) |"
+            f"| {f['crossings']} ({f['crossings_per_s']:.1f}) "
+            f"| {f['median_abs_mbp_minus_cp']:.3f} / {f['p90_abs_mbp_minus_cp']:.3f} |"
         )
     return "\n".join(lines)
 
