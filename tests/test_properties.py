@@ -515,7 +515,8 @@ def test_model_simulate(data):
         args.pop("tau", None)
     if mode == "steps":  # one torque row per step, sometimes one row too many or too few
         t_end, dt = args.get("t_end", 1.0), args["dt"]
-        steps = round(t_end / dt) if isinstance(t_end, float) and isinstance(dt, float) and dt > 1e-6 else 3
+        finite = isinstance(t_end, float) and isinstance(dt, float) and dt > 1e-6 and math.isfinite(t_end / dt)
+        steps = round(t_end / dt) if finite else 3  # a NaN or infinite t_end: any rows, refused all the same
         steps = max(0, min(steps, 2000) + data.draw(st.sampled_from([0, 0, 0, 1, -1]), "off by"))
         args["tau"] = data.draw(
             hnp.arrays(

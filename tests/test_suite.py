@@ -86,7 +86,7 @@ def test_the_suite_runs_two_policies_on_every_task_and_writes_one_table(tmp_path
     assert json.loads((out / "suite_settings.json").read_text())["wall_s"]["lqr"] > 0
     assert "wall time (s)" in printed and "wall time" not in (out / "suite.md").read_text()
     # How each rider pedals (issue 31): a column per measure, "–" where no whole revolution was ridden.
-    head = (out / "suite.md").read_text().splitlines()[0]
+    head = next(line for line in (out / "suite.md").read_text().splitlines() if line.startswith("| policy | task |"))
     assert "| downstroke work (%) | effectiveness (%) |" in head
     assert all(k in result["summary"]["lqr"]["ride"] for k in ("downstroke_work_frac", "force_effectiveness"))
     assert main(["suite", "--policy", "lqr", "--reference", "bogus", "--out", str(tmp_path / "x")]) == 2
