@@ -67,3 +67,15 @@ def test_predict_reads_the_activations_of_the_observation_as_the_environment_doe
     with pytest.raises(ValueError, match='actuator = "muscle"'):
         c.predict(obs[:, :20])
     env.close()
+
+
+def test_the_evaluation_rides_it_on_muscles_unasked_and_refuses_direct_torques() -> None:
+    from unirider.evaluation.metrics import evaluate_policy
+
+    policy = baseline("muscle-lqr")
+    summary, _ = evaluate_policy(policy, "ride", 2, progress=False, num_threads=1)
+    assert summary["survival_rate"] == 1.0  # test episodes 0 and 1, as the suite of 200 has them
+    same, _ = evaluate_policy(policy, "ride", 2, progress=False, num_threads=1, config={"actuator": "muscle"})
+    assert same["mean_return"] == summary["mean_return"]
+    with pytest.raises(ValueError, match='muscle-lqr rides with actuator = "muscle" .* sets actuator = "direct"'):
+        evaluate_policy(policy, "ride", 1, progress=False, num_threads=1, config={"actuator": "direct"})

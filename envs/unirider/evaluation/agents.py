@@ -44,7 +44,15 @@ import numpy as np
 
 from unirider.env import scale_actions
 from unirider.evaluation.outputs import MANIFEST, ManifestError, read_manifest, verify_files
-from unirider.evaluation.policies import BASELINES, Policy, agent_policy, baseline, is_baseline, residual_controller
+from unirider.evaluation.policies import (
+    BASELINES,
+    Policy,
+    agent_policy,
+    baseline,
+    is_baseline,
+    own_config,
+    residual_controller,
+)
 from unirider.rllib import require_ray
 
 #: Every run's settings, in its folder (or one folder up from an SB3 model in a subfolder).
@@ -350,7 +358,7 @@ def load_rllib_agent(path: str | Path, trust: bool = False) -> Policy:
         return scale_actions(actions.numpy().astype(np.float64).reshape(obs.shape[0], 3), scale)
 
     name = meta.get("name") or folder.name
-    return Policy(name, trained_residual(meta, folder / CONFIG), act, meta)
+    return Policy(name, trained_residual(meta, folder / CONFIG), act, meta, config=own_config(meta))
 
 
 # --------------------------------------------------------------------------------------------

@@ -42,7 +42,7 @@ import numpy as np
 from unirider.evaluation.agents import load_policy
 from unirider.evaluation.metrics import evaluate_policy
 from unirider.evaluation.outputs import claim_out, json_text, write_files
-from unirider.evaluation.policies import Policy, canonical
+from unirider.evaluation.policies import Policy, canonical, ridden_config
 from unirider.evaluation.push_curve import IMPULSES
 from unirider.evaluation.rollouts import add_progress_arg, episode_batch, run_episodes
 from unirider.evaluation.streams import add_stream_args, check_episodes, chosen_seed, int_at_least
@@ -130,7 +130,7 @@ def cannot_ride(policy: Policy, task: str, seed: int, config: dict[str, Any], er
         raise error
     episode_batch(1, task, None, seed, num_threads=1, config=config)  # the task itself builds (else this raises)
     try:
-        episode_batch(1, task, policy.controller, seed, num_threads=1, config=config)
+        episode_batch(1, task, policy.controller, seed, num_threads=1, config=ridden_config(policy, config))
     except ValueError as e:
         return str(e).replace("invalid input: ", "")
     raise error

@@ -55,7 +55,7 @@ from unirider.evaluation.agents import limit_torch_threads, load_all
 from unirider.evaluation.compare import COMPARISON_FILES, compare, comparison_files, from_rows, markdown
 from unirider.evaluation.metrics import EpisodeRows, evaluate_policy
 from unirider.evaluation.outputs import claim_out, json_text, safe_name, staged_files, write_into
-from unirider.evaluation.policies import BASELINES, Policy, find_name, is_baseline
+from unirider.evaluation.policies import BASELINES, Policy, find_name, is_baseline, ridden_config
 from unirider.evaluation.recording import (
     DEFAULT_EPISODES,
     EpisodeRecording,
@@ -161,7 +161,7 @@ def evaluate(
         if against is not None:
             against = check_against(against, [p.name for _, p in loaded])
         for _, policy in loaded:  # every policy's batch builds before any episode runs
-            check_config(task, config, params, policy.controller)
+            check_config(task, ridden_config(policy, config), params, policy.controller)
         recorded = range(first, first + min(rerun_episodes, episodes))
         names = [p.name for _, p in loaded]
         with (
@@ -234,6 +234,8 @@ def evaluate_loaded(
             )
             s["wall_s"] = time.perf_counter() - t0
             s["source"] = source
+            if policy.config:  # the settings it rode with whatever --config said (its actuator)
+                s["own_config"] = dict(policy.config)
             if policy.meta:
                 s["trained"] = {
                     k: policy.meta.get(k) for k in ("algo", "residual", "timesteps", "seed", "wall_s", "normalizer")

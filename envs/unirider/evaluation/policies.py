@@ -13,11 +13,19 @@ working); what compares names (``--against``, ``--floor``, ``--reference``, the 
 groups) matches a label by the baseline it names (``find_name``), so ``--against trim_lqr``
 finds a policy labelled ``lqr``. Loading agents from their run folders is
 ``unirider.evaluation.agents``.
+
+A policy rides the body it was made for: its ``config`` holds the environment settings that
+travel with it (``OWN_SETTINGS``: the actuator, which its actions command and whose muscle
+activations its observation holds), an agent's from its training, ``muscle_lqr``'s
+``actuator = "muscle"``. Every batch a policy rides is built on ``ridden_config``: the
+evaluation's configuration with the policy's own settings, or a ``ValueError`` where the two
+disagree (an agent trained with muscles is not run on direct torques, nor the reverse).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -34,6 +42,13 @@ BASELINES: dict[str, str | None] = {**{c: c for c in CONTROLLERS}, "zero": None}
 #: ``--residual`` names → in-batch controllers (``none``: the agent alone). Not the planner: it
 #: is the measured ceiling, and a residual on it would train at its cost per step.
 RESIDUALS: dict[str, str | None] = {"none": None, **{c: c for c in CONTROLLERS if c != "mpc"}}
+
+#: The environment settings that travel with a policy (its ``Policy.config``): the actuator
+#: its actions command (``"direct"`` torques or ``"muscle"`` excitations, whose activations
+#: its observation holds).
+OWN_SETTINGS = ("actuator",)
+#: The baselines made for a body other than the default one: their own settings.
+BASELINE_CONFIGS: dict[str, dict[str, Any]] = {"muscle_lqr": {"actuator": "muscle"}}
 
 #: The older names still accepted for the baselines and residuals → their names.
 ALIASES: dict[str, str] = dict(CONTROLLER_ALIASES)
@@ -137,6 +152,37 @@ class Policy:
     #: None: made in code.
     spec: str | None = None
     trust: bool = False
+    #: The environment settings it rides with (``OWN_SETTINGS``; ``ridden_config``).
+    config: dict[str, Any] = field(default_factory=dict)
+
+
+def own_config(meta: dict[str, Any]) -> dict[str, Any]:
+    """The settings of ``OWN_SETTINGS`` that an agent's run configuration (its ``config.json``)
+    trained with: from the environment's effective configuration where the run recorded it
+    (the actuator a run left at its default is then known too), else its overrides."""
+    for key in ("env_effective_config", "env_config"):
+        env = meta.get(key)
+        if isinstance(env, dict):
+            found = {k: env[k] for k in OWN_SETTINGS if env.get(k) is not None}
+            if found or key == "env_config":
+                return found
+    return {}
+
+
+def ridden_config(policy: Policy, config: dict | None) -> dict[str, Any]:
+    """The environment configuration ``policy`` rides under ``config``: ``config`` with the
+    policy's own settings (``Policy.config``); ``ValueError`` where ``config`` sets one of them
+    to something else."""
+    config = dict(config or {})
+    for key, value in policy.config.items():
+        if key in config and config[key] != value:
+            raise ValueError(
+                f"{policy.name} rides with {key} = {json.dumps(value)} (the body it was made for), "
+                f"but the configuration sets {key} = {json.dumps(config[key])}: leave {key} out, "
+                "and it rides its own"
+            )
+        config[key] = value
+    return config
 
 
 def zero_action(obs: np.ndarray) -> np.ndarray:
@@ -145,7 +191,8 @@ def zero_action(obs: np.ndarray) -> np.ndarray:
 
 def baseline(name: str) -> Policy:
     """The baseline ``name`` (its name or an older one, which stays its label)."""
-    return Policy(name, baseline_controller(name), zero_action, spec=name)
+    controller = baseline_controller(name)
+    return Policy(name, controller, zero_action, spec=name, config=dict(BASELINE_CONFIGS.get(controller, {})))
 
 
 def agent_policy(
@@ -159,4 +206,5 @@ def agent_policy(
         actions, _ = model.predict(x, deterministic=True)
         return scale_actions(np.asarray(actions, dtype=np.float64).reshape(obs.shape[0], 3), scale)
 
-    return Policy(name, controller, act, meta or {})
+    meta = meta or {}
+    return Policy(name, controller, act, meta, config=own_config(meta))

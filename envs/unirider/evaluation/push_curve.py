@@ -35,7 +35,7 @@ from unirider._core import CONFIG_FIELDS
 from unirider.evaluation import cluster
 from unirider.evaluation.agents import limit_torch_threads, load_all
 from unirider.evaluation.outputs import claim_out, json_text, png_bytes, write_files
-from unirider.evaluation.policies import Policy, is_baseline
+from unirider.evaluation.policies import Policy, is_baseline, ridden_config
 from unirider.evaluation.rollouts import (
     ChunkExecutor,
     Episode,
@@ -261,7 +261,7 @@ def push_curve(
         check_curve(impulses, config, params)
         loaded = load_all(policies, trust)
         for _, policy in loaded:  # every policy's batch builds before any episode runs
-            check_config("push", curve_config(0.0, config), params, policy.controller)
+            check_config("push", ridden_config(policy, curve_config(0.0, config)), params, policy.controller)
         result = {
             p.name: curve(p, episodes, seed, num_threads, config, params, impulses, progress, executor)
             for _, p in loaded

@@ -17,7 +17,7 @@ import numpy as np
 
 from unirider._core import Batch
 from unirider.env import make_batch
-from unirider.evaluation.policies import Policy
+from unirider.evaluation.policies import Policy, ridden_config
 from unirider.evaluation.streams import TEST_SEED, check_episodes, episode_seeds
 
 #: Riders per batch of ``episode_chunks``: one chunk's trajectories are alive at a time, held
@@ -163,6 +163,7 @@ def run_episodes(
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1 (got {episodes})")
     check_episodes(seed, first, episodes)
+    config = ridden_config(policy, config)  # the body the policy was made for (its actuator)
     batch = episode_batch(episodes, task, policy.controller, seed, first, num_threads, config, params)
     if progress is not None:
         progress.reset(total=batch.max_steps)
