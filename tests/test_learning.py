@@ -19,11 +19,37 @@ def test_every_shipped_entry_reads_into_a_valid_config(algo: str) -> None:
     entries = yaml.safe_load((zoo.FOLDER / f"{algo}.yml").read_text())
     assert {"ride", "ride-residual-trim_lqr"} <= set(entries)
     for name in entries:
-        task, _, residual = name.partition("-residual-")
-        fields = zoo.load(algo, task, residual or "none")
-        cfg = TrainConfig(algo=algo, task=task, residual=residual or "none", **fields)
+        task, actuator, residual = zoo.entry_parts(name)
+        assert zoo.entry_name(task, residual, actuator) == name
+        fields = zoo.load(algo, task, residual, actuator=actuator)
+        cfg = TrainConfig(algo=algo, task=task, residual=residual, **fields)
         assert cfg.problems() == [], (name, cfg.problems())
         assert cfg.timesteps == int(float(entries[name]["n_timesteps"]))
+        assert cfg.actuator == actuator, name
+
+
+def test_riding_with_muscles_is_asked_for_by_its_actuator_and_trains_its_own_entry(tmp_path: Path) -> None:
+    muscle = parse_args(["--task", "ride", "--actuator", "muscle"])
+    assert muscle.env_config == {"actuator": "muscle"}
+    assert muscle.timesteps == zoo.load("ppo", "ride", actuator="muscle")["timesteps"] > parse_args([]).timesteps
+    assert muscle.resolved().out == "runs/ppo-ride-muscle-s0"
+    # An --env-config that asks for muscles gets the same recipe; its other keys are added to it.
+    same = parse_args(["--env-config", '{"actuator": "muscle", "time_limit": 5}'])
+    assert same.env_config == {"actuator": "muscle", "time_limit": 5}
+    assert (same.timesteps, same.num_envs, same.lr_schedule) == (muscle.timesteps, muscle.num_envs, "linear")
+    assert parse_args(["--task", "cruise", "--actuator", "muscle"]).env_config == {"actuator": "muscle"}
+    # A task without a muscle entry trains its own entry on muscles.
+    balance = parse_args(["--task", "balance", "--actuator", "muscle"])
+    assert balance.env_config == {"actuator": "muscle"}
+    assert balance.timesteps == parse_args(["--task", "balance"]).timesteps
+    assert parse_args(["--actuator", "direct"]).env_config == {}
+    with pytest.raises(SystemExit):  # the two disagree
+        parse_args(["--actuator", "direct", "--env-config", '{"actuator": "muscle"}'])
+    (tmp_path / "ppo.yml").write_text("ride-muscle:\n  n_envs: 4\n  env_kwargs:\n    actuator: direct\n")
+    with pytest.raises(ValueError, match="env_kwargs set actuator 'direct', the name says 'muscle'"):
+        zoo.load("ppo", "ride", folder=tmp_path, actuator="muscle")
+    with pytest.raises(ValueError, match="unknown actuator 'bone'"):
+        zoo.load("ppo", "ride", actuator="bone")
 
 
 def test_train_takes_the_shipped_defaults_and_a_flag_overrides_them() -> None:

@@ -54,6 +54,9 @@ CHECK_EPISODES = 8
 def train_command(cfg: dict[str, Any]) -> str:
     """The command line of the shipped recipe that made the run (its defaults are the shipped ones)."""
     parts = ["python -m training.train", f"--algo {cfg['algo']}", f"--task {cfg['task']}"]
+    actuator = (cfg.get("env_config") or {}).get("actuator", "direct")
+    if actuator != "direct":
+        parts.append(f"--actuator {actuator}")
     if cfg.get("residual", "none") != "none":
         parts.append(f"--residual {cfg['residual']}")
     parts.append(f"--seed {cfg['seed']}")
@@ -161,13 +164,21 @@ def card_body(name: str, cfg: dict[str, Any], results: dict[str, Any]) -> str:
         if residual == "none"
         else f"{algo} residual on the in-batch `{residual}` controller (action scale {cfg['action_scale']})"
     )
+    actuator = (cfg.get("env_config") or {}).get("actuator", "direct")
+    body = f' with muscles (`actuator = "{actuator}"`)' if actuator != "direct" else ""
+    on_body = (
+        f', on the body with muscles (`gym.make("{env_id}", config={{"actuator": "{actuator}"}})`: the '
+        "observation holds the six muscle activations; `unirider.evaluation` rides the agent on them unasked)"
+        if actuator != "direct"
+        else ""
+    )
     on_controller = ""
     if residual != "none":
         controller = cfg["env_effective_config"]["controller"]
         on_controller = (f", the action scaled by {cfg['action_scale']} and added to the in-batch controller's command "
                          f"(`gym.make(\"{env_id}\", controller=\"{controller}\")`)")  # fmt: skip
     return f"""
-# {name}: {what} riding **{env_id}**, task `{cfg["task"]}`
+# {name}: {what} riding **{env_id}**{body}, task `{cfg["task"]}`
 
 A trained agent of unirider (a Gymnasium environment of the Iwase-Åström human-unicycle model), made
 with [stable-baselines3](https://github.com/DLR-RM/stable-baselines3) by the shipped recipe:
@@ -198,7 +209,7 @@ evaluate([policy, "trim_lqr"], episodes=50, out=None)
 ```
 
 With stable-baselines3 alone: `PPO.load("{hub_model_name(cfg["algo"], env_id)}")`, the observations normalised by the
-`VecNormalize` in `{HUB_NORMALIZER}`{on_controller}.
+`VecNormalize` in `{HUB_NORMALIZER}`{on_controller}{on_body}.
 The files are pickles: load them only from a source you trust (`manifest.json` lists their sha256).
 """
 

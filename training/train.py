@@ -2,16 +2,20 @@
 
     python -m training.train --algo ppo                     # the shipped defaults for ride
     python -m training.train --algo ppo --residual trim_lqr # residual RL on the trim LQR
+    python -m training.train --algo ppo --actuator muscle   # riding with muscles: the ride-muscle entry
     python -m training.train --algo ppo --timesteps 500000  # any flag overrides a default
     python -m training.train --bare                         # SB3's own defaults: PPO("MlpPolicy", env)
 
 The defaults come from ``training/hyperparams/<algo>.yml`` (the RL Zoo's format, one entry per
-task and residual controller, ``training.zoo``); a flag given on the command line overrides its
-setting, and ``config.json`` records every setting used. ``--bare`` ignores them and builds
+task, body and residual controller, ``training.zoo``); a flag given on the command line overrides its
+setting (``--env-config`` key by key: the entry's ``env_kwargs`` stay where it does not set
+them), and ``config.json`` records every setting used. ``--actuator muscle`` (or an
+``--env-config`` whose ``actuator`` is ``"muscle"``) trains the body with muscles on the
+``<task>-muscle`` entry (the task's own where it has none). ``--bare`` ignores them and builds
 SB3's ``PPO("MlpPolicy", env)`` with nothing set (no normalisation either), on the same
 environment: what a newcomer gets.
 
-Writes under ``--out`` (default ``runs/<algo>-<task>[-residual-<ctrl>]-s<seed>``):
+Writes under ``--out`` (default ``runs/<algo>-<task>[-muscle][-residual-<ctrl>]-s<seed>``):
 ``model.zip`` (final), ``best_model.zip`` (best evaluation), ``ckpt_<steps>.zip``, each with its
 observation normalisation ``<name>.vecnormalize.pkl``; ``config.json`` (every setting, the
 environment's effective configuration, versions, wall time); ``evaluations.jsonl`` (the
@@ -184,9 +188,13 @@ class TrainConfig:
         if c.log_std_init is None:
             c.log_std_init = -0.5 if c.residual == "none" else -1.0
         if c.out is None:
-            res = "" if c.residual == "none" else f"-residual-{c.residual}"
-            c.out = f"runs/{c.algo}-{c.task}{res}-s{c.seed}"
+            c.out = f"runs/{c.algo}-{zoo.entry_name(c.task, c.residual, c.actuator)}-s{c.seed}"
         return c
+
+    @property
+    def actuator(self) -> str:
+        """The body's actuator: the environment's ``actuator`` option (default ``direct``)."""
+        return str(self.env_config.get("actuator", "direct"))
 
     @property
     def name(self) -> str:
@@ -501,7 +509,15 @@ def parse_args(
         metavar=RESIDUAL_METAVAR,
         help="controller under the agent",
     )
-    ap.add_argument("--out", default=None, help="run folder (default runs/<algo>-<task>[-residual-<ctrl>]-s<seed>)")
+    ap.add_argument(
+        "--actuator",
+        default=None,
+        choices=zoo.ACTUATORS,
+        help="the body: direct torques or muscles (the <task>-muscle entry); default the --env-config's, else direct",
+    )
+    ap.add_argument(
+        "--out", default=None, help="run folder (default runs/<algo>-<task>[-muscle][-residual-<ctrl>]-s<seed>)"
+    )
     ap.add_argument(
         "--overwrite", action="store_true", help="replace an existing run at --out once the new one completes"
     )
@@ -512,11 +528,19 @@ def parse_args(
     ap.add_argument("--no-progress", action="store_true")
     ap.add_argument("--verbose", type=int, default=0)
     a = ap.parse_args(argv)
+    given = {name: getattr(a, name) for _, name, _, _ in FLAGS if getattr(a, name) is not None}
+    if not isinstance(given.get("env_config", {}), dict):
+        ap.error(f"argument --env-config: expected a JSON object, got {given['env_config']!r}")
+    actuator = body_actuator(ap, a.actuator, given.get("env_config", {}))
     try:
-        shipped = {} if a.bare else zoo.load(a.algo, a.task, a.residual)
+        shipped = {} if a.bare else zoo.load(a.algo, a.task, a.residual, actuator=actuator)
     except ValueError as e:
         ap.error(f"shipped hyperparameters: {e}")
-    given = {name: getattr(a, name) for _, name, _, _ in FLAGS if getattr(a, name) is not None}
+    # --env-config overrides the entry's env_kwargs key by key; the actuator is the body's.
+    env_config = {**shipped.get("env_config", {}), **given.get("env_config", {})}
+    if actuator != "direct":
+        env_config["actuator"] = actuator
+    given["env_config"] = env_config
     if a.no_normalize:
         given["normalize"] = False
     cfg = TrainConfig(
@@ -533,13 +557,23 @@ def parse_args(
     )
     for name, message in cfg.problems():
         ap.error(f"argument --{name.replace('_', '-')}: {message}")
-    if not isinstance(cfg.env_config, dict):
-        ap.error(f"argument --env-config: expected a JSON object, got {cfg.env_config!r}")
     try:  # an unknown option, or a controller refusing the control period, before any training
         episode_batch(1, cfg.task, residual_controller(cfg.residual), cfg.seed, config=cfg.env_config)
     except ValueError as e:
         ap.error(f"argument --env-config: {e}")
     return cfg
+
+
+def body_actuator(ap: argparse.ArgumentParser, flag: str | None, env_config: dict[str, Any]) -> str:
+    """The actuator of the body to train: ``--actuator``, else the ``--env-config``'s, else
+    ``direct``; the two disagreeing is an error."""
+    configured = env_config.get("actuator")
+    if flag is not None and configured is not None and configured != flag:
+        ap.error(f"argument --actuator: {flag} but --env-config sets actuator {configured!r}")
+    actuator = flag or configured or "direct"
+    if actuator not in zoo.ACTUATORS:
+        ap.error(f"argument --env-config: unknown actuator {actuator!r} (use {', '.join(zoo.ACTUATORS)})")
+    return actuator
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -1,8 +1,10 @@
 """The shipped hyperparameters (``training/hyperparams/<algo>.yml``, the RL Zoo's format), as
 ``TrainConfig`` fields.
 
-One entry per task, ``<task>`` or ``<task>-residual-<controller>`` (the controller by its
-name, ``trim_lqr``, or an older one, ``lqr``: ``unirider.evaluation.policies``), with the Zoo's keys
+One entry per task and body, ``<task>[-muscle][-residual-<controller>]`` (``-muscle``: the body
+with muscles, ``actuator = "muscle"``, which the entry's ``env_kwargs`` set; the controller by
+its name, ``trim_lqr``, or an older one, ``lqr``: ``unirider.evaluation.policies``). A task with
+no entry of its own for muscles trains its direct-torque entry on muscles. The Zoo's keys
 (``n_envs``, ``n_timesteps``, ``policy``, ``policy_kwargs``, ``normalize``, ``learning_rate``,
 ``n_steps``, …) and two of unirider's own: ``action_scale`` and ``env_kwargs`` (the
 environment's ``config``). ``policy_kwargs`` is, as in the Zoo, a string ``"dict(...)"``; it is
@@ -55,8 +57,22 @@ POLICY_KWARGS = {"log_std_init": "log_std_init", "activation_fn": "activation", 
 ACTIVATIONS = {"nn.Tanh": "tanh", "nn.ReLU": "relu"}
 
 
-def entry_name(task: str, residual: str) -> str:
-    return task if residual == "none" else f"{task}-residual-{residual}"
+#: The environment's actuators (its ``actuator`` option): ``direct`` torques, the default, or
+#: ``muscle`` excitations through first-order activations.
+ACTUATORS = ("direct", "muscle")
+
+
+def entry_name(task: str, residual: str, actuator: str = "direct") -> str:
+    """The entry's name: ``ride``, ``ride-muscle``, ``ride-residual-trim_lqr``, …"""
+    body = task if actuator == "direct" else f"{task}-{actuator}"
+    return body if residual == "none" else f"{body}-residual-{residual}"
+
+
+def entry_parts(name: str) -> tuple[str, str, str]:
+    """(task, actuator, residual) of an entry's name: ``entry_name``'s inverse."""
+    body, _, residual = name.partition("-residual-")
+    task, _, actuator = body.partition("-")
+    return task, actuator or "direct", residual or "none"
 
 
 def _literal(node: ast.AST, where: str) -> Any:
@@ -104,16 +120,36 @@ def _linear_rate(text: str, where: str) -> float:
         raise ValueError(f"{where}: learning_rate must be a number or 'lin_<rate>', got {text!r}") from None
 
 
-def load(algo: str, task: str, residual: str = "none", folder: Path = FOLDER) -> dict[str, Any]:
-    """The shipped defaults of (algo, task, residual) as TrainConfig fields ({} when the file
-    has no entry for it); ``ValueError`` on a key it does not know."""
+def load(
+    algo: str, task: str, residual: str = "none", folder: Path = FOLDER, actuator: str = "direct"
+) -> dict[str, Any]:
+    """The shipped defaults of (algo, task, residual) on the body of ``actuator`` as TrainConfig
+    fields ({} when the file has no entry for it; for muscles, the direct entry's when there is
+    no muscle one, its ``env_config`` setting the actuator); ``ValueError`` on a key it does not
+    know, or an entry whose ``env_kwargs`` set another actuator than its name says."""
     import yaml
 
+    if actuator not in ACTUATORS:
+        raise ValueError(f"unknown actuator {actuator!r} (use {', '.join(ACTUATORS)})")
     path = folder / f"{algo}.yml"
     if not path.is_file():
         return {}
     entries = yaml.safe_load(path.read_text()) or {}
-    names = [entry_name(task, r) for r in spellings(residual)] if residual != "none" else [task]
+    fields = _load_entry(algo, task, residual, actuator, path, entries)
+    if actuator == "direct":
+        return fields
+    if not fields:
+        fields = _load_entry(algo, task, residual, "direct", path, entries)
+    fields["env_config"] = {**fields.get("env_config", {}), "actuator": actuator}
+    return fields
+
+
+def _load_entry(
+    algo: str, task: str, residual: str, actuator: str, path: Path, entries: dict[str, Any]
+) -> dict[str, Any]:
+    """The fields of the entry of (task, residual, actuator) in the file ``path`` (its
+    ``entries``), {} where it has none."""
+    names = [entry_name(task, r, actuator) for r in spellings(residual)]
     found = [n for n in names if n in entries]
     if len(found) > 1:
         raise ValueError(f"{path.name}: {' and '.join(found)} are one entry, named twice")
@@ -136,4 +172,9 @@ def load(algo: str, task: str, residual: str = "none", folder: Path = FOLDER) ->
         fields[KEYS[algo][key]] = value
     if "timesteps" in fields:
         fields["timesteps"] = int(fields["timesteps"])
+    env = fields.get("env_config", {})
+    if not isinstance(env, dict):
+        raise ValueError(f"{where}: env_kwargs must be a mapping, got {env!r}")
+    if env.get("actuator", "direct") != actuator:
+        raise ValueError(f"{where}: env_kwargs set actuator {env.get('actuator')!r}, the name says {actuator!r}")
     return fields

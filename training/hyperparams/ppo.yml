@@ -80,6 +80,51 @@ cruise:
   ent_coef: 0.0
   policy_kwargs: "dict(log_std_init=-1.5, activation_fn=nn.Tanh, net_arch=dict(pi=[64, 64], vf=[64, 64]))"
 
+# Riding with muscles (`actuator = "muscle"`: the action is each muscle pair's excitation, the
+# torque follows through first-order activations, 15 ms up and 50 ms down, and the observation
+# holds the six activations): `python -m training.train --task ride --actuator muscle`. The
+# 256-rider ride recipe above, given 3M steps: after the ride entry's 0.8M it rides no
+# validation episode; validation survival rises from 0 at 1.0M steps to 0.84 at 1.05M and holds
+# 0.94-1.0 from 1.1M (seed 0; docs/results.md, "Riding with muscles"), so the run's validation
+# pick is taken from a long plateau. The linear rate's decay is over the whole 3M.
+ride-muscle:
+  n_envs: 256
+  n_timesteps: !!float 3e6
+  policy: 'MlpPolicy'
+  normalize: true
+  learning_rate: lin_1e-3
+  n_steps: 16
+  batch_size: 1024
+  n_epochs: 5
+  gamma: 0.99
+  gae_lambda: 0.95
+  clip_range: 0.2
+  ent_coef: 0.0
+  env_kwargs:
+    actuator: muscle
+  policy_kwargs: "dict(log_std_init=-1.5, activation_fn=nn.Tanh, net_arch=dict(pi=[64, 64], vf=[64, 64]))"
+
+# Cruise with muscles (`python -m training.train --task cruise --actuator muscle`): the same
+# 256-rider recipe and 3M steps as ride-muscle, not the cruise entry's 16 riders; validation
+# survival is 0 until 0.6M steps, 0.59 at 0.7M and 1.0 from 0.8M to the end (seed 0;
+# docs/results.md, "Cruise with muscles").
+cruise-muscle:
+  n_envs: 256
+  n_timesteps: !!float 3e6
+  policy: 'MlpPolicy'
+  normalize: true
+  learning_rate: lin_1e-3
+  n_steps: 16
+  batch_size: 1024
+  n_epochs: 5
+  gamma: 0.99
+  gae_lambda: 0.95
+  clip_range: 0.2
+  ent_coef: 0.0
+  env_kwargs:
+    actuator: muscle
+  policy_kwargs: "dict(log_std_init=-1.5, activation_fn=nn.Tanh, net_arch=dict(pi=[64, 64], vf=[64, 64]))"
+
 # The push and track tasks: the 256-rider ride recipe above, with 1.5M steps (pushes and
 # changes of speed take longer to learn than riding one speed), on the tasks' own presets
 # (pushes of 0-20 N·s about every 2 s; reference changes 0-1.5 m/s about every 3 s). The
