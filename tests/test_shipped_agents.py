@@ -23,8 +23,17 @@ from unirider.evaluation.cli import evaluate_policy, main  # noqa: E402
 from unirider.evaluation.metrics import column  # noqa: E402
 from unirider.evaluation.outputs import MANIFEST, read_manifest  # noqa: E402
 
-#: The README's headline agents, and the best PPO agent of each task of the suite but balance.
-EXPECTED = ["ppo-ride", "ppo-ride-residual-lqr", "ppo-push", "ppo-track", "ppo-cruise"]
+#: The README's headline agents, the best PPO agent of each task of the suite but balance, and
+#: the rider with muscles.
+EXPECTED = [
+    "ppo-ride",
+    "ppo-ride-residual-lqr",
+    "ppo-push",
+    "ppo-track",
+    "ppo-cruise",
+    "ppo-ride-muscle",
+    "ppo-cruise-muscle",
+]
 
 
 def test_the_headline_agents_are_shipped():
@@ -81,7 +90,9 @@ def test_a_shipped_agent_is_a_hub_folder_with_its_model_card(name, tmp_path):
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecNormalize
 
-    assert PPO.load(folder / model, device="cpu").observation_space.shape == (20,)
+    # 20 observations, and the six muscle activations on a body with muscles.
+    muscles = cfg["env_effective_config"]["actuator"] == "muscle"
+    assert PPO.load(folder / model, device="cpu").observation_space.shape == ((26,) if muscles else (20,))
     with open(folder / "vec_normalize.pkl", "rb") as f:
         assert isinstance(pickle.load(f), VecNormalize)
     # The model card: Hugging Face's YAML front matter, the command, the results with intervals.
@@ -117,6 +128,38 @@ def test_a_shipped_agent_is_a_hub_folder_with_its_model_card(name, tmp_path):
     assert (meta["task"], meta["seed"], meta["first_episode"]) == (card["task"], card["seed"], card["first_episode"])
 
 
+@pytest.mark.parametrize("name", agents.list())
+def test_the_cards_command_trains_the_agents_settings(name):
+    from dataclasses import asdict
+
+    from training.train import TrainConfig, parse_args
+
+    cfg = json.loads((agents.folder(name) / "config.json").read_text())
+    given = asdict(parse_args(shlex.split(cfg["command"])[3:]).resolved())
+    trained = {**asdict(TrainConfig()), **cfg}  # a run older than a field trained with its default
+    differ = {k: (v, trained[k]) for k, v in given.items() if k not in ("out", "progress_bar", "verbose")}
+    assert {k: d for k, d in differ.items() if d[0] != (tuple(d[1]) if isinstance(d[1], list) else d[1])} == {}
+
+
+def test_an_agent_rides_the_body_it_was_trained_on_and_refuses_another(tmp_path, capsys):
+    muscle, direct = agents.load("ppo-ride-muscle"), agents.load("ppo-ride")
+    assert (muscle.config, direct.config) == ({"actuator": "muscle"}, {"actuator": "direct"})
+    out = tmp_path / "eval"
+    argv = ["--policy", "agent:ppo-ride-muscle", "--policy", "agent:ppo-ride", "--policy", "muscle_lqr"]
+    assert main([*argv, "--episodes", "1", "--out", str(out), "--no-progress"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert [summary[n]["own_config"]["actuator"] for n in ("ppo-ride-muscle", "ppo-ride", "muscle_lqr")] == [
+        "muscle", "direct", "muscle",
+    ]  # fmt: skip
+    for policy, config in ((muscle, {"actuator": "direct"}), (direct, {"actuator": "muscle"})):
+        with pytest.raises(ValueError, match=f"{policy.name} rides with actuator"):
+            evaluate_policy(policy, "ride", 1, progress=False, config=config)
+    bad = ["--policy", "agent:ppo-ride-muscle", "--config", '{"actuator": "direct"}', "--episodes", "1"]
+    assert main([*bad, "--out", str(tmp_path / "x"), "--no-progress"]) == 2
+    assert 'ppo-ride-muscle rides with actuator = "muscle"' in capsys.readouterr().err
+    assert not (tmp_path / "x" / "summary.json").exists()
+
+
 @pytest.fixture
 def shipped_copy(tmp_path, monkeypatch):
     """A copy of the shipped agents that a test may alter."""
@@ -139,7 +182,9 @@ def test_a_changed_or_added_file_is_refused_and_trust_overrides(shipped_copy):
 
 
 def test_an_unknown_agent_names_the_shipped_ones():
-    with pytest.raises(ValueError, match="no shipped agent 'ppo-nope': use one of ppo-cruise, ppo-push, ppo-ride,"):
+    with pytest.raises(
+        ValueError, match="no shipped agent 'ppo-nope': use one of ppo-cruise, ppo-cruise-muscle, ppo-push, ppo-ride,"
+    ):
         agents.load("ppo-nope")
 
 

@@ -205,7 +205,7 @@ from unirider import agents
 from unirider.evaluation.cli import evaluate
 
 policy = agents.load("{name}")        # checks every file against manifest.json
-evaluate([policy, "trim_lqr"], episodes=50, out=None)
+evaluate([policy, "{"muscle_lqr" if actuator != "direct" else "trim_lqr"}"], episodes=50, out=None)
 ```
 
 With stable-baselines3 alone: `PPO.load("{hub_model_name(cfg["algo"], env_id)}")`, the observations normalised by the
