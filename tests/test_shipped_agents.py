@@ -23,26 +23,37 @@ from unirider.evaluation.cli import evaluate_policy, main  # noqa: E402
 from unirider.evaluation.metrics import column  # noqa: E402
 from unirider.evaluation.outputs import MANIFEST, read_manifest  # noqa: E402
 
-#: The README's headline agents, and the best PPO agent of each task of the suite but balance.
-EXPECTED = ["ppo-ride", "ppo-ride-residual-lqr", "ppo-push", "ppo-track", "ppo-cruise"]
+from training.package_agent import task_entries  # noqa: E402
+
+#: The README's headline agents, the best PPO agent of each task of the suite but balance, and
+#: the one policy for every task of the suite.
+EXPECTED = ["ppo-ride", "ppo-ride-residual-lqr", "ppo-push", "ppo-track", "ppo-cruise", "ppo-suite"]
+#: The agents trained on the suite's mixture: their card covers every task of the suite.
+SUITE_AGENTS = ["ppo-suite"]
 
 
 def test_the_headline_agents_are_shipped():
     assert set(EXPECTED) <= set(agents.list())
 
 
-@pytest.mark.parametrize("name", agents.list())
-def test_a_shipped_agent_rides_its_test_episodes_as_its_card_says(name):
+def rides():
+    """(agent, task) of every shipped agent and each task its card reports."""
+    return [(name, task) for name in agents.list() for task in task_entries(agents.results(name))]
+
+
+@pytest.mark.parametrize(("name", "task"), rides())
+def test_a_shipped_agent_rides_its_test_episodes_as_its_card_says(name, task):
     policy = agents.load(name)
     card = agents.results(name)
-    check = card["check"]
+    entry = task_entries(card)[task]
+    check = entry["check"]
     indices = check["episodes"]
     # The leading run of consecutive episodes in one batch, each later one (the falls) alone.
     prefix = next((k for k, i in enumerate(indices) if i != k), len(indices))
     runs = ([(0, prefix)] if prefix else []) + [(i, 1) for i in indices[prefix:]]
     rows = {}
     for first, n in runs:
-        _, r = evaluate_policy(policy, card["task"], n, card["seed"], 1, progress=False, first=first)
+        _, r = evaluate_policy(policy, task, n, card["seed"], 1, config=entry["config"], progress=False, first=first)
         rows.update(
             {
                 first + j: (column(r, "survived")[j], column(r, "length_s")[j], column(r, "return")[j])
@@ -57,14 +68,28 @@ def test_a_shipped_agent_rides_its_test_episodes_as_its_card_says(name):
             assert bool(tracked) == check["tracked"][k], f"{name}, test episode {i}"
         assert length == pytest.approx(check["length_s"][k], abs=1e-9), f"{name}, test episode {i}"
         assert ret == pytest.approx(check["return"][k], rel=1e-6), f"{name}, test episode {i}"
-    s = card["summary"]
+    s = entry["summary"]
     # The check episodes include a fall wherever the card's episodes have one (the test would
     # not see one otherwise), and on track a ride that survived off the reference.
     assert not all(check["survived"]) or s["survival_rate"] == 1.0, "no fall among the check episodes"
     if "tracked" in check and s["tracking_rate"] < s["survival_rate"]:
         assert any(ok and not on for ok, on in zip(check["survived"], check["tracked"], strict=True))
     assert s["survival_ci95"][0] <= s["survival_rate"] <= s["survival_ci95"][1]
-    assert card["n_eval_episodes"] == s["episodes"] >= 100
+    assert s["episodes"] >= 100
+    assert card["n_eval_episodes"] == sum(e["summary"]["episodes"] for e in task_entries(card).values())
+
+
+def test_a_suite_agent_reports_every_task_of_the_suite_on_its_held_out_configuration():
+    from unirider.evaluation.ceiling import SUITE_TASKS, task_config
+
+    for name in SUITE_AGENTS:
+        card = agents.results(name)
+        assert card["task"] == "suite"
+        entries = task_entries(card)
+        assert list(entries) == list(SUITE_TASKS)
+        for task, entry in entries.items():
+            assert entry["config"] == json.loads(json.dumps(task_config(task))), task
+            assert entry["summary"]["episodes"] == entries["balance"]["summary"]["episodes"]
 
 
 @pytest.mark.parametrize("name", agents.list())
@@ -90,31 +115,43 @@ def test_a_shipped_agent_is_a_hub_folder_with_its_model_card(name, tmp_path):
     meta = yaml.safe_load(text.split("---\n")[1])
     assert meta["library_name"] == "stable-baselines3"
     assert unirider.ENV_ID in meta["tags"]
-    (result,) = meta["model-index"][0]["results"]
-    assert result["dataset"]["type"] == unirider.ENV_ID
+    results = meta["model-index"][0]["results"]
+    assert all(r["dataset"]["type"] == unirider.ENV_ID for r in results)
     card = agents.results(name)
-    tracked = card["task"] in SUCCESS
-    assert {m["type"] for m in result["metrics"]} == {"mean_reward", "survival_rate"} | (
-        {"tracking_rate"} if tracked else set()
-    )
+    entries = task_entries(card)
     assert cfg["command"] in text and cfg["command"].startswith("python -m training.train --algo")
     assert f"--task {cfg['task']}" in cfg["command"] and card["task"] == cfg["task"]
-    s = card["summary"]
-    rates = [("survival_rate", "survival_ci95")] + ([("tracking_rate", "tracking_rate_ci95")] if tracked else [])
-    for key, ci in rates:
-        assert f"{100 * s[key]:.1f} % [{100 * s[ci][0]:.1f}, {100 * s[ci][1]:.1f}]" in text, key
-    # The command the card gives for its figures runs, and evaluates the agent on its own task
-    # and episodes (here on two of them).
-    (line,) = [line for line in text.splitlines() if line.startswith("Reproduce: `")]
-    reproduce = shlex.split(line.split("`")[1])
+    if card["task"] == "suite":  # one result per task: its success as the suite counts it
+        assert [r["dataset"]["name"] for r in results] == [
+            f"{unirider.ENV_ID} (task {t}, held-out bodies)" for t in entries
+        ]
+        assert all({m["type"] for m in r["metrics"]} == {"success_rate"} for r in results)
+    else:
+        (result,) = results
+        assert {m["type"] for m in result["metrics"]} == {"mean_reward", "survival_rate"} | (
+            {"tracking_rate"} if card["task"] in SUCCESS else set()
+        )
+    for task, entry in entries.items():
+        s = entry["summary"]
+        tracked = task in SUCCESS
+        rates = [("survival_rate", "survival_ci95")] + ([("tracking_rate", "tracking_rate_ci95")] if tracked else [])
+        for key, ci in rates:
+            assert f"{100 * s[key]:.1f} % [{100 * s[ci][0]:.1f}, {100 * s[ci][1]:.1f}]" in text, (task, key)
+    # The command the card gives for its figures runs, and evaluates the agent on its own task,
+    # configuration and episodes (here on two of them; a suite agent's first task, balance).
+    lines = [line for line in text.splitlines() if line.startswith("Reproduce")]
+    assert len(lines) == len(entries)
+    task, entry = next(iter(entries.items()))
+    reproduce = shlex.split(lines[0].split("`")[1])
     assert reproduce[:3] == ["python", "-m", "unirider.evaluation"]
     args = reproduce[3:]
-    assert args[args.index("--episodes") + 1] == str(s["episodes"])
+    assert args[args.index("--episodes") + 1] == str(entry["summary"]["episodes"])
     args[args.index("--episodes") + 1] = "2"
     assert main([*args, "--out", str(tmp_path / "eval"), "--no-progress"]) == 0
     assert json.loads((tmp_path / "eval" / "summary.json").read_text())[name]["source"] == f"agent:{name}"
     meta = json.loads((tmp_path / "eval" / "evaluation.json").read_text())
-    assert (meta["task"], meta["seed"], meta["first_episode"]) == (card["task"], card["seed"], card["first_episode"])
+    assert (meta["task"], meta["seed"], meta["first_episode"]) == (task, card["seed"], card["first_episode"])
+    assert meta["config"] == entry["config"]
 
 
 @pytest.fixture

@@ -11,6 +11,13 @@ Runs are grouped by their name without the ``-s<seed>`` suffix. The baselines ri
 ``eval_episodes`` episodes of the validation stream under the runs' own environment
 configuration, as the evaluations did. The PNG is written whole or not at all, and an existing
 file is kept unless ``--overwrite``.
+
+Runs of the ``suite`` (``--task suite``, one policy for every task: ``training.mixture``) are
+drawn one panel per task, the validation success of that task (survival; on ``track``
+following the reference) against steps, beside a panel of the mean over the tasks against
+steps and one against wall time; the baselines ride each task's validation episodes
+(``training.mixture.validate``) where they can (the orbit LQR has no line on ``balance`` and
+``track``, which it cannot ride).
 """
 
 from __future__ import annotations
@@ -19,7 +26,7 @@ import argparse
 import json
 import re
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +35,8 @@ from unirider.evaluation.outputs import png_bytes, write_bytes
 from unirider.evaluation.policies import Policy, baseline, canonical, find_name, metavar, name_type
 from unirider.evaluation.rollouts import run_episodes
 from unirider.evaluation.streams import VALIDATION_SEED
+
+from training import mixture
 
 
 @dataclass
@@ -41,6 +50,8 @@ class Run:
     config: dict
     #: CPU seconds of the process at each evaluation (NaN for runs that did not record them).
     cpu_s: np.ndarray | None = None
+    #: Suite runs: task → validation success at each evaluation, and their mean ("mean").
+    success: dict[str, np.ndarray] = field(default_factory=dict)
 
     def first_pass(self, level: float) -> int | None:
         """The first evaluation whose survival exceeds ``level`` (a baseline's), or None."""
@@ -60,6 +71,20 @@ def read_run(folder: Path) -> Run:
     rows.sort(key=lambda r: r["timesteps"])
     config = json.loads(cfg_path.read_text())
     name = folder.name
+    if config.get("task") == mixture.SUITE:  # survival: the mean success over the tasks
+        success = {t: np.array([r[f"success_{t}"] for r in rows], float) for t in config["mixture"]}
+        success["mean"] = np.array([r["mean_success"] for r in rows], float)
+        return Run(
+            name=name,
+            group=re.sub(r"-s\d+$", "", name),
+            steps=np.array([r["timesteps"] for r in rows], float),
+            wall_s=np.array([r["wall_s"] for r in rows], float),
+            survival=success["mean"],
+            mean_return=np.full(len(rows), np.nan),
+            config=config,
+            cpu_s=np.array([r.get("cpu_s", np.nan) for r in rows], float),
+            success=success,
+        )
     return Run(
         name=name,
         group=re.sub(r"-s\d+$", "", name),
@@ -96,6 +121,69 @@ def baseline_levels(runs: Sequence[Run], names: Sequence[str]) -> dict[str, tupl
         )
         out[name] = (float(np.mean([e.truncated for e in eps])), float(np.mean([e.rewards.sum() for e in eps])))
     return out
+
+
+def suite_levels(runs: Sequence[Run], names: Sequence[str]) -> dict[str, dict[str, float]]:
+    """Each baseline's validation success per task of the suite runs (and their mean, where it
+    rides every task), on the runs' validation episodes and training configuration."""
+    cfg = runs[0].config
+    out: dict[str, dict[str, float]] = {}
+    for name in names:
+        levels: dict[str, float] = {}
+        for task in cfg["mixture"]:
+            try:
+                row = mixture.validate(baseline(name), {task: 1}, int(cfg["eval_episodes"]), 2, cfg.get("env_config"))
+            except ValueError:  # a controller that cannot ride the task (the orbit LQR standing still)
+                continue
+            levels[task] = row[f"success_{task}"]
+        if len(levels) == len(cfg["mixture"]):
+            levels["mean"] = float(np.mean(list(levels.values())))
+        out[name] = levels
+    return out
+
+
+def draw_suite(runs: Sequence[Run], levels: dict[str, dict[str, float]], path: Path) -> None:
+    """One panel per task (validation success against steps), the mean over the tasks against
+    steps and against wall time; mean over seeds, band from the worst to the best seed."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    groups: dict[str, list[Run]] = {}
+    for r in runs:
+        groups.setdefault(r.group, []).append(r)
+    tasks = list(runs[0].config["mixture"])
+    panels = [(t, "steps") for t in tasks] + [("mean", "steps"), ("mean", "wall_s")]
+    cols = 4
+    rows = -(-len(panels) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(4 * cols, 3.2 * rows), sharey=True, squeeze=False)
+    for ax, (task, x) in zip(axes.flat, panels, strict=False):
+        scale, xlabel = (1e-6, "environment steps (millions)") if x == "steps" else (1 / 60, "wall time (minutes)")
+        for group, members in groups.items():
+            for m in members:
+                m.survival = m.success[task]
+            grid, mean, lo, hi = band(members, x, "survival")
+            (line,) = ax.plot(grid * scale, mean, label=f"{group} ({len(members)} seed{'s' * (len(members) > 1)})")
+            if len(members) > 1:
+                ax.fill_between(grid * scale, lo, hi, color=line.get_color(), alpha=0.2)
+            for m in members:
+                m.survival = m.success["mean"]
+        for k, (name, value) in enumerate(levels.items()):
+            if task in value:
+                ax.axhline(value[task], color="k", ls=("--", ":", "-.")[k % 3], lw=1, label=label(name))
+        ax.set_title("mean over the tasks" if task == "mean" else f"{task}" + (" (tracked)" if task == "track" else ""))
+        ax.set_xlabel(xlabel)
+        ax.set_ylim(-0.02, 1.02)
+        ax.grid(alpha=0.3)
+    for ax in axes.flat[len(panels) :]:
+        ax.axis("off")
+    for ax in axes[:, 0]:
+        ax.set_ylabel("validation success")
+    axes.flat[len(tasks)].legend(fontsize=8, loc="lower right")
+    fig.suptitle("One policy for the suite: validation success per task (mean over seeds; band: worst to best seed)")
+    fig.tight_layout()
+    write_bytes(path, png_bytes(fig, dpi=100))
 
 
 #: The baselines' lines in the legend (by the baseline's own name; others by theirs).
@@ -196,6 +284,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     if len(tasks) > 1:
         print(f"python -m training.curves: error: the runs are of different tasks {sorted(map(str, tasks))}")
         return 2
+    if tasks == {mixture.SUITE}:
+        suite = suite_levels(runs, a.baselines)
+        draw_suite(runs, suite, a.out)
+        for name, value in suite.items():
+            print(f"{label(name)}: validation success " + ", ".join(f"{t} {v:.2f}" for t, v in value.items()))
+        for r in runs:
+            last = ", ".join(f"{t} {v[-1]:.2f}" for t, v in r.success.items())
+            print(f"{r.name}: last validation success {last} at {r.steps[-1]:.0f} steps, {r.wall_s[-1] / 60:.1f} min")
+        print(f"wrote {a.out}")
+        return 0
     levels = baseline_levels(runs, a.baselines)
     draw(runs, levels, a.out)
     for name, (surv, ret) in levels.items():

@@ -15,6 +15,13 @@ first two falls among them and on ``track`` the first ride that survived but lef
 reference, one by one, which ``tests/test_shipped_agents.py`` re-runs), the model card
 ``README.md`` (Hugging Face's YAML front matter: library, tags, model-index) and
 ``manifest.json`` last. Only runs whose ``env_id`` is the latest version are packaged.
+
+A run of the ``suite`` (``python -m training.train --task suite``, one policy for every task)
+is evaluated on every task of the suite, each on its held-out test configuration
+(``unirider.evaluation.ceiling.task_config``: the held-out bodies, and pushes of 0–40 N·s):
+``results.json`` then holds ``"task": "suite"`` and ``tasks``, per task its configuration,
+summary (with its success rate) and check episodes (``task_entries`` reads either layout); the
+card gives each task's success and survival and the command that reproduces each.
 """
 
 from __future__ import annotations
@@ -22,6 +29,7 @@ from __future__ import annotations
 import argparse
 import datetime
 import json
+import shlex
 import shutil
 import sys
 from collections.abc import Sequence
@@ -39,16 +47,33 @@ from unirider.evaluation.agents import (
     load_agent,
     normalizer_path,
 )
-from unirider.evaluation.ceiling import SUCCESS
+from unirider.evaluation.ceiling import SUCCESS, SUITE_TASKS, success_column, task_config
 from unirider.evaluation.metrics import TRACK_SETTLE, TRACK_TOLERANCE, TRACK_WINDOW, column, evaluate_policy
 from unirider.evaluation.outputs import WHOLE, claim_out, json_text, staged_run
 from unirider.evaluation.policies import canonical
 from unirider.evaluation.streams import TEST_SEED, episode_span
 
+from training.mixture import RATE, SUITE
+
 ROOT = Path(__file__).resolve().parents[1]
 #: How many test episodes' results ``results.json`` keeps one by one (the test re-runs them):
 #: the first ones, and the first two falls.
 CHECK_EPISODES = 8
+
+
+def evaluated_tasks(task: str) -> list[tuple[str, dict[str, Any]]]:
+    """The (task, configuration) pairs a run of ``task`` is evaluated on: its own task on its
+    preset, or for the ``suite`` every task of the suite on its held-out test configuration."""
+    if task == SUITE:
+        return [(t, task_config(t)) for t in SUITE_TASKS]
+    return [(task, {})]
+
+
+def task_entries(results: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    """task → {config, summary, check} of a ``results.json``, one task or the suite's."""
+    if "tasks" in results:
+        return results["tasks"]
+    return {results["task"]: {"config": {}, "summary": results["summary"], "check": results["check"]}}
 
 
 def train_command(cfg: dict[str, Any]) -> str:
@@ -98,7 +123,116 @@ def results_table(summary: dict[str, Any], tracked: bool) -> str:
 def card(name: str, cfg: dict[str, Any], results: dict[str, Any]) -> str:
     """The model card: Hugging Face's YAML front matter (as ``huggingface_sb3`` writes it), then
     the environment, the command, the results and how to load the agent."""
+    if cfg["task"] == SUITE:
+        return suite_front_matter(cfg, results) + suite_card_body(name, cfg, results)
     return front_matter(cfg, results) + card_body(name, cfg, results)
+
+
+def success_rate(task: str, summary: dict[str, Any]) -> tuple[float, list[float]]:
+    """The task's success in the suite (survival; on ``track`` following the reference) and its interval."""
+    key = RATE[success_column(task)]
+    return summary[key], summary[f"{key}_ci95"]
+
+
+def reproduce_command(name: str, task: str, config: dict[str, Any], episodes: int) -> str:
+    """The evaluation that gives the card's figures of ``task``."""
+    parts = ["python -m unirider.evaluation", f"--policy agent:{name}", f"--task {task}", f"--episodes {episodes}"]
+    if config:
+        parts.append(f"--config {shlex.quote(json.dumps(config, separators=(',', ':')))}")
+    return " ".join(parts)
+
+
+def suite_front_matter(cfg: dict[str, Any], results: dict[str, Any]) -> str:
+    """The YAML front matter of a suite agent: one model-index result per task, its success."""
+    env_id = cfg["env_id"]
+    entries = []
+    for task, entry in results["tasks"].items():
+        rate, (lo, hi) = success_rate(task, entry["summary"])
+        entries.append(f"""  - task:
+      type: reinforcement-learning
+      name: reinforcement-learning
+    dataset:
+      name: {env_id} (task {task}, held-out bodies)
+      type: {env_id}
+    metrics:
+    - type: success_rate
+      value: {rate:.3f}
+      name: success (95 % CI {lo:.3f}-{hi:.3f})
+      verified: false
+""")
+    return f"""---
+library_name: stable-baselines3
+tags:
+- {env_id}
+- deep-reinforcement-learning
+- reinforcement-learning
+- stable-baselines3
+- unirider
+model-index:
+- name: {cfg["algo"].upper()}
+  results:
+{"".join(entries)}---
+"""
+
+
+def suite_card_body(name: str, cfg: dict[str, Any], results: dict[str, Any]) -> str:
+    """The card's text of a suite agent: one policy, every task's success with its interval."""
+    env_id = cfg["env_id"]
+    head = "| task | success | survival | mean length (s) | mean return |\n|---|---|---|---|---|\n"
+    rows, commands = [], []
+    for task, entry in results["tasks"].items():
+        s = entry["summary"]
+        rate, (lo, hi) = success_rate(task, s)
+        rows.append(
+            f"| `{task}` | {100 * rate:.1f} % [{100 * lo:.1f}, {100 * hi:.1f}] | "
+            f"{percent(s, 'survival_rate', 'survival_ci95')} | {interval(s, 'mean_length_s', 'mean_length_s_ci95')} | "
+            f"{interval(s, 'mean_return', 'mean_return_ci95', digits=1)} |"
+        )
+        commands.append(f"Reproduce ({task}): `{reproduce_command(name, task, entry['config'], s['episodes'])}`.")
+    mix = ", ".join(f"{t} {w:g}" for t, w in cfg["mixture"].items())
+    return f"""
+# {name}: one {cfg["algo"].upper()} policy for every task of the suite, **{env_id}**
+
+A trained agent of unirider (a Gymnasium environment of the Iwase-Åström human-unicycle model), made
+with [stable-baselines3](https://github.com/DLR-RM/stable-baselines3) by the shipped recipe:
+
+```bash
+{cfg["command"]}
+```
+
+One policy trained on a mixture of the tasks `balance`, `ride`, `push`, `track` and `cruise`
+(riders per task in the weights {mix}), every task but `cruise` on bodies of the training range
+(`training.mixture.TRAINING_BODIES`), none of them the held-out bodies below. The observation
+is the environment's own (the task's reference speed is in it; the body is not).
+({cfg["timesteps_done"]} timesteps, {cfg["num_envs"]} riders, {cfg["wall_s"]:.0f} s of training; every setting in
+`config.json`; the model is the run's `{results["model"]}`, chosen on the validation stream of episodes.)
+
+## Results
+
+{results["episodes_text"]} of each task, on the suite's held-out test configuration (bodies of
+the whole supported range on a 6 × 6 grid, `cruise` on the default body, pushes of 0–40 N·s:
+`unirider.evaluation.ceiling.task_config`), deterministic actions; success as the suite counts it
+(survival; on `track` survival while following the reference{TRACKED_TEXT.split("reference", 1)[1]}), rates with their
+Wilson 95 % intervals, the means with bootstrap 95 % intervals over the episodes:
+
+{head}{chr(10).join(rows)}
+
+{chr(10).join(commands)}
+
+## Usage
+
+```python
+from unirider import agents
+from unirider.evaluation.cli import evaluate
+
+policy = agents.load("{name}")        # checks every file against manifest.json
+evaluate([policy, "trim_lqr"], task="balance", episodes=50, out=None)
+```
+
+With stable-baselines3 alone: `PPO.load("{hub_model_name(cfg["algo"], env_id)}")`, the observations normalised by the
+`VecNormalize` in `{HUB_NORMALIZER}`, on any task's environment.
+The files are pickles: load them only from a source you trust (`manifest.json` lists their sha256).
+"""
 
 
 def front_matter(cfg: dict[str, Any], results: dict[str, Any]) -> str:
@@ -231,24 +365,17 @@ def package_held(
     cfg["name"] = name
     policy = load_agent(run / model)
     policy.name = name
-    summary, rows = evaluate_policy(policy, cfg["task"], episodes, TEST_SEED, num_threads, progress=False)
-    returns = column(rows, "return")
-    survived = column(rows, "survived")
-    # The episodes the test re-runs: the first few, and the first falls (if any) among them.
-    falls = [i for i, ok in enumerate(survived) if not ok]
-    check = set(range(CHECK_EPISODES - 2)) | set(falls[:2]) | set(range(CHECK_EPISODES - 2 + 2 - len(falls[:2])))
-    tracked = cfg["task"] in SUCCESS
-    if tracked:  # and the first ride that survived off the reference (if any), so the test sees one
-        off = [i for i, (ok, on) in enumerate(zip(survived, column(rows, "tracked"), strict=True)) if ok and not on]
-        check |= set(off[:1])
-    check = sorted(check)
+    tasks = {
+        task: task_result(policy, task, config, episodes, num_threads) for task, config in evaluated_tasks(cfg["task"])
+    }
+    returns = [r for t in tasks.values() for r in t.pop("returns")]
     mean = sum(returns) / len(returns)
     results = {
-        # huggingface_sb3's results.json keys
+        # huggingface_sb3's results.json keys (the suite: over every task's episodes)
         "mean_reward": mean,
         "std_reward": (sum((r - mean) ** 2 for r in returns) / len(returns)) ** 0.5,
         "is_deterministic": True,
-        "n_eval_episodes": episodes,
+        "n_eval_episodes": len(returns),
         "eval_datetime": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
         "env_id": cfg["env_id"],
         "task": cfg["task"],
@@ -256,6 +383,38 @@ def package_held(
         "first_episode": 0,
         "episodes_text": episode_span(TEST_SEED, 0, episodes),
         "model": model,
+    }
+    if cfg["task"] == SUITE:
+        results["tasks"] = tasks
+    else:
+        (only,) = tasks.values()
+        results.update(summary=only["summary"], check=only["check"])
+    with staged_run(out, overwrite) as work:
+        shutil.copyfile(run / model, work / hub_model_name(cfg["algo"], cfg["env_id"]))
+        shutil.copyfile(normalizer_path(run / model), work / HUB_NORMALIZER)
+        (work / CONFIG).write_text(json_text(cfg))
+        (work / HUB_RESULTS).write_text(json_text(results))
+        (work / "README.md").write_text(card(name, cfg, results))
+    return results
+
+
+def task_result(policy: Any, task: str, config: dict[str, Any], episodes: int, num_threads: int) -> dict[str, Any]:
+    """One task's entry of ``results.json``: its configuration, summary and check episodes
+    (and, for the caller, every episode's return under ``returns``)."""
+    summary, rows = evaluate_policy(policy, task, episodes, TEST_SEED, num_threads, config=config, progress=False)
+    returns = column(rows, "return")
+    survived = column(rows, "survived")
+    # The episodes the test re-runs: the first few, and the first falls (if any) among them.
+    falls = [i for i, ok in enumerate(survived) if not ok]
+    check = set(range(CHECK_EPISODES - 2)) | set(falls[:2]) | set(range(CHECK_EPISODES - 2 + 2 - len(falls[:2])))
+    if task in SUCCESS:  # and the first ride that survived off the reference (if any), so the test sees one
+        off = [i for i, (ok, on) in enumerate(zip(survived, column(rows, "tracked"), strict=True)) if ok and not on]
+        check |= set(off[:1])
+    check = sorted(check)
+    tracked = task in SUCCESS
+    return {
+        "config": config,
+        "returns": returns,
         "summary": {
             k: summary[k]
             for k in (
@@ -278,13 +437,6 @@ def package_held(
             "return": [returns[i] for i in check],
         },
     }
-    with staged_run(out, overwrite) as work:
-        shutil.copyfile(run / model, work / hub_model_name(cfg["algo"], cfg["env_id"]))
-        shutil.copyfile(normalizer_path(run / model), work / HUB_NORMALIZER)
-        (work / CONFIG).write_text(json_text(cfg))
-        (work / HUB_RESULTS).write_text(json_text(results))
-        (work / "README.md").write_text(card(name, cfg, results))
-    return results
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -303,11 +455,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ValueError, OSError) as e:
         print(f"package_agent: error: {e}", file=sys.stderr)
         return 2
-    s = r["summary"]
-    print(
-        f"{out}: survival {s['survival_rate']:.3f} {s['survival_ci95']}, "
-        f"return {r['mean_reward']:.1f} ± {r['std_reward']:.1f}"
-    )
+    for task, entry in task_entries(r).items():
+        rate, ci = success_rate(task, entry["summary"])
+        print(f"{out}: {task} success {rate:.3f} {ci}, survival {entry['summary']['survival_rate']:.3f}")
+    print(f"{out}: return {r['mean_reward']:.1f} ± {r['std_reward']:.1f}")
     return 0
 
 

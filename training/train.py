@@ -60,7 +60,7 @@ from unirider.evaluation.policies import (
 from unirider.evaluation.rollouts import episode_batch, run_episodes
 from unirider.evaluation.streams import TRAINING_SEED_LIMIT, VALIDATION_SEED
 
-from training import zoo
+from training import mixture, zoo
 
 #: The policy networks' activation functions by name (torch.nn classes).
 ACTIVATIONS = ("tanh", "relu")
@@ -88,8 +88,11 @@ class TrainConfig:
     eval_freq: int = 50_000
     eval_episodes: int = 32
     checkpoint_freq: int = 200_000
-    #: Environment overrides (reward weights, limits, …), as for ``gymnasium.make``.
+    #: Environment overrides (reward weights, limits, …), as for ``gymnasium.make``; for the
+    #: task ``suite``, task → that task's overrides.
     env_config: dict = field(default_factory=dict)
+    #: The task ``suite``: task → weight, the share of the riders on each (``training.mixture``).
+    mixture: dict = field(default_factory=lambda: dict(mixture.EQUAL))
     #: SB3's own PPO("MlpPolicy", env), nothing set (every setting below ignored).
     bare: bool = False
     #: VecNormalize of observations and rewards.
@@ -170,6 +173,14 @@ class TrainConfig:
             residual_controller(self.residual)
         except ValueError as e:
             found.append(("residual", str(e)))
+        if self.task == mixture.SUITE:
+            try:
+                mixture.riders(self.mixture, self.num_envs)
+                mixture.check_overrides(self.env_config, self.mixture)
+            except ValueError as e:
+                found.append(("mixture" if str(e).startswith("mixture") else "env_config", str(e)))
+            if self.residual != "none":
+                found.append(("residual", "the suite is trained from scratch (the orbit LQR cannot stand still)"))
         return found
 
     def resolved(self) -> TrainConfig:
@@ -202,8 +213,12 @@ def make_vec_env(cfg: TrainConfig):
     """The environment's native SB3 VecEnv (same-step autoreset), with the residual controller.
 
     Its riders are the training stream: SB3 seeds rider i with ``cfg.seed + i`` once (at the
-    first reset), and autoresets continue each rider's own generator."""
+    first reset), and autoresets continue each rider's own generator. The task ``suite``: one
+    native batch per task side by side (``training.mixture``)."""
     from unirider.sb3 import make_vec_env as native
+
+    if cfg.task == mixture.SUITE:
+        return mixture.make_vec_env(cfg.mixture, cfg.num_envs, cfg.seed, cfg.num_threads, cfg.env_config)
 
     return native(
         cfg.num_envs,
@@ -279,7 +294,8 @@ def make_callbacks(cfg: TrainConfig, out: Path):
     class SeedEval(BaseCallback):
         """Evaluates on the first ``eval_episodes`` episodes of the validation stream
         (``VALIDATION_SEED``, never the reported test episodes); keeps the best model by
-        (survival rate, mean length, mean return)."""
+        (survival rate, mean length, mean return), on the suite by (mean success over the
+        tasks, mean length: ``training.mixture.validate``)."""
 
         def __init__(self) -> None:
             super().__init__()
@@ -297,20 +313,31 @@ def make_callbacks(cfg: TrainConfig, out: Path):
         def evaluate_now(self) -> dict[str, Any]:
             normalizer = self.model.get_vec_normalize_env()
             policy = agent_policy(self.model, normalizer, residual_controller(cfg.residual), cfg.name, cfg.action_scale)
+            if cfg.task == mixture.SUITE:
+                return self.record(
+                    mixture.validate(policy, cfg.mixture, cfg.eval_episodes, cfg.num_threads, cfg.env_config),
+                    ("mean_success", "mean_length_s"),
+                )
             eps = run_episodes(policy, cfg.task, cfg.eval_episodes, VALIDATION_SEED, 0, cfg.num_threads, cfg.env_config)
             s = summarize([episode_metrics(self.model_info, e) for e in eps], with_ci=False)
             keys = ("survival_rate", "mean_length_s", "mean_return", "crossings_per_s", "action_rate")
+            row: dict[str, Any] = {k: s[k] for k in keys}
+            row.update({f"rms_{n}": s[f"rms_{n}"] for n in ("tau_b", "tau_tL", "tau_tR")})
+            return self.record(row, ("survival_rate", "mean_length_s", "mean_return"))
+
+        def record(self, measured: dict[str, Any], score_keys: tuple[str, ...]) -> dict[str, Any]:
+            """Logs an evaluation's row, saves the model when its score (``score_keys``, compared
+            in order) is the best yet, and appends the row to ``evaluations.jsonl``."""
             row = {
                 "timesteps": self.num_timesteps,
                 "wall_s": time.perf_counter() - self.t0,
                 "cpu_s": cpu_seconds() - self.cpu0,
+                **measured,
             }
-            row.update({k: s[k] for k in keys})
-            row.update({f"rms_{n}": s[f"rms_{n}"] for n in ("tau_b", "tau_tL", "tau_tR")})
             for k, v in row.items():
                 if k != "timesteps":
                     self.logger.record(f"eval/{k}", v)
-            score = (s["survival_rate"], s["mean_length_s"], s["mean_return"])
+            score = tuple(row[k] for k in score_keys)
             if self.best is None or score > self.best:
                 self.best = score
                 save_agent(self.model, out / "best_model")
@@ -455,7 +482,10 @@ def train_into(cfg: TrainConfig, work: Path) -> dict[str, Any]:
 
 
 def _effective_config(venv) -> dict | None:
-    """The task preset with the overrides applied, as the native batch reports it."""
+    """The task preset with the overrides applied, as the native batch reports it (the suite:
+    each task's)."""
+    if hasattr(venv, "parts"):
+        return mixture.effective_config(venv)
     batch = getattr(venv, "batch", None)
     return batch.config if batch is not None else None
 
@@ -471,7 +501,8 @@ FLAGS: tuple[tuple[str, str, Any, str], ...] = (
     ("--eval-freq", "eval_freq", int, "timesteps between evaluations (0: none)"),
     ("--eval-episodes", "eval_episodes", int, "validation episodes per evaluation"),
     ("--checkpoint-freq", "checkpoint_freq", int, "timesteps between checkpoints (0: none)"),
-    ("--env-config", "env_config", json.loads, "environment overrides, a JSON object"),
+    ("--env-config", "env_config", json.loads, "environment overrides, a JSON object (suite: task → overrides)"),
+    ("--mixture", "mixture", json.loads, "suite: task → weight of its share of the riders, a JSON object"),
     ("--learning-rate", "learning_rate", float, "optimiser step size"),
     ("--lr-schedule", "lr_schedule", str, "learning rate over the training: constant or linear (to 0)"),
     ("--gamma", "gamma", float, "discount"),
@@ -492,7 +523,12 @@ def parse_args(
     d = TrainConfig()
     ap = argparse.ArgumentParser(prog=prog, description=description or __doc__.split("\n\n")[0])
     ap.add_argument("--algo", default=d.algo, choices=["ppo", "sac"])
-    ap.add_argument("--task", default=d.task, choices=unirider.TASKS)
+    ap.add_argument(
+        "--task",
+        default=d.task,
+        choices=[*unirider.TASKS, mixture.SUITE],
+        help="a task, or suite: one policy on every task of the suite (training.mixture)",
+    )
     ap.add_argument("--seed", type=int, default=d.seed)
     ap.add_argument(
         "--residual",
@@ -535,10 +571,15 @@ def parse_args(
         ap.error(f"argument --{name.replace('_', '-')}: {message}")
     if not isinstance(cfg.env_config, dict):
         ap.error(f"argument --env-config: expected a JSON object, got {cfg.env_config!r}")
-    try:  # an unknown option, or a controller refusing the control period, before any training
-        episode_batch(1, cfg.task, residual_controller(cfg.residual), cfg.seed, config=cfg.env_config)
-    except ValueError as e:
-        ap.error(f"argument --env-config: {e}")
+    if cfg.task == mixture.SUITE:
+        checks = [(t, mixture.task_config(t, cfg.env_config)) for t in mixture.riders(cfg.mixture, cfg.num_envs)]
+    else:
+        checks = [(cfg.task, cfg.env_config)]
+    for task, config in checks:  # an unknown option, or a controller refusing the control period, before any training
+        try:
+            episode_batch(1, task, residual_controller(cfg.residual), cfg.seed, config=config)
+        except ValueError as e:
+            ap.error(f"argument --env-config: {task + ': ' if cfg.task == mixture.SUITE else ''}{e}")
     return cfg
 
 
@@ -549,6 +590,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"python -m training.train: error: {e}", file=sys.stderr)
         return 2
     final = record.get("final_eval") or {}
+    if record["task"] == mixture.SUITE:
+        print(
+            f"saved {record['out']}/model.zip: {record['timesteps_done']} timesteps in {record['wall_s']:.0f} s; "
+            f"validation success {final.get('mean_success', float('nan')):.2f} (mean over the tasks; "
+            + ", ".join(f"{t} {final[f'success_{t}']:.2f}" for t in mixture.SUITE_TASKS if f"success_{t}" in final)
+            + ")"
+        )
+        return 0
     print(
         f"saved {record['out']}/model.zip: {record['timesteps_done']} timesteps in {record['wall_s']:.0f} s; "
         f"eval survival {final.get('survival_rate', float('nan')):.2f}, "

@@ -4,9 +4,12 @@
 One entry per task, ``<task>`` or ``<task>-residual-<controller>`` (the controller by its
 name, ``trim_lqr``, or an older one, ``lqr``: ``unirider.evaluation.policies``), with the Zoo's keys
 (``n_envs``, ``n_timesteps``, ``policy``, ``policy_kwargs``, ``normalize``, ``learning_rate``,
-``n_steps``, …) and two of unirider's own: ``action_scale`` and ``env_kwargs`` (the
-environment's ``config``). ``policy_kwargs`` is, as in the Zoo, a string ``"dict(...)"``; it is
-read with ``ast`` (literals, ``dict(...)`` and ``nn.Tanh``/``nn.ReLU`` only), never ``eval``.
+``n_steps``, …) and unirider's own: ``action_scale``, ``env_kwargs`` (the environment's
+``config``; for the ``suite``, task → its overrides), ``mixture`` (the ``suite``'s share of
+riders per task, ``training.mixture``), ``eval_freq`` and ``eval_episodes`` (the evaluation
+callback's; on the ``suite`` ``eval_episodes`` per task). ``policy_kwargs`` is, as in the
+Zoo, a string ``"dict(...)"``; it is read with ``ast`` (literals, ``dict(...)`` and
+``nn.Tanh``/``nn.ReLU`` only), never ``eval``.
 """
 
 from __future__ import annotations
@@ -28,6 +31,9 @@ _COMMON = {
     "gamma": "gamma",
     "action_scale": "action_scale",
     "env_kwargs": "env_config",
+    "mixture": "mixture",
+    "eval_freq": "eval_freq",
+    "eval_episodes": "eval_episodes",
 }
 KEYS = {
     "ppo": {

@@ -38,7 +38,7 @@ from unirider.env import (
     takes_env_options,
 )
 
-__all__ = ["IwaseAstromVecEnv", "StepInfo", "make_vec_env"]
+__all__ = ["IwaseAstromVecEnv", "MixtureVecEnv", "StepInfo", "make_vec_env"]
 
 _TERMINATION = INFO_NAMES.index("termination")
 _COLUMN = {name: k for k, name in enumerate(INFO_NAMES)}
@@ -395,3 +395,112 @@ def make_vec_env(
 ) -> IwaseAstromVecEnv:
     """``num_envs`` riders as a native SB3 VecEnv (``kwargs``: see :class:`IwaseAstromVecEnv`)."""
     return IwaseAstromVecEnv(num_envs, task, seed=seed, num_threads=num_threads, **kwargs)
+
+
+class MixtureVecEnv(VecEnv):
+    """Several native VecEnvs (each its own task and configuration) side by side as one SB3
+    ``VecEnv``: riders 0 … n₀ − 1 are the first part's, the next n₁ the second's, and so on.
+
+    A multi-task batch for one policy: every part has the same observation and action sizes
+    (the parts' observation boxes are joined, each bound the widest of the parts'), and each
+    step steps every part. Seeds go to the riders in that order: ``seed(s)`` gives rider i
+    (over all the parts) the seed s + i, as SB3 seeds any VecEnv. ``get_attr("task")`` and the
+    per-rider quantities of :class:`IwaseAstromVecEnv` (``omega_ref``, ``state``,
+    ``episode_steps``) are per rider, joined over the parts; :attr:`parts` holds the parts.
+    """
+
+    def __init__(self, parts: Sequence[IwaseAstromVecEnv]) -> None:
+        parts = list(parts)
+        if not parts:
+            raise ValueError("a MixtureVecEnv needs at least one part")
+        first = parts[0]
+        for p in parts[1:]:
+            if p.observation_space.shape != first.observation_space.shape:
+                raise ValueError(
+                    f"parts observe different sizes: {first.task!r} {first.observation_space.shape}, "
+                    f"{p.task!r} {p.observation_space.shape}"
+                )
+            if p.action_space != first.action_space:
+                raise ValueError(
+                    f"parts act differently: {first.task!r} {first.action_space}, {p.task!r} {p.action_space}"
+                )
+        low = np.min([p.observation_space.low for p in parts], axis=0)
+        high = np.max([p.observation_space.high for p in parts], axis=0)
+        self.parts = parts
+        self._sizes = [p.num_envs for p in parts]
+        self._bounds = np.cumsum([0, *self._sizes])
+        observation_space = gym.spaces.Box(low, high, dtype=first.observation_space.dtype)
+        self.render_mode = first.render_mode
+        super().__init__(int(self._bounds[-1]), observation_space, first.action_space)
+        self.tasks = [p.task for p in parts for _ in range(p.num_envs)]
+
+    def _split(self, values: Sequence[Any]) -> list[Sequence[Any]]:
+        return [values[a:b] for a, b in zip(self._bounds[:-1], self._bounds[1:], strict=True)]
+
+    def reset(self) -> np.ndarray:
+        for part, seeds, options in zip(self.parts, self._split(self._seeds), self._split(self._options), strict=True):
+            part._seeds = list(seeds)
+            part._options = list(options)
+        obs = np.concatenate([p.reset() for p in self.parts])
+        self._reset_seeds()
+        self._reset_options()
+        self.reset_infos = [info for p in self.parts for info in p.reset_infos]
+        return obs
+
+    def step_async(self, actions: np.ndarray) -> None:
+        actions = check_actions(actions, self.num_envs)
+        for part, a in zip(self.parts, self._split(actions), strict=True):
+            part.step_async(a)
+
+    def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
+        results = [p.step_wait() for p in self.parts]
+        obs, rewards, dones = (np.concatenate([r[k] for r in results]) for k in range(3))
+        return obs, rewards, dones, [info for r in results for info in r[3]]
+
+    def close(self) -> None:
+        for p in self.parts:
+            p.close()
+
+    def seed(self, seed: int | None = None) -> Sequence[int | None]:
+        """Seeds for the next reset: rider i (over every part) gets seed + i."""
+        if seed is not None:
+            check_seed(seed)
+            check_seed(int(seed) + self.num_envs - 1, f"seed + {self.num_envs - 1} (the last rider's)")
+            seed = int(seed)
+        return super().seed(seed)
+
+    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        idx = list(self._get_indices(indices))
+        if attr_name == "task":
+            return [self.tasks[i] for i in idx]
+        if attr_name in ("omega_ref", "state", "episode_steps"):
+            values = [v for p in self.parts for v in p.get_attr(attr_name)]
+            return [values[i] for i in idx]
+        value = getattr(self, attr_name)
+        return [value for _ in idx]
+
+    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        """Sets an attribute of this VecEnv (shared by every rider)."""
+        if attr_name in ("task", "omega_ref", "state", "episode_steps"):
+            raise AttributeError(f"{attr_name!r} is a per-rider quantity of the simulation and cannot be set")
+        setattr(self, attr_name, value)
+
+    def env_method(
+        self, method_name: str, *method_args: Any, indices: VecEnvIndices = None, **method_kwargs: Any
+    ) -> list[Any]:
+        idx = list(self._get_indices(indices))
+        if method_name == "render":
+            frames = [f for p in self.parts for f in p.env_method("render")]
+            return [frames[i] for i in idx]
+        result = getattr(self, method_name)(*method_args, **method_kwargs)
+        return [result for _ in idx]
+
+    def env_is_wrapped(self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None) -> list[bool]:
+        return [False for _ in self._get_indices(indices)]
+
+    def get_images(self) -> Sequence[np.ndarray | None]:
+        return [f for p in self.parts for f in p.get_images()]
+
+    def __repr__(self) -> str:
+        inside = ", ".join(f"{p.task}: {p.num_envs}" for p in self.parts)
+        return f"MixtureVecEnv({{{inside}}})"

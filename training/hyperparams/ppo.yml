@@ -150,3 +150,24 @@ track-residual-trim_lqr:
   clip_range: 0.2
   ent_coef: 0.0
   policy_kwargs: "dict(log_std_init=-1.0, activation_fn=nn.Tanh, net_arch=dict(pi=[64, 64], vf=[64, 64]))"
+
+# One policy on every task of the suite (`--task suite`, `training.mixture`): one native batch
+# per task side by side, every task but cruise on the training bodies (a 9 × 9 grid of
+# 1.20–2.00 m × 25–145 kg that shares no height or mass with the suite's held-out grid).
+suite:
+  n_envs: 256
+  n_timesteps: !!float 3e6
+  policy: 'MlpPolicy'
+  normalize: true
+  mixture: {balance: 1, ride: 1, push: 1, track: 1, cruise: 1}
+  eval_freq: 250000
+  eval_episodes: 16
+  learning_rate: lin_1e-3
+  n_steps: 16
+  batch_size: 1024
+  n_epochs: 5
+  gamma: 0.99
+  gae_lambda: 0.95
+  clip_range: 0.2
+  ent_coef: 0.0
+  policy_kwargs: "dict(log_std_init=-1.5, activation_fn=nn.Tanh, net_arch=dict(pi=[64, 64], vf=[64, 64]))"
