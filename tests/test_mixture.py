@@ -103,7 +103,11 @@ def suite_config(tmp_path, **kw):
         eval_freq=80,
         eval_episodes=2,
         checkpoint_freq=0,
-        env_config={t: SMALL if t not in DEFAULT_BODY_TASKS else {"time_limit": 0.3} for t in SUITE_TASKS},
+        env_config={
+            **{t: SMALL for t in SUITE_TASKS},
+            "push": {**SMALL, "push_start": 0.1},
+            "cruise": {"time_limit": 0.3},
+        },
         out=str(tmp_path / "run"),
         progress_bar=False,
         **kw,

@@ -131,7 +131,7 @@ def card(name: str, cfg: dict[str, Any], results: dict[str, Any]) -> str:
 def success_rate(task: str, summary: dict[str, Any]) -> tuple[float, list[float]]:
     """The task's success in the suite (survival; on ``track`` following the reference) and its interval."""
     key = RATE[success_column(task)]
-    return summary[key], summary[f"{key}_ci95"]
+    return summary[key], summary["survival_ci95" if key == "survival_rate" else f"{key}_ci95"]
 
 
 def reproduce_command(name: str, task: str, config: dict[str, Any], episodes: int) -> str:
@@ -410,7 +410,7 @@ def task_result(policy: Any, task: str, config: dict[str, Any], episodes: int, n
     if task in SUCCESS:  # and the first ride that survived off the reference (if any), so the test sees one
         off = [i for i, (ok, on) in enumerate(zip(survived, column(rows, "tracked"), strict=True)) if ok and not on]
         check |= set(off[:1])
-    check = sorted(check)
+    check = sorted(i for i in check if i < len(survived))  # fewer episodes than CHECK_EPISODES: all of them
     tracked = task in SUCCESS
     return {
         "config": config,

@@ -490,6 +490,17 @@ def _effective_config(venv) -> dict | None:
     return batch.config if batch is not None else None
 
 
+def layer_sizes(text: str) -> tuple[int, ...]:
+    """``--net-arch 256,256``: the hidden layers' sizes, each a positive integer."""
+    try:
+        sizes = tuple(int(n) for n in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected sizes like 64,64, got {text!r}") from None
+    if not sizes or min(sizes) < 1:
+        raise argparse.ArgumentTypeError(f"every layer needs at least one unit, got {text!r}")
+    return sizes
+
+
 #: Command-line flags of TrainConfig fields: (flag, field, type, help). A flag left out takes
 #: the shipped default (``training/hyperparams``), else the field's own.
 FLAGS: tuple[tuple[str, str, Any, str], ...] = (
@@ -511,6 +522,7 @@ FLAGS: tuple[tuple[str, str, Any, str], ...] = (
     ("--n-epochs", "n_epochs", int, "PPO epochs per rollout"),
     ("--ent-coef", "ent_coef", float, "PPO entropy bonus"),
     ("--log-std-init", "log_std_init", float, "initial log σ of the policy's Gaussian"),
+    ("--net-arch", "net_arch", layer_sizes, "hidden layers of the policy and value networks, e.g. 256,256"),
     ("--gradient-steps", "gradient_steps", int, "SAC gradient steps per env step"),
     ("--learning-starts", "learning_starts", int, "SAC steps before learning"),
     ("--buffer-size", "buffer_size", int, "SAC replay buffer"),
