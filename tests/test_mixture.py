@@ -141,6 +141,12 @@ def test_train_suite_rides_every_task_and_validates_each(tmp_path):
     for task in SUITE_TASKS:
         assert f"Reproduce ({task}): `python -m unirider.evaluation --policy agent:ppo-suite-test --task {task}" in card
     assert json.loads((out / "results.json").read_text())["task"] == "suite"
+    # The learning curves draw one panel per task, with the trim LQR on the same validation episodes.
+    from training import curves
+
+    assert curves.main([str(run), "--baselines", "trim_lqr", "--out", str(tmp_path / "curves.png")]) == 0
+    assert (tmp_path / "curves.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert set(curves.read_run(run).success) == {*SUITE_TASKS, "mean"}
 
 
 def test_the_suite_takes_its_shipped_defaults_and_refuses_a_bad_mixture(capsys):
