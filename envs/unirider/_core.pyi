@@ -162,6 +162,20 @@ def orbit(
     cp_weight: float = 1.0,
     max_iterations: int = 150,
 ) -> dict[str, Any]: ...
+def transient(
+    omega: float,
+    q0: ArrayLike,
+    qd0: ArrayLike,
+    steps: int,
+    model: Model | None = None,
+    *,
+    pedal_min: float = 0.0,
+    saddle_min: float = 1.0,
+    cp_max: float = 0.1,
+    reach_max: float = 0.97,
+    cp_weight: float = 1.0,
+    max_iterations: int = 150,
+) -> dict[str, Any]: ...
 def baseline_actions(kind: str, obs: ArrayLike, model: Model | None = None) -> NDArray[np.float32]: ...
 def linearize(
     q: ArrayLike, qd: ArrayLike, tau: ArrayLike, model: Model | None = None

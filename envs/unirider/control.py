@@ -22,6 +22,8 @@ the policies without a fixed speed, each row's own ω_ref (the in-batch controll
   observations, ``controller=`` of ``Model.simulate``, or ``controller="mpc"`` in the env.
 - :func:`orbit`: a periodic orbit over one crank revolution at wheel speed ω (spec §8.3):
   riding at human cadences is a periodic motion, not a still posture.
+- :func:`transient`: the torques that take a rider from a start (the paper's upright one)
+  onto that orbit, the orbit's margins met throughout.
 - :class:`OrbitLQR`: the periodic discrete LQR around that orbit, scheduled by crank angle,
   with the trim LQR's push-only allocation; it rides 15 and 18.5 rad/s from the orbit's start
   plus the ``ride`` task's start noise (``controller="orbit_lqr"`` in the environment).
@@ -69,6 +71,7 @@ __all__ = [
     "linearize",
     "orbit",
     "trim",
+    "transient",
     "trim_table",
     "zoh",
 ]
@@ -114,6 +117,34 @@ def orbit(omega: float, model: Model | None = None, **options: Any) -> dict[str,
     orbit at the multiple of 5 rad/s below (solved and cached the same way).
     """
     return _core.orbit(omega, model, **options)
+
+
+def transient(
+    omega: float, q0: ArrayLike, qd0: ArrayLike, steps: int, model: Model | None = None, **options: Any
+) -> dict[str, Any]:
+    """The transient of ``steps`` control steps from ``q0``, ``qd0`` onto the orbit at ``omega``.
+
+    Torques held over each control step (the orbit's ``dt_control``, RK4 with its 5 sub-steps)
+    that take the rider from the start to a state of :func:`orbit`'s orbit at its defaults (the
+    environment's; the state at the crank angle the wheel reaches turning at ω), with a foot
+    only pushing (``pedal_min`` = 0 N), the rider seated (``saddle_min`` = 1 N), cp on the saddle
+    (``cp_max`` = 0.1 m) and the legs within reach (``reach_max`` = 0.97) at every sub-step, and
+    the torques within the model's limits. These are the physics' margins, not the orbit's: a
+    start off the orbit may not meet the orbit's at its first instant. Solved by the orbit's SQP
+    with its ends fixed, by continuation in the start: from the orbit's own state toward the
+    given one, in rungs, each from the one before (``max_iterations`` per rung). The
+    environment replays it exactly where the orbit's steps are its 10 ms, at ω = 2π / (n · 10 ms)
+    (10π: n = 20).
+
+    Returns a dict with ``reached`` (α ∈ [0, 1]: the farthest rung solved, whose start is
+    x̄ + α (start − x̄), x̄ the orbit's state; 1 when the given start itself is), ``tau``
+    (steps, 3) [N·m], ``q``, ``qd`` (steps + 1, 4: the torques replayed from that rung's start,
+    fewer rows when the replay left the model's reach), per sub-step ``pedal_forces``,
+    ``f_saddle``, ``cp``, the orbit's ``end`` state and ``end_step``, ``max_defect``,
+    ``max_violation``, ``end_miss`` (how far the replay ends from the orbit), ``least_margin``,
+    ``feasible``, ``iterations`` (of the last rung), ``dt_control``, ``substeps``.
+    """
+    return _core.transient(omega, q0, qd0, steps, model, **options)
 
 
 class _Policy:

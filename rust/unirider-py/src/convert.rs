@@ -158,6 +158,7 @@ pub mod arg {
         seed: u64,
         substeps: usize,
         max_iterations: usize,
+        steps: usize,
     );
 }
 

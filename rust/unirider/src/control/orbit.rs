@@ -29,8 +29,9 @@
 //! discretization), `step` (one control step on jets: its map, its sensitivities and the
 //! constraints at its sub-steps), `problem` (the half orbit's nodes, objective and merit),
 //! `result` (the [`Orbit`], assembled from the solved half), `sqp` (each subproblem's QP,
-//! assembled and solved, and the trust-region iteration) and `continuation` (the first
-//! guesses, the ladder of speeds and the cache).
+//! assembled and solved, and the trust-region iteration), `continuation` (the first
+//! guesses, the ladder of speeds and the cache) and `transient` (the same program with fixed
+//! ends: from a start onto an orbit).
 
 mod continuation;
 mod options;
@@ -38,7 +39,9 @@ mod problem;
 mod result;
 mod sqp;
 mod step;
+mod transient;
 
 pub use continuation::{orbit, orbit_continued, orbit_from_trims};
 pub use options::OrbitOptions;
 pub use result::{Orbit, DEFECT_TOLERANCE};
+pub use transient::{transient, Transient, MAX_TRANSIENT_STEPS};

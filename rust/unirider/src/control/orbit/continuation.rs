@@ -5,7 +5,7 @@ use std::f64::consts::TAU;
 use std::sync::{Arc, LazyLock};
 
 use super::options::OrbitOptions;
-use super::problem::{Nodes, Problem};
+use super::problem::{Ends, Nodes, Problem};
 use super::result::{assemble, Orbit};
 use crate::control::cache::{self, Cache};
 use crate::control::linearize::NS;
@@ -84,6 +84,7 @@ fn solve_from(
         h: dt / o.substeps as f64,
         m,
         tau_max: model.params.tau_max(),
+        ends: Ends::HalfTurn,
     };
     let (pt, iterations) = problem.solve(start(m, n)?).map_err(|e| match e {
         Error::State(msg) if msg.starts_with("orbit QP") => Error::Input(format!(

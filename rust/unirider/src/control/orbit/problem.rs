@@ -1,5 +1,6 @@
-//! The half orbit as a nonlinear program: its decision variables (the nodes), the exactly
-//! quadratic objective, the defects and violations, and the ℓ1 merit that weighs them.
+//! The half orbit (or a transient onto an orbit) as a nonlinear program: its decision variables
+//! (the nodes), the exactly quadratic objective, the defects and violations, and the ℓ1 merit
+//! that weighs them.
 
 use std::f64::consts::PI;
 
@@ -36,6 +37,15 @@ pub(super) fn half_turn(x: &[f64; NS]) -> [f64; NS] {
     y
 }
 
+/// How the nodes are tied at their ends.
+#[derive(Clone, Copy, Debug)]
+pub(super) enum Ends {
+    /// A half orbit: the last step lands on the first node half a turn on, θw = 0 there.
+    HalfTurn,
+    /// A transient: the first node is `start`, the last step lands on `end`.
+    Fixed { start: [f64; NS], end: [f64; NS] },
+}
+
 /// The problem at one speed.
 pub(super) struct Problem<'a> {
     pub(super) model: &'a Model,
@@ -45,6 +55,7 @@ pub(super) struct Problem<'a> {
     /// Nodes of the half orbit (n / 2).
     pub(super) m: usize,
     pub(super) tau_max: [f64; NU],
+    pub(super) ends: Ends,
 }
 
 /// Values of the merit's parts at an iterate, with the step evaluations behind them.
@@ -74,12 +85,13 @@ impl Problem<'_> {
         f / self.m as f64
     }
 
-    /// Where node k's step must land: the next node, or the first half a turn on.
+    /// Where node k's step must land: the next node, or for the last the first half a turn on
+    /// (or the transient's end).
     pub(super) fn target(&self, nodes: &Nodes, k: usize) -> [f64; NS] {
-        if k + 1 < self.m {
-            nodes.x[k + 1]
-        } else {
-            half_turn(&nodes.x[0])
+        match self.ends {
+            _ if k + 1 < self.m => nodes.x[k + 1],
+            Ends::HalfTurn => half_turn(&nodes.x[0]),
+            Ends::Fixed { end, .. } => end,
         }
     }
 

@@ -199,6 +199,6 @@ pub(super) fn assemble(
     Ok(orbit)
 }
 
-fn split(x: &[f64; NS]) -> ([f64; NQ], [f64; NQ]) {
+pub(super) fn split(x: &[f64; NS]) -> ([f64; NQ], [f64; NQ]) {
     (std::array::from_fn(|i| x[i]), std::array::from_fn(|i| x[NQ + i]))
 }

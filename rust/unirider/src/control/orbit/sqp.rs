@@ -4,7 +4,7 @@
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
 
-use super::problem::{Nodes, Point, Problem, C_SCALE, PENALTY, TAU_SCALE, X_SCALE};
+use super::problem::{Ends, Nodes, Point, Problem, C_SCALE, PENALTY, TAU_SCALE, X_SCALE};
 use super::result::DEFECT_TOLERANCE;
 use super::step::{NC, NZ};
 use crate::control::linearize::NS;
@@ -163,11 +163,16 @@ impl Problem<'_> {
     }
 
     /// The zero cone: each step's linearized defect with its two elastic slacks, then the
-    /// phase.
+    /// phase (an orbit) or the start (a transient).
     fn defect_rows(&self, pt: &Point, cols: &Columns, rows: &mut Constraints) {
         for (k, st) in pt.steps.iter().enumerate() {
             let target = self.target(&pt.nodes, k);
-            let next_k = if k + 1 < self.m { k + 1 } else { 0 };
+            // The node the step lands on, None for a transient's fixed end.
+            let next_k = match self.ends {
+                _ if k + 1 < self.m => Some(k + 1),
+                Ends::HalfTurn => Some(0),
+                Ends::Fixed { .. } => None,
+            };
             for i in 0..NS {
                 let rs = 1.0 / X_SCALE[i];
                 for j in 0..NZ {
@@ -176,15 +181,28 @@ impl Problem<'_> {
                         rows.entry(cols.var(k, j), d * scale(j) * rs);
                     }
                 }
-                rows.entry(cols.var(next_k, i), -X_SCALE[i] * rs);
+                if let Some(next_k) = next_k {
+                    rows.entry(cols.var(next_k, i), -X_SCALE[i] * rs);
+                }
                 rows.entry(cols.e_plus(NS * k + i), -1.0);
                 rows.entry(cols.e_minus(NS * k + i), 1.0);
                 rows.end_row(-(st.next[i] - target[i]) * rs);
             }
         }
-        // The phase: θw = 0 at the first node.
-        rows.entry(cols.var(0, idx::TH_W), X_SCALE[idx::TH_W]);
-        rows.end_row(-pt.nodes.x[0][idx::TH_W]);
+        match self.ends {
+            // The phase: θw = 0 at the first node.
+            Ends::HalfTurn => {
+                rows.entry(cols.var(0, idx::TH_W), X_SCALE[idx::TH_W]);
+                rows.end_row(-pt.nodes.x[0][idx::TH_W]);
+            }
+            // The first node is the start.
+            Ends::Fixed { start, .. } => {
+                for i in 0..NS {
+                    rows.entry(cols.var(0, i), 1.0);
+                    rows.end_row((start[i] - pt.nodes.x[0][i]) / X_SCALE[i]);
+                }
+            }
+        }
     }
 
     /// The linearized constraints at every sub-step with their slacks, then the slacks' signs.
@@ -259,6 +277,12 @@ impl Problem<'_> {
         let mut pt = self.evaluate(start)?;
         let mut radius = 1.0;
         for it in 0..self.o.max_iterations {
+            // A transient is wanted for its feasibility: it stops at the first feasible point
+            // (an orbit goes on to its least torque, the margins being its robustness).
+            let feasible = pt.max_defect <= DEFECT_TOLERANCE && pt.max_violation <= 1e-9;
+            if feasible && matches!(self.ends, Ends::Fixed { .. }) {
+                return Ok((pt, it));
+            }
             let merit = self.merit(&pt);
             let (trial, predicted) = match self.subproblem(&pt, radius) {
                 Ok(s) => s,
