@@ -94,3 +94,15 @@ def test_a_transient_policy_refuses_a_batch_and_another_control_step() -> None:
         policy.act(np.zeros((2, 20), np.float32))
     with pytest.raises(ValueError, match="10 ms"):
         transient_policy(OMEGA, {**tr, "dt_control": 0.0098}, model)
+
+
+def test_the_paper_scenario_reports_how_far_its_transient_reached() -> None:
+    from training import paper
+
+    planned = paper.planned_transient(None, 0.1, figures=False, steps=2)
+    assert 0.0 <= planned["reached"] <= 1.0
+    assert planned["tau_t_max"] == paper.TRANSIENT_THIGH_LIMIT and planned["steps"] == 2
+    assert ("ride" in planned) == (planned["reached"] == 1.0)
+    text = paper.transient_markdown(planned)
+    assert f"α = {planned['reached']:.3f}" in text
+    assert "transient" not in paper.markdown({"transient": planned})

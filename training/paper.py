@@ -8,7 +8,11 @@ paper's start, under the pedal rules ``clip`` (the paper's literal τt ≥ 0) an
 environment's default: torques projected so both feet push), the planner under ``free`` too.
 The working baseline also runs from its own trim posture at 10π (``start = "trim"``), and the
 orbit LQR, with thighs of ``ORBIT_THIGH_LIMIT`` = 250 N·m, from the 10π orbit's own start
-(``start = "orbit"``) and from the paper's.
+(``start = "orbit"``), from the paper task's first noisy orbit start (the robust ride) and from
+the paper's; the planner around the orbit LQR from the paper's start (300 N·m thighs, horizon
+60, 128 samples: the longest ride from it yet). ``--transient`` also plans the transient from
+the paper's start onto the 10π orbit (``unirider.control.transient``, minutes) and rides it
+where it reaches that start.
 ``--sweep`` also finds the highest wheel speed at which the planner holds the paper's upright
 start for the whole run, under each pedal rule. For each run it answers the paper's questions:
 
@@ -35,7 +39,8 @@ from unirider.evaluation.figures import plot_episode
 from unirider.evaluation.metrics import crossings as count_crossings
 from unirider.evaluation.outputs import staged_files, write_json
 from unirider.evaluation.policies import Policy
-from unirider.evaluation.rollouts import Episode, run_episodes
+from unirider.evaluation.rollouts import Episode, episode_batch, run_episodes
+from unirider.evaluation.streams import TEST_SEED, episode_seeds
 
 #: The paper's start: every angle 0, θ̇w = ω_ref = 10π rad/s (the paper task's speed), no noise.
 PAPER_START = {
@@ -120,9 +125,91 @@ def fine_phase(name: str, t_end: float, dt: float = 0.001) -> dict[str, Any]:
 RUN_LABELS = {"split_lqr": "split-lqr", "trim_lqr": "lqr"}
 
 
+#: The environment's control step [s] (its default ``control_period``), the one a transient replays at.
+CONTROL_PERIOD = 0.01
+
+#: Control steps (of 10 ms) of the planned transient from the paper's start onto the 10π orbit.
+TRANSIENT_STEPS = 100
+
+
+def start_state(
+    config: dict, params: dict, seed: int = 0, first: int = 0, task: str = "paper"
+) -> tuple[np.ndarray, Any]:
+    """The state ([q, q̇], 8) an episode of ``task`` starts from, and the rider's model."""
+    batch = episode_batch(1, task, None, seed, first, 1, config, params)
+    batch.reset(seed=episode_seeds(seed, first, 1))
+    return np.asarray(batch.states())[0], batch.model
+
+
+def transient_policy(omega: float, transient: dict[str, Any], model: Any, name: str = "transient") -> Policy:
+    """The transient's torques (``unirider.control.transient``), one per control step, then the
+    orbit LQR at ``omega`` on the observation: the ride of one episode from the transient's
+    start (the policy counts its steps, so it rides one episode once)."""
+    from unirider.control import OrbitLQR
+
+    if abs(transient["dt_control"] - CONTROL_PERIOD) > 1e-12:
+        raise ValueError(
+            f"the transient's steps are {transient['dt_control'] * 1e3:.4g} ms, the environment's "
+            f"{CONTROL_PERIOD * 1e3:g} ms: plan it at a speed whose orbit steps are 10 ms (ω = 2π / (n · 10 ms))"
+        )
+    tau_max = np.array([model.params["tau_b_max"], model.params["tau_t_max"], model.params["tau_t_max"]])
+    planned = np.asarray(transient["tau"]) / tau_max
+    lqr = OrbitLQR(omega, model)
+    step = 0
+
+    def act(obs: np.ndarray) -> np.ndarray:
+        nonlocal step
+        if obs.shape[0] != 1:
+            raise ValueError(f"a transient is planned for one rider (got {obs.shape[0]})")
+        step += 1
+        if step <= len(planned):
+            return planned[step - 1][None, :]
+        return np.asarray(lqr.predict(obs)[0], dtype=np.float64).reshape(1, 3)
+
+    return Policy(name, None, act, meta={"transient_steps": len(planned), "reached": transient["reached"]})
+
+
+def planned_transient(
+    stage: Path | None, time_limit: float, figures: bool, steps: int = TRANSIENT_STEPS
+) -> dict[str, Any]:
+    """The transient from the paper's start onto the 10π orbit with thighs of
+    ``TRANSIENT_THIGH_LIMIT`` (``unirider.control.transient``: minutes), and, where it reaches
+    that start, its ride (the transient, then the orbit LQR) with its findings and figures."""
+    import time
+
+    from unirider.control import transient
+
+    params = {"tau_t_max": TRANSIENT_THIGH_LIMIT}
+    config = {**PAPER_START, "pedal_mode": "project", "time_limit": time_limit}
+    x0, model = start_state(config, params)
+    omega = 10 * math.pi
+    t0 = time.perf_counter()
+    tr = transient(omega, x0[:4], x0[4:], steps, model)
+    out: dict[str, Any] = {
+        "tau_t_max": TRANSIENT_THIGH_LIMIT,
+        "steps": steps,
+        "reached": tr["reached"],
+        "feasible": tr["feasible"],
+        "end_miss": tr["end_miss"],
+        "solve_s": time.perf_counter() - t0,
+    }
+    if tr["reached"] == 1.0:
+        ep = run_episodes(transient_policy(omega, tr, model), "paper", 1, 0, 0, 1, config, params)[0]
+        out["ride"] = {**findings(ep), "pedal_mode": "project", "start": "upright"}
+        if figures and stage is not None:
+            seconds = FIGURE_SECONDS if ep.length_s > 2 * FIGURE_SECONDS else None
+            plot_episode(ep, stage / TRANSIENT_LABEL, seconds=seconds, title=f"paper scenario, {TRANSIENT_LABEL}")
+    return out
+
+
+#: The folder of the planned transient's figures.
+TRANSIENT_LABEL = "transient-orbit-lqr-project"
+
+
 def runs(extra: Sequence[str | Policy] = ()) -> list[tuple[str, str | Policy, dict, dict]]:
     """(label, policy, config overrides, model parameters) of every run of the scenario (the pedal
-    rule is the environment's ``pedal_mode``, a config field)."""
+    rule is the environment's ``pedal_mode``, a config field). A run whose start keeps the
+    task's noise rides the first episode of the test stream."""
     out: list[tuple[str, str | Policy, dict, dict]] = []
     for pedal in ("clip", "project"):
         for name in ("split_lqr", "trim_lqr", "mpc", *extra):
@@ -143,12 +230,32 @@ def runs(extra: Sequence[str | Policy] = ()) -> list[tuple[str, str | Policy, di
         )
     )
     out.append(("orbit-lqr-project", "orbit_lqr", {**PAPER_START, "pedal_mode": "project"}, stronger))
+    # The robust ride: the paper task's own noisy orbit start (its first test episode), with the
+    # task's firmer orbit LQR.
+    out.append(("orbit-lqr-noisy-orbit-project", "orbit_lqr", {"start": "orbit", "pedal_mode": "project"}, stronger))
+    # From the paper's own start: the planner around the orbit LQR with a horizon of three crank
+    # revolutions (the longest it stays up without a planned transient) ...
+    out.append(
+        (
+            "mpc-orbit-project",
+            "mpc",
+            {**PAPER_START, "pedal_mode": "project", "mpc_nominal": "orbit_lqr", "mpc_horizon": 60, "mpc_samples": 128},
+            {"tau_t_max": PLANNER_THIGH_LIMIT},
+        )
+    )
     return out
 
 
 #: The least thigh torque limit (N·m, of 150, 200, 250, 300) with a periodic orbit at 10π
 #: (`python -m training.orbits`, docs/results.md).
 ORBIT_THIGH_LIMIT = 250.0
+
+
+#: The thigh torque limits (N·m) of the planner around the orbit LQR from the paper's start (the
+#: longest it stays up) and of the transient planned from it onto the 10π orbit (the farthest
+#: its continuation reaches): docs/results.md, "From the paper's own start".
+PLANNER_THIGH_LIMIT = 300.0
+TRANSIENT_THIGH_LIMIT = 250.0
 
 
 #: The window (s) drawn of a run that lasts longer than twice it.
@@ -189,27 +296,37 @@ def run_paper(
     with_sweep: bool = False,
     trust: bool = False,
     overwrite: bool = False,
+    with_transient: bool = False,
 ) -> dict[str, dict[str, Any]]:
     """Every run of the scenario; writes ``paper.json``, ``paper.md`` and a folder of figures
     per run into ``out`` together (``unirider.evaluation.outputs``' rule: an earlier scenario
     there is refused unless ``overwrite``)."""
     out = Path(out)
     scenario = runs(extra)
-    with staged_files(out, overwrite, ("paper.json", "paper.md", *(label for label, *_ in scenario))) as stage:
-        results, table = run_into(stage, scenario, time_limit, figures, with_sweep, trust)
+    names = ("paper.json", "paper.md", *(label for label, *_ in scenario), *([TRANSIENT_LABEL] * with_transient))
+    with staged_files(out, overwrite, names) as stage:
+        results, table = run_into(stage, scenario, time_limit, figures, with_sweep, trust, with_transient)
     if not quiet:
         print(table)
     return results
 
 
 def run_into(
-    stage: Path, scenario: list, time_limit: float, figures: bool, with_sweep: bool, trust: bool
+    stage: Path,
+    scenario: list,
+    time_limit: float,
+    figures: bool,
+    with_sweep: bool,
+    trust: bool,
+    with_transient: bool = False,
 ) -> tuple[dict[str, dict[str, Any]], str]:
     results: dict[str, dict[str, Any]] = {}
     for label, spec, config, params in scenario:
         policy = load_policy(spec, trust=trust) if isinstance(spec, str) else spec
         config = {**config, "time_limit": time_limit}
-        ep = run_episodes(policy, "paper", 1, 0, 0, 1, config, params)[0]
+        # The noiseless starts are the same on every stream; a noisy one is the test stream's first.
+        seed = 0 if config.get("noise_theta_s") == 0.0 else TEST_SEED
+        ep = run_episodes(policy, "paper", 1, seed, 0, 1, config, params)[0]
         f = findings(ep)
         f.update(pedal_mode=config["pedal_mode"], start=config["start"])
         if spec in ("split_lqr", "trim_lqr") and config["pedal_mode"] == "clip" and config["start"] == "upright":
@@ -224,9 +341,25 @@ def run_into(
         speeds = sweep(time_limit)
         results["mpc_sweep"] = speeds
         table += "\n\n" + sweep_markdown(speeds, time_limit)
+    if with_transient:
+        planned = planned_transient(stage, time_limit, figures)
+        results["transient"] = planned
+        table += "\n\n" + transient_markdown(planned)
     write_json(stage / "paper.json", results)
     (stage / "paper.md").write_text(table + "\n")
     return results, table
+
+
+def transient_markdown(planned: dict[str, Any]) -> str:
+    """What the planned transient from the paper's start reached, and its ride where it has one."""
+    text = (
+        f"Transient from the paper's start onto the 10π orbit ({planned['steps']} steps of 10 ms, thighs "
+        f"{planned['tau_t_max']:g} N·m): reached α = {planned['reached']:.3f} of the way from the orbit's "
+        f"state to the start ({planned['solve_s']:.0f} s)"
+    )
+    if "ride" in planned:
+        text += "\n\n" + markdown({TRANSIENT_LABEL: planned["ride"]})
+    return text
 
 
 def sweep_markdown(speeds: dict[str, Any], time_limit: float) -> str:
@@ -263,7 +396,7 @@ def markdown(results: dict[str, dict[str, Any]]) -> str:
         "|---|---|---|---|---|---|---|---|---|",
     ]
     for label, f in results.items():
-        if label == "mpc_sweep":
+        if label in ("mpc_sweep", "transient"):
             continue
         lines.append(
             f"| {label} | {f['start']} | {f['pedal_mode']} "
@@ -292,6 +425,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         action="store_true",
         help="load --policy agents whose folder has no matching manifest.json (pickles run code)",
     )
+    ap.add_argument(
+        "--transient",
+        action="store_true",
+        help="also plan the transient from the paper's start onto the 10π orbit, ridden where it reaches it (minutes)",
+    )
     ap.add_argument("--overwrite", action="store_true", help="replace an earlier scenario in --out")
     args = ap.parse_args(argv)
     import torch
@@ -299,7 +437,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     torch.set_num_threads(1)
     try:
         run_paper(args.out, args.time_limit, args.policy, not args.no_figures, with_sweep=args.sweep, trust=args.trust,
-                  overwrite=args.overwrite)  # fmt: skip
+                  overwrite=args.overwrite, with_transient=args.transient)  # fmt: skip
     except (ValueError, OSError, ImportError) as e:
         print(f"python -m training.paper: error: {e}", file=sys.stderr)
         return 2
