@@ -1693,6 +1693,29 @@ def test_orbit(args):
             assert o["feasible"] and o["tau"].shape == (o["n"], 3)
 
 
+#: A transient's start: valid, or not four finite numbers.
+BAD_VECTOR = st.sampled_from([[math.nan, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [math.inf] * 4, "x", None, [True] * 4])
+TRANSIENT_ARGS = {
+    "omega": ORBIT_OMEGA,
+    "q0": Arg(st.just([0.0, 0.0, 0.0, 0.0]), BAD_VECTOR),
+    "qd0": Arg(st.just([5.0, 0.0, 0.0, 0.0]), BAD_VECTOR),
+    "steps": Arg(st.sampled_from([1, 2]), st.sampled_from([0, -1, 2001, 2**64, 1.5, None, True])),
+    "model": ORBIT_MODEL,
+    **{k: v for k, v in ORBIT_OPTIONS.items() if k not in ("n", "substeps", "max_iterations")},
+    # A few iterations a rung: the valid calls stay short, the refusals are what is explored.
+    "max_iterations": Arg(st.just(3), st.sampled_from([0, -1, 2**64, 1.5, None, True])),
+}
+
+
+@budget(25, shrink=False)
+@given(args=arguments(TRANSIENT_ARGS))
+def test_transient(args):
+    with time_limit(60.0):
+        t = call("transient", _core.transient, **args)
+        if ok(t):
+            assert 0.0 <= t["reached"] <= 1.0 and t["tau"].shape[1] == 3
+
+
 @budget(25, shrink=False)
 @given(data=st.data())
 def test_orbit_lqr(data):
@@ -1742,7 +1765,7 @@ COVERED = {
     "MuscleLQR": test_muscle_lqr,
     "SplitLQR": test_lqr_controllers, "TrimLQR": test_lqr_controllers, "baseline_actions": test_baseline_actions,
     "care": test_riccati, "dare": test_riccati, "linearize": test_linearize, "orbit": test_orbit, "trim": test_trim,
-    "trim_table": test_trim_table, "zoh": test_zoh,
+    "trim_table": test_trim_table, "zoh": test_zoh, "transient": test_transient,
     "CONFIG_FIELDS": test_every_declared_field_is_thrown_at, "CONTROLLERS": test_batch, "EPISODE_FIELDS": test_batch,
     "CONTROLLER_ALIASES": test_baseline_actions,
     "INFO_FIELDS": test_batch, "OBSERVATION_FIELDS": test_batch, "TERMINATION_NAMES": test_batch,

@@ -116,7 +116,9 @@ def test_a_shipped_agent_is_a_hub_folder_with_its_model_card(name, tmp_path):
     from stable_baselines3.common.vec_env import VecNormalize
 
     # 20 observations, and the six muscle activations on a body with muscles.
-    muscles = cfg["env_effective_config"]["actuator"] == "muscle"
+    effective = cfg["env_effective_config"]  # a mixture's is one configuration per task
+    configs = [effective] if "actuator" in effective else list(effective.values())
+    muscles = any(c["actuator"] == "muscle" for c in configs)
     assert PPO.load(folder / model, device="cpu").observation_space.shape == ((26,) if muscles else (20,))
     with open(folder / "vec_normalize.pkl", "rb") as f:
         assert isinstance(pickle.load(f), VecNormalize)
