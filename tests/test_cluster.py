@@ -20,6 +20,7 @@ import textwrap
 import threading
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -169,9 +170,24 @@ def staging(out: Path) -> list[Path]:
     return sorted(out.parent.glob(f"{out.name}.tmp-*"))
 
 
-def test_a_node_lost_mid_run_loses_no_episode_and_counts_none_twice(ray_cluster, tmp_path):
-    import ray._private.state as state
+def running_a_chunk(node: Any) -> bool:
+    """Whether a worker of ``node`` runs a chunk now. Ray titles a worker process by the task it
+    runs (``ray::run_task``, ``ray::IDLE`` between tasks): a fresh signal, where the cluster's
+    view of free CPUs lags by up to a second under load."""
+    import psutil
+    import ray._private.ray_constants as ray_constants
 
+    raylet = psutil.Process(node.all_processes[ray_constants.PROCESS_TYPE_RAYLET][0].process.pid)
+    for worker in raylet.children(recursive=True):
+        try:
+            if worker.cmdline()[:1] == ["ray::run_task"]:
+                return True
+        except psutil.NoSuchProcess:
+            pass
+    return False
+
+
+def test_a_node_lost_mid_run_loses_no_episode_and_counts_none_twice(ray_cluster, tmp_path):
     victim = ray_cluster.add_node()
     executor = cluster.RayExecutor(ray_cluster.address, chunk=8)
     killed: dict[str, int] = {}
@@ -181,8 +197,7 @@ def test_a_node_lost_mid_run_loses_no_episode_and_counts_none_twice(ray_cluster,
         deadline = time.monotonic() + 120
         while time.monotonic() < deadline:
             done = [c for r in executor.runs for c in r["chunks"]]
-            busy = "CPU" not in state.available_resources_per_node().get(victim.node_id, {"CPU": 1.0})
-            if busy and any(c["node"] == victim.node_id for c in done):
+            if any(c["node"] == victim.node_id for c in done) and running_a_chunk(victim):
                 killed["chunks_done"] = len(done)
                 ray_cluster.kill(victim)
                 return
