@@ -6,7 +6,7 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use unirider::control::orbit::{
-    orbit as solve_orbit, transient as solve_transient, Orbit, OrbitOptions, Transient, MAX_TRANSIENT_STEPS,
+    check_steps, orbit as solve_orbit, transient as solve_transient, Orbit, OrbitOptions, Transient,
 };
 use unirider::control::orbit_lqr::OrbitLqr;
 
@@ -32,6 +32,27 @@ fn rows<'py, const N: usize>(py: Python<'py>, rows: &[[f64; N]]) -> PyResult<Bou
     Ok(PyArray2::from_vec2(py, &v)?)
 }
 
+/// The sampled trajectory an orbit and a transient share, as arrays: the state and torques at
+/// each control step, the pedal and saddle forces and cp at each physics sub-step.
+fn set_samples(
+    d: &Bound<'_, PyDict>,
+    q: &[[f64; 4]],
+    qd: &[[f64; 4]],
+    tau: &[[f64; 3]],
+    pedal_forces: &[[f64; 2]],
+    f_saddle: &[f64],
+    cp: &[f64],
+) -> PyResult<()> {
+    let py = d.py();
+    d.set_item("q", rows(py, q)?)?;
+    d.set_item("qd", rows(py, qd)?)?;
+    d.set_item("tau", rows(py, tau)?)?;
+    d.set_item("pedal_forces", rows(py, pedal_forces)?)?;
+    d.set_item("f_saddle", PyArray1::from_slice(py, f_saddle))?;
+    d.set_item("cp", PyArray1::from_slice(py, cp))?;
+    Ok(())
+}
+
 pub fn orbit_dict<'py>(py: Python<'py>, o: &Orbit) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
     d.set_item("omega", o.omega)?;
@@ -39,12 +60,7 @@ pub fn orbit_dict<'py>(py: Python<'py>, o: &Orbit) -> PyResult<Bound<'py, PyDict
     d.set_item("n", o.n)?;
     d.set_item("substeps", o.substeps)?;
     d.set_item("dt_control", o.dt_control)?;
-    d.set_item("q", rows(py, &o.q)?)?;
-    d.set_item("qd", rows(py, &o.qd)?)?;
-    d.set_item("tau", rows(py, &o.tau)?)?;
-    d.set_item("pedal_forces", rows(py, &o.pedal_forces)?)?;
-    d.set_item("f_saddle", PyArray1::from_slice(py, &o.f_saddle))?;
-    d.set_item("cp", PyArray1::from_slice(py, &o.cp))?;
+    set_samples(&d, &o.q, &o.qd, &o.tau, &o.pedal_forces, &o.f_saddle, &o.cp)?;
     d.set_item("max_defect", o.max_defect)?;
     d.set_item("feasible", o.feasible)?;
     d.set_item("margins_met", o.margins_met)?;
@@ -57,12 +73,7 @@ fn transient_dict<'py>(py: Python<'py>, t: &Transient, reached: f64) -> PyResult
     d.set_item("reached", reached)?;
     d.set_item("dt_control", t.dt_control)?;
     d.set_item("substeps", t.substeps)?;
-    d.set_item("q", rows(py, &t.q)?)?;
-    d.set_item("qd", rows(py, &t.qd)?)?;
-    d.set_item("tau", rows(py, &t.tau)?)?;
-    d.set_item("pedal_forces", rows(py, &t.pedal_forces)?)?;
-    d.set_item("f_saddle", PyArray1::from_slice(py, &t.f_saddle))?;
-    d.set_item("cp", PyArray1::from_slice(py, &t.cp))?;
+    set_samples(&d, &t.q, &t.qd, &t.tau, &t.pedal_forces, &t.f_saddle, &t.cp)?;
     d.set_item("end", PyArray1::from_slice(py, &t.end))?;
     d.set_item("end_step", t.end_step)?;
     d.set_item("max_defect", t.max_defect)?;
@@ -120,7 +131,6 @@ fn transient<'py>(
     #[pyo3(from_py_with = arg::max_iterations)] max_iterations: usize,
 ) -> PyResult<Bound<'py, PyDict>> {
     let omega = scalar(omega, "omega")?;
-    let steps = count(steps, "steps", 1, MAX_TRANSIENT_STEPS)?;
     let q0 = vector::<4>(q0, "q0")?;
     let qd0 = vector::<4>(qd0, "qd0")?;
     let start: [f64; 8] = std::array::from_fn(|i| if i < 4 { q0[i] } else { qd0[i - 4] });
@@ -135,6 +145,7 @@ fn transient<'py>(
     };
     let model = model_of(model)?;
     let (t, reached) = native(py, || {
+        check_steps(steps)?; // before the orbit's solve, which takes seconds
         let orbit = solve_orbit(&model, omega, &OrbitOptions::default())?;
         solve_transient(&model, &orbit, start, steps, &margins)
     })?;

@@ -44,4 +44,4 @@ mod transient;
 pub use continuation::{orbit, orbit_continued, orbit_from_trims};
 pub use options::OrbitOptions;
 pub use result::{Orbit, DEFECT_TOLERANCE};
-pub use transient::{transient, Transient, MAX_TRANSIENT_STEPS};
+pub use transient::{check_steps, transient, Transient, MAX_TRANSIENT_STEPS};

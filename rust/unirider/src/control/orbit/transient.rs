@@ -15,7 +15,7 @@
 use std::f64::consts::TAU;
 
 use super::options::OrbitOptions;
-use super::problem::{Ends, Nodes, Problem};
+use super::problem::{Ends, Nodes, Point, Problem};
 use super::result::{split, Orbit, DEFECT_TOLERANCE};
 use crate::control::linearize::NS;
 use crate::error::{check_finite, Error, Result};
@@ -120,11 +120,7 @@ pub fn transient(
     o: &OrbitOptions,
 ) -> Result<(Transient, f64)> {
     check_finite("start", &start)?;
-    if !(1..=MAX_TRANSIENT_STEPS).contains(&steps) {
-        return Err(Error::Input(format!(
-            "steps = {steps} must be 1 to {MAX_TRANSIENT_STEPS} control steps"
-        )));
-    }
+    check_steps(steps)?;
     let o = OrbitOptions {
         n: orbit.n,
         substeps: orbit.substeps,
@@ -154,6 +150,18 @@ pub fn transient(
     Ok((best, alpha))
 }
 
+/// Refuses a transient of `steps` control steps unless 1 ≤ steps ≤ [`MAX_TRANSIENT_STEPS`]:
+/// [`transient`]'s check, for callers that solve the orbit first to check before it.
+pub fn check_steps(steps: usize) -> Result<()> {
+    if (1..=MAX_TRANSIENT_STEPS).contains(&steps) {
+        Ok(())
+    } else {
+        Err(Error::Input(format!(
+            "steps = {steps} must be 1 to {MAX_TRANSIENT_STEPS} control steps"
+        )))
+    }
+}
+
 /// The first rung of the continuation, and the least one tried before it gives up.
 const FIRST_RUNG: f64 = 0.25;
 const LEAST_RUNG: f64 = 1.0 / 64.0;
@@ -178,35 +186,24 @@ fn solve_fixed(
         ends: Ends::Fixed { start, end },
     };
     let (pt, iterations) = problem.solve(guess)?;
-    let mut t = replay(
-        model,
-        o,
-        orbit,
-        &pt.nodes.tau,
-        start,
-        end,
-        end_t,
-        pt.max_defect,
-        iterations,
-    )?;
-    t.max_violation = pt.max_violation;
-    t.feasible &= pt.max_violation <= 1e-6;
+    let t = replay(model, o, orbit, &pt, start, end, end_t, iterations)?;
     Ok((t, pt.nodes))
 }
 
-/// The solved torques replayed from the start in plain f64, with their samples and margins.
+/// The solved point's torques replayed from the start in plain f64, with their samples and
+/// margins, and whether the transient is feasible (the one place that decides it).
 #[allow(clippy::too_many_arguments)]
 fn replay(
     model: &Model,
     o: &OrbitOptions,
     orbit: &Orbit,
-    taus: &[[f64; NU]],
+    pt: &Point,
     start: [f64; NS],
     end: [f64; NS],
     end_t: i64,
-    max_defect: f64,
     iterations: usize,
 ) -> Result<Transient> {
+    let taus = &pt.nodes.tau;
     let p = &model.params;
     let h = orbit.dt_control / o.substeps as f64;
     let (q0, qd0) = split(&start);
@@ -222,8 +219,8 @@ fn replay(
         cp: Vec::with_capacity(taus.len() * o.substeps),
         end,
         end_step: end_t.rem_euclid(orbit.n as i64) as usize,
-        max_defect,
-        max_violation: 0.0,
+        max_defect: pt.max_defect,
+        max_violation: pt.max_violation,
         end_miss: 0.0,
         least_margin: f64::INFINITY,
         feasible: false,
@@ -265,7 +262,7 @@ fn replay(
     } else {
         f64::INFINITY
     };
-    out.feasible = max_defect <= DEFECT_TOLERANCE && out.end_miss.is_finite();
+    out.feasible = pt.max_defect <= DEFECT_TOLERANCE && pt.max_violation <= 1e-6 && out.end_miss.is_finite();
     Ok(out)
 }
 
