@@ -22,6 +22,7 @@ from unirider.evaluation.ceiling import SUCCESS  # noqa: E402
 from unirider.evaluation.cli import evaluate_policy, main  # noqa: E402
 from unirider.evaluation.metrics import column  # noqa: E402
 from unirider.evaluation.outputs import MANIFEST, read_manifest  # noqa: E402
+from unirider.evaluation.streams import TEST_SEED  # noqa: E402
 
 from training.package_agent import task_entries  # noqa: E402
 
@@ -86,6 +87,19 @@ def test_a_shipped_agent_rides_its_test_episodes_as_its_card_says(name, task):
     assert s["survival_ci95"][0] <= s["survival_rate"] <= s["survival_ci95"][1]
     assert s["episodes"] >= 100
     assert card["n_eval_episodes"] == sum(e["summary"]["episodes"] for e in task_entries(card).values())
+
+
+def test_an_agents_episode_is_the_same_alone_and_among_others():
+    """Every rider's actions are its own: torch's kernels block a forward pass by its rows, and
+    before the fixed blocks of ``policies.FORWARD_ROWS`` every one of these episodes returned
+    1e-6 to 2e-5 less alone than among 16 (and the check episodes of a card ridden alone could
+    miss it: ppo-suite's track episode 8 by 0.06)."""
+    policy = agents.load("ppo-ride")
+    _, batch = evaluate_policy(policy, "ride", 16, TEST_SEED, 1, progress=False)
+    for i in (0, 3, 15):
+        _, alone = evaluate_policy(policy, "ride", 1, TEST_SEED, 1, progress=False, first=i)
+        assert column(alone, "return")[0] == column(batch, "return")[i], f"test episode {i}"
+        assert column(alone, "length_s")[0] == column(batch, "length_s")[i]
 
 
 def test_a_suite_agent_reports_every_task_of_the_suite_on_its_held_out_configuration():

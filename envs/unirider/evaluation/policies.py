@@ -195,16 +195,34 @@ def baseline(name: str) -> Policy:
     return Policy(name, controller, zero_action, spec=name, config=dict(BASELINE_CONFIGS.get(controller, {})))
 
 
+#: Rows of every forward pass of an agent's network (``agent_policy``): torch's matrix kernels
+#: choose their blocking by the number of rows, so an observation's action would otherwise
+#: depend, in its last bits, on how many riders share its batch, and the unstable dynamics
+#: grow that into another return (a test episode ridden alone, in a chunk of 8 on a Ray node
+#: or among 128 here). Blocks of one size make each rider's actions its own.
+FORWARD_ROWS = 128
+
+
 def agent_policy(
     model: Any, normalizer: Any | None, controller: str | None, name: str, scale: float = 1.0, meta: dict | None = None
 ) -> Policy:
     """An SB3 model as evaluated: deterministic actions on its normalised observations (its
-    VecNormalize, if any), scaled (``unirider.env.scale_actions``), on the residual ``controller``."""
+    VecNormalize, if any), scaled (``unirider.env.scale_actions``), on the residual ``controller``;
+    the network runs on blocks of ``FORWARD_ROWS`` rows (the last padded with zeros), so a
+    rider's actions do not depend on the batch it rides in."""
 
     def act(obs: np.ndarray) -> np.ndarray:
         x = normalizer.normalize_obs(obs) if normalizer is not None else obs
-        actions, _ = model.predict(x, deterministic=True)
-        return scale_actions(np.asarray(actions, dtype=np.float64).reshape(obs.shape[0], 3), scale)
+        x = np.asarray(x).reshape(obs.shape[0], -1)
+        actions = []
+        for first in range(0, x.shape[0], FORWARD_ROWS):
+            block = np.zeros((FORWARD_ROWS, x.shape[1]), x.dtype)
+            rows = x[first : first + FORWARD_ROWS]
+            block[: len(rows)] = rows
+            a, _ = model.predict(block, deterministic=True)
+            actions.append(np.asarray(a, dtype=np.float64).reshape(FORWARD_ROWS, 3)[: len(rows)])
+        out = np.concatenate(actions) if actions else np.zeros((0, 3))
+        return scale_actions(out, scale)
 
     meta = meta or {}
     return Policy(name, controller, act, meta, config=own_config(meta))
