@@ -151,9 +151,12 @@ def profile_figure(stats: dict[str, Any], title: str = "Performance profiles ove
 
     fig, ax = plt.subplots(figsize=(7.0, 4.2), dpi=120)
     tau = np.array(stats["performance_profile"]["tau"])
-    for name, p in stats["performance_profile"]["policies"].items():
-        (line,) = ax.plot(tau, p["profile"], label=name, lw=1.6, drawstyle="steps-post")
-        ax.fill_between(tau, p["ci95"][0], p["ci95"][1], color=line.get_color(), alpha=0.15, lw=0, step="post")
+    colors = plt.get_cmap("tab10").colors
+    for i, (name, p) in enumerate(stats["performance_profile"]["policies"].items()):
+        # Ten colours, then the same colours dashed, then dotted: no two policies look alike.
+        color, style = colors[i % len(colors)], ("-", "--", ":")[i // len(colors) % 3]
+        ax.plot(tau, p["profile"], label=name, lw=1.6, ls=style, color=color, drawstyle="steps-post")
+        ax.fill_between(tau, p["ci95"][0], p["ci95"][1], color=color, alpha=0.15, lw=0, step="post")
     ax.set_xlabel("τ: fraction of the time limit ridden (and on track, on the reference)")
     ax.set_ylabel("fraction of episodes ridden ≥ τ")
     ax.set_ylim(0.0, 1.02)
