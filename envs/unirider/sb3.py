@@ -206,6 +206,11 @@ class StepInfo(dict):
         return dict.__ior__(self, other)
 
 
+#: The per-rider quantities ``get_attr`` reads from the simulation (name → the batch's reader),
+#: one value per rider; none can be set.
+RIDER_ATTRS = {"omega_ref": "omega_refs", "state": "states", "episode_steps": "episode_steps"}
+
+
 class IwaseAstromVecEnv(VecEnv):
     """``num_envs`` Iwase-Åström riders as an SB3 ``VecEnv`` (observation, action, reward and
     episode rules: :class:`unirider.env.IwaseAstromEnv`).
@@ -331,13 +336,9 @@ class IwaseAstromVecEnv(VecEnv):
         return super().seed(seed)
 
     def _rider_values(self, attr_name: str) -> np.ndarray | None:
-        if attr_name == "omega_ref":
-            return self._batch.omega_refs()
-        if attr_name == "state":
-            return self._batch.states()
-        if attr_name == "episode_steps":
-            return self._batch.episode_steps()
-        return None
+        """The per-rider quantity ``attr_name`` of ``RIDER_ATTRS`` over the riders, else None."""
+        reader = RIDER_ATTRS.get(attr_name)
+        return None if reader is None else getattr(self._batch, reader)()
 
     def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
         idx = list(self._get_indices(indices))
@@ -473,15 +474,15 @@ class MixtureVecEnv(VecEnv):
         idx = list(self._get_indices(indices))
         if attr_name == "task":
             return [self.tasks[i] for i in idx]
-        if attr_name in ("omega_ref", "state", "episode_steps"):
-            values = [v for p in self.parts for v in p.get_attr(attr_name)]
+        if attr_name in RIDER_ATTRS:
+            values = np.concatenate([p._rider_values(attr_name) for p in self.parts])
             return [values[i] for i in idx]
         value = getattr(self, attr_name)
         return [value for _ in idx]
 
     def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
         """Sets an attribute of this VecEnv (shared by every rider)."""
-        if attr_name in ("task", "omega_ref", "state", "episode_steps"):
+        if attr_name == "task" or attr_name in RIDER_ATTRS:
             raise AttributeError(f"{attr_name!r} is a per-rider quantity of the simulation and cannot be set")
         setattr(self, attr_name, value)
 
