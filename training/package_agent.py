@@ -163,19 +163,7 @@ def suite_front_matter(cfg: dict[str, Any], results: dict[str, Any]) -> str:
       name: success (95 % CI {lo:.3f}-{hi:.3f})
       verified: false
 """)
-    return f"""---
-library_name: stable-baselines3
-tags:
-- {env_id}
-- deep-reinforcement-learning
-- reinforcement-learning
-- stable-baselines3
-- unirider
-model-index:
-- name: {cfg["algo"].upper()}
-  results:
-{"".join(entries)}---
-"""
+    return model_index(cfg, "".join(entries))
 
 
 def suite_card_body(name: str, cfg: dict[str, Any], results: dict[str, Any]) -> str:
@@ -238,9 +226,10 @@ The files are pickles: load them only from a source you trust (`manifest.json` l
 """
 
 
-def front_matter(cfg: dict[str, Any], results: dict[str, Any]) -> str:
-    """The card's YAML front matter: library, tags and the model-index of its results."""
-    env_id, s = cfg["env_id"], results["summary"]
+def model_index(cfg: dict[str, Any], results_yaml: str) -> str:
+    """A card's YAML front matter: library, tags and the model-index holding ``results_yaml``
+    (its ``results`` entries, each ``  - task: …``)."""
+    env_id = cfg["env_id"]
     return f"""---
 library_name: stable-baselines3
 tags:
@@ -252,7 +241,16 @@ tags:
 model-index:
 - name: {cfg["algo"].upper()}
   results:
-  - task:
+{results_yaml}---
+"""
+
+
+def front_matter(cfg: dict[str, Any], results: dict[str, Any]) -> str:
+    """The card's YAML front matter: library, tags and the model-index of its results."""
+    env_id, s = cfg["env_id"], results["summary"]
+    return model_index(
+        cfg,
+        f"""  - task:
       type: reinforcement-learning
       name: reinforcement-learning
     dataset:
@@ -267,8 +265,8 @@ model-index:
       value: {s["survival_rate"]:.3f}
       name: survival (95 % CI {s["survival_ci95"][0]:.3f}-{s["survival_ci95"][1]:.3f})
       verified: false
-{tracking_metric(s) if cfg["task"] in SUCCESS else ""}---
-"""
+{tracking_metric(s) if cfg["task"] in SUCCESS else ""}""",
+    )
 
 
 def tracking_metric(s: dict[str, Any]) -> str:
