@@ -134,15 +134,18 @@ fn transient<'py>(
     let q0 = vector::<4>(q0, "q0")?;
     let qd0 = vector::<4>(qd0, "qd0")?;
     let start: [f64; 8] = std::array::from_fn(|i| if i < 4 { q0[i] } else { qd0[i - 4] });
-    let margins = OrbitOptions {
+    // The discretization is the orbit's (transient() takes its n and substeps from it).
+    let d = OrbitOptions::default();
+    let margins = options(
+        d.n,
+        d.substeps,
         pedal_min,
         saddle_min,
         cp_max,
         reach_max,
         cp_weight,
-        max_iterations: count(max_iterations, "max_iterations", 1, 10_000)?,
-        ..OrbitOptions::default()
-    };
+        max_iterations,
+    )?;
     let model = model_of(model)?;
     let (t, reached) = native(py, || {
         check_steps(steps)?; // before the orbit's solve, which takes seconds

@@ -293,9 +293,7 @@ impl Problem<'_> {
                 Err(e) => return Err(e),
             };
             let reduction_predicted = merit - predicted;
-            let converged = pt.max_defect <= DEFECT_TOLERANCE
-                && pt.max_violation <= 1e-9
-                && reduction_predicted <= OPTIMALITY_TOLERANCE * (1.0 + pt.objective.abs());
+            let converged = feasible && reduction_predicted <= OPTIMALITY_TOLERANCE * (1.0 + pt.objective.abs());
             if converged {
                 return Ok((pt, it));
             }
