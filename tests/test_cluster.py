@@ -11,7 +11,7 @@ import dataclasses
 import filecmp
 import importlib.util
 import json
-import select
+import queue
 import shutil
 import signal
 import subprocess
@@ -187,33 +187,48 @@ def running_a_chunk(node: Any) -> bool:
     return False
 
 
+#: Runs of the node-loss scenario before it counts as failed: a run can end before the victim is
+#: seen running a chunk after giving one back (the chunks are short, the timing the machine's).
+NODE_LOSS_TRIES = 3
+
+
 def test_a_node_lost_mid_run_loses_no_episode_and_counts_none_twice(ray_cluster, tmp_path):
-    victim = ray_cluster.add_node()
-    executor = cluster.RayExecutor(ray_cluster.address, chunk=8)
-    killed: dict[str, int] = {}
-
-    def kill_when_busy() -> None:
-        """Once the victim has given back a chunk and runs another, its processes die."""
-        deadline = time.monotonic() + 120
-        while time.monotonic() < deadline:
-            done = [c for r in executor.runs for c in r["chunks"]]
-            if any(c["node"] == victim.node_id for c in done) and running_a_chunk(victim):
-                killed["chunks_done"] = len(done)
-                ray_cluster.kill(victim)
-                return
-            time.sleep(0.02)
-
-    watcher = threading.Thread(target=kill_when_busy, daemon=True)
-    watcher.start()
     kwargs = {"episodes": 96, "config": {"time_limit": 8.0}, "progress": False, "quiet": True}
-    evaluate(["lqr"], out=tmp_path / "ray", num_threads=1, executor=executor, **kwargs)
-    watcher.join(5)
+    for attempt in range(NODE_LOSS_TRIES):
+        victim = ray_cluster.add_node()
+        executor = cluster.RayExecutor(ray_cluster.address, chunk=8)
+        killed: dict[str, Any] = {}
+
+        def kill_when_busy(victim: Any = victim, executor: Any = executor, killed: dict = killed) -> None:
+            """Once the victim has given back a chunk and runs another, its processes die."""
+            deadline = time.monotonic() + 120
+            try:
+                while time.monotonic() < deadline and not killed.get("run_over"):
+                    done = [c for r in executor.runs for c in r["chunks"]]
+                    if any(c["node"] == victim.node_id for c in done) and running_a_chunk(victim):
+                        killed["chunks_done"] = len(done)
+                        ray_cluster.kill(victim)
+                        return
+                    time.sleep(0.02)
+            except Exception as e:  # surfaced by the assertion below, not lost with the thread
+                killed["error"] = repr(e)
+
+        watcher = threading.Thread(target=kill_when_busy, daemon=True)
+        watcher.start()
+        out = tmp_path / f"ray-{attempt}"
+        evaluate(["lqr"], out=out, num_threads=1, executor=executor, **kwargs)
+        killed["run_over"] = True
+        watcher.join(5)
+        assert "error" not in killed, killed["error"]
+        if "chunks_done" in killed:
+            break
+        ray_cluster.kill(victim)  # the run ended first: inconclusive, and the next run's cluster is the session's
     assert 0 < killed.get("chunks_done", 0) < 12, "the victim died while chunks were still to run"
     evaluate(["lqr"], out=tmp_path / "local", **kwargs)
-    assert filecmp.cmp(tmp_path / "local" / "episodes_lqr.csv", tmp_path / "ray" / "episodes_lqr.csv", shallow=False)
-    lines = (tmp_path / "ray" / "episodes_lqr.csv").read_text().splitlines()[1:]
+    assert filecmp.cmp(tmp_path / "local" / "episodes_lqr.csv", out / "episodes_lqr.csv", shallow=False)
+    lines = (out / "episodes_lqr.csv").read_text().splitlines()[1:]
     assert sorted(int(line.split(",")[0]) for line in lines) == list(range(96))
-    chunks = json.loads((tmp_path / "ray" / "evaluation.json").read_text())["ray"]["runs"][0]["chunks"]
+    chunks = json.loads((out / "evaluation.json").read_text())["ray"]["runs"][0]["chunks"]
     assert [c["first"] for c in chunks] == list(range(0, 96, 8))
     assert victim.node_id in {c["node"] for c in chunks}, "the victim ran chunks before it died"
 
@@ -230,6 +245,21 @@ except KeyboardInterrupt:
     print("interrupted", flush=True)
     time.sleep(60)  # a driver that lives on (a notebook): its tasks must stop all the same
 """
+
+
+def said(stream: Any, line: str, within: float) -> bool:
+    """Whether ``stream`` gives the line ``line`` within ``within`` seconds (its other lines read
+    and dropped; a reader thread, since a buffered text stream hides lines from ``select``)."""
+    lines: queue.Queue[str] = queue.Queue()
+    threading.Thread(target=lambda: [lines.put(text.strip()) for text in stream], daemon=True).start()
+    deadline = time.monotonic() + within
+    while (left := deadline - time.monotonic()) > 0:
+        try:
+            if lines.get(timeout=left) == line:
+                return True
+        except queue.Empty:
+            return False
+    return False
 
 
 def test_ctrl_c_cancels_the_tasks(ray_cluster, tmp_path):
@@ -253,8 +283,9 @@ def test_ctrl_c_cancels_the_tasks(ray_cluster, tmp_path):
         assert busy() == ray_cluster.node_ids
         child.send_signal(signal.SIGINT)
         sent = time.monotonic()
-        assert select.select([child.stdout], [], [], 10)[0], "no word from the driver 10 s after Ctrl-C"
-        assert child.stdout.readline().strip() == "interrupted"
+        # Ray prints its own news to a driver's stdout too (a raylet of an earlier test that died):
+        # the driver's word is its line "interrupted", whatever Ray printed before it.
+        assert said(child.stdout, "interrupted", within=10.0), "no word from the driver 10 s after Ctrl-C"
         interrupted = time.monotonic() - sent
         while busy() and time.monotonic() - sent < 10:
             time.sleep(0.02)
