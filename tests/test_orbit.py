@@ -242,6 +242,29 @@ def test_the_planner_plans_around_the_orbit_lqr() -> None:
         control.MPC(15.0, nominal="orbit")
 
 
+def test_the_by_speed_planner_is_the_trim_lqrs_at_rest_and_the_orbit_lqrs_where_it_rides() -> None:
+    from unirider import IwaseAstromEnv
+
+    def ride(task: str, nominal: str, speeds: dict[str, float]) -> np.ndarray:
+        config = {"mpc_nominal": nominal, "mpc_horizon": 10, "mpc_samples": 4, **speeds}
+        env = IwaseAstromEnv(task=task, controller="mpc", config=config)
+        obs = [env.reset(seed=5)[0]]
+        for _ in range(40):
+            obs.append(env.step(np.zeros(3, np.float32))[0])
+        return np.array(obs)
+
+    rest, moving = {"speed_min": 0.0, "speed_max": 0.0}, {"speed_min": 1.0, "speed_max": 1.0}
+    assert np.array_equal(ride("ride", "by_speed", rest), ride("ride", "trim_lqr", rest))
+    assert np.array_equal(ride("ride", "by_speed", moving), ride("ride", "orbit_lqr", moving))
+    assert not np.array_equal(ride("ride", "trim_lqr", moving), ride("ride", "orbit_lqr", moving))
+    # `track` reaches 0 m/s, where there is no orbit: the orbit LQR's planner is refused there,
+    # the one by speed is not.
+    grid = {"speed_min": 0.0, "speed_max": 1.0, "speed_step": 1.0}
+    with pytest.raises(ValueError, match="orbits are solved for wheel speeds 1 to 100"):
+        IwaseAstromEnv(task="track", controller="mpc", config={"mpc_nominal": "orbit_lqr", **grid})
+    IwaseAstromEnv(task="track", controller="mpc", config={"mpc_nominal": "by_speed", **grid}).reset(seed=0)
+
+
 def test_cruise_without_an_orbit_at_a_speed_is_refused_naming_it() -> None:
     from unirider import IwaseAstromEnv
 

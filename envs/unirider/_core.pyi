@@ -99,7 +99,7 @@ class _Config(TypedDict, total=False):
     mpc_seed: int
     mpc_screen: bool
     mpc_clairvoyant: bool
-    mpc_nominal: Literal["trim_lqr", "orbit_lqr"]
+    mpc_nominal: Literal["trim_lqr", "orbit_lqr", "by_speed"]
     orbit_torque_scale: float
     bodies: dict[str, Any] | None
     observe_body: bool
@@ -253,7 +253,8 @@ class SplitLQR:
     ) -> tuple[NDArray[np.float32], None]: ...
 
 class MPC:
-    """Predictive sampling around the trim LQR, or with ``nominal="orbit_lqr"`` the orbit LQR
+    """Predictive sampling around the trim LQR, or with ``nominal="orbit_lqr"`` the orbit LQR, or
+    with ``nominal="by_speed"`` the trim LQR below 1 rad/s and the orbit LQR from there on
     (rust/unirider/src/control/mpc.rs)."""
 
     def __init__(

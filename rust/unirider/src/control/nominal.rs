@@ -2,7 +2,7 @@
 //! be asked for at any state of a rollout without stepping it, and the posture a plan's cost
 //! measures deviations from. A new nominal is one `impl Nominal` and one name in [`MpcNominal`].
 
-use super::orbit::OrbitOptions;
+use super::orbit::{OrbitOptions, ORBIT_SPEEDS};
 use super::orbit_lqr::{OrbitLqr, OrbitTuning};
 use super::trim_lqr::{AllocationTerms, TrimLqr};
 use super::Controller;
@@ -18,16 +18,24 @@ crate::named_enum! {
         TrimLqr = "trim_lqr",
         /// The orbit LQR (`orbit_lqr.rs`): the periodic orbit of the speed, human cadences.
         OrbitLqr = "orbit_lqr",
+        /// One nominal for every speed: the trim LQR below the slowest orbit (1 rad/s,
+        /// `orbit::ORBIT_SPEEDS`: standing still, and backwards), the orbit LQR from there on, so
+        /// a task whose speeds reach 0 (`balance`, `track`) is planned around orbits where it
+        /// rides.
+        BySpeed = "by_speed",
     }
 }
 
 impl MpcNominal {
     /// A fresh nominal of this kind for reference speed ω (gains from the shared cache), the
-    /// orbit LQR with firmness `orbit`.
+    /// orbit LQR with firmness `orbit`. `by_speed` picks by ω: the orbit LQR's errors above the
+    /// slowest orbit are its own.
     pub fn build(self, model: &Model, omega: f64, orbit: OrbitTuning) -> Result<Box<dyn Nominal>> {
         Ok(match self {
             MpcNominal::TrimLqr => Box::new(TrimLqr::new(model, omega)?),
             MpcNominal::OrbitLqr => Box::new(OrbitLqr::tuned(model, omega, &OrbitOptions::default(), orbit)?),
+            MpcNominal::BySpeed if omega < *ORBIT_SPEEDS.start() => MpcNominal::TrimLqr.build(model, omega, orbit)?,
+            MpcNominal::BySpeed => MpcNominal::OrbitLqr.build(model, omega, orbit)?,
         })
     }
 }
@@ -112,5 +120,38 @@ impl Nominal for OrbitLqr {
 
     fn boxed_nominal(&self) -> Box<dyn Nominal> {
         Box::new(self.clone())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::physics::params::Params;
+
+    /// `by_speed` is the trim LQR below the slowest orbit and the orbit LQR from there on: the
+    /// same postures and commands, so nothing it plans around is n/a at any task's speed.
+    #[test]
+    fn by_speed_is_the_trim_lqr_at_rest_and_the_orbit_lqr_where_orbits_are() {
+        let model = Model::new(Params::default()).unwrap();
+        let (q, qd) = ([0.0, -0.05, 0.02, 0.01], [2.0, 0.0, 0.0, 0.0]);
+        for (omega, like) in [
+            (0.0, MpcNominal::TrimLqr),
+            (-2.0, MpcNominal::TrimLqr),
+            (15.0, MpcNominal::OrbitLqr),
+        ] {
+            let mine = MpcNominal::BySpeed.build(&model, omega, OrbitTuning::DEFAULT).unwrap();
+            let theirs = like.build(&model, omega, OrbitTuning::DEFAULT).unwrap();
+            for theta_w in [0.0, 1.0, 4.0] {
+                assert_eq!(mine.posture(theta_w), theirs.posture(theta_w), "ω = {omega}");
+            }
+            assert_eq!(
+                mine.torque(&model, &q, &qd, 0.1),
+                theirs.torque(&model, &q, &qd, 0.1),
+                "ω = {omega}"
+            );
+        }
+        // Above the orbits the orbit LQR refuses the speed, and the orbit LQR alone refuses rest.
+        assert!(MpcNominal::BySpeed.build(&model, 150.0, OrbitTuning::DEFAULT).is_err());
+        assert!(MpcNominal::OrbitLqr.build(&model, 0.0, OrbitTuning::DEFAULT).is_err());
     }
 }

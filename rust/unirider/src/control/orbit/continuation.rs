@@ -15,6 +15,9 @@ use crate::physics::dynamics::NU;
 use crate::physics::kinematics::{idx, NQ};
 use crate::physics::model::Model;
 
+/// The wheel speeds (rad/s) orbits are solved at: below, the trims are the ride.
+pub const ORBIT_SPEEDS: std::ops::RangeInclusive<f64> = 1.0..=100.0;
+
 /// The lowest ω the trims serve as a first guess at; faster orbits continue from slower ones.
 const TRIM_SEED_MAX: f64 = 8.0;
 /// The largest speed increment of one continuation step [rad/s].
@@ -115,7 +118,7 @@ fn ladder_below(omega: f64) -> Option<f64> {
 /// false: the margins cannot be met at this speed); an error means no orbit could be evaluated.
 pub fn orbit(model: &Model, omega: f64, o: &OrbitOptions) -> Result<Arc<Orbit>> {
     check_finite("omega", &[omega])?;
-    if !(1.0..=100.0).contains(&omega) {
+    if !ORBIT_SPEEDS.contains(&omega) {
         return Err(Error::Input(format!(
             "omega = {omega} rad/s: orbits are solved for wheel speeds 1 to 100 rad/s (below that the \
              trims are the ride: use the trim LQR)"

@@ -215,8 +215,9 @@ env_config! {
         /// The planner knows the episode's future: its rollouts apply the pushes to come and
         /// follow the reference speed's changes to come (for the suite's ceiling; no rider knows them).
         mpc_clairvoyant: bool ["–", None] = MpcSettings::DEFAULT.clairvoyant,
-        /// The feedback the planner's plans are residuals on: "trim_lqr" or "orbit_lqr"
-        /// (cruise's default: the trim LQR does not ride its speeds).
+        /// The feedback the planner's plans are residuals on: "trim_lqr", "orbit_lqr" (cruise's
+        /// default: the trim LQR does not ride its speeds) or "by_speed" (the trim LQR below
+        /// 1 rad/s, the orbit LQR from there on).
         mpc_nominal: MpcNominal ["–", None] = MpcSettings::DEFAULT.nominal,
         /// The orbit LQR's firmness (`controller = "orbit_lqr"`, and the planner's nominal):
         /// its Bryson torque scales times this; larger is firmer feedback. The paper task's
