@@ -127,6 +127,44 @@ def test_randomized_bodies_are_bit_identical_across_thread_counts():
     assert len(heights) >= 2 and len(masses) >= 2, (heights, masses)
 
 
+def test_a_bodys_controller_is_built_when_first_ridden_and_rides_as_it_would_among_others():
+    # Riders 4-7 alone build their (body, speed) pairs' orbit LQRs in another order, on another
+    # thread count, than among riders 0-7: their episodes are the same bit for bit.
+    config = {"bodies": BODIES, "speed_min": 1.0, "speed_max": 1.5, "speed_step": 0.25, "controller": "orbit_lqr"}
+
+    def ride(first: int, n: int, threads: int) -> list[np.ndarray]:
+        batch = Batch(n, "ride", seed=5, first_rider=first, num_threads=threads, config=config)
+        batch.reset(seed=3)
+        rows = [batch.obs.copy()]
+        for _ in range(60):
+            batch.step(np.zeros((n, 3)))
+            rows.append(batch.obs.copy())
+        return rows
+
+    among, alone = ride(0, 8, 2), ride(4, 4, 1)
+    for a, b in zip(among, alone, strict=True):
+        assert np.array_equal(a[4:], b)
+
+
+def test_a_controller_that_cannot_be_built_fails_the_reset_that_needs_it_naming_it():
+    # Thighs of 60 N·m have no orbit at 5 m/s: the batch is made (only the speeds are checked
+    # then), the reset that needs that orbit LQR is refused, and nothing steps until a reset works.
+    weak = Batch(
+        2,
+        "ride",
+        seed=0,
+        params={"tau_t_max": 60.0},
+        config={"speed_min": 5.0, "speed_max": 5.0, "controller": "orbit_lqr"},
+    )
+    with pytest.raises(ValueError, match=r'controller "orbit_lqr" at ω = 22.222 rad/s: .*no feasible orbit'):
+        weak.reset(seed=0)
+    with pytest.raises(ValueError, match="call reset"):
+        weak.step(np.zeros((2, 3)))
+    # A speed without orbits at all is refused when the batch is made, as before.
+    with pytest.raises(ValueError, match="orbits are solved for wheel speeds 1 to 100"):
+        Batch(1, "balance", seed=0, config={"controller": "orbit_lqr"})
+
+
 def test_each_rider_is_observed_and_informed_by_its_own_body():
     b = bodies_batch(12, 1)
     b.reset(seed=0)

@@ -5,7 +5,7 @@
 
 use super::mpc::{Mpc, MpcSettings};
 use super::muscle_lqr::{MuscleLag, MuscleLqr};
-use super::orbit::OrbitOptions;
+use super::orbit::{check_speed, OrbitOptions};
 use super::orbit_lqr::OrbitLqr;
 use super::split_lqr::SplitLqr;
 use super::trim_lqr::TrimLqr;
@@ -50,6 +50,22 @@ impl ControllerKind {
             ControllerKind::OrbitLqr => Box::new(OrbitLqr::tuned(model, omega, &OrbitOptions::default(), mpc.orbit)?),
             ControllerKind::MuscleLqr => Box::new(MuscleLqr::with_lag(model, omega, muscles)?),
         })
+    }
+
+    /// What [`ControllerKind::controller`] refuses without building anything: a controller on
+    /// an orbit (the orbit LQR, the planner around it) at a speed where no orbit is solved. A
+    /// batch checks every speed of its grid so when it is made and builds a controller when a
+    /// rider first needs it (`env/shared.rs`).
+    pub fn check_speed(self, omega: f64, mpc: &MpcSettings) -> Result<()> {
+        let on_orbit = match self {
+            ControllerKind::OrbitLqr => true,
+            ControllerKind::Mpc => mpc.nominal.needs_orbit(omega),
+            ControllerKind::TrimLqr | ControllerKind::SplitLqr | ControllerKind::MuscleLqr => false,
+        };
+        if on_orbit {
+            check_speed(omega)?;
+        }
+        Ok(())
     }
 }
 

@@ -34,9 +34,18 @@ impl MpcNominal {
         Ok(match self {
             MpcNominal::TrimLqr => Box::new(TrimLqr::new(model, omega)?),
             MpcNominal::OrbitLqr => Box::new(OrbitLqr::tuned(model, omega, &OrbitOptions::default(), orbit)?),
-            MpcNominal::BySpeed if omega < *ORBIT_SPEEDS.start() => MpcNominal::TrimLqr.build(model, omega, orbit)?,
+            MpcNominal::BySpeed if !self.needs_orbit(omega) => MpcNominal::TrimLqr.build(model, omega, orbit)?,
             MpcNominal::BySpeed => MpcNominal::OrbitLqr.build(model, omega, orbit)?,
         })
+    }
+
+    /// Whether this nominal at ω is the orbit LQR, which needs the orbit of ω.
+    pub fn needs_orbit(self, omega: f64) -> bool {
+        match self {
+            MpcNominal::TrimLqr => false,
+            MpcNominal::OrbitLqr => true,
+            MpcNominal::BySpeed => omega >= *ORBIT_SPEEDS.start(),
+        }
     }
 }
 

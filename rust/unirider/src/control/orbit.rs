@@ -41,7 +41,7 @@ mod sqp;
 mod step;
 mod transient;
 
-pub use continuation::{orbit, orbit_continued, orbit_from_trims, ORBIT_SPEEDS};
+pub use continuation::{check_speed, orbit, orbit_continued, orbit_from_trims, ORBIT_SPEEDS};
 pub use options::OrbitOptions;
 pub use result::{Orbit, DEFECT_TOLERANCE};
 pub use transient::{check_steps, transient, Transient, MAX_TRANSIENT_STEPS};

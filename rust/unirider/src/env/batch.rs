@@ -31,7 +31,8 @@ pub struct Batch {
     autoreset: Autoreset,
     first_rider: u64,
     num_threads: usize,
-    /// A step or reset was interrupted part-way: riders are at different times.
+    /// A step or reset stopped part-way (interrupted, or a controller could not be built):
+    /// riders are at different times.
     interrupted: bool,
     /// Steps take riders four at a time through SIMD lanes ([`Batch::set_lanes`]).
     lanes: bool,
@@ -171,8 +172,9 @@ impl Batch {
 
     /// Runs `f` on every rider with its rows of the buffers and of `actions` (3 per rider),
     /// chunk by chunk with an interrupt poll before each (and before each rider). Interrupted
-    /// after `f` ran on any rider, the riders are at different times: the batch then refuses to
-    /// step until a full reset.
+    /// after `f` ran on any rider, or failed on one (a controller that cannot be built, which
+    /// leaves its rider part-way), the riders are at different times: the batch then refuses
+    /// to step until a full reset.
     fn for_each<W: Work>(&mut self, actions: &[f64], out: &mut Outputs, work: W) -> Result<()> {
         let (n, w) = (self.riders.len(), self.obs_size());
         let chunk = self.chunk_len();
@@ -198,7 +200,7 @@ impl Batch {
             let min_len = ((end - start) / (4 * self.num_threads.max(1))).max(1);
             let (ran, result) = rows.run(&self.shared, self.pool.as_ref(), min_len, &work);
             if let Err(e) = result {
-                self.interrupted |= start > 0 || ran > 0;
+                self.interrupted |= start > 0 || ran > 0 || e != Error::Interrupted;
                 return Err(e);
             }
             start = end;
@@ -244,7 +246,7 @@ impl Batch {
                     Seeds::One(s) => rider.reseed(s, first + i as u64),
                     Seeds::PerRider(list) => rider.reseed(list[i], first + i as u64),
                 }
-                rider.reset(sh, slot.obs, Some(slot.info));
+                rider.reset(sh, slot.obs, Some(slot.info))?;
                 *slot.reward = 0.0;
                 *slot.terminated = false;
                 *slot.truncated = false;
@@ -274,8 +276,8 @@ impl Batch {
         }
         if self.interrupted {
             return Err(Error::Input(
-                "an earlier step or reset was interrupted part-way, so the riders are at different \
-                 times: call reset() (all riders) first"
+                "an earlier step or reset was interrupted part-way (or failed), so the riders are at \
+                 different times: call reset() (all riders) first"
                     .into(),
             ));
         }
@@ -297,7 +299,7 @@ impl Batch {
             out,
             each_rider(|sh, _, rider, action, slot, term_obs| {
                 if mode == Autoreset::NextStep && rider.needs_reset {
-                    rider.reset(sh, slot.obs, Some(slot.info));
+                    rider.reset(sh, slot.obs, Some(slot.info))?;
                     *slot.reward = 0.0;
                     *slot.terminated = false;
                     *slot.truncated = false;
@@ -307,7 +309,7 @@ impl Batch {
                 rider.step(sh, action, &mut slot)?;
                 if mode == Autoreset::SameStep && rider.needs_reset {
                     term_obs.copy_from_slice(slot.obs);
-                    rider.reset(sh, slot.obs, None);
+                    rider.reset(sh, slot.obs, None)?;
                 }
                 Ok(())
             }),

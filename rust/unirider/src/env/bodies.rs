@@ -3,9 +3,10 @@
 //! own random stream.
 //!
 //! The grid is what keeps a new body per episode cheap: every body of it is prepared once, when
-//! the batch is made (its parameters, trim tables and controllers, `shared.rs`), so a reset only
-//! picks one. A finer grid costs construction time and memory, not stepping time (README,
-//! "Riders as data").
+//! the batch is made (its parameters and trim tables, `shared.rs`), so a reset only picks one;
+//! a body's in-batch controller of a speed is built when a rider first rides that pair (an orbit
+//! LQR's orbit takes a second). A finer grid costs construction time and memory, not stepping
+//! time (README, "Riders as data").
 //!
 //! [`EnvConfig`]: crate::env::task::EnvConfig
 

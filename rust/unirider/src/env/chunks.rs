@@ -40,7 +40,8 @@ impl Rows<'_> {
     /// threads too): in order on this thread without a pool, else on the pool in pieces of at
     /// least `min_len` riders. Each rider reads and writes only its own rows, so the split
     /// changes nothing in the results. Returns on how many riders `f` ran, and the first error:
-    /// `f` fails only when interrupted, before changing its rider.
+    /// `f` fails when interrupted, before changing its rider, or where a controller its rider
+    /// needs cannot be built.
     pub(crate) fn run<W: Work>(
         self,
         sh: &Shared,
@@ -93,7 +94,8 @@ impl Rows<'_> {
     /// at their end states together in lanes, then each rider's step end, reward and outputs
     /// (and same-step reset). Returns on how
     /// many riders it ran, and the first error: a command fails only when interrupted, before
-    /// changing its rider, and the riders before it in the group are stepped first.
+    /// changing its rider, and the riders before it in the group are stepped first; a step's
+    /// end or a reset fails where a controller it needs cannot be built.
     fn step_in_lanes(self, sh: &Shared, mode: Autoreset) -> (usize, Result<()>) {
         let w = self.width;
         let n = self.riders.len();
@@ -109,7 +111,7 @@ impl Rows<'_> {
                             sh,
                             &mut self.obs[k * w..(k + 1) * w],
                             Some(&mut self.info[k * INFO_SIZE..(k + 1) * INFO_SIZE]),
-                        );
+                        )?;
                         self.reward[k] = 0.0;
                         self.terminated[k] = false;
                         self.truncated[k] = false;
@@ -137,10 +139,17 @@ impl Rows<'_> {
                     terminated: &mut self.terminated[k],
                     truncated: &mut self.truncated[k],
                 };
-                rider.finish_step(sh, command, sub, end.as_ref(), &mut slot);
-                if mode == Autoreset::SameStep && rider.needs_reset {
-                    self.terminal_obs[k * w..(k + 1) * w].copy_from_slice(slot.obs);
-                    rider.reset(sh, slot.obs, None);
+                let finished = rider
+                    .finish_step(sh, command, sub, end.as_ref(), &mut slot)
+                    .and_then(|()| {
+                        if mode == Autoreset::SameStep && rider.needs_reset {
+                            self.terminal_obs[k * w..(k + 1) * w].copy_from_slice(slot.obs);
+                            rider.reset(sh, slot.obs, None)?;
+                        }
+                        Ok(())
+                    });
+                if let Err(e) = finished {
+                    return (k, Err(e));
                 }
             }
             if let Some((k, e)) = failure {

@@ -4,7 +4,7 @@
 //! its model, its speed grid and trim tables, its actuation (limits and pedal rule), its weight
 //! and its in-batch controllers.
 
-use std::sync::Arc;
+use std::sync::{Arc, OnceLock};
 
 use rayon::prelude::*;
 
@@ -60,9 +60,10 @@ pub struct BodyCell {
     pub actuation: Actuation,
     /// Total weight W of rider and unicycle (N): forces are observed and penalised per W.
     pub weight: f64,
-    /// The in-batch controller of each grid speed, never reset: a rider starts an episode with
-    /// a clone (empty without a controller).
-    pub controllers: Vec<Box<dyn Controller>>,
+    /// The in-batch controller of each grid speed ([`BodyCell::controller`]), built when a rider
+    /// first needs it and never reset: a rider starts an episode with a clone.
+    controllers: Vec<OnceLock<Box<dyn Controller>>>,
+    kind: Option<ControllerKind>,
 }
 
 impl BodyCell {
@@ -82,22 +83,15 @@ impl BodyCell {
                 .collect::<Result<Vec<_>>>()?,
             _ => Vec::new(),
         };
-        let mpc = cfg.mpc_settings();
-        let lag = MuscleLag {
-            activation: cfg.muscle_activation_time,
-            deactivation: cfg.muscle_deactivation_time,
-        };
-        let controllers = match kind {
-            None => Vec::new(),
-            Some(kind) => omegas
-                .iter()
-                .map(|&w| {
-                    interrupt::poll()?;
-                    kind.controller(&model, w, &mpc, lag)
-                        .map_err(|e| e.within(format_args!("controller {:?} at ω = {w:.3} rad/s", kind.name())))
-                })
-                .collect::<Result<Vec<_>>>()?,
-        };
+        // Only the speeds are checked here: a batch of 36 bodies and 21 speeds whose episodes
+        // ride a hundred of those pairs would otherwise solve 756 orbits for the orbit LQR.
+        if let Some(kind) = kind {
+            let mpc = cfg.mpc_settings();
+            for &w in &omegas {
+                kind.check_speed(w, &mpc).map_err(|e| within_controller(e, kind, w))?;
+            }
+        }
+        let controllers = omegas.iter().map(|_| OnceLock::new()).collect();
         let muscle = (cfg.actuator == Actuator::Muscle)
             .then(|| MuscleDynamics::new(cfg.muscle_activation_time, cfg.muscle_deactivation_time, cfg.physics_dt));
         let actuation = Actuation {
@@ -113,8 +107,38 @@ impl BodyCell {
             actuation,
             weight,
             controllers,
+            kind,
         })
     }
+
+    /// The in-batch controller of grid speed `grid` (None without one), built on first use
+    /// from the shared caches: the same controller whenever and on whichever thread it is
+    /// built (the orbits' fixed ladder makes them independent of what was solved before), so a
+    /// batch's results do not depend on which rider needed it first. Errors where it cannot be
+    /// built (an orbit the margins cannot meet for this body), or when interrupted.
+    pub fn controller(&self, cfg: &EnvConfig, grid: usize) -> Result<Option<&dyn Controller>> {
+        let Some(kind) = self.kind else {
+            return Ok(None);
+        };
+        let slot = &self.controllers[grid];
+        if slot.get().is_none() {
+            interrupt::poll()?;
+            let w = self.grid.omegas[grid];
+            let lag = MuscleLag {
+                activation: cfg.muscle_activation_time,
+                deactivation: cfg.muscle_deactivation_time,
+            };
+            let built = kind
+                .controller(&self.model, w, &cfg.mpc_settings(), lag)
+                .map_err(|e| within_controller(e, kind, w))?;
+            let _ = slot.set(built); // two riders may build it at once: equal, the first is kept
+        }
+        Ok(slot.get().map(|c| &**c))
+    }
+}
+
+fn within_controller(e: Error, kind: ControllerKind, omega: f64) -> Error {
+    e.within(format_args!("controller {:?} at ω = {omega:.3} rad/s", kind.name()))
 }
 
 /// How closely a start orbit must close [rad, rad/s]. Its states are where episodes start,

@@ -18,6 +18,18 @@ use crate::physics::model::Model;
 /// The wheel speeds (rad/s) orbits are solved at: below, the trims are the ride.
 pub const ORBIT_SPEEDS: std::ops::RangeInclusive<f64> = 1.0..=100.0;
 
+/// Refuses a wheel speed outside [`ORBIT_SPEEDS`] as [`orbit`] does, without solving anything.
+pub fn check_speed(omega: f64) -> Result<()> {
+    check_finite("omega", &[omega])?;
+    if !ORBIT_SPEEDS.contains(&omega) {
+        return Err(Error::Input(format!(
+            "omega = {omega} rad/s: orbits are solved for wheel speeds 1 to 100 rad/s (below that the \
+             trims are the ride: use the trim LQR)"
+        )));
+    }
+    Ok(())
+}
+
 /// The lowest ω the trims serve as a first guess at; faster orbits continue from slower ones.
 const TRIM_SEED_MAX: f64 = 8.0;
 /// The largest speed increment of one continuation step [rad/s].
@@ -117,13 +129,7 @@ fn ladder_below(omega: f64) -> Option<f64> {
 /// result independent of what was asked before. The orbit may be infeasible (`feasible`
 /// false: the margins cannot be met at this speed); an error means no orbit could be evaluated.
 pub fn orbit(model: &Model, omega: f64, o: &OrbitOptions) -> Result<Arc<Orbit>> {
-    check_finite("omega", &[omega])?;
-    if !ORBIT_SPEEDS.contains(&omega) {
-        return Err(Error::Input(format!(
-            "omega = {omega} rad/s: orbits are solved for wheel speeds 1 to 100 rad/s (below that the \
-             trims are the ride: use the trim LQR)"
-        )));
-    }
+    check_speed(omega)?;
     o.validate(model)?;
     ORBITS.get_or_build(
         cache::key(model, &[o.key().as_slice(), &[omega]].concat()),

@@ -74,8 +74,9 @@ impl Rider {
         fallback.expect("at least one draw")
     }
 
-    /// Starts an episode; writes the observation (and the info when given).
-    pub fn reset(&mut self, sh: &Shared, obs: &mut [f32], info: Option<&mut [f64]>) {
+    /// Starts an episode; writes the observation (and the info when given). Fails only where
+    /// the in-batch controller of its speed cannot be built (or is interrupted building).
+    pub fn reset(&mut self, sh: &Shared, obs: &mut [f32], info: Option<&mut [f64]>) -> Result<()> {
         let (s, tau0) = self.draw_start(sh);
         self.state = s;
         self.steps = 0;
@@ -91,7 +92,7 @@ impl Rider {
             Some(_) => Muscles::steady(&std::array::from_fn(|k| (tau0[k] / tau_max[k]).clamp(-1.0, 1.0))),
             None => Muscles::default(),
         };
-        self.start_controller(sh);
+        self.start_controller(sh)?;
         self.episode = EpisodeAccumulator::default();
         self.episode
             .sample(&s.q, self.reference_posture(sh, s.q[idx::TH_W])[idx::TH_S]);
@@ -111,6 +112,7 @@ impl Rider {
             [row.tau_cmd_b, row.tau_cmd_tL, row.tau_cmd_tR] = tau0;
             row.write(info);
         }
+        Ok(())
     }
 
     /// The push after `previous` (the episode's first when None), three uniforms from the
@@ -128,28 +130,29 @@ impl Rider {
 
     /// At the end of a step, the reference speed's next move if one is due (and the next
     /// change drawn once this one is complete).
-    pub(super) fn advance_speed(&mut self, sh: &Shared) {
+    pub(super) fn advance_speed(&mut self, sh: &Shared) -> Result<()> {
         let Some(mut change) = self.speed_change else {
-            return;
+            return Ok(());
         };
         let (to, done) = change.advance(self.steps, self.grid);
         if let Some(grid) = to {
-            self.change_speed(sh, grid);
+            self.change_speed(sh, grid)?;
         }
         self.speed_change = if done { self.draw_speed_change(sh) } else { Some(change) };
+        Ok(())
     }
 
     /// Moves the reference to grid speed `grid`: the wheel-angle reference θw0 + ω_ref t stays
     /// continuous (θw0 is shifted), and the in-batch controller becomes the new speed's,
     /// restarted with that reference (the trim LQR so follows its schedule along the reference).
-    pub(super) fn change_speed(&mut self, sh: &Shared, grid: usize) {
+    pub(super) fn change_speed(&mut self, sh: &Shared, grid: usize) -> Result<()> {
         let t = self.time(&sh.cfg);
         let reference = self.theta_w0 + self.omega_ref * t;
         self.grid = grid;
         self.omega_ref = self.cell(sh).grid.omegas[grid];
         self.theta_w0 = reference - self.omega_ref * t;
         self.q0[idx::TH_W] = self.theta_w0;
-        self.start_controller(sh);
+        self.start_controller(sh)
     }
 
     /// A push of `impulse` N·s (+ forward) on the upper body from the next step on, held over
@@ -174,14 +177,17 @@ impl Rider {
                 speeds.join(", ")
             )));
         };
-        self.change_speed(sh, grid);
-        Ok(())
+        self.change_speed(sh, grid)
     }
 
-    pub(super) fn start_controller(&mut self, sh: &Shared) {
-        self.controller = self.cell(sh).controllers.get(self.grid).map(|c| c.boxed_clone());
+    /// The in-batch controller of the rider's speed, restarted from its start (none where the
+    /// cell's cannot be built: the error says why).
+    pub(super) fn start_controller(&mut self, sh: &Shared) -> Result<()> {
+        self.controller = None;
+        self.controller = self.cell(sh).controller(&sh.cfg, self.grid)?.map(|c| c.boxed_clone());
         if let Some(c) = self.controller.as_mut() {
             c.reset(self.q0);
         }
+        Ok(())
     }
 }

@@ -162,7 +162,6 @@ impl Rider {
         self.muscles = s.muscles;
         self.push = s.push;
         self.speed_change = s.speed_change;
-        self.start_controller(sh);
-        Ok(())
+        self.start_controller(sh)
     }
 }
