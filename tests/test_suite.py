@@ -137,3 +137,30 @@ def test_the_orbit_lqr_is_n_a_where_it_cannot_ride_and_any_other_error_still_sto
         cannot_ride(baseline("zero"), "balance", 0, {}, error)
     with pytest.raises(ValueError, match="something else"):
         cannot_ride(baseline("lqr"), "balance", 0, {}, error)
+
+
+def test_a_named_planner_rides_with_its_settings_and_the_one_by_speed_is_the_plain_one_at_rest():
+    from unirider.evaluation.agents import load_policy
+    from unirider.evaluation.metrics import evaluate_policy
+    from unirider.evaluation.policies import ridden_config
+    from unirider.evaluation.suite import SUITE_REFERENCES
+
+    assert [load_policy(r).name for r in SUITE_REFERENCES] == list(SUITE_REFERENCES)
+    planner = load_policy("mpc_by_speed")
+    assert (planner.controller, planner.config, planner.spec) == ("mpc", {"mpc_nominal": "by_speed"}, "mpc_by_speed")
+
+    # At rest its nominal is the trim LQR: plain mpc's episodes, bit for bit; riding, the orbit LQR's plans.
+    def returns(name: str, task: str, config: dict) -> list[float]:
+        return evaluate_policy(load_policy(name), task, 2, 0, 1, {"time_limit": 1.0, **config}, None, False)[1].column(
+            "return"
+        )
+
+    assert returns("mpc_by_speed", "balance", {}) == returns("mpc", "balance", {})
+    one_speed = {"speed_min": 1.0, "speed_max": 1.0}
+    assert returns("mpc_by_speed", "ride", one_speed) == returns("mpc_orbit", "ride", one_speed)
+    assert returns("mpc_by_speed", "ride", one_speed) != returns("mpc", "ride", one_speed)
+    # An evaluation that sets one of its settings otherwise is refused, naming it; so is an unknown name.
+    with pytest.raises(ValueError, match="mpc_nominal"):
+        ridden_config(planner, {"mpc_nominal": "trim_lqr"})
+    with pytest.raises(ValueError, match="mpc_by_speed"):
+        load_policy("mpc_bogus")

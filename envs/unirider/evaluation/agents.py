@@ -46,11 +46,13 @@ from unirider.env import scale_actions
 from unirider.evaluation.outputs import MANIFEST, ManifestError, read_manifest, verify_files
 from unirider.evaluation.policies import (
     BASELINES,
+    PLANNERS,
     Policy,
     agent_policy,
     baseline,
     is_baseline,
     own_config,
+    planner,
     residual_controller,
 )
 from unirider.rllib import require_ray
@@ -413,7 +415,7 @@ def load_shipped(name: str, trust: bool = False) -> Policy:
 
 def load_policy(spec: str, trust: bool = False) -> Policy:
     """A baseline (``trim_lqr``, ``split_lqr``, ``mpc``, ``orbit_lqr``, ``zero``, or an older
-    name: ``policies.canonical``), ``agent:<name>`` (a shipped agent,
+    name: ``policies.canonical``), a named planner (``policies.PLANNERS``), ``agent:<name>`` (a shipped agent,
     ``load_shipped``), the path of a trained SB3 model (``.zip``; see ``load_agent``) or an
     RLlib run folder or checkpoint (``load_rllib_agent``)."""
     if not spec.strip():
@@ -422,6 +424,8 @@ def load_policy(spec: str, trust: bool = False) -> Policy:
         )
     if is_baseline(spec):
         return baseline(spec)
+    if spec in PLANNERS:
+        return planner(spec)
     if spec.startswith(AGENT_PREFIX):
         policy = load_shipped(spec[len(AGENT_PREFIX) :], trust)
     elif spec.endswith(".zip") or Path(spec).is_file():
@@ -435,7 +439,8 @@ def load_policy(spec: str, trust: bool = False) -> Policy:
         policy = load_rllib_agent(spec, trust)
     else:
         raise ValueError(
-            f"unknown policy {spec!r}: use {', '.join(BASELINES)}, agent:NAME, PATH.zip or an RLlib run folder"
+            f"unknown policy {spec!r}: use {', '.join(BASELINES)}, a planner ({', '.join(PLANNERS)}), agent:NAME, "
+            "PATH.zip or an RLlib run folder"
         )
     policy.spec, policy.trust = spec, trust
     return policy
@@ -447,7 +452,7 @@ def agent_files(spec: str) -> tuple[Path, list[Path]] | None:
     needs to load the same agent through the same checks (``unirider.evaluation.cluster``).
     None where the spec needs no files: a baseline, a shipped agent (every installation has
     those)."""
-    if is_baseline(spec) or spec.startswith(AGENT_PREFIX):
+    if is_baseline(spec) or spec in PLANNERS or spec.startswith(AGENT_PREFIX):
         return None
     path = Path(spec).absolute()
     if path.is_dir():

@@ -42,7 +42,7 @@ import numpy as np
 from unirider.evaluation.agents import load_policy
 from unirider.evaluation.metrics import evaluate_policy
 from unirider.evaluation.outputs import claim_out, json_text, write_files
-from unirider.evaluation.policies import Policy, canonical, ridden_config
+from unirider.evaluation.policies import PLANNERS, Policy, canonical, ridden_config
 from unirider.evaluation.push_curve import IMPULSES
 from unirider.evaluation.rollouts import add_progress_arg, episode_batch, run_episodes
 from unirider.evaluation.streams import add_stream_args, check_episodes, chosen_seed, int_at_least
@@ -72,19 +72,17 @@ def task_config(task: str, bodies: dict[str, Any] | None = SUITE_BODIES) -> dict
 #: Each task's success of an episode (the episode row's column): survived, and on ``track``
 #: also followed the reference (``metrics.tracking_lost``).
 SUCCESS = {"track": "tracked"}
-#: The references: name → (baseline, configuration on top of the task's). The planner's
-#: larger budgets: a longer horizon and more samples, and plans around the orbit LQR; and the
-#: clairvoyant planner (``mpc_clairvoyant``), told each episode's future by the environment: its
-#: rollouts apply the pushes to come and follow the reference speed's changes to come (no rider
-#: knows them: it asks whether an episode can be ridden at all), at ``mpc_long``'s budget.
+#: The references: name → (baseline, configuration on top of the task's): the baselines, and
+#: the named planners (``policies.PLANNERS``: plans around the nominal of each speed or the
+#: orbit LQR, a longer horizon and more samples, and the clairvoyant planner, told each
+#: episode's future by the environment: its rollouts apply the pushes to come and follow the
+#: reference speed's changes to come, at ``mpc_long``'s budget).
 REFERENCES: dict[str, tuple[str, dict[str, Any]]] = {
     "trim_lqr": ("trim_lqr", {}),
     "split_lqr": ("split_lqr", {}),
     "orbit_lqr": ("orbit_lqr", {}),
     "mpc": ("mpc", {}),
-    "mpc_orbit": ("mpc", {"mpc_nominal": "orbit_lqr"}),
-    "mpc_long": ("mpc", {"mpc_horizon": 60, "mpc_samples": 128}),
-    "mpc_clairvoyant": ("mpc", {"mpc_clairvoyant": True, "mpc_horizon": 60, "mpc_samples": 128}),
+    **{name: ("mpc", settings) for name, settings in PLANNERS.items()},
 }
 #: The table shipped with the package (the suite's test stream, held-out bodies).
 SHIPPED = Path(__file__).with_name("ceiling.json")

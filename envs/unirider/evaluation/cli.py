@@ -55,7 +55,7 @@ from unirider.evaluation.agents import limit_torch_threads, load_all
 from unirider.evaluation.compare import COMPARISON_FILES, compare, comparison_files, from_rows, markdown
 from unirider.evaluation.metrics import EpisodeRows, evaluate_policy
 from unirider.evaluation.outputs import claim_out, json_text, safe_name, staged_files, write_into
-from unirider.evaluation.policies import BASELINES, Policy, find_name, is_baseline, ridden_config
+from unirider.evaluation.policies import BASELINES, PLANNERS, Policy, find_name, is_baseline, ridden_config
 from unirider.evaluation.recording import (
     DEFAULT_EPISODES,
     EpisodeRecording,
@@ -299,8 +299,9 @@ def parser(prog: str = "python -m unirider.evaluation") -> argparse.ArgumentPars
     ap.add_argument(
         "--policy",
         action="append",
-        help=f"{', '.join(BASELINES)}, agent:NAME (shipped: unirider.agents.list()), PATH.zip (SB3) or an RLlib "
-        f"run folder (repeatable; default: {' and '.join(DEFAULT_POLICIES)})",
+        help=f"{', '.join(BASELINES)}, a named planner ({', '.join(PLANNERS)}), agent:NAME (shipped: "
+        f"unirider.agents.list()), PATH.zip (SB3) or an RLlib run folder (repeatable; default: "
+        f"{' and '.join(DEFAULT_POLICIES)})",
     )
     ap.add_argument("--task", default="ride", choices=unirider.TASKS)
     ap.add_argument("--episodes", type=int_at_least(1), default=100, help="episodes per policy (>= 1)")

@@ -50,6 +50,19 @@ OWN_SETTINGS = ("actuator",)
 #: The baselines made for a body other than the default one: their own settings.
 BASELINE_CONFIGS: dict[str, dict[str, Any]] = {"muscle_lqr": {"actuator": "muscle"}}
 
+#: The planner under named settings (its ``Policy.config``, on top of the evaluation's): the
+#: suite's reference planner and the ceiling's larger budgets, by name wherever a policy is
+#: loaded (``agents.load_policy``). Plain ``mpc`` plans around the trim LQR (the orbit LQR on
+#: ``cruise``); ``mpc_by_speed`` around the trim LQR below 1 rad/s and the orbit LQR above,
+#: the nominal that rides each speed; the clairvoyant one is told each episode's future (no
+#: rider knows it: it asks whether an episode can be ridden at all).
+PLANNERS: dict[str, dict[str, Any]] = {
+    "mpc_by_speed": {"mpc_nominal": "by_speed"},
+    "mpc_orbit": {"mpc_nominal": "orbit_lqr"},
+    "mpc_long": {"mpc_horizon": 60, "mpc_samples": 128},
+    "mpc_clairvoyant": {"mpc_clairvoyant": True, "mpc_horizon": 60, "mpc_samples": 128},
+}
+
 #: The older names still accepted for the baselines and residuals → their names.
 ALIASES: dict[str, str] = dict(CONTROLLER_ALIASES)
 
@@ -152,7 +165,8 @@ class Policy:
     #: None: made in code.
     spec: str | None = None
     trust: bool = False
-    #: The environment settings it rides with (``OWN_SETTINGS``; ``ridden_config``).
+    #: The environment settings it rides with (``OWN_SETTINGS``, a named planner's
+    #: ``PLANNERS`` settings; ``ridden_config``).
     config: dict[str, Any] = field(default_factory=dict)
 
 
@@ -193,6 +207,13 @@ def baseline(name: str) -> Policy:
     """The baseline ``name`` (its name or an older one, which stays its label)."""
     controller = baseline_controller(name)
     return Policy(name, controller, zero_action, spec=name, config=dict(BASELINE_CONFIGS.get(controller, {})))
+
+
+def planner(name: str) -> Policy:
+    """The planner of ``PLANNERS`` named ``name``: the in-batch ``mpc`` with those settings."""
+    if name not in PLANNERS:
+        raise ValueError(f"unknown planner {name!r} (use one of {', '.join(PLANNERS)})")
+    return Policy(name, "mpc", zero_action, spec=name, config=dict(PLANNERS[name]))
 
 
 #: Rows of every forward pass of an agent's network (``agent_policy``): torch's matrix kernels

@@ -6,14 +6,14 @@
 Each policy rides the same held-out test episodes (200 per task by default) of each task of
 ``SUITE_TASKS`` and the recovery curve (``unirider.evaluation.push_curve``), beside the
 references (``SUITE_REFERENCES``: the trim LQR, the paper's split LQR, the orbit LQR and the
-planner), each with a progress bar per policy and task. An episode's **success** is survival,
-and on ``track`` survival while following the reference (``metrics.tracking_lost``: from 2 s
-after each change, the speed within 0.3 m/s of it). The table gives per task: survival and
-success with their Wilson 95 % intervals, the speed RMSE (``track``: also within 2 s of each
-change of the reference, ``change_speed_rmse``), the torque-step RMS (the RMS change of the
-applied torque from one control step to the next, mean of the three actuators), MBP/CP
-crossings per second; per policy the push tolerance and its wall time; and the **normalized
-score** per task,
+planner around the nominal of each speed, ``mpc_by_speed``), each with a progress bar per
+policy and task. An episode's **success** is survival, and on ``track`` survival while
+following the reference (``metrics.tracking_lost``: from 2 s after each change, the speed
+within 0.3 m/s of it). The table gives per task: survival and success with their Wilson 95 %
+intervals, the speed RMSE (``track``: also within 2 s of each change of the reference,
+``change_speed_rmse``), the torque-step RMS (the RMS change of the applied torque from one
+control step to the next, mean of the three actuators), MBP/CP crossings per second; per policy
+the push tolerance and its wall time; and the **normalized score** per task,
 
     (success − success of the floor) / (survivable − success of the floor),
 
@@ -112,8 +112,10 @@ from unirider.evaluation.tables import interval_text
 
 #: The references whose rides make an episode survivable (the score's ceiling; with the
 #: shipped table's, ``unirider.evaluation.ceiling``), each a row of the table: the trim LQR,
-#: the paper's split LQR, the orbit LQR and the planner.
-SUITE_REFERENCES = ("trim_lqr", "split_lqr", "orbit_lqr", "mpc")
+#: the paper's split LQR, the orbit LQR and the planner around the trim LQR at rest and the
+#: orbit LQR where it rides (``policies.PLANNERS``: it rides `ride` 12 points above the
+#: planner around the trim LQR, and `push` and `track` as well, docs/results.md).
+SUITE_REFERENCES = ("trim_lqr", "split_lqr", "orbit_lqr", "mpc_by_speed")
 #: Test episodes per task: enough that a 5-point difference in success is outside the
 #: paired intervals (docs/results.md).
 DEFAULT_EPISODES_PER_TASK = 200
