@@ -21,11 +21,13 @@ pub enum Error {
 
 impl Error {
     /// The error as an input error with `context` before its message ("body 1.5 m, 60 kg:
-    /// invalid parameters: …"); an interruption stays an interruption through every layer that
-    /// adds context, so that Ctrl-C is never reported as bad input.
+    /// invalid parameters: …"; an input error's own message follows the context directly, so
+    /// that "invalid input" is said once); an interruption stays an interruption through every
+    /// layer that adds context, so that Ctrl-C is never reported as bad input.
     pub fn within(self, context: impl std::fmt::Display) -> Error {
         match self {
             Error::Interrupted => Error::Interrupted,
+            Error::Input(message) => Error::Input(format!("{context}: {message}")),
             e => Error::Input(format!("{context}: {e}")),
         }
     }
@@ -38,5 +40,26 @@ pub fn check_finite(what: &str, values: &[f64]) -> Result<()> {
     match values.iter().position(|v| !v.is_finite()) {
         None => Ok(()),
         Some(i) => Err(Error::Input(format!("{what}[{i}] = {} is not finite", values[i]))),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn context_comes_first_and_each_kind_is_named_once() {
+        let inner = Error::Input("no feasible orbit".into()).within("controller \"orbit_lqr\" at ω = 22.222 rad/s");
+        let outer = inner.within("body 1.5 m, 60 kg");
+        assert_eq!(
+            outer.to_string(),
+            "invalid input: body 1.5 m, 60 kg: controller \"orbit_lqr\" at ω = 22.222 rad/s: no feasible orbit"
+        );
+        let params = Error::Params("m_b = -1".into()).within("body 1.5 m, 60 kg");
+        assert_eq!(
+            params.to_string(),
+            "invalid input: body 1.5 m, 60 kg: invalid parameters: m_b = -1"
+        );
+        assert_eq!(Error::Interrupted.within("anything"), Error::Interrupted);
     }
 }
