@@ -54,8 +54,8 @@ impl ControllerKind {
 
     /// What [`ControllerKind::controller`] refuses without building anything: a controller on
     /// an orbit (the orbit LQR, the planner around it) at a speed where no orbit is solved. A
-    /// batch checks every speed of its grid so when it is made and builds a controller when a
-    /// rider first needs it (`env/shared.rs`).
+    /// batch checks this for every speed of its grid when it is made, and builds a controller
+    /// only when a rider first needs it (`env/shared.rs`).
     pub fn check_speed(self, omega: f64, mpc: &MpcSettings) -> Result<()> {
         let on_orbit = match self {
             ControllerKind::OrbitLqr => true,
