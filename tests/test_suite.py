@@ -147,7 +147,12 @@ def test_a_named_planner_rides_with_its_settings_and_the_one_by_speed_is_the_pla
 
     assert [load_policy(r).name for r in SUITE_REFERENCES] == list(SUITE_REFERENCES)
     planner = load_policy("mpc_by_speed")
-    assert (planner.controller, planner.config, planner.spec) == ("mpc", {"mpc_nominal": "by_speed"}, "mpc_by_speed")
+    budget = {"mpc_horizon": 60, "mpc_samples": 128}
+    assert (planner.controller, planner.config, planner.spec) == (
+        "mpc",
+        {"mpc_nominal": "by_speed", **budget},
+        "mpc_by_speed",
+    )
 
     # At rest its nominal is the trim LQR: plain mpc's episodes, bit for bit; riding, the orbit LQR's plans.
     def returns(name: str, task: str, config: dict) -> list[float]:
@@ -155,10 +160,10 @@ def test_a_named_planner_rides_with_its_settings_and_the_one_by_speed_is_the_pla
             "return"
         )
 
-    assert returns("mpc_by_speed", "balance", {}) == returns("mpc", "balance", {})
+    assert returns("mpc_by_speed", "balance", {}) == returns("mpc", "balance", budget)
     one_speed = {"speed_min": 1.0, "speed_max": 1.0}
-    assert returns("mpc_by_speed", "ride", one_speed) == returns("mpc_orbit", "ride", one_speed)
-    assert returns("mpc_by_speed", "ride", one_speed) != returns("mpc", "ride", one_speed)
+    assert returns("mpc_by_speed", "ride", one_speed) == returns("mpc_orbit", "ride", {**one_speed, **budget})
+    assert returns("mpc_by_speed", "ride", one_speed) != returns("mpc", "ride", {**one_speed, **budget})
     # An evaluation that sets one of its settings otherwise is refused, naming it; so is an unknown name.
     with pytest.raises(ValueError, match="mpc_nominal"):
         ridden_config(planner, {"mpc_nominal": "trim_lqr"})

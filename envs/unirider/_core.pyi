@@ -254,7 +254,7 @@ class SplitLQR:
 
 class MPC:
     """Predictive sampling around the trim LQR, or with ``nominal="orbit_lqr"`` the orbit LQR, or
-    with ``nominal="by_speed"`` the trim LQR below 1 rad/s and the orbit LQR from there on
+    with ``nominal="by_speed"`` the trim LQR below 2.5 rad/s and the orbit LQR from there on
     (rust/unirider/src/control/mpc.rs)."""
 
     def __init__(

@@ -53,11 +53,13 @@ BASELINE_CONFIGS: dict[str, dict[str, Any]] = {"muscle_lqr": {"actuator": "muscl
 #: The planner under named settings (its ``Policy.config``, on top of the evaluation's): the
 #: suite's reference planner and the ceiling's larger budgets, by name wherever a policy is
 #: loaded (``agents.load_policy``). Plain ``mpc`` plans around the trim LQR (the orbit LQR on
-#: ``cruise``); ``mpc_by_speed`` around the trim LQR below 1 rad/s and the orbit LQR above,
-#: the nominal that rides each speed; the clairvoyant one is told each episode's future (no
+#: ``cruise``); ``mpc_by_speed`` around the trim LQR below 2.5 rad/s and the orbit LQR above,
+#: the nominal that rides each speed, with the long horizon and the samples a push needs (on
+#: held-out bodies it rides 53 % of 60 pushed validation episodes where the default budget rides
+#: 20 %: docs/results.md, "A budget for pushes"); the clairvoyant one is told each episode's future (no
 #: rider knows it: it asks whether an episode can be ridden at all).
 PLANNERS: dict[str, dict[str, Any]] = {
-    "mpc_by_speed": {"mpc_nominal": "by_speed"},
+    "mpc_by_speed": {"mpc_nominal": "by_speed", "mpc_horizon": 60, "mpc_samples": 128},
     "mpc_orbit": {"mpc_nominal": "orbit_lqr"},
     "mpc_long": {"mpc_horizon": 60, "mpc_samples": 128},
     "mpc_clairvoyant": {"mpc_clairvoyant": True, "mpc_horizon": 60, "mpc_samples": 128},

@@ -2,7 +2,7 @@
 //! be asked for at any state of a rollout without stepping it, and the posture a plan's cost
 //! measures deviations from. A new nominal is one `impl Nominal` and one name in [`MpcNominal`].
 
-use super::orbit::{OrbitOptions, ORBIT_SPEEDS};
+use super::orbit::OrbitOptions;
 use super::orbit_lqr::{OrbitLqr, OrbitTuning};
 use super::trim_lqr::{AllocationTerms, TrimLqr};
 use super::Controller;
@@ -18,13 +18,20 @@ crate::named_enum! {
         TrimLqr = "trim_lqr",
         /// The orbit LQR (`orbit_lqr.rs`): the periodic orbit of the speed, human cadences.
         OrbitLqr = "orbit_lqr",
-        /// One nominal for every speed: the trim LQR below the slowest orbit (1 rad/s,
-        /// `orbit::ORBIT_SPEEDS`: standing still, and backwards), the orbit LQR from there on, so
-        /// a task whose speeds reach 0 (`balance`, `track`) is planned around orbits where it
-        /// rides.
+        /// One nominal for every speed: the trim LQR below [`BY_SPEED_ORBITS_FROM`] (standing
+        /// still, backwards, and the slow cadences its still postures ride), the orbit LQR from
+        /// there on, so a task whose speeds reach 0 (`balance`, `track`) is planned around orbits
+        /// where they ride.
         BySpeed = "by_speed",
     }
 }
+
+/// The wheel speed [rad/s] from which `by_speed` plans around the orbit LQR. Below it the
+/// trim LQR alone rides every `ride` validation episode on held-out bodies (14 of 14, where the
+/// orbit LQR rides 13: docs/results.md, "One planner for every speed"), and the slow orbits are
+/// the dear ones: an orbit at 1.3 rad/s has 472 steps and takes 19 SQP iterations (9 s), one at
+/// 3 rad/s 210 steps and 4 iterations (1 s).
+pub const BY_SPEED_ORBITS_FROM: f64 = 2.5;
 
 impl MpcNominal {
     /// A fresh nominal of this kind for reference speed ω (gains from the shared cache), the
@@ -44,7 +51,7 @@ impl MpcNominal {
         match self {
             MpcNominal::TrimLqr => false,
             MpcNominal::OrbitLqr => true,
-            MpcNominal::BySpeed => omega >= *ORBIT_SPEEDS.start(),
+            MpcNominal::BySpeed => omega >= BY_SPEED_ORBITS_FROM,
         }
     }
 }
@@ -137,8 +144,8 @@ mod tests {
     use super::*;
     use crate::physics::params::Params;
 
-    /// `by_speed` is the trim LQR below the slowest orbit and the orbit LQR from there on: the
-    /// same postures and commands, so nothing it plans around is n/a at any task's speed.
+    /// `by_speed` is the trim LQR below `BY_SPEED_ORBITS_FROM` and the orbit LQR from there on:
+    /// the same postures and commands, so nothing it plans around is n/a at any task's speed.
     #[test]
     fn by_speed_is_the_trim_lqr_at_rest_and_the_orbit_lqr_where_orbits_are() {
         let model = Model::new(Params::default()).unwrap();
@@ -146,6 +153,8 @@ mod tests {
         for (omega, like) in [
             (0.0, MpcNominal::TrimLqr),
             (-2.0, MpcNominal::TrimLqr),
+            (2.0, MpcNominal::TrimLqr),
+            (BY_SPEED_ORBITS_FROM, MpcNominal::OrbitLqr),
             (15.0, MpcNominal::OrbitLqr),
         ] {
             let mine = MpcNominal::BySpeed.build(&model, omega, OrbitTuning::DEFAULT).unwrap();

@@ -35,8 +35,11 @@ const TRIM_SEED_MAX: f64 = 8.0;
 /// The largest speed increment of one continuation step [rad/s].
 const CONTINUATION_STEP: f64 = 5.0;
 
-/// Orbits of every (parameters, options, ω) solved, for exact hits.
-static ORBITS: LazyLock<Cache<Orbit>> = LazyLock::new(|| Cache::new(64 << 20));
+/// Orbits of every (parameters, options, ω) solved, for exact hits. Sized to keep what one
+/// evaluation solves between its batches of 128 riders: the suite's 36 held-out bodies at the
+/// `track` grid speeds the planner rides orbits at (2.5 to 6.7 rad/s) hold about 200 MB, mostly
+/// the steps' sensitivities; at 64 MB each batch solved them again.
+static ORBITS: LazyLock<Cache<Orbit>> = LazyLock::new(|| Cache::new(256 << 20));
 
 /// The nodes of the half orbit at ω from a full orbit at another speed (or a trim-built one):
 /// the same states and torques at the same crank phase, rates rescaled by ω / ω_seed.

@@ -73,7 +73,8 @@ impl Orbit {
 impl Footprint for Orbit {
     fn bytes(&self) -> usize {
         std::mem::size_of::<Orbit>()
-            + self.q.capacity() * 64
+            + (self.q.capacity() + self.qd.capacity()) * 64
+            + (self.f_saddle.capacity() + self.cp.capacity()) * 8
             + self.tau.capacity() * 24
             + self.pedal_forces.capacity() * 32
             + self.a.capacity() * std::mem::size_of::<StateMatrix>()

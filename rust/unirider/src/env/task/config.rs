@@ -217,7 +217,7 @@ env_config! {
         mpc_clairvoyant: bool ["–", None] = MpcSettings::DEFAULT.clairvoyant,
         /// The feedback the planner's plans are residuals on: "trim_lqr", "orbit_lqr" (cruise's
         /// default: the trim LQR does not ride its speeds) or "by_speed" (the trim LQR below
-        /// 1 rad/s, the orbit LQR from there on).
+        /// 2.5 rad/s, the orbit LQR from there on).
         mpc_nominal: MpcNominal ["–", None] = MpcSettings::DEFAULT.nominal,
         /// The orbit LQR's firmness (`controller = "orbit_lqr"`, and the planner's nominal):
         /// its Bryson torque scales times this; larger is firmer feedback. The paper task's
