@@ -17,11 +17,13 @@
 //! the seed alone, never on the thread count.
 //!
 //! What makes a planning step cheaper without changing its plan (`tests/mpc_plans.rs` pins
-//! the plans): the warm start and the plain LQR are rolled out first (the plain LQR's cost is
-//! the screen's first `horizon` steps, already simulated), and every other candidate stops as
-//! soon as its running cost reaches the cheaper of the two, since each term of the cost is
-//! nonnegative and a later candidate must cost strictly less to win; those candidates roll out
-//! four at a time in SIMD lanes (`mpc/lanes.rs`), bit for bit the scalar rollout's numbers.
+//! the plans): the screen's prediction, kept and extended a step at a time while the rider
+//! follows it (`mpc/screen.rs`); the warm start and the plain LQR are rolled out first (the
+//! plain LQR's cost is the screen's first `horizon` steps, already simulated), and every other
+//! candidate stops as soon as its running cost reaches the cheaper of the two, since each term
+//! of the cost is nonnegative and a later candidate must cost strictly less to win; those
+//! candidates roll out four at a time in SIMD lanes (`mpc/lanes.rs`), bit for bit the scalar
+//! rollout's numbers.
 //!
 //! Clairvoyant (`MpcSettings::clairvoyant`, for the suite's ceiling, off by default): the
 //! environment tells the planner the episode's next steps (`Controller::foresight`: pushes and
@@ -51,7 +53,10 @@ use crate::simd::lanes::LANES;
 mod candidates;
 mod foresee;
 mod lanes;
+mod screen;
 mod settings;
+
+use screen::{Prediction, Screen, Trace};
 
 pub use settings::MpcSettings;
 
@@ -132,6 +137,8 @@ pub struct Mpc {
     /// nominals of the other reference speeds it names (`mpc/foresee.rs`).
     foresight: Foresight,
     nominals: Vec<Box<dyn Nominal>>,
+    /// The plain LQR's predicted states ahead, from the last screen that passed (`mpc/screen.rs`).
+    prediction: Option<Prediction>,
 }
 
 impl Mpc {
@@ -147,6 +154,7 @@ impl Mpc {
             rollout_steps: StepCount::default(),
             foresight: Foresight::default(),
             nominals: Vec::new(),
+            prediction: None,
         };
         if settings.clairvoyant {
             mpc.foresight = mpc.blank_foresight();
@@ -164,6 +172,7 @@ impl Mpc {
         let mut q0 = d.q;
         q0[idx::TH_W] -= d.wheel_error;
         self.lqr.reset(q0);
+        self.prediction = None; // made under the reference just replaced
         self.act(model, d.q, d.qd, 0.0)
     }
 
@@ -230,6 +239,21 @@ impl Mpc {
         if self.settings.clairvoyant {
             return self.simulate_foreseen(model, start, t0, plan, bound, mark);
         }
+        self.simulate_traced(model, start, t0, plan, bound, mark, None)
+    }
+
+    /// [`Mpc::simulate`] (not foreseen) with each step's end state and cost appended to `trace`.
+    #[allow(clippy::too_many_arguments)]
+    fn simulate_traced(
+        &self,
+        model: &Model,
+        start: &State,
+        t0: f64,
+        plan: &[[f64; NU]],
+        bound: f64,
+        mark: usize,
+        trace: Option<&mut Trace>,
+    ) -> Result<Run> {
         let s = *start;
         let mut run = Run {
             cost: 0.0,
@@ -237,17 +261,16 @@ impl Mpc {
             marked: None,
             steps: 0,
         };
-        // The dynamics at the current state: evaluated once per sub-step, the end of one
-        // sub-step's being the start of the next (and the step's end, where the rule is judged).
         let Ok(dy) = model.dynamics(s.q, s.qd) else {
             run.fell = Some(0);
             return Ok(run.counted(&self.rollout_steps));
         };
-        self.simulate_from(model, s, dy, t0, plan, 0, run, bound, mark)
+        self.simulate_from(model, s, dy, t0, plan, 0, run, bound, mark, trace)
     }
 
     /// [`Mpc::simulate`] from planned step `k0` on, at state `s` with its dynamics `dy`, the
-    /// running cost and steps so far in `run`.
+    /// running cost and steps so far in `run`; with `trace`, each step's end state and cost
+    /// appended to it.
     #[allow(clippy::too_many_arguments)]
     fn simulate_from(
         &self,
@@ -260,8 +283,8 @@ impl Mpc {
         mut run: Run,
         bound: f64,
         mark: usize,
+        mut trace: Option<&mut Trace>,
     ) -> Result<Run> {
-        let set = &self.settings;
         for (k, residual) in plan.iter().enumerate().skip(k0) {
             if k == mark {
                 run.marked = Some(run.cost);
@@ -271,36 +294,46 @@ impl Mpc {
             }
             interrupt::poll()?;
             run.steps += 1;
-            let t = t0 + k as f64 * set.control_period;
-            let cmd = self.command_with(model, &AllocationTerms::new(&dy, &model.params), &s, t, residual);
-            for _ in 0..set.substeps() {
-                let applied = self.rule.apply(&dy, &model.params, &cmd);
-                let next = match rk4_step_from(model, &s, applied.qdd, &applied.tau, set.physics_dt) {
-                    Ok(next) if next.is_finite() => next,
-                    _ => {
-                        run.fell = Some(k);
-                        return Ok(run.counted(&self.rollout_steps));
-                    }
-                };
-                s = next;
-                dy = match model.dynamics(s.q, s.qd) {
-                    Ok(next) => next,
-                    Err(_) => {
-                        run.fell = Some(k);
-                        return Ok(run.counted(&self.rollout_steps));
-                    }
-                };
-            }
-            if self.ends(model, &dy, &s, &cmd) {
+            let t = t0 + k as f64 * self.settings.control_period;
+            let Some((next, next_dy)) = self.control_step(model, s, dy, t, residual) else {
                 run.fell = Some(k);
                 return Ok(run.counted(&self.rollout_steps));
+            };
+            (s, dy) = (next, next_dy);
+            let cost = self.step_cost(model, &s, residual);
+            run.cost += cost;
+            if let Some(trace) = trace.as_deref_mut() {
+                trace.push(s, cost);
             }
-            run.cost += self.step_cost(model, &s, residual);
         }
         if plan.len() == mark {
             run.marked = Some(run.cost);
         }
         Ok(run.counted(&self.rollout_steps))
+    }
+
+    /// One planned control step from `s` (its dynamics `dy`) at time `t` under `residual`: the
+    /// state at the step's end and its dynamics, or None where the rider falls in it.
+    fn control_step(
+        &self,
+        model: &Model,
+        mut s: State,
+        mut dy: Dynamics<f64>,
+        t: f64,
+        residual: &[f64; NU],
+    ) -> Option<(State, Dynamics<f64>)> {
+        let set = &self.settings;
+        // The dynamics at the current state: evaluated once per sub-step, the end of one
+        // sub-step's being the start of the next (and the step's end, where the rule is judged).
+        let cmd = self.command_with(model, &AllocationTerms::new(&dy, &model.params), &s, t, residual);
+        for _ in 0..set.substeps() {
+            let applied = self.rule.apply(&dy, &model.params, &cmd);
+            s = rk4_step_from(model, &s, applied.qdd, &applied.tau, set.physics_dt)
+                .ok()
+                .filter(State::is_finite)?;
+            dy = model.dynamics(s.q, s.qd).ok()?;
+        }
+        (!self.ends(model, &dy, &s, &cmd)).then_some((s, dy))
     }
 
     /// The cost of one planned step that ends at `s` under `residual`: squared deviations from
@@ -315,6 +348,7 @@ impl Controller for Mpc {
     fn reset(&mut self, q0: [f64; NQ]) {
         self.lqr.reset(q0);
         self.plan = vec![[0.0; NU]; self.settings.horizon];
+        self.prediction = None;
         // A fresh stream per start: an episode's plans depend on its seed and start alone.
         let start = q0
             .iter()
@@ -334,12 +368,10 @@ impl Controller for Mpc {
             // The plain LQR while it is predicted to ride twice the horizon: the planner
             // intervenes only to rescue, so the riders the LQR keeps are never put at risk by a
             // plan that is cheaper over the horizon and fails beyond it.
-            let check = vec![[0.0; NU]; 2 * h];
-            let run = self.simulate(model, &start, t, &check, FALL_COST, h)?;
-            if run.cost(2 * h) < FALL_COST {
+            let Screen::Failed(run) = self.screen(model, &start, t)? else {
                 self.plan.iter_mut().for_each(|r| *r = [0.0; NU]);
                 return Ok(self.command(model, &start, t, &[0.0; NU]));
-            }
+            };
             // The check's first `h` steps are the plain LQR's candidate, number by number (and
             // the warm start's too, where the warm start is the plain LQR).
             if let Some(lqr) = run.prefix_cost(h) {

@@ -141,7 +141,7 @@ impl Mpc {
                 // they pass the model's checks).
                 let dy = model.dynamics(r.s[j].q, r.s[j].qd)?;
                 r.out[j] = Some(
-                    self.simulate_from(model, r.s[j], dy, t0, plans[j], k, run, bound, h)?
+                    self.simulate_from(model, r.s[j], dy, t0, plans[j], k, run, bound, h, None)?
                         .cost(h),
                 );
             }

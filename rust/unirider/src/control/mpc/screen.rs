@@ -1,0 +1,164 @@
+//! The screen, and its prediction kept from one control step to the next. A screen that passes
+//! has simulated the plain LQR 2 · horizon steps ahead of the rider. While the rider is where
+//! that prediction put it, bit for bit (no push felt, no plan applied, the planner's own model),
+//! the next screen needs only the step that extends the prediction to 2 · horizon steps again:
+//! a screened stretch of an episode costs one rollout step a control step, not 2 · horizon.
+//!
+//! A continued prediction is the one a fresh screen from the same state would make but for the
+//! rounding of the clock its wheel reference reads (step k of a prediction made at t0 runs at
+//! t0 + k · period; a fresh screen's step j at t + j · period), a difference of the last bits of
+//! the reference: `tests/mpc_plans.rs` pins that the torques and the episodes ridden are those
+//! of fresh screens.
+
+use std::collections::VecDeque;
+
+use super::{Mpc, Run, FALL_COST};
+use crate::error::Result;
+use crate::interrupt;
+use crate::physics::dynamics::NU;
+use crate::physics::integrate::State;
+use crate::physics::model::Model;
+
+/// Each simulated step's end state and cost, in order.
+#[derive(Default)]
+pub(super) struct Trace(Vec<(State, f64)>);
+
+impl Trace {
+    pub(super) fn push(&mut self, s: State, cost: f64) {
+        self.0.push((s, cost));
+    }
+}
+
+/// The plain LQR's predicted states ahead of the rider, from a screen that passed.
+#[derive(Clone, Debug)]
+pub(super) struct Prediction {
+    /// When the prediction was made.
+    t0: f64,
+    /// Control steps after `t0` of `ahead[0]`.
+    first: usize,
+    /// The state after each predicted step, and that step's cost.
+    ahead: VecDeque<(State, f64)>,
+}
+
+/// What the screen found.
+pub(super) enum Screen {
+    /// The plain LQR rides 2 · horizon steps.
+    Passed,
+    /// It does not: the fresh screen's run (its first `horizon` steps are the plain LQR's
+    /// candidate).
+    Failed(Run),
+}
+
+impl Mpc {
+    /// Whether the plain LQR is predicted to ride 2 · horizon steps from `start` at `t`: by the
+    /// kept prediction where the rider is on it, else by a fresh screen (kept if it passes; the
+    /// clairvoyant planner's rollouts see the pushes to come and keep nothing).
+    pub(super) fn screen(&mut self, model: &Model, start: &State, t: f64) -> Result<Screen> {
+        let (h, window) = (self.settings.horizon, 2 * self.settings.horizon);
+        if let Some(kept) = self.prediction.take() {
+            if let Some(kept) = self.continued(model, kept, start, t)? {
+                self.prediction = Some(kept);
+                return Ok(Screen::Passed);
+            }
+        }
+        let check = vec![[0.0; NU]; window];
+        let mut trace = Trace::default();
+        let run = if self.settings.clairvoyant {
+            self.simulate(model, start, t, &check, FALL_COST, h)?
+        } else {
+            self.simulate_traced(model, start, t, &check, FALL_COST, h, Some(&mut trace))?
+        };
+        if run.cost(window) >= FALL_COST {
+            return Ok(Screen::Failed(run));
+        }
+        if !self.settings.clairvoyant {
+            self.prediction = Some(Prediction {
+                t0: t,
+                first: 1,
+                ahead: trace.0.into(),
+            });
+        }
+        Ok(Screen::Passed)
+    }
+
+    /// The kept prediction moved on to the rider at `start`, `t`, and extended to 2 · horizon
+    /// steps ahead of it; None where the rider is not on it (or not a whole number of control
+    /// steps later), or where the plain LQR falls in the extension or strays (its window costs
+    /// as much as a fall).
+    fn continued(&self, model: &Model, mut p: Prediction, start: &State, t: f64) -> Result<Option<Prediction>> {
+        let period = self.settings.control_period;
+        let steps = ((t - p.t0) / period).round();
+        if !(steps >= p.first as f64 && (t - (p.t0 + steps * period)).abs() <= 1e-9 * period) {
+            return Ok(None);
+        }
+        let now = steps as usize;
+        p.ahead.drain(..(now - p.first).min(p.ahead.len()));
+        match p.ahead.pop_front() {
+            Some((here, _)) if here.q == start.q && here.qd == start.qd => p.first = now + 1,
+            _ => return Ok(None),
+        }
+        let mut end = p.ahead.back().map_or(*start, |a| a.0);
+        while p.ahead.len() < 2 * self.settings.horizon {
+            interrupt::poll()?;
+            // The step that ends in state number first + len starts from the one before it.
+            let k = p.first + p.ahead.len() - 1;
+            let Ok(dy) = model.dynamics(end.q, end.qd) else {
+                return Ok(None);
+            };
+            self.rollout_steps.add(1);
+            let Some((next, _)) = self.control_step(model, end, dy, p.t0 + k as f64 * period, &[0.0; NU]) else {
+                return Ok(None);
+            };
+            end = next;
+            p.ahead.push_back((next, self.step_cost(model, &next, &[0.0; NU])));
+        }
+        let cost: f64 = p.ahead.iter().map(|a| a.1).sum();
+        Ok((cost < FALL_COST).then_some(p))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::control::mpc::MpcSettings;
+    use crate::control::trim::TrimTable;
+    use crate::control::Controller;
+    use crate::physics::params::Params;
+
+    /// Riding the prediction costs one rollout step a control step and commands what a fresh
+    /// screen would; a rider off it by 1e-12 rad/s, or seen at another time, is screened afresh.
+    #[test]
+    fn a_rider_on_the_prediction_costs_one_step_and_one_off_it_a_fresh_screen() {
+        let model = Model::new(Params::default()).unwrap();
+        let omega = 1.0 / model.params.r_w;
+        let trim = TrimTable::new(&model, omega, 72).unwrap().at(0.4);
+        let mut mpc = Mpc::new(&model, omega, MpcSettings::default()).unwrap();
+        let window = 2 * mpc.settings.horizon as u64;
+        mpc.reset(trim.q);
+        mpc.act(&model, trim.q, trim.qd, 0.0).unwrap();
+        assert_eq!(mpc.rollout_steps(), window, "a fresh screen that passes");
+        let mut t = 0.0;
+        for _ in 0..20 {
+            let next = mpc.prediction.as_ref().expect("kept").ahead[0].0;
+            t += mpc.settings.control_period;
+            let mut fresh = mpc.clone();
+            fresh.prediction = None;
+            let before = mpc.rollout_steps();
+            let torque = mpc.act(&model, next.q, next.qd, t).unwrap();
+            assert_eq!(mpc.rollout_steps() - before, 1);
+            assert_eq!(torque, fresh.act(&model, next.q, next.qd, t).unwrap());
+        }
+        let on = mpc.prediction.as_ref().unwrap().ahead[0].0;
+        let mut off = on;
+        off.qd[0] += 1e-12;
+        let before = mpc.rollout_steps();
+        let (mut pushed, mut late) = (mpc.clone(), mpc.clone());
+        pushed.act(&model, off.q, off.qd, t + 0.01).unwrap();
+        late.act(&model, on.q, on.qd, t + 0.02).unwrap();
+        mpc.act(&model, on.q, on.qd, t + 0.01).unwrap();
+        // A copy counts from its original's count on.
+        assert_eq!(pushed.rollout_steps() - before, window);
+        assert_eq!(late.rollout_steps() - before, window);
+        assert_eq!(mpc.rollout_steps() - before, 1);
+    }
+}
