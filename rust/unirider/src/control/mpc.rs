@@ -139,6 +139,8 @@ pub struct Mpc {
     nominals: Vec<Box<dyn Nominal>>,
     /// The plain LQR's predicted states ahead, from the last screen that passed (`mpc/screen.rs`).
     prediction: Option<Prediction>,
+    /// Until when it plans with the rescue budget (`MpcSettings::rescue_time`).
+    rescue_until: f64,
 }
 
 impl Mpc {
@@ -155,6 +157,7 @@ impl Mpc {
             foresight: Foresight::default(),
             nominals: Vec::new(),
             prediction: None,
+            rescue_until: f64::NEG_INFINITY,
         };
         if settings.clairvoyant {
             mpc.foresight = mpc.blank_foresight();
@@ -342,6 +345,16 @@ impl Mpc {
     fn step_cost(&self, model: &Model, s: &State, residual: &[f64; NU]) -> f64 {
         self.step_cost_at(model, s, residual, &*self.lqr, self.lqr.omega())
     }
+
+    /// (horizon, samples) of the step at `t`: the rescue budget for `rescue_time` after a push
+    /// was felt, the plain one otherwise.
+    fn budget(&self, t: f64) -> (usize, usize) {
+        if t < self.rescue_until {
+            self.settings.rescue_budget()
+        } else {
+            (self.settings.horizon, self.settings.samples)
+        }
+    }
 }
 
 impl Controller for Mpc {
@@ -349,6 +362,7 @@ impl Controller for Mpc {
         self.lqr.reset(q0);
         self.plan = vec![[0.0; NU]; self.settings.horizon];
         self.prediction = None;
+        self.rescue_until = f64::NEG_INFINITY;
         // A fresh stream per start: an episode's plans depend on its seed and start alone.
         let start = q0
             .iter()
@@ -361,14 +375,18 @@ impl Controller for Mpc {
             self.prepare_nominals(model)?;
         }
         let start = State::new(q, qd);
-        let h = self.settings.horizon;
+        if self.felt_push(&start, t) && self.settings.rescue_time > 0.0 {
+            self.rescue_until = t + self.settings.rescue_time;
+        }
+        let (h, samples) = self.budget(t);
+        self.plan.resize(h, [0.0; NU]);
         // Costs known before the candidates are rolled out (indexed as the candidates).
         let mut known: [Option<f64>; 2] = [None, None];
         if self.settings.screen {
             // The plain LQR while it is predicted to ride twice the horizon: the planner
             // intervenes only to rescue, so the riders the LQR keeps are never put at risk by a
             // plan that is cheaper over the horizon and fails beyond it.
-            let Screen::Failed(run) = self.screen(model, &start, t)? else {
+            let Screen::Failed(run) = self.screen(model, &start, t, h)? else {
                 self.plan.iter_mut().for_each(|r| *r = [0.0; NU]);
                 return Ok(self.command(model, &start, t, &[0.0; NU]));
             };
@@ -384,7 +402,7 @@ impl Controller for Mpc {
         // The noise comes from a copy of the generator, kept once the step is planned: an
         // interrupted step leaves the planner as it was.
         let mut rng = self.rng.clone();
-        let candidates = self.candidates(&mut rng);
+        let candidates = self.candidates(&mut rng, samples);
         let this = &*self;
         let costs: Vec<f64> = interrupt::install(None, |c| {
             // First the warm start and the plain LQR (where not known already), in full.
@@ -443,7 +461,7 @@ impl Mpc {
         rest: &[Plan],
         bound: f64,
     ) -> Result<Vec<f64>> {
-        let h = self.settings.horizon;
+        let h = rest.first().map_or(0, Vec::len);
         if self.settings.clairvoyant {
             return rest
                 .par_iter()
@@ -465,7 +483,7 @@ impl Mpc {
     /// warm start.
     fn advance(&mut self, model: &Model, start: &State, t: f64, plan: &[[f64; NU]]) -> [f64; NU] {
         let relax = self.settings.relax;
-        self.plan = (0..self.settings.horizon)
+        self.plan = (0..plan.len())
             .map(|k| plan.get(k + 1).copied().unwrap_or([0.0; NU]).map(|v| v * relax))
             .collect();
         self.command(model, start, t, &plan[0])
@@ -594,6 +612,18 @@ mod tests {
             },
             MpcSettings {
                 physics_dt: 0.003,
+                ..MpcSettings::default()
+            },
+            MpcSettings {
+                rescue_samples: 1,
+                ..MpcSettings::default()
+            },
+            MpcSettings {
+                rescue_horizon: 2,
+                ..MpcSettings::default()
+            },
+            MpcSettings {
+                rescue_time: f64::NAN,
                 ..MpcSettings::default()
             },
         ] {

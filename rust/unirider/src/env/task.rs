@@ -209,6 +209,9 @@ impl EnvConfig {
             sigma: self.mpc_sigma,
             seed: self.mpc_seed,
             screen: self.mpc_screen,
+            rescue_horizon: self.mpc_rescue_horizon,
+            rescue_samples: self.mpc_rescue_samples,
+            rescue_time: self.mpc_rescue_time,
             clairvoyant: self.mpc_clairvoyant,
             nominal: self.mpc_nominal,
             orbit: OrbitTuning {

@@ -9,14 +9,14 @@ use crate::physics::dynamics::NU;
 
 impl Mpc {
     /// The candidates of this step: the warm start, the plain LQR, the warm start plus noise
-    /// (drawn from `rng`).
-    pub(super) fn candidates(&self, rng: &mut Xoshiro256PlusPlus) -> Vec<Plan> {
+    /// (drawn from `rng`), `samples` plans of the warm start's length.
+    pub(super) fn candidates(&self, rng: &mut Xoshiro256PlusPlus, samples: usize) -> Vec<Plan> {
         let set = self.settings;
-        let h = set.horizon;
-        let mut out = Vec::with_capacity(set.samples);
+        let h = self.plan.len();
+        let mut out = Vec::with_capacity(samples);
         out.push(self.plan.clone());
         out.push(vec![[0.0; NU]; h]);
-        while out.len() < set.samples {
+        while out.len() < samples {
             // Noise at the knots (spread over the horizon), linear in between.
             let knots: Vec<[f64; NU]> = (0..set.knots)
                 .map(|_| std::array::from_fn(|_| set.sigma * normal(rng)))

@@ -4,6 +4,9 @@
 //! the next screen needs only the step that extends the prediction to 2 · horizon steps again:
 //! a screened stretch of an episode costs one rollout step a control step, not 2 · horizon.
 //!
+//! A rider found off the prediction has felt something the planner did not foresee, a push:
+//! the planner then plans with its rescue budget for a while (`MpcSettings::rescue_time`).
+//!
 //! A continued prediction is the one a fresh screen from the same state would make but for the
 //! rounding of the clock its wheel reference reads (step k of a prediction made at t0 runs at
 //! t0 + k · period; a fresh screen's step j at t + j · period), a difference of the last bits of
@@ -50,13 +53,13 @@ pub(super) enum Screen {
 }
 
 impl Mpc {
-    /// Whether the plain LQR is predicted to ride 2 · horizon steps from `start` at `t`: by the
+    /// Whether the plain LQR is predicted to ride 2 · `h` steps from `start` at `t`: by the
     /// kept prediction where the rider is on it, else by a fresh screen (kept if it passes; the
     /// clairvoyant planner's rollouts see the pushes to come and keep nothing).
-    pub(super) fn screen(&mut self, model: &Model, start: &State, t: f64) -> Result<Screen> {
-        let (h, window) = (self.settings.horizon, 2 * self.settings.horizon);
+    pub(super) fn screen(&mut self, model: &Model, start: &State, t: f64, h: usize) -> Result<Screen> {
+        let window = 2 * h;
         if let Some(kept) = self.prediction.take() {
-            if let Some(kept) = self.continued(model, kept, start, t)? {
+            if let Some(kept) = self.continued(model, kept, start, t, window)? {
                 self.prediction = Some(kept);
                 return Ok(Screen::Passed);
             }
@@ -81,24 +84,49 @@ impl Mpc {
         Ok(Screen::Passed)
     }
 
-    /// The kept prediction moved on to the rider at `start`, `t`, and extended to 2 · horizon
-    /// steps ahead of it; None where the rider is not on it (or not a whole number of control
-    /// steps later), or where the plain LQR falls in the extension or strays (its window costs
-    /// as much as a fall).
-    fn continued(&self, model: &Model, mut p: Prediction, start: &State, t: f64) -> Result<Option<Prediction>> {
+    /// Whether the rider at `start`, `t` is off the kept prediction: where the prediction says
+    /// it would be at `t`, it is not.
+    pub(super) fn felt_push(&self, start: &State, t: f64) -> bool {
+        let Some(p) = &self.prediction else {
+            return false;
+        };
+        matches!(self.predicted_at(p, t), Some(i) if !on(&p.ahead[i].0, start))
+    }
+
+    /// The index in `p.ahead` of the state predicted for `t`: None unless `t` is a whole number
+    /// of control steps after the prediction was made, within what it holds.
+    fn predicted_at(&self, p: &Prediction, t: f64) -> Option<usize> {
         let period = self.settings.control_period;
         let steps = ((t - p.t0) / period).round();
-        if !(steps >= p.first as f64 && (t - (p.t0 + steps * period)).abs() <= 1e-9 * period) {
+        let whole = steps >= p.first as f64 && (t - (p.t0 + steps * period)).abs() <= 1e-9 * period;
+        let i = whole.then(|| steps as usize - p.first)?;
+        (i < p.ahead.len()).then_some(i)
+    }
+
+    /// The kept prediction moved on to the rider at `start`, `t`, and extended (or cut) to
+    /// `window` steps ahead of it; None where the rider is not on it (or not a whole number of
+    /// control steps later), or where the plain LQR falls in the extension or strays (its
+    /// window costs as much as a fall).
+    fn continued(
+        &self,
+        model: &Model,
+        mut p: Prediction,
+        start: &State,
+        t: f64,
+        window: usize,
+    ) -> Result<Option<Prediction>> {
+        let period = self.settings.control_period;
+        let Some(i) = self.predicted_at(&p, t) else {
+            return Ok(None);
+        };
+        if !on(&p.ahead[i].0, start) {
             return Ok(None);
         }
-        let now = steps as usize;
-        p.ahead.drain(..(now - p.first).min(p.ahead.len()));
-        match p.ahead.pop_front() {
-            Some((here, _)) if here.q == start.q && here.qd == start.qd => p.first = now + 1,
-            _ => return Ok(None),
-        }
+        p.ahead.drain(..=i);
+        p.first += i + 1;
+        p.ahead.truncate(window);
         let mut end = p.ahead.back().map_or(*start, |a| a.0);
-        while p.ahead.len() < 2 * self.settings.horizon {
+        while p.ahead.len() < window {
             interrupt::poll()?;
             // The step that ends in state number first + len starts from the one before it.
             let k = p.first + p.ahead.len() - 1;
@@ -117,12 +145,18 @@ impl Mpc {
     }
 }
 
+/// Whether the rider is at the predicted state, bit for bit.
+fn on(predicted: &State, rider: &State) -> bool {
+    predicted.q == rider.q && predicted.qd == rider.qd
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::control::mpc::MpcSettings;
     use crate::control::trim::TrimTable;
     use crate::control::Controller;
+    use crate::physics::kinematics::idx;
     use crate::physics::params::Params;
 
     /// Riding the prediction costs one rollout step a control step and commands what a fresh
@@ -160,5 +194,36 @@ mod tests {
         assert_eq!(pushed.rollout_steps() - before, window);
         assert_eq!(late.rollout_steps() - before, window);
         assert_eq!(mpc.rollout_steps() - before, 1);
+    }
+
+    /// A rider off the prediction has felt a push: the planner plans with its rescue budget for
+    /// `rescue_time`, and only then; a rider on it feels none.
+    #[test]
+    fn a_push_felt_brings_the_rescue_budget_for_the_rescue_time() {
+        let model = Model::new(Params::default()).unwrap();
+        let omega = 1.0 / model.params.r_w;
+        let trim = TrimTable::new(&model, omega, 72).unwrap().at(0.4);
+        let settings = MpcSettings {
+            rescue_horizon: 50,
+            rescue_samples: 8,
+            rescue_time: 0.05,
+            ..MpcSettings::DEFAULT
+        };
+        let plain = (settings.horizon, settings.samples);
+        let mut mpc = Mpc::new(&model, omega, settings).unwrap();
+        mpc.reset(trim.q);
+        mpc.act(&model, trim.q, trim.qd, 0.0).unwrap();
+        let on = mpc.prediction.as_ref().expect("kept").ahead[0].0;
+        let mut calm = mpc.clone();
+        assert!(!calm.felt_push(&on, 0.01));
+        calm.act(&model, on.q, on.qd, 0.01).unwrap();
+        assert_eq!(calm.budget(0.02), plain);
+        let mut pushed = on;
+        pushed.qd[idx::TH_S] += 0.3;
+        assert!(mpc.felt_push(&pushed, 0.01));
+        mpc.act(&model, pushed.q, pushed.qd, 0.01).unwrap();
+        assert_eq!(mpc.plan.len(), 50);
+        assert_eq!(mpc.budget(0.05), (50, 8));
+        assert_eq!(mpc.budget(0.07), plain);
     }
 }

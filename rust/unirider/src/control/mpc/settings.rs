@@ -23,6 +23,13 @@ pub struct MpcSettings {
     /// Apply the plain LQR while it is predicted to ride twice the horizon, and plan only
     /// otherwise (most of an episode then costs one rollout a step).
     pub screen: bool,
+    /// For `rescue_time` seconds after a push is felt (the rider off the screen's prediction:
+    /// `mpc/screen.rs`), plan `rescue_horizon` steps ahead with `rescue_samples` candidates
+    /// (0: the plain `horizon`, `samples`); `rescue_time` 0 never rescues. A budget where it is
+    /// needed: a push needs a long horizon and many samples, a ride without pushes does not.
+    pub rescue_horizon: usize,
+    pub rescue_samples: usize,
+    pub rescue_time: f64,
     pub seed: u64,
     /// Roll the plans out under the episode's known future (`Controller::foresight`): its
     /// pushes, and its reference speed's changes (the cost's speed and the nominal of each
@@ -54,6 +61,9 @@ impl MpcSettings {
         knots: 4,
         relax: 0.9,
         screen: true,
+        rescue_horizon: 0,
+        rescue_samples: 0,
+        rescue_time: 0.0,
         seed: 0,
         clairvoyant: false,
         nominal: MpcNominal::TrimLqr,
@@ -84,6 +94,21 @@ impl MpcSettings {
                 self.knots, self.horizon
             ));
         }
+        if !(self.rescue_horizon == 0 || (self.knots..=1000).contains(&self.rescue_horizon)) {
+            return bad(format!(
+                "rescue_horizon = {} must be 0 (the horizon) or knots = {} to 1000 control steps",
+                self.rescue_horizon, self.knots
+            ));
+        }
+        if !(self.rescue_samples == 0 || (2..=4096).contains(&self.rescue_samples)) {
+            return bad(format!(
+                "rescue_samples = {} must be 0 (the samples) or 2 to 4096",
+                self.rescue_samples
+            ));
+        }
+        if !(self.rescue_time.is_finite() && (0.0..=1000.0).contains(&self.rescue_time)) {
+            return bad(format!("rescue_time = {} must be in [0, 1000] s", self.rescue_time));
+        }
         if !(self.sigma.is_finite() && (0.0..=2.0).contains(&self.sigma)) {
             return bad(format!("sigma = {} must be in [0, 2] (units of τmax)", self.sigma));
         }
@@ -108,6 +133,15 @@ impl MpcSettings {
             }
         }
         Ok(())
+    }
+
+    /// (horizon, samples) of a rescue.
+    pub(super) fn rescue_budget(&self) -> (usize, usize) {
+        let or = |v: usize, plain: usize| if v == 0 { plain } else { v };
+        (
+            or(self.rescue_horizon, self.horizon),
+            or(self.rescue_samples, self.samples),
+        )
     }
 
     /// Physics sub-steps per control step.

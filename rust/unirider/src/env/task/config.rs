@@ -210,8 +210,15 @@ env_config! {
         mpc_sigma: f64 ["–", Some(Bound::closed(0.0, 2.0))] = MpcSettings::DEFAULT.sigma,
         /// The planner's noise seed.
         mpc_seed: u64 ["–", None] = MpcSettings::DEFAULT.seed,
-        /// The planner samples only when the warm start is predicted to fall within the horizon.
+        /// The planner samples only when the plain LQR is predicted to fall within twice the horizon.
         mpc_screen: bool ["–", None] = MpcSettings::DEFAULT.screen,
+        /// The planner's horizon for mpc_rescue_time after a push is felt (the rider off its
+        /// screen's prediction); 0: mpc_horizon.
+        mpc_rescue_horizon: usize ["steps", Some(Bound::closed(0.0, 1000.0))] = MpcSettings::DEFAULT.rescue_horizon,
+        /// The planner's candidate plans per step after a push is felt; 0: mpc_samples.
+        mpc_rescue_samples: usize ["–", Some(Bound::closed(0.0, 4096.0))] = MpcSettings::DEFAULT.rescue_samples,
+        /// How long after a push is felt the planner plans with its rescue budget; 0: never.
+        mpc_rescue_time: f64 ["s", Some(Bound::closed(0.0, 1000.0))] = MpcSettings::DEFAULT.rescue_time,
         /// The planner knows the episode's future: its rollouts apply the pushes to come and
         /// follow the reference speed's changes to come (for the suite's ceiling; no rider knows them).
         mpc_clairvoyant: bool ["–", None] = MpcSettings::DEFAULT.clairvoyant,
