@@ -98,6 +98,9 @@ class _Config(TypedDict, total=False):
     mpc_sigma: float
     mpc_seed: int
     mpc_screen: bool
+    mpc_rescue_horizon: int
+    mpc_rescue_samples: int
+    mpc_rescue_time: float
     mpc_clairvoyant: bool
     mpc_nominal: Literal["trim_lqr", "orbit_lqr", "by_speed"]
     orbit_torque_scale: float
