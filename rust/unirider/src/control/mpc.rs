@@ -53,10 +53,11 @@ use crate::simd::lanes::LANES;
 mod candidates;
 mod foresee;
 mod lanes;
+mod prediction;
 mod screen;
 mod settings;
 
-use screen::{Prediction, Screen, Trace};
+use prediction::{Prediction, Trace};
 
 pub use settings::MpcSettings;
 
@@ -386,7 +387,7 @@ impl Controller for Mpc {
             // The plain LQR while it is predicted to ride twice the horizon: the planner
             // intervenes only to rescue, so the riders the LQR keeps are never put at risk by a
             // plan that is cheaper over the horizon and fails beyond it.
-            let Screen::Failed(run) = self.screen(model, &start, t, h)? else {
+            let Some(run) = self.screen(model, &start, t, h)? else {
                 self.plan.iter_mut().for_each(|r| *r = [0.0; NU]);
                 return Ok(self.command(model, &start, t, &[0.0; NU]));
             };

@@ -13,8 +13,7 @@
 //! the reference: `tests/mpc_plans.rs` pins that the torques and the episodes ridden are those
 //! of fresh screens.
 
-use std::collections::VecDeque;
-
+use super::prediction::{Prediction, Trace};
 use super::{Mpc, Run, FALL_COST};
 use crate::error::Result;
 use crate::interrupt;
@@ -22,46 +21,17 @@ use crate::physics::dynamics::NU;
 use crate::physics::integrate::State;
 use crate::physics::model::Model;
 
-/// Each simulated step's end state and cost, in order.
-#[derive(Default)]
-pub(super) struct Trace(Vec<(State, f64)>);
-
-impl Trace {
-    pub(super) fn push(&mut self, s: State, cost: f64) {
-        self.0.push((s, cost));
-    }
-}
-
-/// The plain LQR's predicted states ahead of the rider, from a screen that passed.
-#[derive(Clone, Debug)]
-pub(super) struct Prediction {
-    /// When the prediction was made.
-    t0: f64,
-    /// Control steps after `t0` of `ahead[0]`.
-    first: usize,
-    /// The state after each predicted step, and that step's cost.
-    ahead: VecDeque<(State, f64)>,
-}
-
-/// What the screen found.
-pub(super) enum Screen {
-    /// The plain LQR rides 2 · horizon steps.
-    Passed,
-    /// It does not: the fresh screen's run (its first `horizon` steps are the plain LQR's
-    /// candidate).
-    Failed(Run),
-}
-
 impl Mpc {
     /// Whether the plain LQR is predicted to ride 2 · `h` steps from `start` at `t`: by the
     /// kept prediction where the rider is on it, else by a fresh screen (kept if it passes; the
-    /// clairvoyant planner's rollouts see the pushes to come and keep nothing).
-    pub(super) fn screen(&mut self, model: &Model, start: &State, t: f64, h: usize) -> Result<Screen> {
+    /// clairvoyant planner's rollouts see the pushes to come and keep nothing). None where it
+    /// rides; else the fresh screen's run (its first `h` steps are the plain LQR's candidate).
+    pub(super) fn screen(&mut self, model: &Model, start: &State, t: f64, h: usize) -> Result<Option<Run>> {
         let window = 2 * h;
         if let Some(kept) = self.prediction.take() {
             if let Some(kept) = self.continued(model, kept, start, t, window)? {
                 self.prediction = Some(kept);
-                return Ok(Screen::Passed);
+                return Ok(None);
             }
         }
         let check = vec![[0.0; NU]; window];
@@ -72,7 +42,7 @@ impl Mpc {
             self.simulate_traced(model, start, t, &check, FALL_COST, h, Some(&mut trace))?
         };
         if run.cost(window) >= FALL_COST {
-            return Ok(Screen::Failed(run));
+            return Ok(Some(run));
         }
         if !self.settings.clairvoyant {
             self.prediction = Some(Prediction {
@@ -81,7 +51,7 @@ impl Mpc {
                 ahead: trace.0.into(),
             });
         }
-        Ok(Screen::Passed)
+        Ok(None)
     }
 
     /// Whether the rider at `start`, `t` is off the kept prediction: where the prediction says
