@@ -113,8 +113,8 @@ from unirider.evaluation.tables import interval_text
 #: The references whose rides make an episode survivable (the score's ceiling; with the
 #: shipped table's, ``unirider.evaluation.ceiling``), each a row of the table: the trim LQR,
 #: the paper's split LQR, the orbit LQR and the planner around the trim LQR at rest and the
-#: orbit LQR where it rides (``policies.PLANNERS``: it rides `ride` 12 points above the
-#: planner around the trim LQR, and `push` and `track` as well, docs/results.md).
+#: orbit LQR where it rides, with the budget a push needs (``policies.PLANNERS``: at or above
+#: every agent on every task, docs/results.md).
 SUITE_REFERENCES = ("trim_lqr", "split_lqr", "orbit_lqr", "mpc_by_speed")
 #: Test episodes per task: enough that a 5-point difference in success is outside the
 #: paired intervals (docs/results.md).
